@@ -1,0 +1,1 @@
+"""Controllers behind one Protocol and one registry (see controllers.base)."""

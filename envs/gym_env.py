@@ -1,0 +1,99 @@
+"""Gymnasium single-agent view of the chain: one policy drives every robot (``LeaderFollower-v0``).
+
+Observation ``Box(-1e6, 1e6, (8 N,), float32)``: the per-agent observations of
+:mod:`envs.leader_follower` concatenated, leader first.  Action ``Box(-1, 1, (2 N,), float32)``:
+the per-agent normalized torques concatenated the same way.  Reward: the sum of the agents'
+rewards.  Terminated: divergence; truncated: the scenario's duration (the env truncates
+itself, so the registration sets no ``max_episode_steps``).  ``info``: ``time`` [s],
+``rewards`` per agent (N,), and ``truth``: agent name → ground-truth dict
+(:meth:`envs.core.LeaderFollowerCore.agent_infos`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from envs.core import LeaderFollowerCore, ScenarioSampler, check_action
+from envs.kernel import OBS_BOUND
+from envs.leader_follower import OBS_DIM, resolve_scenario
+from envs.scenarios import Scenario
+
+
+class LeaderFollowerEnv(gym.Env[np.ndarray, np.ndarray]):
+    """One Gymnasium env over a batch of one of the physics core (module docstring is the manual)."""
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+
+    def __init__(self, scenario: Scenario | str | ScenarioSampler = "paper", followers: int | None = None,
+                 render_mode: str | None = None, effort_weight: float = 1e-3,
+                 derivative_filter: float = 0.05) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode {render_mode!r} is not one of {self.metadata['render_modes']}")
+        self.render_mode = render_mode
+        self.core = LeaderFollowerCore(resolve_scenario(scenario, followers), 1, effort_weight=effort_weight,
+                                       derivative_filter=derivative_filter)
+        n = self.core.num_robots
+        self.agents = list(self.core.agents)
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (OBS_DIM * n,), np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (2 * n,), np.float32)
+        self._done = True
+        self._trail: list[np.ndarray] = []
+        self._renderer: Any = None
+
+    @property
+    def scenario(self) -> Scenario:
+        """The scenario of the current episode."""
+        return self.core.scenarios[0]
+
+    def _info(self) -> dict[str, Any]:
+        return {"time": int(self.core.step_count[0]) * self.core.control_dt,
+                "rewards": self.core.reward[0].copy(),
+                "truth": dict(zip(self.agents, self.core.agent_infos(0), strict=True))}
+
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode; ``seed`` reseeds (the first reset without one uses the scenario's seed)."""
+        super().reset(seed=seed)
+        self.core.reset(seeds=[seed])
+        self._done = False
+        if self.render_mode is not None:
+            self._trail = [self.core.state[0, :, 2:5].copy()]
+        return self.core.obs[0].reshape(-1).copy(), self._info()
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Apply the concatenated action; ``ValueError`` on bad input (state unchanged)."""
+        if self._done:
+            raise RuntimeError("step() called on a finished episode (or before reset()); call reset() first")
+        n = self.core.num_robots
+        self.core.action[0] = check_action(action, (2 * n,), "LeaderFollower-v0").reshape(n, 2)
+        if self.core.advance():
+            raise ValueError("LeaderFollower-v0: action contains NaN or inf")
+        terminated = bool(self.core.status[0] != 0)
+        truncated = bool(self.core.step_count[0] >= self.core.num_steps[0]) and not terminated
+        self._done = terminated or truncated
+        if self.render_mode is not None:
+            self._trail.append(self.core.state[0, :, 2:5].copy())
+            if self.render_mode == "human":
+                self.render()
+        return (self.core.obs[0].reshape(-1).copy(), float(self.core.reward[0].sum()), terminated, truncated,
+                self._info())
+
+    def render(self) -> np.ndarray | None:  # type: ignore[override]
+        """Robots, paths and reference in the plane (the paper's Figure 7)."""
+        if self.render_mode is None:
+            return None
+        from envs.render import PlaneRenderer
+
+        if self._renderer is None:
+            self._renderer = PlaneRenderer(self.agents, human=self.render_mode == "human")
+        return self._renderer.draw(self.scenario, np.asarray(self._trail), float(self.core.time[0]))
+
+    def close(self) -> None:
+        """Release the renderer."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
