@@ -1,0 +1,158 @@
+"""Controller behaviour on scenarios with known outcomes (issue: controllers and baselines)."""
+
+import numpy as np
+import pytest
+
+import controllers
+from controllers.base import ControlContext, Controller
+from controllers.registry import option_defaults
+from envs.randomize import sample_scenario
+from envs.scenarios import paper_scenario
+from evaluation.rollout import rollout
+from evaluation.scoring import episode_metrics
+
+PAPER = paper_scenario()
+CLASSICAL = [n for n in controllers.available() if n != "oracle"]
+
+
+@pytest.fixture(scope="module")
+def paper_runs():
+    return {name: rollout(controllers.make(name), [PAPER]) for name in controllers.available()}
+
+
+def rmse_per_agent(traj):
+    e = (traj.omega[1:, 0] - traj.target[1:, 0]).astype(float)
+    return np.sqrt(np.mean(e ** 2, axis=(0, 2)))
+
+
+def test_registry_and_protocol():
+    assert {"neurorobust", "neurorobust-paper", "neurorobust-sp", "nominal-fl", "oracle", "pid", "adrc", "dob",
+            "smc", "super-twisting"} <= set(controllers.available())
+    for name in controllers.available():
+        assert isinstance(controllers.make(name), Controller)
+    with pytest.raises(ValueError, match="no-such"):
+        controllers.make("no-such")
+    with pytest.raises(ValueError, match="gian"):
+        controllers.make("pid", gian=3.0)
+    assert only_oracle_reads_truth()
+
+
+def only_oracle_reads_truth():
+    return [n for n in controllers.available() if controllers.make(n).uses_ground_truth] == ["oracle"]
+
+
+def test_every_controller_runs_the_paper_scenario_without_diverging(paper_runs):
+    for name, traj in paper_runs.items():
+        assert not traj.failed[0], (name, traj.reason[0])
+        assert traj.valid_steps[0] == PAPER.num_steps
+        assert np.all(np.isfinite(traj.omega))
+
+
+def test_oracle_tracks_within_1e3(paper_runs):
+    assert np.all(rmse_per_agent(paper_runs["oracle"]) < 1e-3)
+
+
+def test_nominal_fl_disturbance_error_is_d_over_k(paper_runs):
+    k = option_defaults("nominal-fl")["k"]
+    traj = paper_runs["nominal-fl"]
+    window = (traj.time >= 35.0) & (traj.time < 40.0)  # settled part of the [30, 40) window
+    e = (traj.omega[window, 0, 0, 0] - traj.target[window, 0, 0, 0]).astype(float)
+    assert np.mean(e) == pytest.approx(7.5 / k, rel=0.10)
+    left = (traj.omega[window, 0, 0, 1] - traj.target[window, 0, 0, 1]).astype(float)
+    assert abs(np.mean(left)) < 0.1 * 7.5 / k  # the left wheel is not disturbed
+
+
+def test_nominal_fl_with_model_section_7_gain_reproduces_its_numbers():
+    traj = rollout(controllers.make("nominal-fl", k=20.0), [PAPER])
+    e = (traj.omega[1:, 0, 0] - traj.target[1:, 0, 0]).astype(float)
+    rmse = np.sqrt(np.mean(e ** 2, axis=0))
+    np.testing.assert_allclose(rmse, [0.17, 0.10], rtol=0.1)  # MODEL.md §7
+    assert 0.005 < np.nanmax(np.abs(traj.tau)) < 0.007  # peak torques ≈ 6 mN·m
+
+
+@pytest.mark.parametrize("name", ["neurorobust", "neurorobust-paper", "neurorobust-sp"])
+def test_neurorobust_beats_nominal_fl_by_four_and_estimates_b(paper_runs, name):
+    ours, base = rmse_per_agent(paper_runs[name]), rmse_per_agent(paper_runs["nominal-fl"])
+    assert np.all(ours <= 0.25 * base), (ours, base)  # leader and follower
+    traj = paper_runs[name]
+    est, true = traj.estimate[1:, 0].astype(float), traj.lumped[1:, 0].astype(float)
+    err = np.sqrt(np.mean((est - true) ** 2, axis=0))
+    scale = np.sqrt(np.mean(true ** 2, axis=0))
+    assert np.all(err < 0.1 * scale), (err, scale)  # b̂ follows the lumped uncertainty
+    window = (traj.time >= 32.0) & (traj.time < 40.0)  # and the step disturbance in particular
+    assert np.mean(est[window[1:], 0, 0] - true[window[1:], 0, 0]) == pytest.approx(0.0, abs=0.2)
+
+
+def test_neurorobust_is_the_paper_form():
+    from controllers.neurorobust import NeuroRobustPaper
+
+    assert isinstance(controllers.make("neurorobust"), NeuroRobustPaper)
+
+
+@pytest.mark.parametrize("name", controllers.available())
+def test_reset_gives_identical_episodes(name):
+    policy = controllers.make(name)
+    scenario = sample_scenario(5).replace(duration=3.0)
+    a = rollout(policy, [scenario])
+    b = rollout(policy, [scenario])
+    for field in ("omega", "tau", "estimate"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+
+
+def _same(batch, single, b):
+    for field in ("omega", "tau", "estimate", "target"):
+        np.testing.assert_array_equal(getattr(batch, field)[:, b], getattr(single, field)[:, 0])
+    assert batch.failed[b] == single.failed[0]
+
+
+def test_batch_of_1000_randomized_scenarios_equals_one_at_a_time():
+    scenarios = [sample_scenario(s).replace(duration=1.0) for s in range(1000)]
+    policy = controllers.make("neurorobust")
+    batch = rollout(policy, scenarios)
+    for b, s in enumerate(scenarios):
+        _same(batch, rollout(policy, [s]), b)
+
+
+@pytest.mark.parametrize("name", [n for n in controllers.available() if n != "neurorobust"])
+def test_batch_equals_single_for_every_controller(name):
+    scenarios = [sample_scenario(s).replace(duration=1.0) for s in range(40)]
+    policy = controllers.make(name)
+    batch = rollout(policy, scenarios)
+    for b in range(0, 40, 3):
+        _same(batch, rollout(policy, [scenarios[b]]), b)
+
+
+def test_controllers_know_only_the_nominal_plant():
+    ctx = ControlContext()
+    for name in CLASSICAL:
+        policy = controllers.make(name, ctx)
+        assert policy.context.nominal == ctx.nominal  # type: ignore[attr-defined]
+
+
+def test_a_diverging_policy_is_a_failure_not_a_crash():
+    class Wild:
+        name = "wild"
+        uses_ground_truth = False
+        estimate = None
+
+        def reset(self, seed=None):
+            pass
+
+        def act(self, obs, truth=None):
+            out = np.ones(obs.shape[:2] + (2,))
+            out[..., 1] = -1.0  # full differential torque: the wheels run away
+            return out
+
+    traj = rollout(Wild(), [PAPER.replace(omega_max=30.0)])
+    assert traj.failed[0] and "diverged" in traj.reason[0]
+    rec = episode_metrics(traj, 0)
+    assert rec["failed"] and np.isnan(rec["score"])
+
+
+def test_bad_options_and_observations_raise():
+    with pytest.raises(ValueError, match="k"):
+        controllers.make("nominal-fl", k=float("nan"))
+    with pytest.raises(ValueError, match=r"\(B, n, 8\)"):
+        controllers.make("pid").act(np.zeros((2, 8)))
+    with pytest.raises(ValueError, match="ground truth"):
+        controllers.make("oracle").act(np.zeros((1, 2, 8)))
