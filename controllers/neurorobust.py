@@ -40,6 +40,8 @@ class _NeuroRobustBase(ControllerBase):
             self._started = True
         else:
             self.net.learn(omega)
+        assert self.net.x_hat is not None
+        self.identifier_state = self.net.x_hat.copy()  # x̂_k, the identifier's ω (the paper's Figure 6)
         b_hat = self.net.estimate(omega, last_tau)
         tau = self.model.torque(ref_dot - b_hat - self.opt("k") * (omega - ref))
         limit = self.context.torque_limit

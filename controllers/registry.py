@@ -24,6 +24,7 @@ GAINS_FILE = Path(__file__).with_name("gains.yaml")
 _CLASSES: dict[str, type[ControllerBase]] = {c.name: c for c in (
     NeuroRobust, NeuroRobustPaper, NeuroRobustSP, NominalFL, Oracle, PID, ADRC, DOB, SMC, SuperTwisting)}
 _FACTORIES: dict[str, Callable[..., Controller]] = {}
+_INFO: dict[str, dict[str, str]] = {}
 
 
 @functools.cache
@@ -41,11 +42,28 @@ def tuned_gains() -> dict[str, dict[str, Any]]:
     return {k: dict(v) for k, v in gains.items()}
 
 
-def register(name: str, factory: Callable[..., Controller]) -> None:
-    """Add a policy factory ``factory(context, **options)`` (used by the RL agents)."""
+def register(name: str, factory: Callable[..., Controller], kind: str = "RL", training: str = "") -> None:
+    """Add a policy factory ``factory(context, **options)`` (the RL agents), with its kind and training budget."""
     if name in _CLASSES or name in _FACTORIES:
         raise ValueError(f"policy {name!r} is already registered")
     _FACTORIES[name] = factory
+    _INFO[name] = {"kind": kind, "training": training}
+
+
+def kind(name: str) -> str:
+    """What a policy is, for the tables: oracle (ground truth), neuro-robust, classical or RL."""
+    if name == "oracle":
+        return "oracle (ground truth)"
+    if name.startswith("neurorobust") and name in _CLASSES:
+        return "neuro-robust"
+    if name in _CLASSES:
+        return "classical"
+    return _INFO.get(name, {}).get("kind", "RL")
+
+
+def training_budget(name: str) -> str:
+    """The training budget of a learned policy ('' for model-based ones)."""
+    return _INFO.get(name, {}).get("training", "")
 
 
 def available() -> list[str]:

@@ -50,6 +50,8 @@ class RandomScenarioSpec:
     """Wheel-speed noise std [rad/s]."""
     max_wheel_speed: float = 15.0
     """References whose wheel speeds exceed this [rad/s] are redrawn."""
+    measurement_delay: tuple[int, int] = (0, 0)
+    """Measurement delay [control steps], inclusive range."""
 
 
 def _reference(rng: np.random.Generator) -> Reference:
@@ -115,8 +117,10 @@ def sample_scenario(seed: int, spec: RandomScenarioSpec | None = None) -> Scenar
         dist = (amp if wheel != "left" else 0.0, amp if wheel != "right" else 0.0)
         events.append(Event(start, end, who(), (), dist))
     events.sort(key=lambda e: e.start)
+    noise = float(rng.uniform(*spec.sensor_noise))
+    delay = int(rng.integers(spec.measurement_delay[0], spec.measurement_delay[1] + 1))
     return base.replace(name=f"random-{seed}", reference=ref, params=params, events=tuple(events),
-                        sensor_noise=float(rng.uniform(*spec.sensor_noise)), seed=int(seed))
+                        sensor_noise=noise, measurement_delay=delay, seed=int(seed))
 
 
 class RandomScenarios:

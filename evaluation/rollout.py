@@ -14,6 +14,7 @@ scenarios of different durations, each logged up to its own end.  Logged arrays 
 ``estimate`` the policy's lumped-uncertainty estimate for that step [rad/s²] (NaN if none)
 ``lumped``   the true mean lumped uncertainty over that step [rad/s²]
 ``pose``     (x, y, θ) ``(T + 1, B, N, 3)``
+``identifier`` the policy's identifier state at each entry (the RHONN's x̂ ≈ ω) [rad/s], NaN if none
 
 ``failed`` (B,) marks episodes that diverged (or whose policy raised), with ``reason`` (B,)
 and ``valid_steps`` (B,): entries past an episode's end or failure are NaN.
@@ -48,6 +49,7 @@ class Trajectory:
     estimate: np.ndarray
     lumped: np.ndarray
     pose: np.ndarray
+    identifier: np.ndarray
     failed: np.ndarray
     reason: list[str]
     valid_steps: np.ndarray
@@ -56,7 +58,7 @@ class Trajectory:
         """The trajectory of episode b alone (a batch of one)."""
         cut = slice(b, b + 1)
         arrays = {f: getattr(self, f)[:, cut] for f in ("omega", "target", "ref", "curve", "tau", "estimate",
-                                                        "lumped", "pose")}
+                                                        "lumped", "pose", "identifier")}
         return Trajectory(scenarios=[self.scenarios[b]], seeds=[self.seeds[b]], agents=self.agents, time=self.time,
                           failed=self.failed[cut], reason=[self.reason[b]], valid_steps=self.valid_steps[cut],
                           **arrays)
@@ -79,7 +81,7 @@ def rollout(policy: Controller, scenarios: Sequence[Scenario], seeds: Sequence[i
     N = core.num_robots
     shape = (T + 1, B, N, 2)
     log = {k: np.full(shape, np.nan, np.float32) for k in ("omega", "target", "ref", "curve", "tau", "estimate",
-                                                            "lumped")}
+                                                            "lumped", "identifier")}
     pose = np.full((T + 1, B, N, 3), np.nan, np.float32)
     curves = core.curve.copy()
     failed = np.zeros(B, dtype=bool)
@@ -108,7 +110,9 @@ def rollout(policy: Controller, scenarios: Sequence[Scenario], seeds: Sequence[i
         if not live.any():
             break
         try:
-            action = np.asarray(policy.act(core.obs, core.truth if policy.uses_ground_truth else None), dtype=float)
+            with np.errstate(all="ignore"):  # a policy blowing up is caught below as a failure, not a warning
+                action = np.asarray(policy.act(core.obs, core.truth if policy.uses_ground_truth else None),
+                                    dtype=float)
         except Exception as err:  # noqa: BLE001 - a policy's crash is scored as its failure
             failed[live] = True
             for b in np.flatnonzero(live):
@@ -121,11 +125,16 @@ def rollout(policy: Controller, scenarios: Sequence[Scenario], seeds: Sequence[i
             failed |= bad & live
             action = np.where(bad[:, None, None], 0.0, action)
         estimate = getattr(policy, "estimate", None)
+        ident = getattr(policy, "identifier_state", None)
+        if ident is not None:
+            with np.errstate(all="ignore"):
+                log["identifier"][k, live] = np.asarray(ident)[live]
         core.step(action)
         step_live = live & ~failed
         log["tau"][k + 1, step_live] = (np.clip(action, -1, 1) * core.config[:, None, 2:3])[step_live]
         if estimate is not None:
-            log["estimate"][k + 1, step_live] = np.asarray(estimate)[step_live]
+            with np.errstate(all="ignore"):
+                log["estimate"][k + 1, step_live] = np.asarray(estimate)[step_live]
         diverged = step_live & (core.status != 0)
         for b in np.flatnonzero(diverged):
             reason[b] = core.divergence_reason(int(b))
@@ -136,5 +145,5 @@ def rollout(policy: Controller, scenarios: Sequence[Scenario], seeds: Sequence[i
         if progress is not None:
             progress(k + 1, T)
     return Trajectory(scenarios, seeds, list(core.agents), np.arange(T + 1) * dt, log["omega"], log["target"],
-                      log["ref"], log["curve"], log["tau"], log["estimate"], log["lumped"], pose, failed, reason,
-                      valid)
+                      log["ref"], log["curve"], log["tau"], log["estimate"], log["lumped"], pose, log["identifier"],
+                      failed, reason, valid)

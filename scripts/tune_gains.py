@@ -3,10 +3,20 @@
 Procedure (the same for every controller):
 1. A grid over the controller's gains (``GRIDS`` below), every candidate run on the paper
    scenario in one batch (gains as per-episode arrays).
-2. Candidates are admissible if the episode does not fail and the torque's total variation
-   (chattering) stays within ``TV_FACTOR`` × the nominal feedback linearization's, and the
-   linear feedback bandwidth stays within ``BANDWIDTH_CEILING`` (a tenth of the 100 Hz
-   sampling rate in rad/s, rounded down: a sampled loop faster than that is fragile).
+2. Candidates are admissible if the episode does not fail, the torque's total variation
+   (chattering) stays within ``TV_FACTOR`` × the nominal feedback linearization's, the
+   linear feedback bandwidth stays within ``BANDWIDTH_CEILING`` = 30 rad/s (a twentieth of
+   the 100 Hz sampling rate in rad/s, the conservative end of the usual 1/20–1/10 rule,
+   because this plant's differential-mode input gain grows fourfold when d halves, and
+   4 × 30 rad/s × Δ = 1.2 stays inside the sampled loop's limit of 2), and
+   the design keeps the classical margins a sampled design is fielded with: a delay margin
+   of one control step (the paper scenario with one step of measurement delay must not
+   fail) and a gain margin of 2, i.e. 6 dB (the paper scenario with the actuator's gain
+   doubled must not fail; the differential-mode input gain of this plant varies by a factor
+   of four when d halves).  A margin test passes when the run does not fail and still tracks
+   at least as well as the untuned nominal FL (k = 20) does on the paper scenario, i.e. the
+   loop stays well-behaved, not merely bounded.  These are admissibility tests only: the
+   objective stays the paper score, on the paper scenario.
 3. The admissible candidate with the best primary score wins.  Then one refinement: a grid
    of ×{0.7, 1, 1.4} around the winner on every gain, same rules.
 4. The winners are written to ``controllers/gains.yaml`` with their scores.
@@ -37,18 +47,21 @@ from evaluation.scoring import episode_metrics  # noqa: E402
 
 DT = 0.01
 TV_FACTOR = 3.0
-BANDWIDTH_CEILING = 60.0  # rad/s
+BANDWIDTH_CEILING = 30.0  # rad/s
+MARGIN_DELAY = 1  # control steps
+MARGIN_GAIN = 2.0  # 6 dB
+MARGIN_SCORE = 0.135  # rad/s: nominal FL with k = 20 on the paper scenario (MODEL.md §7 gain)
 
 GRIDS: dict[str, dict[str, list[float]]] = {
-    "nominal-fl": {"k": [5, 10, 20, 30, 40, 60]},
-    "neurorobust": {"k": [10, 20, 40], "lam": [25, 50, 75], "gamma": [1000, 2500, 5000, 10000]},
-    "neurorobust-paper": {"k": [10, 20, 40], "lam": [25, 50, 75], "gamma": [1000, 2500, 5000, 10000]},
-    "neurorobust-sp": {"k": [10, 20, 40], "lam": [25, 50, 75], "gamma": [0.1, 0.25, 0.5, 1.0]},
-    "pid": {"kp": [10, 20, 40, 60], "ki": [25, 100, 400, 900], "kd": [0.0, 0.02]},
-    "adrc": {"omega_c": [10, 20, 40, 60], "omega_o": [40, 80, 160, 240]},
-    "dob": {"k": [10, 20, 40, 60], "l": [10, 25, 50, 100, 150]},
-    "smc": {"k": [10, 20, 40], "eta": [5, 10, 20, 40], "phi": [0.05, 0.1, 0.2, 0.5]},
-    "super-twisting": {"k": [10, 20, 40], "k1": [0.5, 1, 2, 4], "k2": [10, 30, 100, 300], "phi": [0.0, 0.01, 0.05]},
+    "nominal-fl": {"k": [5, 10, 15, 20, 25, 30]},
+    "neurorobust": {"k": [10, 20, 30], "lam": [25, 50, 75], "gamma": [1000, 2500, 5000, 10000]},
+    "neurorobust-paper": {"k": [10, 20, 30], "lam": [25, 50, 75], "gamma": [1000, 2500, 5000, 10000]},
+    "neurorobust-sp": {"k": [10, 20, 30], "lam": [25, 50, 75], "gamma": [0.1, 0.25, 0.5, 1.0]},
+    "pid": {"kp": [10, 20, 30], "ki": [25, 100, 225, 400], "kd": [0.0, 0.02]},
+    "adrc": {"omega_c": [10, 20, 30], "omega_o": [40, 80, 160, 240]},
+    "dob": {"k": [10, 20, 30], "l": [10, 25, 50, 100, 150]},
+    "smc": {"k": [5, 10, 20], "eta": [1, 2.5, 5, 10], "phi": [0.1, 0.2, 0.5, 1.0]},
+    "super-twisting": {"k": [10, 20, 30], "k1": [0.5, 1, 2, 4], "k2": [10, 30, 100, 300], "phi": [0.0, 0.01, 0.05]},
 }
 
 
@@ -69,15 +82,23 @@ def evaluate(name: str, candidates: list[dict[str, float]]) -> list[dict[str, An
     n = len(candidates)
     options = {key: np.array([c[key] for c in candidates], dtype=float).reshape(n, 1, 1) for key in candidates[0]}
     base = _CLASSES[name].defaults
-    policy = _CLASSES[name](ControlContext(DT, scenario.torque_limit), **{**{k: v for k, v in base.items()
-                                                                           if k not in options}, **options})
+    delayed = scenario.replace(measurement_delay=MARGIN_DELAY)
+    options2 = {k: np.concatenate([v, v]) for k, v in options.items()}
+    fixed = {k: v for k, v in base.items() if k not in options}
+    policy = _CLASSES[name](ControlContext(DT, scenario.torque_limit), **fixed, **options2)
+    # Gain margin: the controller believes the torque limit is half the real one, so every torque
+    # it commands reaches the plant doubled.
+    doubled = _CLASSES[name](ControlContext(DT, scenario.torque_limit / MARGIN_GAIN), **fixed, **options)
     with np.errstate(all="ignore"):  # diverging candidates overflow before they are flagged failed
-        traj = rollout(policy, [scenario] * n)
+        traj = rollout(policy, [scenario] * n + [delayed] * n)
+        traj_gain = rollout(doubled, [scenario] * n)
     out = []
     for b, c in enumerate(candidates):
         rec = episode_metrics(traj, b)
         tv = float(np.mean([np.sum(a["torque_variation"]) for a in rec["agents"].values()]))
-        out.append({"gains": c, "score": rec["score"], "failed": rec["failed"], "tv": tv})
+        margins_ok = all(not t.failed[i] and episode_metrics(t, i)["score"] <= MARGIN_SCORE
+                         for t, i in ((traj, n + b), (traj_gain, b)))
+        out.append({"gains": c, "score": rec["score"], "failed": rec["failed"] or not margins_ok, "tv": tv})
     return out
 
 
@@ -120,7 +141,8 @@ def main() -> None:
     record = {
         "procedure": "scripts/tune_gains.py: grid then x{0.7,1,1.4} refinement on the paper scenario; admissible "
                      f"if not failed, torque total variation <= {TV_FACTOR} x nominal-fl(k=20) and linear feedback "
-                     f"bandwidth <= {BANDWIDTH_CEILING} rad/s; best primary score wins.",
+                     f"bandwidth <= {BANDWIDTH_CEILING} rad/s, and margins: no failure with {MARGIN_DELAY} step of "
+                     f"measurement delay nor with the actuator gain x{MARGIN_GAIN}; best primary score wins.",
         "reference_torque_variation": round(ref["tv"], 6),
         "gains": gains,
         "scores": scores,
