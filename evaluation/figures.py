@@ -190,7 +190,8 @@ def leaderboard_bars(rows: list[dict[str, Any]], suite: str, path: Path) -> Path
     lo = np.array([r["iqm_ci"][0] for r in rows])
     hi = np.array([r["iqm_ci"][1] for r in rows])
     ax.barh(y, iqm, color=["tab:gray" if r["policy"] == "oracle" else "tab:blue" for r in rows])
-    ax.errorbar(iqm, y, xerr=[np.maximum(iqm - lo, 0), np.maximum(hi - iqm, 0)], fmt="none", ecolor="k", capsize=3)
+    xerr = np.vstack([np.maximum(iqm - lo, 0), np.maximum(hi - iqm, 0)])
+    ax.errorbar(iqm, y, xerr=xerr, fmt="none", ecolor="k", capsize=3)
     ax.set_yticks(y, [r["policy"] + ("*" if r["policy"] == "oracle" else "") +
                       (f" ({100 * r['failure_rate']:.0f} % failed)" if r["failure_rate"] else "") for r in rows],
                   fontsize=7)

@@ -88,10 +88,10 @@ def _columns(rows: list[dict[str, Any]]) -> list[str]:
             and (several or c not in ("iqm_ci", "mean_ci", "mean"))]
 
 
-def markdown(rows: list[dict[str, Any]], suite: str) -> str:
-    """The table as Markdown with the primary score stated in its header."""
+def markdown(rows: list[dict[str, Any]], suite: str, provenance: str = "") -> str:
+    """The table as Markdown with the primary score stated in its header (and where it came from)."""
     cols = _columns(rows)
-    lines = [f"**{suite}** — primary score: {PRIMARY_SCORE_TEXT}.", "",
+    lines = [f"**{suite}** — primary score: {PRIMARY_SCORE_TEXT}." + (f" {provenance}" if provenance else ""), "",
              "| " + " | ".join(HEADERS[c].replace("|", "\\|") for c in cols) + " |", "|" + "---|" * len(cols)]
     for r in rows:
         name = r["policy"] + ("*" if r["policy"] == "oracle" else "")

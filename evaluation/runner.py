@@ -41,7 +41,7 @@ class RunConfig:
     suites: list[Suite]
     """Suites to run (``--scenario`` arguments form an ad-hoc suite ``scenarios``)."""
     seeds: int = 1
-    """Seeds per scenario (reset seeds 0 … seeds − 1: noise realizations)."""
+    """Seeds per noisy scenario (reset seeds 0 … seeds − 1: noise realizations); noise-free ones run once."""
     out: Path | None = None
     """Folder for results.json, leaderboard.md/.csv and figures (None: print only)."""
     resume: bool = False
@@ -121,7 +121,9 @@ class Runner:
         for entry in suite.entries:
             spec = entry.scenario.as_dict()
             digest = scenario_hash(spec)
-            for seed in range(self.config.seeds):
+            # A scenario without sensor noise is deterministic: more seeds would only repeat it and
+            # shrink the bootstrap CIs with copies, so it runs once.
+            for seed in range(self.config.seeds if entry.scenario.sensor_noise > 0 else 1):
                 if (policy, suite.name, digest, seed) not in self.done:
                     jobs.append((entry, seed, spec, digest))
         groups: dict[tuple[float, float, int], list[Any]] = {}
@@ -136,7 +138,7 @@ class Runner:
                 controller = controllers.make(policy, ControlContext(dt, limit))
                 label = f"{policy} on {suite.name} ({finished + len(batch)}/{total} episodes)"
                 report = self.progress
-                callback = (lambda k, T, label=label: report(label, k, T)) if report is not None else None
+                callback = (lambda k, T, label=label, report=report: report(label, k, T)) if report else None
                 traj = rollout(controller, [j[0].scenario for j in batch], [j[1] for j in batch], callback)
                 for b, (entry, seed, spec, digest) in enumerate(batch):
                     recs = _records_for(traj, b, policy, suite, entry, seed, spec, digest)
@@ -164,7 +166,11 @@ class Runner:
         meta = {**self.meta, "updated": time.strftime("%Y-%m-%dT%H:%M:%S"), "complete": final,
                 "timings_s": self.timings}
         dump_json(out / "results.json", {**meta, "leaderboards": boards, "records": self.records})
-        atomic_write_text(out / "leaderboard.md", "\n".join(markdown(rows, suite) for suite, rows in boards.items()))
+        prov = self.meta["provenance"]
+        source = f"(commit {prov['git_commit'][:12]}, {meta['updated'][:10]}, seeds per noisy scenario: " \
+                 f"{self.config.seeds})"
+        atomic_write_text(out / "leaderboard.md",
+                          "\n".join(markdown(rows, suite, source) for suite, rows in boards.items()))
         atomic_write_text(out / "leaderboard.csv", "".join(
             csv_text(rows, suite) if i == 0 else csv_text(rows, suite).split("\n", 1)[1]
             for i, (suite, rows) in enumerate(boards.items())))
