@@ -31,7 +31,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="built-in scenario name or a .yaml/.json file (repeatable)")
     p.add_argument("--suite", action="append", default=[], choices=available_suites(),
                    help="a named suite (repeatable)")
-    p.add_argument("--seeds", type=int, default=1, help="noise seeds per scenario with sensor noise (default 1; noise-free scenarios run once)")
+    p.add_argument("--seeds", type=int, default=1,
+                   help="noise seeds per scenario with sensor noise (default 1; noise-free scenarios run once)")
     p.add_argument("--followers", type=int, default=None, help="override the chain length of every scenario")
     p.add_argument("--out", type=Path, default=None, help="folder for results.json, leaderboard.md/.csv and figures")
     p.add_argument("--resume", action="store_true", help="skip episodes already in OUT/results.json")

@@ -2,7 +2,6 @@
 
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -16,12 +15,12 @@ import yaml
 import controllers
 import evaluate
 from controllers import registry
+from envs.scenarios import paper_scenario
 from evaluation import metrics as m
 from evaluation.aggregate import bootstrap_ci, iqm, rank, summarize
 from evaluation.io import atomic_write_text
 from evaluation.runner import RunConfig, Runner
 from evaluation.suites import ROBUSTNESS_GRID, Suite, SuiteEntry, load_suite
-from envs.scenarios import paper_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 
