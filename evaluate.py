@@ -41,16 +41,23 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         "'all', 'none'; default 'first': neurorobust if evaluated, else the first policy)")
     p.add_argument("--chunk", type=int, default=256, help="most episodes per batch")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--allow-unverified-models", action="store_true",
+                   help="load shipped RL models even if their sha256 does not match (they are pickles: only for "
+                        "files you trust)")
     return p.parse_args(argv)
 
 
 def resolve_policies(spec: str) -> list[str]:
     """Policy names from ``--policy``."""
-    import agents  # noqa: F401  (registers the trained agents found on disk)
+    import agents  # registers the trained agents shipped in agents/pretrained
 
     if spec == "all":
         return controllers.available()
     names = [s.strip() for s in spec.split(",") if s.strip()]
+    try:
+        names = [agents.register_path(n) if ":" in n else n for n in names]
+    except ValueError as err:
+        raise SystemExit(f"evaluate.py: {err}") from None
     unknown = [n for n in names if n not in controllers.available()]
     if unknown or not names:
         raise SystemExit(f"evaluate.py: unknown policy {unknown or spec!r}; "
@@ -62,6 +69,10 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point."""
     args = parse_args(argv)
     from rich.console import Console
+
+    import agents
+
+    agents.ALLOW_UNVERIFIED = args.allow_unverified_models
 
     from evaluation.runner import RunConfig, Runner
 

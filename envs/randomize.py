@@ -20,6 +20,9 @@ from envs.scenarios import Event, Reference, Scenario, paper_scenario
 #: Seeds reserved for the held-out suite; training samplers draw from [0, HELDOUT_SEEDS.start).
 HELDOUT_SEEDS = range(1_000_000, 1_010_000)
 
+#: Seeds for validation during training (model selection): neither training nor heldout use them.
+VALIDATION_SEEDS = range(1_010_000, 1_011_000)
+
 #: Slowest reference speed a randomized scenario may have [m/s] (well above the schema's floor).
 MIN_SPEED = 0.05
 

@@ -166,7 +166,7 @@ class Runner:
         meta = {**self.meta, "updated": time.strftime("%Y-%m-%dT%H:%M:%S"), "complete": final,
                 "timings_s": self.timings}
         dump_json(out / "results.json", {**meta, "leaderboards": boards, "records": self.records})
-        prov = self.meta["provenance"]
+        prov: dict[str, Any] = self.meta["provenance"]  # type: ignore[assignment]
         source = f"(commit {prov['git_commit'][:12]}, {meta['updated'][:10]}, seeds per noisy scenario: " \
                  f"{self.config.seeds})"
         atomic_write_text(out / "leaderboard.md",

@@ -1,0 +1,57 @@
+"""Periodic validation during training: the current policy on held-apart scenarios, best model kept.
+
+Validation uses this project's own evaluation (the same rollout and primary score as the
+leaderboard) on randomized scenarios from :data:`envs.randomize.VALIDATION_SEEDS`, seeds that
+neither training nor the heldout suite draw.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from envs.scenarios import Scenario
+
+
+class ValidationCallback(BaseCallback):
+    """Every ``every`` calls: score the policy on ``scenarios``; save ``best_model.zip`` when it improves."""
+
+    def __init__(self, config: Any, run: Path, scenarios: list[Scenario], every: int) -> None:
+        super().__init__(verbose=0)
+        self.config, self.run, self.scenarios, self.every = config, run, scenarios, every
+        self.best = np.inf
+        self.history: list[dict[str, float]] = []
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.every:
+            return True
+        from agents.policy import SB3Policy
+        from evaluation.rollout import rollout
+        from evaluation.scoring import episode_metrics
+
+        vn = self.model.get_vec_normalize_env()
+        obs_rms: Any = vn.obs_rms if vn is not None else None
+        rms = (obs_rms.mean.copy(), obs_rms.var.copy()) if obs_rms is not None else None
+        policy = SB3Policy("validation", self.model, rms, vn.clip_obs if vn else 10.0, vn.epsilon if vn else 1e-8,
+                           self.config.agent, self.config.driver if self.config.agent != "shared" else None,
+                           self.config.residual, self.config.residual_scale)
+        traj = rollout(policy, self.scenarios, [0] * len(self.scenarios))
+        recs = [episode_metrics(traj, b) for b in range(len(self.scenarios))]
+        failed = float(np.mean([r["failed"] for r in recs]))
+        scores = [r["score"] for r in recs if not r["failed"]]
+        score = float(np.mean(scores)) if scores else float("inf")
+        self.logger.record("validation/score", score)
+        self.logger.record("validation/failure_rate", failed)
+        self.history.append({"timesteps": int(self.num_timesteps), "score": score, "failure_rate": failed})
+        key = failed * 1e6 + score  # fewer failures first, then the score
+        if key < self.best:
+            self.best = key
+            self.model.save(str(self.run / "best_model.zip"))
+            if vn is not None:
+                vn.save(str(self.run / "best_vecnormalize.pkl"))
+        (self.run / "validation.json").write_text(json.dumps(self.history, indent=1))
+        return True

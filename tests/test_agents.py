@@ -1,0 +1,168 @@
+"""RL agents: short training runs, determinism, resume, the SB3 adapter, shipped models and hashes."""
+
+import json
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+import agents
+import evaluate
+from agents.loading import load_policy, sha256, shipped
+from agents.training import TrainConfig, train
+from agents.vec_env import AgentVecEnv
+from envs.scenarios import paper_scenario
+from evaluation.rollout import rollout
+
+ROOT = Path(__file__).resolve().parents[1]
+FAST = {"ppo": {"n_steps": 64, "batch_size": 64, "n_epochs": 2},
+        "sac": {"learning_starts": 200, "batch_size": 64, "buffer_size": 5000},
+        "td3": {"learning_starts": 200, "batch_size": 64, "buffer_size": 5000}}
+
+
+def _config(tmp_path, algo, name, **kw):
+    base = dict(algo=algo, timesteps=1200, n_envs=2, hyperparams=FAST[algo], out=tmp_path, name=name, eval_freq=0,
+                checkpoint_freq=0, progress_bar=False, tensorboard=False, seed=3)
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+def _params(run):
+    from agents.training import _algo_class
+
+    meta = json.loads((run / "meta.json").read_text())
+    return _algo_class(meta["algo"]).load(str(run / "model.zip"), device="cpu").policy.state_dict()
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac", "td3"])
+def test_short_training_run_writes_a_complete_run_folder(tmp_path, algo):
+    run = train(_config(tmp_path, algo, f"{algo}_run", eval_freq=800, eval_episodes=1))
+    meta = json.loads((run / "meta.json").read_text())
+    assert meta["status"] == "done" and meta["steps_done"] >= 1200 and meta["algo"] == algo
+    assert meta["provenance"]["git_commit"] and meta["command"] and meta["wall_time_s"] > 0
+    for f in ("model.zip", "vecnormalize.pkl", "best_model.zip", "validation.json"):
+        assert (run / f).is_file(), f
+    policy = load_policy(algo, run)
+    traj = rollout(policy, [paper_scenario().replace(duration=1.0)])
+    assert traj.omega.shape[2] == 2 and np.isfinite(traj.tau[1:]).all()
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_training_is_deterministic(tmp_path, algo):
+    a = _params(train(_config(tmp_path, algo, "a")))
+    b = _params(train(_config(tmp_path, algo, "b")))
+    assert a.keys() == b.keys()
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+    c = _params(train(_config(tmp_path, algo, "c", seed=4)))
+    assert any(not torch.equal(a[k], c[k]) for k in a)
+
+
+def test_killed_run_resumes_from_its_checkpoint(tmp_path):
+    cmd = [sys.executable, str(ROOT / "train.py"), "--algo", "sac", "--timesteps", "3000", "--n-envs", "2",
+           "--checkpoint-freq", "400", "--eval-freq", "0", "--no-progress", "--no-tensorboard", "--out",
+           str(tmp_path), "--name", "killed", "--hyperparams", "learning_starts=200", "batch_size=64"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ckpts = tmp_path / "killed" / "checkpoints"
+    deadline = time.time() + 180
+    while time.time() < deadline and not list(ckpts.glob("ckpt_replay_buffer_*_steps.pkl")):
+        time.sleep(0.1)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not (tmp_path / "killed" / "model.zip").exists()  # killed before the end
+    from agents.training import _latest_checkpoint
+
+    ckpt, step = _latest_checkpoint(tmp_path / "killed")
+    assert 0 < step < 3000
+    subprocess.run(cmd + ["--resume", str(tmp_path / "killed")], cwd=ROOT, check=True, stdout=subprocess.DEVNULL,
+                   timeout=300)
+    meta = json.loads((tmp_path / "killed" / "meta.json").read_text())
+    assert meta["status"] == "done" and meta["steps_done"] >= 3000
+    assert meta["resumed_from"] == [step]
+
+
+def test_adapter_acts_for_every_robot_in_one_batch(tmp_path):
+    run = train(_config(tmp_path, "sac", "adapter"))
+    policy = load_policy("sac", run)
+    obs = np.random.default_rng(0).normal(5.0, 1.0, size=(7, 3, 8)).astype(np.float32)
+    batch = policy.act(obs)
+    assert batch.shape == (7, 3, 2) and np.all(np.abs(batch) <= 1.0)
+    single = np.concatenate([policy.act(obs[b:b + 1]) for b in range(7)])
+    np.testing.assert_allclose(batch, single, rtol=1e-5, atol=1e-6)
+
+
+def test_residual_policy_is_bounded_around_its_base(tmp_path):
+    run = train(_config(tmp_path, "sac", "residual", residual="neurorobust", residual_scale=0.05))
+    policy = load_policy("neurorobust+sac", run)
+    import controllers
+
+    base = controllers.make("neurorobust")
+    scenario = [paper_scenario().replace(duration=0.5)]
+    env_obs = AgentVecEnv(1, scenario[0], "shared").core.obs
+    policy.reset()
+    base.reset()
+    diff = policy.act(env_obs) - base.act(env_obs)
+    assert np.all(np.abs(diff) <= 0.05 + 1e-9)
+
+
+def test_leader_and_follower_modes_are_driven_by_a_controller(tmp_path):
+    for agent in ("leader", "follower"):
+        run = train(_config(tmp_path, "ppo", f"mode_{agent}", agent=agent))
+        meta = json.loads((run / "meta.json").read_text())
+        assert meta["agent"] == agent and meta["driver"] == "neurorobust"
+        traj = rollout(load_policy("ppo", run), [paper_scenario().replace(duration=0.5)])
+        assert not traj.failed[0]
+
+
+def test_heldout_is_refused_for_training(tmp_path):
+    with pytest.raises(ValueError, match="heldout"):
+        train(_config(tmp_path, "ppo", "x", suite="heldout"))
+
+
+def test_tampered_shipped_model_is_refused(tmp_path):
+    run = train(_config(tmp_path, "ppo", "ship"))
+    folder = tmp_path / "pretrained" / "fake"
+    folder.mkdir(parents=True)
+    for f in ("model.zip", "vecnormalize.pkl"):
+        shutil.copy(run / f, folder / f)
+    meta = json.loads((run / "meta.json").read_text())
+    meta["sha256"] = {f: sha256(folder / f) for f in ("model.zip", "vecnormalize.pkl")}
+    (folder / "meta.json").write_text(json.dumps(meta))
+    load_policy("fake", folder)  # hashes match
+    with open(folder / "model.zip", "ab") as f:
+        f.write(b"tampered")
+    with pytest.raises(ValueError, match="sha256"):
+        load_policy("fake", folder)
+    load_policy("fake", folder, allow_unverified=True)  # the explicit flag
+
+
+def test_evaluate_takes_a_run_folder(tmp_path, capsys):
+    run = train(_config(tmp_path, "ppo", "evalme"))
+    scen = tmp_path / "short.yaml"
+    import yaml
+
+    scen.write_text(yaml.safe_dump(paper_scenario().replace(name="short", duration=1.0).as_dict()))
+    assert evaluate.main(["--policy", f"ppo:{run}", "--scenario", str(scen), "--quiet", "--figures", "none"]) == 0
+    assert f"ppo:{run}" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="does not exist"):
+        evaluate.main(["--policy", "sac:/no/such/run", "--scenario", str(scen)])
+
+
+@pytest.mark.parametrize("name", sorted(shipped()))
+def test_shipped_models_load_verified_and_run(name):
+    meta = shipped()[name]
+    assert set(meta["sha256"]) >= {"model.zip"} and meta["command"].startswith("python train.py")
+    import controllers
+
+    assert name in controllers.available()
+    policy = controllers.make(name)
+    traj = rollout(policy, [paper_scenario().replace(duration=2.0)])
+    assert not traj.failed[0]
+    assert agents.ALLOW_UNVERIFIED is False
