@@ -163,11 +163,11 @@ class Runner:
         if out is None:
             return
         boards = self.leaderboards()
-        meta = {**self.meta, "updated": time.strftime("%Y-%m-%dT%H:%M:%S"), "complete": final,
-                "timings_s": self.timings}
+        updated = time.strftime("%Y-%m-%dT%H:%M:%S")
+        meta = {**self.meta, "updated": updated, "complete": final, "timings_s": self.timings}
         dump_json(out / "results.json", {**meta, "leaderboards": boards, "records": self.records})
         prov: dict[str, Any] = self.meta["provenance"]  # type: ignore[assignment]
-        source = f"(commit {prov['git_commit'][:12]}, {meta['updated'][:10]}, seeds per noisy scenario: " \
+        source = f"(commit {prov['git_commit'][:12]}, {updated[:10]}, seeds per noisy scenario: " \
                  f"{self.config.seeds})"
         atomic_write_text(out / "leaderboard.md",
                           "\n".join(markdown(rows, suite, source) for suite, rows in boards.items()))
