@@ -27,13 +27,14 @@ import numpy as np
 import yaml
 
 from agents.vec_env import AGENT_MODES, AgentVecEnv
-from envs.randomize import VALIDATION_SEEDS, RandomScenarios, RandomScenarioSpec, sample_scenario
+from envs.randomize import PERTURBATION_FAMILY, VALIDATION_SEEDS, RandomScenarios, RandomScenarioSpec, sample_scenario
 from envs.scenarios import Scenario, load_scenario, paper_scenario
 from evaluation.io import atomic_write_text, provenance
 
 HYPERPARAMS = Path(__file__).with_name("hyperparams")
 ENV_ID = "LeaderFollower-v0"
-TRAIN_DURATION = 20.0  # s: randomized training episodes (events inside), shorter than the paper's 60 s
+TRAIN_DURATION = 20.0  # s: randomized training episodes (events inside), shorter than the paper's 60 s, so
+# that a batch of episodes sees many scenarios; the reference, plant and perturbation ranges are the heldout family's
 
 
 @dataclasses.dataclass
@@ -109,14 +110,18 @@ def training_scenarios(config: TrainConfig) -> Any:
 
         return load_suite(config.suite).scenarios
     if config.scenario == "random":
-        return RandomScenarios(RandomScenarioSpec(base=paper_scenario().replace(events=(), duration=TRAIN_DURATION)))
+        return RandomScenarios(training_spec())
     return [load_scenario(config.scenario)]
 
 
+def training_spec() -> RandomScenarioSpec:
+    """Domain randomization: the heldout suite's family of perturbations (other seeds), 20 s episodes."""
+    return dataclasses.replace(PERTURBATION_FAMILY, base=paper_scenario().replace(events=(), duration=TRAIN_DURATION))
+
+
 def validation_scenarios(n: int) -> list[Scenario]:
-    """Validation scenarios: randomized, from seeds neither training nor the heldout suite use."""
-    spec = RandomScenarioSpec(base=paper_scenario().replace(events=(), duration=TRAIN_DURATION))
-    return [sample_scenario(s, spec) for s in VALIDATION_SEEDS[:n]]
+    """Validation scenarios: the training family, from seeds neither training nor the heldout suite use."""
+    return [sample_scenario(s, training_spec()) for s in VALIDATION_SEEDS[:n]]
 
 
 def _run_name(config: TrainConfig) -> str:

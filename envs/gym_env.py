@@ -41,8 +41,11 @@ class LeaderFollowerEnv(gym.Env[np.ndarray, np.ndarray]):
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (OBS_DIM * n,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (2 * n,), np.float32)
         self._done = True
-        self._trail: list[np.ndarray] = []
-        self._renderer: Any = None
+        self._view: Any = None
+        if render_mode is not None:
+            from envs.render import CoreView
+
+            self._view = CoreView(self.agents, render_mode)
 
     @property
     def scenario(self) -> Scenario:
@@ -60,8 +63,8 @@ class LeaderFollowerEnv(gym.Env[np.ndarray, np.ndarray]):
         super().reset(seed=seed)
         self.core.reset(seeds=[seed])
         self._done = False
-        if self.render_mode is not None:
-            self._trail = [self.core.state[0, :, 2:5].copy()]
+        if self._view is not None:
+            self._view.start(self.core)
         return self.core.obs[0].reshape(-1).copy(), self._info()
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -75,25 +78,16 @@ class LeaderFollowerEnv(gym.Env[np.ndarray, np.ndarray]):
         terminated = bool(self.core.status[0] != 0)
         truncated = bool(self.core.step_count[0] >= self.core.num_steps[0]) and not terminated
         self._done = terminated or truncated
-        if self.render_mode is not None:
-            self._trail.append(self.core.state[0, :, 2:5].copy())
-            if self.render_mode == "human":
-                self.render()
+        if self._view is not None:
+            self._view.record(self.core)
         return (self.core.obs[0].reshape(-1).copy(), float(self.core.reward[0].sum()), terminated, truncated,
                 self._info())
 
     def render(self) -> np.ndarray | None:  # type: ignore[override]
-        """Robots, paths and reference in the plane (the paper's Figure 7)."""
-        if self.render_mode is None:
-            return None
-        from envs.render import PlaneRenderer
-
-        if self._renderer is None:
-            self._renderer = PlaneRenderer(self.agents, human=self.render_mode == "human")
-        return self._renderer.draw(self.scenario, np.asarray(self._trail), float(self.core.time[0]))
+        """Draw robots, their paths and the reference in the plane (the paper's Figure 7)."""
+        return self._view.frame(self.core) if self._view is not None else None
 
     def close(self) -> None:
-        """Release the renderer."""
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        """Release the renderer's figure."""
+        if self._view is not None:
+            self._view.close()

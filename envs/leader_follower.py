@@ -95,8 +95,11 @@ class LeaderFollowerParallelEnv(ParallelEnv):
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         self._seeded = False
-        self._trail: list[np.ndarray] = []
-        self._renderer: Any = None
+        self._view: Any = None
+        if render_mode is not None:
+            from envs.render import CoreView
+
+            self._view = CoreView(self.core.agents, render_mode)
 
     @functools.cache  # noqa: B019 - one space object per agent for the env's lifetime (PettingZoo API)
     def observation_space(self, agent: str) -> spaces.Box:
@@ -124,8 +127,8 @@ class LeaderFollowerParallelEnv(ParallelEnv):
         """Start an episode; ``seed`` reseeds the env's RNG (first reset without one uses the scenario's seed)."""
         self.core.reset(seeds=[seed])
         self.agents = self.possible_agents[:]
-        if self.render_mode is not None:
-            self._trail = [self.core.state[0, :, 2:5].copy()]
+        if self._view is not None:
+            self._view.start(self.core)
         obs = dict(zip(self.possible_agents, self.core.obs[0].copy()))  # noqa: B905
         return obs, self._infos()
 
@@ -161,27 +164,18 @@ class LeaderFollowerParallelEnv(ParallelEnv):
         infos = self._infos()
         if term or trunc:
             self.agents = []
-        if self.render_mode is not None:
-            self._trail.append(self.core.state[0, :, 2:5].copy())
-            if self.render_mode == "human":
-                self.render()
+        if self._view is not None:
+            self._view.record(self.core)
         return obs, rewards, terminations, truncations, infos
 
-    def render(self) -> np.ndarray | None:
+    def render(self) -> np.ndarray | None:  # type: ignore[override]
         """Draw robots, their paths and the reference in the plane (the paper's Figure 7)."""
-        if self.render_mode is None:
-            return None
-        from envs.render import PlaneRenderer
-
-        if self._renderer is None:
-            self._renderer = PlaneRenderer(self.possible_agents, human=self.render_mode == "human")
-        return self._renderer.draw(self.scenario, np.asarray(self._trail), float(self.core.time[0]))
+        return self._view.frame(self.core) if self._view is not None else None
 
     def close(self) -> None:
         """Release the renderer's figure."""
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        if self._view is not None:
+            self._view.close()
 
 
 def parallel_env(**kwargs: Any) -> LeaderFollowerParallelEnv:

@@ -126,6 +126,12 @@ def sample_scenario(seed: int, spec: RandomScenarioSpec | None = None) -> Scenar
                         sensor_noise=noise, measurement_delay=delay, seed=int(seed))
 
 
+#: The family of several-perturbations-at-once scenarios: the heldout suite draws it from
+#: HELDOUT_SEEDS, training (domain randomization) and validation from their own seeds.
+PERTURBATION_FAMILY = RandomScenarioSpec(param_events=(1, 2), disturbance_events=(1, 2), sensor_noise=(0.0, 0.05),
+                                         measurement_delay=(0, 2))
+
+
 class RandomScenarios:
     """A scenario sampler for :class:`~envs.core.LeaderFollowerCore`: each reset draws a training seed.
 

@@ -7,6 +7,7 @@ refreshes it at every step.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -85,3 +86,37 @@ class PlaneRenderer:
         """Close the window (human mode)."""
         if self.human:
             self._plt.close(self.fig)
+
+
+class CoreView:
+    """What an env needs to render episode 0 of its core: the trail of poses and a lazy renderer.
+
+    Both env views use it (``reset`` → :meth:`start`, ``step`` → :meth:`record`, ``render`` →
+    :meth:`frame`); the figure is created on the first frame.
+    """
+
+    def __init__(self, agents: Sequence[str], mode: str) -> None:
+        self.agents, self.mode = list(agents), mode
+        self.trail: list[np.ndarray] = []
+        self._renderer: PlaneRenderer | None = None
+
+    def start(self, core: Any) -> None:
+        """A new episode: the trail restarts at the reset poses."""
+        self.trail = [core.state[0, :, 2:5].copy()]
+
+    def record(self, core: Any) -> np.ndarray | None:
+        """Append the poses after a step; in human mode, redraw."""
+        self.trail.append(core.state[0, :, 2:5].copy())
+        return self.frame(core) if self.mode == "human" else None
+
+    def frame(self, core: Any) -> np.ndarray | None:
+        """Draw the current episode (pixels in rgb_array mode)."""
+        if self._renderer is None:
+            self._renderer = PlaneRenderer(self.agents, human=self.mode == "human")
+        return self._renderer.draw(core.scenarios[0], np.asarray(self.trail), float(core.time[0]))
+
+    def close(self) -> None:
+        """Release the figure."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

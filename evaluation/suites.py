@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 
-from envs.randomize import HELDOUT_SEEDS, RandomScenarioSpec, sample_scenario
+from envs.randomize import HELDOUT_SEEDS, PERTURBATION_FAMILY, sample_scenario
 from envs.scenarios import Event, Scenario, load_scenario
 
 
@@ -89,8 +89,7 @@ def _robustness() -> Suite:
     return Suite("robustness", 1, "one perturbation dimension at a time over a grid", entries)
 
 
-HELDOUT_SPEC = RandomScenarioSpec(param_events=(1, 2), disturbance_events=(1, 2), sensor_noise=(0.0, 0.05),
-                                  measurement_delay=(0, 2))
+HELDOUT_SPEC = PERTURBATION_FAMILY
 HELDOUT_SIZE = 100
 
 

@@ -303,3 +303,14 @@ def test_ground_truth_lumped_is_mean_of_omega_dot_minus_An_tau():
     expect = (w1 - w0) / 0.01 - tau @ An.T
     np.testing.assert_allclose(info["truth"]["leader"]["lumped"], expect[0], rtol=1e-12)
     np.testing.assert_allclose(info["truth"]["follower_1"]["lumped"], expect[1], rtol=1e-12)
+
+
+def test_gym_view_renders_too():
+    env = LeaderFollowerEnv(render_mode="rgb_array")
+    env.reset(seed=0)
+    for _ in range(20):
+        env.step(np.zeros(4, np.float32))
+    img = env.render()
+    assert img.shape[2] == 3 and img.std() > 5
+    assert LeaderFollowerEnv().render() is None
+    env.close()
