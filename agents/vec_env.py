@@ -164,7 +164,15 @@ class AgentVecEnv(VecEnv):
         dones = np.repeat(done_ep, k)
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         if done_ep.any():
-            last = slot_observation(self.core.obs, self.robots, self._base)
+            # The base action at the terminal observation, from the finished episodes' own
+            # controllers only (they are reset just below; the running ones must not step twice).
+            base_last = None
+            if self.residuals is not None:
+                base_last = np.zeros_like(self._driven)
+                obs_all = self.core.obs
+                for b in np.flatnonzero(done_ep):
+                    base_last[b] = self.residuals[b].act(obs_all[b:b + 1])[0]
+            last = slot_observation(self.core.obs, self.robots, base_last)
             for b in np.flatnonzero(done_ep):
                 for j in range(k):
                     slot = b * k + j
