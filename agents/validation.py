@@ -23,7 +23,7 @@ class ValidationCallback(BaseCallback):
     def __init__(self, config: Any, run: Path, scenarios: list[Scenario], every: int) -> None:
         super().__init__(verbose=0)
         self.config, self.run, self.scenarios, self.every = config, run, scenarios, every
-        self.best = np.inf
+        self.best: tuple[float, float] | None = None
         self.history: list[dict[str, float]] = []
 
     def _on_step(self) -> bool:
@@ -47,8 +47,8 @@ class ValidationCallback(BaseCallback):
         self.logger.record("validation/score", score)
         self.logger.record("validation/failure_rate", failed)
         self.history.append({"timesteps": int(self.num_timesteps), "score": score, "failure_rate": failed})
-        key = failed * 1e6 + score  # fewer failures first, then the score
-        if key < self.best:
+        key = (failed, score)  # fewer failures first, then the score; the first validation always saves
+        if self.best is None or key < self.best:
             self.best = key
             self.model.save(str(self.run / "best_model.zip"))
             if vn is not None:

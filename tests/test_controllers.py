@@ -5,6 +5,7 @@ import pytest
 
 import controllers
 from controllers.base import ControlContext, Controller
+from controllers import registry
 from controllers.registry import option_defaults
 from envs.randomize import sample_scenario
 from envs.scenarios import paper_scenario
@@ -12,12 +13,13 @@ from evaluation.rollout import rollout
 from evaluation.scoring import episode_metrics
 
 PAPER = paper_scenario()
-CLASSICAL = [n for n in controllers.available() if n != "oracle"]
+MODEL_BASED = sorted(registry._CLASSES)  # the controllers of this issue (trained agents are tested apart)
+CLASSICAL = [n for n in MODEL_BASED if n != "oracle"]
 
 
 @pytest.fixture(scope="module")
 def paper_runs():
-    return {name: rollout(controllers.make(name), [PAPER]) for name in controllers.available()}
+    return {name: rollout(controllers.make(name), [PAPER]) for name in MODEL_BASED}
 
 
 def rmse_per_agent(traj):
@@ -28,7 +30,7 @@ def rmse_per_agent(traj):
 def test_registry_and_protocol():
     assert {"neurorobust", "neurorobust-paper", "neurorobust-sp", "nominal-fl", "oracle", "pid", "adrc", "dob",
             "smc", "super-twisting"} <= set(controllers.available())
-    for name in controllers.available():
+    for name in MODEL_BASED:
         assert isinstance(controllers.make(name), Controller)
     with pytest.raises(ValueError, match="no-such"):
         controllers.make("no-such")
@@ -38,7 +40,7 @@ def test_registry_and_protocol():
 
 
 def only_oracle_reads_truth():
-    return [n for n in controllers.available() if controllers.make(n).uses_ground_truth] == ["oracle"]
+    return [n for n in MODEL_BASED if controllers.make(n).uses_ground_truth] == ["oracle"]
 
 
 def test_every_controller_runs_the_paper_scenario_without_diverging(paper_runs):
@@ -89,7 +91,7 @@ def test_neurorobust_is_the_paper_form():
     assert isinstance(controllers.make("neurorobust"), NeuroRobustPaper)
 
 
-@pytest.mark.parametrize("name", controllers.available())
+@pytest.mark.parametrize("name", MODEL_BASED)
 def test_reset_gives_identical_episodes(name):
     policy = controllers.make(name)
     scenario = sample_scenario(5).replace(duration=3.0)
@@ -113,7 +115,7 @@ def test_batch_of_1000_randomized_scenarios_equals_one_at_a_time():
         _same(batch, rollout(policy, [s]), b)
 
 
-@pytest.mark.parametrize("name", [n for n in controllers.available() if n != "neurorobust"])
+@pytest.mark.parametrize("name", [n for n in MODEL_BASED if n != "neurorobust"])
 def test_batch_equals_single_for_every_controller(name):
     scenarios = [sample_scenario(s).replace(duration=1.0) for s in range(40)]
     policy = controllers.make(name)

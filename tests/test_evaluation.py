@@ -65,13 +65,16 @@ def test_bootstrap_and_iqm_known_answers():
     assert rank(summaries) == ["b", "a", "c"]  # failures rank first, then the IQM
 
 
-def test_atomic_write_keeps_the_old_file_when_writing_fails(tmp_path):
+def test_atomic_write_keeps_the_old_file_when_writing_fails(tmp_path, monkeypatch):
     path = tmp_path / "results.json"
     atomic_write_text(path, "old")
 
+    def broken_fsync(fd):
+        raise OSError("disk full")  # the write dies after the temp file holds half the data
 
-    with pytest.raises(TypeError):
-        atomic_write_text(path, 12345)  # type: ignore[arg-type]  # write() of a non-str fails halfway
+    monkeypatch.setattr("evaluation.io.os.fsync", broken_fsync)
+    with pytest.raises(OSError, match="disk full"):
+        atomic_write_text(path, "new" * 1000)
     assert path.read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["results.json"]  # no temp file left behind
 
