@@ -5,9 +5,8 @@ Control law (the paper's eqs. (25)–(26) as one matrix equation, MODEL.md §6):
     τ = An⁻¹ ( ṙ − b̂ − K (ω − r) ),   K = k I,
 
 with b̂ the RHONN's estimate of the lumped uncertainty (:mod:`controllers.rhonn`).  Each
-control step: advance the identifier with the torque actually applied in the last step (the
-observation's last action), learn from the new measurement (the error of that prediction),
-estimate b̂, choose τ.
+control step: learn from the new measurement (error of the last prediction), estimate b̂,
+choose τ, then advance the identifier with the τ actually applied (after saturation).
 
 ``neurorobust-paper`` is the paper's literal form (``paper`` RHONN, constant γ);
 ``neurorobust-sp`` the series-parallel identifier (``sp`` RHONN, normalized gradient, weight
@@ -32,24 +31,27 @@ class _NeuroRobustBase(ControllerBase):
         self.net = RHONN(self.form, self.model, self.context.control_dt, self.opt("lam"), self.opt("gamma"),
                          self.opt("s_z"), self.opt("s_u") * self.context.torque_limit,
                          bool(self.options["normalized"]), self.opt("w_max"))
-        self._previous: np.ndarray | None = None
+        self._started = False
 
     def _control(self, omega: np.ndarray, ref: np.ndarray, ref_dot: np.ndarray, last_tau: np.ndarray,
                  truth: np.ndarray | None) -> np.ndarray:
-        if self._previous is None:
+        if not self._started:
             self.net.reset(omega)
+            self._started = True
         else:
-            # Advance the identifier with the torque that was actually applied (the observation's last
-            # action: saturation or a residual policy in the loop cannot mislead it), then learn from
-            # the new measurement.
-            self.net.update(self._previous, last_tau)
             self.net.learn(omega)
-        self._previous = omega
         assert self.net.x_hat is not None
         self.identifier_state = self.net.x_hat.copy()  # x̂_k, the identifier's ω (the paper's Figure 6)
         b_hat = self.net.estimate(omega, last_tau)
+        tau = self.model.torque(ref_dot - b_hat - self.opt("k") * (omega - ref))
+        limit = self.context.torque_limit
+        # The identifier advances with this controller's own saturated command, so that as the base
+        # of a residual policy it stays a black box that knows only what it commanded (the usual
+        # residual-RL setting); alone, that command is exactly the torque applied.
+        applied = np.clip(tau, -limit, limit)
+        self.net.update(omega, applied)
         self.estimate = b_hat
-        return self.model.torque(ref_dot - b_hat - self.opt("k") * (omega - ref))
+        return tau
 
 
 class NeuroRobustPaper(_NeuroRobustBase):
