@@ -154,6 +154,7 @@ def robustness_curves(records: list[dict[str, Any]], out_dir: Path, units: dict[
     Failed episodes are drawn as crosses on the top edge.
     """
     by_dim: dict[str, dict[str, dict[float, list[float]]]] = defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
+    kinds = {r["policy"]: r.get("kind", "") for r in records}
     for r in records:
         if r["suite"] != "robustness" or r["agent"] != "leader" or r.get("dimension") is None:
             continue
@@ -164,10 +165,15 @@ def robustness_curves(records: list[dict[str, Any]], out_dir: Path, units: dict[
         ax = axes[0, 0]
         finite = [v for pol in policies.values() for vals in pol.values() for v in vals if np.isfinite(v)]
         top = max(finite) * 2 if finite else 1.0
-        for policy in sorted(policies):
+        from matplotlib import colormaps
+
+        palette = colormaps["tab20"].colors
+        for j, policy in enumerate(sorted(policies)):
             xs = sorted(policies[policy])
             ys = [float(np.median(policies[policy][x])) for x in xs]
-            line = ax.plot(xs, [y if np.isfinite(y) else np.nan for y in ys], "o-", ms=3, lw=1, label=policy)[0]
+            style = "--" if kinds.get(policy, "").startswith("RL") else "-"  # learned policies dashed
+            line = ax.plot(xs, [y if np.isfinite(y) else np.nan for y in ys], "o" + style, ms=3, lw=1,
+                           color=palette[j % len(palette)], label=policy)[0]
             fails = [x for x, y in zip(xs, ys, strict=True) if not np.isfinite(y)]
             if fails:
                 ax.plot(fails, [top] * len(fails), "x", color=line.get_color(), ms=7)
