@@ -139,13 +139,51 @@ def _algo_class(algo: str) -> Any:
     return classes[algo]
 
 
-def _latest_checkpoint(run: Path) -> tuple[Path, int] | None:
-    best = None
+def _checkpoints(run: Path) -> list[tuple[Path, int]]:
+    """Checkpoint zips of a run, newest first."""
+    found = []
     for p in (run / "checkpoints").glob("ckpt_*_steps.zip"):
         m = re.fullmatch(r"ckpt_(\d+)_steps\.zip", p.name)
-        if m and (best is None or int(m.group(1)) > best[1]):
-            best = (p, int(m.group(1)))
-    return best
+        if m:
+            found.append((p, int(m.group(1))))
+    return sorted(found, key=lambda c: -c[1])
+
+
+def _latest_checkpoint(run: Path) -> tuple[Path, int] | None:
+    """The newest checkpoint whose companion files (normalization, replay buffer) were all written.
+
+    A run killed while SB3 was writing a checkpoint leaves the model zip without its companions
+    (SB3 writes them one after the other); such a checkpoint is skipped.
+    """
+    for ckpt, step in _checkpoints(run):
+        folder = ckpt.parent
+        companions = [folder / f"ckpt_vecnormalize_{step}_steps.pkl", folder / f"ckpt_replay_buffer_{step}_steps.pkl"]
+        meta = json.loads((run / "meta.json").read_text()) if (run / "meta.json").is_file() else {}
+        off_policy = meta.get("algo") in ("sac", "td3")
+        needed = [companions[0]] if meta.get("hyperparams", {}).get("normalize") else []
+        needed += [companions[1]] if off_policy else []
+        if all(p.is_file() for p in needed):
+            return ckpt, step
+    return None
+
+
+def _load_checkpoint(run: Path, cls: Any, env: Any, normalize: bool,
+                     off_policy: bool) -> tuple[Any, Any, tuple[Path, int]]:
+    """Load the newest complete checkpoint that loads (a file cut short by a kill is skipped)."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    errors = []
+    for ckpt, step in _checkpoints(run):
+        folder = ckpt.parent
+        try:
+            wrapped = VecNormalize.load(str(folder / f"ckpt_vecnormalize_{step}_steps.pkl"), env) if normalize else env
+            model = cls.load(str(ckpt), env=wrapped, device="cpu")
+            if off_policy:
+                model.load_replay_buffer(str(folder / f"ckpt_replay_buffer_{step}_steps.pkl"))
+            return model, wrapped, (ckpt, step)
+        except Exception as err:  # noqa: BLE001 - an incomplete checkpoint of a killed run: try the previous one
+            errors.append(f"{ckpt.name}: {type(err).__name__}: {err}")
+    raise ValueError(f"{run}: no checkpoint could be loaded ({'; '.join(errors)})")
 
 
 def make_env(config: TrainConfig, n_envs: int, seed: int, normalize: dict[str, Any] | None) -> Any:
@@ -192,13 +230,7 @@ def train(config: TrainConfig) -> Path:
     env_seed = config.seed if resume_from is None else config.seed + 7919 * resume_from[1]
     env = make_env(config, n_envs, env_seed, None)
     if resume_from is not None:
-        ckpt, step = resume_from
-        vn = run / "checkpoints" / f"ckpt_vecnormalize_{step}_steps.pkl"
-        env = VecNormalize.load(str(vn), env) if normalize else env
-        model = cls.load(str(ckpt), env=env, device="cpu")
-        rb = run / "checkpoints" / f"ckpt_replay_buffer_{step}_steps.pkl"
-        if off_policy and rb.is_file():
-            model.load_replay_buffer(str(rb))
+        model, env, resume_from = _load_checkpoint(run, cls, env, bool(normalize), off_policy)
         previous = json.loads((run / "meta.json").read_text()) if (run / "meta.json").is_file() else {}
     else:
         if normalize:

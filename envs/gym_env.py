@@ -17,35 +17,28 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from envs.core import LeaderFollowerCore, ScenarioSampler, check_action
+from envs.core import ScenarioSampler, check_action
 from envs.kernel import OBS_BOUND
-from envs.leader_follower import OBS_DIM, resolve_scenario
+from envs.leader_follower import OBS_DIM, RENDER_MODES, single_episode_core
 from envs.scenarios import Scenario
 
 
 class LeaderFollowerEnv(gym.Env[np.ndarray, np.ndarray]):
     """One Gymnasium env over a batch of one of the physics core (module docstring is the manual)."""
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 20}
 
     def __init__(self, scenario: Scenario | str | ScenarioSampler = "paper", followers: int | None = None,
                  render_mode: str | None = None, effort_weight: float = 1e-3,
                  derivative_filter: float = 0.05) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode {render_mode!r} is not one of {self.metadata['render_modes']}")
         self.render_mode = render_mode
-        self.core = LeaderFollowerCore(resolve_scenario(scenario, followers), 1, effort_weight=effort_weight,
-                                       derivative_filter=derivative_filter)
+        self.core, self._view = single_episode_core(scenario, followers, render_mode, effort_weight,
+                                                    derivative_filter)
         n = self.core.num_robots
         self.agents = list(self.core.agents)
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (OBS_DIM * n,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (2 * n,), np.float32)
         self._done = True
-        self._view: Any = None
-        if render_mode is not None:
-            from envs.render import CoreView
-
-            self._view = CoreView(self.agents, render_mode)
 
     @property
     def scenario(self) -> Scenario:

@@ -68,6 +68,24 @@ def resolve_scenario(scenario: Scenario | str | ScenarioSampler, followers: int 
     return scenario
 
 
+RENDER_MODES = ("human", "rgb_array")
+
+
+def single_episode_core(scenario: Scenario | str | ScenarioSampler, followers: int | None, render_mode: str | None,
+                        effort_weight: float, derivative_filter: float) -> tuple[LeaderFollowerCore, Any]:
+    """The batch-of-one core of a single env and its render helper (None without a render mode)."""
+    if render_mode is not None and render_mode not in RENDER_MODES:
+        raise ValueError(f"render_mode {render_mode!r} is not one of {list(RENDER_MODES)}")
+    core = LeaderFollowerCore(resolve_scenario(scenario, followers), 1, effort_weight=effort_weight,
+                              derivative_filter=derivative_filter)
+    view = None
+    if render_mode is not None:
+        from envs.render import CoreView
+
+        view = CoreView(core.agents, render_mode)
+    return core, view
+
+
 class LeaderFollowerParallelEnv(ParallelEnv):
     """The leader–follower chain as a PettingZoo ``ParallelEnv`` (module docstring is the manual).
 
@@ -80,26 +98,18 @@ class LeaderFollowerParallelEnv(ParallelEnv):
         derivative_filter: T_f [s] of the follower's reference-derivative estimate.
     """
 
-    metadata: dict[str, Any] = {"name": "leader_follower_v0", "render_modes": ["human", "rgb_array"], "render_fps": 20,
-                "is_parallelizable": True}
+    metadata: dict[str, Any] = {"name": "leader_follower_v0", "render_modes": list(RENDER_MODES), "render_fps": 20,
+                                "is_parallelizable": True}
 
     def __init__(self, scenario: Scenario | str | ScenarioSampler = "paper", followers: int | None = None,
                  render_mode: str | None = None, effort_weight: float = 1e-3,
                  derivative_filter: float = 0.05) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode {render_mode!r} is not one of {self.metadata['render_modes']}")
         self.render_mode = render_mode
-        self.core = LeaderFollowerCore(resolve_scenario(scenario, followers), 1, effort_weight=effort_weight,
-                                       derivative_filter=derivative_filter)
+        self.core, self._view = single_episode_core(scenario, followers, render_mode, effort_weight,
+                                                    derivative_filter)
         self.possible_agents: list[str] = list(self.core.agents)
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
-        self._seeded = False
-        self._view: Any = None
-        if render_mode is not None:
-            from envs.render import CoreView
-
-            self._view = CoreView(self.core.agents, render_mode)
 
     @functools.cache  # noqa: B019 - one space object per agent for the env's lifetime (PettingZoo API)
     def observation_space(self, agent: str) -> spaces.Box:

@@ -167,7 +167,7 @@ def robustness_curves(records: list[dict[str, Any]], out_dir: Path, units: dict[
         top = max(finite) * 2 if finite else 1.0
         from matplotlib import colormaps
 
-        palette = colormaps["tab20"].colors
+        palette = colormaps["tab20"].colors  # type: ignore[attr-defined]
         for j, policy in enumerate(sorted(policies)):
             xs = sorted(policies[policy])
             ys = [float(np.median(policies[policy][x])) for x in xs]

@@ -1,5 +1,6 @@
 """RL agents: short training runs, determinism, resume, the SB3 adapter, shipped models and hashes."""
 
+import dataclasses
 import json
 import shutil
 import signal
@@ -166,3 +167,18 @@ def test_shipped_models_load_verified_and_run(name):
     traj = rollout(policy, [paper_scenario().replace(duration=2.0)])
     assert not traj.failed[0]
     assert agents.ALLOW_UNVERIFIED is False
+
+
+def test_resume_skips_a_checkpoint_cut_short_by_a_kill(tmp_path):
+    config = _config(tmp_path, "sac", "cut", checkpoint_freq=400)
+    run = train(config)
+    ckpts = sorted((run / "checkpoints").glob("ckpt_*_steps.zip"), key=lambda p: int(p.name.split("_")[1]))
+    newest = int(ckpts[-1].name.split("_")[1])
+    previous = int(ckpts[-2].name.split("_")[1])
+    (run / "checkpoints" / f"ckpt_vecnormalize_{newest}_steps.pkl").unlink()  # killed before it was written
+    (run / "checkpoints" / f"ckpt_replay_buffer_{previous}_steps.pkl").write_bytes(b"cut short")  # half-written
+    (run / "model.zip").unlink()
+    resumed = train(dataclasses.replace(config, resume=run, timesteps=1600))
+    meta = json.loads((resumed / "meta.json").read_text())
+    older = sorted(int(p.name.split("_")[1]) for p in ckpts)[-3]
+    assert meta["resumed_from"] == [older] and meta["steps_done"] >= 1600

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import controllers
-from controllers.base import ControlContext, Controller
 from controllers import registry
+from controllers.base import ControlContext, Controller
 from controllers.registry import option_defaults
 from envs.randomize import sample_scenario
 from envs.scenarios import paper_scenario
