@@ -155,14 +155,11 @@ def _latest_checkpoint(run: Path) -> tuple[Path, int] | None:
     A run killed while SB3 was writing a checkpoint leaves the model zip without its companions
     (SB3 writes them one after the other); such a checkpoint is skipped.
     """
+    meta = json.loads((run / "meta.json").read_text()) if (run / "meta.json").is_file() else {}
+    kinds = (["vecnormalize"] if meta.get("hyperparams", {}).get("normalize") else []) + \
+        (["replay_buffer"] if meta.get("algo") in ("sac", "td3") else [])
     for ckpt, step in _checkpoints(run):
-        folder = ckpt.parent
-        companions = [folder / f"ckpt_vecnormalize_{step}_steps.pkl", folder / f"ckpt_replay_buffer_{step}_steps.pkl"]
-        meta = json.loads((run / "meta.json").read_text()) if (run / "meta.json").is_file() else {}
-        off_policy = meta.get("algo") in ("sac", "td3")
-        needed = [companions[0]] if meta.get("hyperparams", {}).get("normalize") else []
-        needed += [companions[1]] if off_policy else []
-        if all(p.is_file() for p in needed):
+        if all((ckpt.parent / f"ckpt_{kind}_{step}_steps.pkl").is_file() for kind in kinds):
             return ckpt, step
     return None
 

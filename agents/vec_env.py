@@ -208,7 +208,3 @@ class AgentVecEnv(VecEnv):
         """Slots do not render."""
         return [None for _ in range(self.num_envs)]
 
-
-def default_context(scenario: Scenario) -> ControlContext:
-    """The controller context of a scenario (its control period and torque limit)."""
-    return ControlContext(scenario.control_dt, scenario.torque_limit)
