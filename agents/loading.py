@@ -74,12 +74,11 @@ def load_policy(name: str, path: Path, algo: str | None = None, context: Control
     if algo is None:
         raise ValueError(f"{path}: no meta.json says which algorithm made it; use --policy ALGO:PATH")
     model = _algo_class(algo).load(str(model_path), device="cpu")
-    rms, clip, eps = None, 10.0, 1e-8
+    normalizer = None
     if norm_path is not None:
         with open(norm_path, "rb") as f:
-            vn = pickle.load(f)  # noqa: S301 - verified above for shipped models; see the module docstring
-        rms, clip, eps = (vn.obs_rms.mean, vn.obs_rms.var), float(vn.clip_obs), float(vn.epsilon)
-    return SB3Policy(name, model, rms, clip, eps, meta.get("agent", "shared"), meta.get("driver"),
+            normalizer = pickle.load(f)  # noqa: S301 - verified above for shipped models; see the module docstring
+    return SB3Policy(name, model, normalizer, meta.get("agent", "shared"), meta.get("driver"),
                      meta.get("residual"), float(meta.get("residual_scale", 0.0)), context)
 
 

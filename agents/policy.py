@@ -23,8 +23,8 @@ class SB3Policy:
     Args:
         name: the policy's name in the registry.
         model: a loaded SB3 algorithm (PPO, SAC, TD3).
-        obs_rms: (mean, var) of the observation normalization, or None.
-        clip_obs, epsilon: VecNormalize's clipping and epsilon.
+        normalizer: the SB3 ``VecNormalize`` the model was trained with (its ``normalize_obs``
+            applies the statistics without updating them), or None.
         agent: ``leader``, ``follower`` or ``shared`` (which robots the model drives).
         driver: controller of the other robots; residual: base controller (or None);
         residual_scale: β of the residual; context: control period and torque limit.
@@ -32,13 +32,12 @@ class SB3Policy:
 
     uses_ground_truth = False
 
-    def __init__(self, name: str, model: Any, obs_rms: tuple[np.ndarray, np.ndarray] | None, clip_obs: float,
-                 epsilon: float, agent: str, driver: str | None, residual: str | None, residual_scale: float,
+    def __init__(self, name: str, model: Any, normalizer: Any, agent: str, driver: str | None, residual: str | None,
+                 residual_scale: float,
                  context: ControlContext | None = None) -> None:
         self.name = name
         self.model = model
-        self.obs_rms = obs_rms
-        self.clip_obs, self.epsilon = clip_obs, epsilon
+        self.normalizer = normalizer
         self.agent = agent
         context = context if context is not None else ControlContext()
         self.driver: Controller | None = controllers.make(driver, context) if driver else None
@@ -54,11 +53,9 @@ class SB3Policy:
         self.estimate = None
 
     def normalize(self, rows: np.ndarray) -> np.ndarray:
-        """VecNormalize's observation transform with the frozen training statistics."""
-        if self.obs_rms is None:
-            return rows.astype(np.float32)
-        mean, var = self.obs_rms
-        return np.clip((rows - mean) / np.sqrt(var + self.epsilon), -self.clip_obs, self.clip_obs).astype(np.float32)
+        """VecNormalize's observation transform with the frozen training statistics, as float32."""
+        out = rows if self.normalizer is None else self.normalizer.normalize_obs(rows)
+        return np.asarray(out, dtype=np.float32)
 
     def act(self, obs: np.ndarray, truth: np.ndarray | None = None) -> np.ndarray:
         """Normalized actions ``(B, n, 2)`` for observations ``(B, n, 8)``."""

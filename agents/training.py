@@ -206,7 +206,8 @@ def train(config: TrainConfig) -> Path:
     if config.agent not in AGENT_MODES:
         raise ValueError(f"--agent must be one of {AGENT_MODES}, got {config.agent!r}")
     torch.set_num_threads(1)  # deterministic, and leaves the other core to the environment
-    hp = load_hyperparams(config.algo, config.hyperparams)
+    hyperparams = load_hyperparams(config.algo, config.hyperparams)
+    hp = dict(hyperparams)  # what remains after the keys below is passed to the algorithm
     n_envs = int(config.n_envs or hp.pop("n_envs", 4))
     hp.pop("n_envs", None)
     timesteps = int(config.timesteps or hp.pop("n_timesteps"))
@@ -251,7 +252,7 @@ def train(config: TrainConfig) -> Path:
         "algo": config.algo, "agent": config.agent, "residual": config.residual,
         "residual_scale": config.residual_scale, "driver": config.driver if config.agent != "shared" else None,
         "scenario": config.suite or config.scenario, "seed": config.seed, "n_envs": n_envs, "slots": slots,
-        "timesteps": timesteps, "hyperparams": {**load_hyperparams(config.algo, config.hyperparams)},
+        "timesteps": timesteps, "hyperparams": hyperparams,
         "command": config.command or shlex.join(sys.argv), "provenance": provenance(),
         "resumed_from": [*previous.get("resumed_from", []), resume_from[1]] if resume_from else [],
         "status": "training",

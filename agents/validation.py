@@ -34,9 +34,7 @@ class ValidationCallback(BaseCallback):
         from evaluation.scoring import episode_metrics
 
         vn = self.model.get_vec_normalize_env()
-        obs_rms: Any = vn.obs_rms if vn is not None else None
-        rms = (obs_rms.mean.copy(), obs_rms.var.copy()) if obs_rms is not None else None
-        policy = SB3Policy("validation", self.model, rms, vn.clip_obs if vn else 10.0, vn.epsilon if vn else 1e-8,
+        policy = SB3Policy("validation", self.model, vn,
                            self.config.agent, self.config.driver if self.config.agent != "shared" else None,
                            self.config.residual, self.config.residual_scale)
         traj = rollout(policy, self.scenarios, [0] * len(self.scenarios))
