@@ -31,6 +31,8 @@ class SB3Policy:
     """
 
     uses_ground_truth = False
+    fingerprint = ""
+    """sha256 prefix of the model's and normalizer's bytes (set by :func:`agents.loading.load_policy`)."""
 
     def __init__(self, name: str, model: Any, normalizer: Any, agent: str, driver: str | None, residual: str | None,
                  residual_scale: float,

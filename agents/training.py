@@ -1,38 +1,53 @@
 """Training RL policies with stable-baselines3 on the batched env (the logic behind ``train.py``).
 
-A run folder ``runs/<algo>_<agent>_<scenario>_s<seed>_<time>/`` holds ``model.zip`` and
-``vecnormalize.pkl`` (final), ``best_model.zip``/``best_vecnormalize.pkl`` (best validation
-score), ``checkpoints/``, TensorBoard logs in ``tb/``, and ``meta.json``: the exact command,
-the configuration, package versions, git commit, wall time and steps.
+A run folder ``runs/<algo>_<agent>_<scenario>_s<seed>_<time>/`` (layout in :mod:`agents.runs`)
+is created only once the configuration, the environment and the model have been built, and
+never over an existing folder: a second run with the same ``--name`` is refused, and a start
+that fails before the first step leaves nothing behind.  Every pickle written into it is
+hashed into ``meta.json``, and ``meta.json`` records the configuration, the exact command,
+package versions, git commit, status, steps and wall time (updated while training runs, so a
+killed run still accounts for the time it spent).
 
-Resuming (``resume=RUN``) continues from the newest checkpoint: the weights, optimizer state,
-replay buffer (off-policy), normalization statistics and step counter are restored; the
-environments restart their episodes from seeds derived from the checkpoint's step, and the
-RNG streams of torch and of SB3 restart from the seed as well, so a resumed run is not bit
-for bit the uninterrupted one (the README says so); it trains the same number of steps.
+Resuming (``resume=RUN``) continues the run as it was configured: the configuration comes from
+its ``meta.json``, and a flag that would change it is refused by name.  It continues from the
+newest complete, verified checkpoint (weights, optimizer state, replay buffer, normalization
+statistics, step counter, best validation score); a finished run is refused, so a final model
+is never replaced by an older one.  The environments restart their episodes from seeds derived
+from the checkpoint's step and the RNG streams of torch and SB3 restart from the seed, so a
+resumed run is not bit for bit the uninterrupted one (the README says so); it trains to the
+same number of steps.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
-import re
+import io
+import pickle
 import shlex
+import shutil
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
+from agents.algorithms import ALGORITHMS, algo_class
+from agents.hyperparameters import load_hyperparams
+from agents.runs import (
+    OFF_POLICY,
+    checkpoint_files,
+    complete_checkpoints,
+    read_meta,
+    read_verified,
+    record_hashes,
+    write_meta,
+)
 from agents.vec_env import AGENT_MODES, AgentVecEnv
 from envs.randomize import PERTURBATION_FAMILY, VALIDATION_SEEDS, RandomScenarios, RandomScenarioSpec, sample_scenario
 from envs.scenarios import Scenario, load_scenario, paper_scenario
-from evaluation.io import atomic_write_text, provenance
+from evaluation.io import provenance
 
-HYPERPARAMS = Path(__file__).with_name("hyperparams")
-ENV_ID = "LeaderFollower-v0"
 TRAIN_DURATION = 20.0  # s: randomized training episodes (events inside), shorter than the paper's 60 s, so
 # that a batch of episodes sees many scenarios; the reference, plant and perturbation ranges are the heldout family's
 
@@ -83,22 +98,52 @@ class TrainConfig:
     """The command line that started the run (recorded)."""
 
 
-def load_hyperparams(algo: str, overrides: dict[str, Any]) -> dict[str, Any]:
-    """The zoo-style hyperparameters of ``algo`` for LeaderFollower-v0 with ``overrides`` applied."""
-    path = HYPERPARAMS / f"{algo}.yml"
-    if not path.is_file():
-        raise ValueError(f"no hyperparameters for algorithm {algo!r} ({path} is missing); choose ppo, sac or td3")
-    hp = dict(yaml.safe_load(path.read_text())[ENV_ID])
-    hp.update(overrides)
-    return hp
+#: The fields that define a run: recorded in meta.json, taken from it on resume, never changed by it.
+DEFINING = ("algo", "agent", "residual", "residual_scale", "driver", "scenario", "suite", "timesteps", "seed",
+            "n_envs", "hyperparams", "eval_freq", "eval_episodes", "checkpoint_freq")
+
+#: Seconds between the updates of a running run's wall time and step count in meta.json.
+HEARTBEAT_S = 10.0
 
 
-def parse_override(text: str) -> tuple[str, Any]:
-    """``key=value`` with the value parsed as YAML (numbers, lists, dicts)."""
-    if "=" not in text:
-        raise ValueError(f"hyperparameter override {text!r} must be key=value")
-    key, value = text.split("=", 1)
-    return key.strip(), yaml.safe_load(value)
+def check_config(config: TrainConfig) -> None:
+    """``ValueError`` naming the first bad option (before anything is built)."""
+    if config.algo not in ALGORITHMS:
+        raise ValueError(f"--algo must be one of {', '.join(ALGORITHMS)}, got {config.algo!r}")
+    if config.agent not in AGENT_MODES:
+        raise ValueError(f"--agent must be one of {', '.join(AGENT_MODES)}, got {config.agent!r}")
+    for key in ("timesteps", "n_envs"):
+        value = getattr(config, key)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+            raise ValueError(f"--{key.replace('_', '-')} must be a positive integer, got {value!r}")
+    for key in ("eval_freq", "eval_episodes", "checkpoint_freq"):
+        value = getattr(config, key)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise ValueError(f"--{key.replace('_', '-')} must be an integer >= 0, got {value!r}")
+    if not (config.residual_scale > 0 and np.isfinite(config.residual_scale)):
+        raise ValueError(f"--residual-scale must be a positive number, got {config.residual_scale!r}")
+    if config.name is not None and (not config.name or Path(config.name).name != config.name):
+        raise ValueError(f"--name must be a plain folder name, got {config.name!r}")
+
+
+def resume_config(run: Path, **given: Any) -> TrainConfig:
+    """The configuration of run folder ``run``, for resuming it; ``given`` are the flags the user set.
+
+    A given flag that differs from the recorded configuration is refused by name; flags that do
+    not define the run (progress bar, TensorBoard, command) are taken as given.
+    """
+    run = Path(run)
+    meta = read_meta(run)
+    if meta.get("status") == "done":
+        raise ValueError(f"{run} finished training ({meta.get('steps_done')} of {meta.get('timesteps')} steps); "
+                         f"nothing to resume (start a new run to train longer)")
+    recorded = dict(meta.get("config") or {k: meta[k] for k in DEFINING if meta.get(k) is not None})
+    for key, value in given.items():
+        if key in DEFINING and value is not None and value != recorded.get(key):
+            raise ValueError(f"--{key.replace('_', '-')} {value!r} conflicts with the run's {recorded.get(key)!r} "
+                             f"(recorded in {run / 'meta.json'}); a resumed run keeps its configuration")
+    extra = {k: v for k, v in given.items() if k not in DEFINING and k not in ("resume", "out", "name")}
+    return TrainConfig(**{**recorded, **extra}, resume=run, out=run.parent, name=run.name)
 
 
 def training_scenarios(config: TrainConfig) -> Any:
@@ -130,141 +175,159 @@ def _run_name(config: TrainConfig) -> str:
     return f"{kind}_{config.agent}_{scen}_s{config.seed}_{time.strftime('%Y%m%d-%H%M%S')}"
 
 
-def _algo_class(algo: str) -> Any:
-    from stable_baselines3 import PPO, SAC, TD3
+@dataclasses.dataclass
+class _Plan:
+    """A configuration resolved against its hyperparameter file."""
 
-    classes = {"ppo": PPO, "sac": SAC, "td3": TD3}
-    if algo not in classes:
-        raise ValueError(f"unknown algorithm {algo!r}; choose one of {sorted(classes)}")
-    return classes[algo]
-
-
-def _checkpoints(run: Path) -> list[tuple[Path, int]]:
-    """Checkpoint zips of a run, newest first."""
-    found = []
-    for p in (run / "checkpoints").glob("ckpt_*_steps.zip"):
-        m = re.fullmatch(r"ckpt_(\d+)_steps\.zip", p.name)
-        if m:
-            found.append((p, int(m.group(1))))
-    return sorted(found, key=lambda c: -c[1])
+    config: TrainConfig
+    hyperparams: dict[str, Any]
+    algo_kwargs: dict[str, Any]
+    n_envs: int
+    timesteps: int
+    normalize: dict[str, Any] | None
+    noise_std: float | None
+    policy: str
 
 
-def _latest_checkpoint(run: Path) -> tuple[Path, int] | None:
-    """The newest checkpoint whose companion files (normalization, replay buffer) were all written.
-
-    A run killed while SB3 was writing a checkpoint leaves the model zip without its companions
-    (SB3 writes them one after the other); such a checkpoint is skipped.
-    """
-    meta = json.loads((run / "meta.json").read_text()) if (run / "meta.json").is_file() else {}
-    kinds = (["vecnormalize"] if meta.get("hyperparams", {}).get("normalize") else []) + \
-        (["replay_buffer"] if meta.get("algo") in ("sac", "td3") else [])
-    for ckpt, step in _checkpoints(run):
-        if all((ckpt.parent / f"ckpt_{kind}_{step}_steps.pkl").is_file() for kind in kinds):
-            return ckpt, step
-    return None
-
-
-def _load_checkpoint(run: Path, cls: Any, env: Any, normalize: bool,
-                     off_policy: bool) -> tuple[Any, Any, tuple[Path, int]]:
-    """Load the newest complete checkpoint that loads (a file cut short by a kill is skipped)."""
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    errors = []
-    for ckpt, step in _checkpoints(run):
-        folder = ckpt.parent
-        try:
-            wrapped = VecNormalize.load(str(folder / f"ckpt_vecnormalize_{step}_steps.pkl"), env) if normalize else env
-            model = cls.load(str(ckpt), env=wrapped, device="cpu")
-            if off_policy:
-                model.load_replay_buffer(str(folder / f"ckpt_replay_buffer_{step}_steps.pkl"))
-            return model, wrapped, (ckpt, step)
-        except Exception as err:  # noqa: BLE001 - an incomplete checkpoint of a killed run: try the previous one
-            errors.append(f"{ckpt.name}: {type(err).__name__}: {err}")
-    raise ValueError(f"{run}: no checkpoint could be loaded ({'; '.join(errors)})")
+def _plan(config: TrainConfig) -> _Plan:
+    check_config(config)
+    hyperparams = load_hyperparams(config.algo, config.hyperparams)
+    hp = dict(hyperparams)
+    n_envs = int(config.n_envs or hp.get("n_envs", 4))
+    timesteps = int(config.timesteps or hp["n_timesteps"])
+    for key in ("n_envs", "n_timesteps"):
+        hp.pop(key, None)
+    normalize = hp.pop("normalize", None)
+    if normalize is True:
+        normalize = {}
+    return _Plan(dataclasses.replace(config, timesteps=timesteps, n_envs=n_envs), hyperparams, hp, n_envs, timesteps,
+                 normalize if normalize is not False else None, hp.pop("action_noise_std", None),
+                 hp.pop("policy", "MlpPolicy"))
 
 
-def make_env(config: TrainConfig, n_envs: int, seed: int, normalize: dict[str, Any] | None) -> Any:
-    """The training VecEnv: learning slots over the batched core, wrapped in VecNormalize if asked."""
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    venv = AgentVecEnv(n_envs, training_scenarios(config), config.agent,
+def make_env(config: TrainConfig, n_envs: int, seed: int) -> AgentVecEnv:
+    """The training VecEnv: learning slots over the batched core (normalization is added by the caller)."""
+    return AgentVecEnv(n_envs, training_scenarios(config), config.agent,
                        driver=config.driver if config.agent != "shared" else None, residual=config.residual,
                        residual_scale=config.residual_scale, seed=seed)
-    if normalize:
-        gamma = float(config.hyperparams.get("gamma", 0.98))
-        return VecNormalize(venv, gamma=gamma, **normalize)
-    return venv
+
+
+def _new_model(plan: _Plan, run: Path) -> tuple[Any, Any]:
+    from stable_baselines3.common.noise import NormalActionNoise
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    config = plan.config
+    env: Any = make_env(config, plan.n_envs, config.seed)
+    if plan.normalize is not None:
+        env = VecNormalize(env, gamma=float(plan.algo_kwargs.get("gamma", 0.98)), **plan.normalize)
+    kwargs = dict(plan.algo_kwargs)
+    if plan.noise_std:
+        kwargs["action_noise"] = NormalActionNoise(np.zeros(2), float(plan.noise_std) * np.ones(2))
+    model = algo_class(config.algo)(plan.policy, env, seed=config.seed, device="cpu", verbose=0,
+                                    tensorboard_log=str(run / "tb") if config.tensorboard else None, **kwargs)
+    return model, env
+
+
+def _resume_model(plan: _Plan, run: Path, meta: dict[str, Any]) -> tuple[Any, Any, int]:
+    """Load the newest complete checkpoint whose files match their hashes (a cut or late file is skipped)."""
+    steps = complete_checkpoints(run, meta)
+    if not steps:
+        raise ValueError(f"{run} has no complete checkpoint to resume from")
+    step = steps[0]
+    files = checkpoint_files(step)
+    env: Any = make_env(plan.config, plan.n_envs, plan.config.seed + 7919 * step)
+    if plan.normalize is not None:
+        normalizer = pickle.loads(read_verified(run, files["vecnormalize"], meta))  # noqa: S301 - verified
+        normalizer.set_venv(env)
+        env = normalizer
+    model = algo_class(plan.config.algo).load(io.BytesIO(read_verified(run, files["model"], meta)), env=env,
+                                              device="cpu")
+    if plan.config.algo in OFF_POLICY:
+        model.load_replay_buffer(io.BytesIO(read_verified(run, files["replay_buffer"], meta)))
+    if plan.config.tensorboard:
+        model.tensorboard_log = str(run / "tb")
+    return model, env, step
+
+
+def _meta(plan: _Plan, slots: int, previous: dict[str, Any], resumed_at: int | None) -> dict[str, Any]:
+    config = plan.config
+    defining = {k: getattr(config, k) for k in DEFINING}
+    return {
+        **previous,
+        "algo": config.algo, "agent": config.agent, "residual": config.residual,
+        "residual_scale": config.residual_scale, "driver": config.driver if config.agent != "shared" else None,
+        "scenario": config.suite or config.scenario, "seed": config.seed, "n_envs": plan.n_envs, "slots": slots,
+        "timesteps": plan.timesteps, "hyperparams": plan.hyperparams, "config": defining,
+        "command": previous.get("command") or config.command or shlex.join(sys.argv),
+        "provenance": provenance(),
+        "resume_commands": [*previous.get("resume_commands", []), config.command] if resumed_at is not None else [],
+        "resumed_from": [*previous.get("resumed_from", []), resumed_at] if resumed_at is not None else [],
+        "status": "training",
+    }
+
+
+def _callbacks(plan: _Plan, run: Path, meta: dict[str, Any], clock: Any, slots: int) -> list[Any]:
+    from agents.callbacks import HashedCheckpoints, Heartbeat
+
+    config = plan.config
+    callbacks: list[Any] = [Heartbeat(run, meta, clock)]
+    if config.checkpoint_freq:
+        callbacks.append(HashedCheckpoints(run, meta, clock, max(1, config.checkpoint_freq // slots),
+                                           save_replay_buffer=config.algo in OFF_POLICY,
+                                           save_vecnormalize=plan.normalize is not None))
+    if config.eval_freq:
+        from agents.validation import ValidationCallback
+
+        callbacks.append(ValidationCallback(config, run, meta, validation_scenarios(config.eval_episodes),
+                                            max(1, config.eval_freq // slots)))
+    return callbacks
 
 
 def train(config: TrainConfig) -> Path:
     """Train one policy; returns its run folder (see the module docstring)."""
     import torch
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
-    from stable_baselines3.common.noise import NormalActionNoise
-    from stable_baselines3.common.vec_env import VecNormalize
+    from stable_baselines3.common.callbacks import CallbackList
 
-    if config.agent not in AGENT_MODES:
-        raise ValueError(f"--agent must be one of {AGENT_MODES}, got {config.agent!r}")
+    from agents.callbacks import WallClock
+
     torch.set_num_threads(1)  # deterministic, and leaves the other core to the environment
-    hyperparams = load_hyperparams(config.algo, config.hyperparams)
-    hp = dict(hyperparams)  # what remains after the keys below is passed to the algorithm
-    n_envs = int(config.n_envs or hp.pop("n_envs", 4))
-    hp.pop("n_envs", None)
-    timesteps = int(config.timesteps or hp.pop("n_timesteps"))
-    hp.pop("n_timesteps", None)
-    normalize = hp.pop("normalize", None)
-    noise_std = hp.pop("action_noise_std", None)
-    policy = hp.pop("policy", "MlpPolicy")
-    cls = _algo_class(config.algo)
-    off_policy = config.algo in ("sac", "td3")
-
-    resume_from = _latest_checkpoint(config.resume) if config.resume else None
-    if config.resume and resume_from is None:
-        raise ValueError(f"{config.resume} has no checkpoint to resume from")
-    run = config.resume if config.resume else config.out / (config.name or _run_name(config))
-    run.mkdir(parents=True, exist_ok=True)
-    (run / "checkpoints").mkdir(exist_ok=True)
-    started = time.time()
-    env_seed = config.seed if resume_from is None else config.seed + 7919 * resume_from[1]
-    env = make_env(config, n_envs, env_seed, None)
-    if resume_from is not None:
-        model, env, resume_from = _load_checkpoint(run, cls, env, bool(normalize), off_policy)
-        previous = json.loads((run / "meta.json").read_text()) if (run / "meta.json").is_file() else {}
+    if config.resume is not None:
+        run = Path(config.resume)
+        previous = read_meta(run)
+        resume_config(run, **{k: getattr(config, k) for k in DEFINING})  # refuses a finished run or a changed flag
+        plan = _plan(config)
+        model, env, resumed_at = _resume_model(plan, run, previous)
     else:
-        if normalize:
-            env = VecNormalize(env, gamma=float(hp.get("gamma", 0.98)), **normalize)
-        if noise_std:
-            hp["action_noise"] = NormalActionNoise(np.zeros(2), float(noise_std) * np.ones(2))
-        model = cls(policy, env, seed=config.seed, device="cpu", verbose=0,
-                    tensorboard_log=str(run / "tb") if config.tensorboard else None, **hp)
-        previous = {}
-    slots = env.num_envs
-    callbacks: list[Any] = []
-    if config.checkpoint_freq:
-        callbacks.append(CheckpointCallback(max(1, config.checkpoint_freq // slots), str(run / "checkpoints"), "ckpt",
-                                            save_replay_buffer=off_policy, save_vecnormalize=bool(normalize)))
-    if config.eval_freq:
-        from agents.validation import ValidationCallback
-
-        callbacks.append(ValidationCallback(config, run, validation_scenarios(config.eval_episodes),
-                                            max(1, config.eval_freq // slots)))
-    meta = {
-        "algo": config.algo, "agent": config.agent, "residual": config.residual,
-        "residual_scale": config.residual_scale, "driver": config.driver if config.agent != "shared" else None,
-        "scenario": config.suite or config.scenario, "seed": config.seed, "n_envs": n_envs, "slots": slots,
-        "timesteps": timesteps, "hyperparams": hyperparams,
-        "command": config.command or shlex.join(sys.argv), "provenance": provenance(),
-        "resumed_from": [*previous.get("resumed_from", []), resume_from[1]] if resume_from else [],
-        "status": "training",
-    }
-    atomic_write_text(run / "meta.json", json.dumps(meta, indent=1, default=str))
-    remaining = timesteps - (model.num_timesteps if resume_from else 0)
-    model.learn(max(0, remaining), callback=CallbackList(callbacks), progress_bar=config.progress_bar,
-                reset_num_timesteps=resume_from is None, tb_log_name="tb")
+        plan = _plan(config)
+        run = Path(config.out) / (config.name or _run_name(config))
+        if run.exists():
+            raise ValueError(f"run folder {run} already exists; choose another --name, or --resume {run}")
+        previous, resumed_at = {}, None
+        model, env = _new_model(plan, run)
+    clock = WallClock(float(previous.get("wall_time_s", 0.0)))
+    meta = _meta(plan, env.num_envs, previous, resumed_at)
+    created = not run.exists()
+    (run / "checkpoints").mkdir(parents=True, exist_ok=True)
+    write_meta(run, meta)
+    try:
+        remaining = plan.timesteps - (model.num_timesteps if resumed_at is not None else 0)
+        model.learn(max(0, remaining), callback=CallbackList(_callbacks(plan, run, meta, clock, env.num_envs)),
+                    progress_bar=config.progress_bar, reset_num_timesteps=resumed_at is None, tb_log_name="tb")
+    except BaseException as err:
+        if created and model.num_timesteps == 0:
+            shutil.rmtree(run, ignore_errors=True)  # nothing was trained: leave no folder behind
+        else:
+            meta.update(status=f"failed: {type(err).__name__}: {err}", wall_time_s=clock.total(),
+                        steps_done=int(model.num_timesteps))
+            write_meta(run, meta)
+        raise
     model.save(str(run / "model.zip"))
-    if normalize:
+    files = ["model.zip"]
+    if plan.normalize is not None:
         env.save(str(run / "vecnormalize.pkl"))
-    wall = time.time() - started + float(previous.get("wall_time_s", 0.0))
-    meta.update(status="done", wall_time_s=wall, steps_done=int(model.num_timesteps))
-    atomic_write_text(run / "meta.json", json.dumps(meta, indent=1, default=str))
+        files.append("vecnormalize.pkl")
+    best = (meta.get("sha256") or {}).get("best_model.zip")
+    meta.update(status="done", wall_time_s=clock.total(), steps_done=int(model.num_timesteps),
+                policy_file="best_model.zip" if best else "model.zip")
+    record_hashes(run, meta, files)
     return run

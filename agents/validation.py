@@ -2,7 +2,8 @@
 
 Validation uses this project's own evaluation (the same rollout and primary score as the
 leaderboard) on randomized scenarios from :data:`envs.randomize.VALIDATION_SEEDS`, seeds that
-neither training nor the heldout suite draw.
+neither training nor the heldout suite draw.  The best model's files are hashed into meta.json
+with its score (``best``), so a resumed run only replaces it with a better one.
 """
 
 from __future__ import annotations
@@ -14,17 +15,21 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+from agents.runs import record_hashes
 from envs.scenarios import Scenario
+from evaluation.io import atomic_write_text
 
 
 class ValidationCallback(BaseCallback):
     """Every ``every`` calls: score the policy on ``scenarios``; save ``best_model.zip`` when it improves."""
 
-    def __init__(self, config: Any, run: Path, scenarios: list[Scenario], every: int) -> None:
+    def __init__(self, config: Any, run: Path, meta: dict[str, Any], scenarios: list[Scenario], every: int) -> None:
         super().__init__(verbose=0)
-        self.config, self.run, self.scenarios, self.every = config, run, scenarios, every
-        self.best: tuple[float, float] | None = None
-        self.history: list[dict[str, float]] = []
+        self.config, self.run, self.meta, self.scenarios, self.every = config, run, meta, scenarios, every
+        best = meta.get("best")
+        self.best: tuple[float, float] | None = (best["failure_rate"], best["score"]) if best else None
+        path = run / "validation.json"
+        self.history: list[dict[str, float]] = json.loads(path.read_text()) if path.is_file() else []
 
     def _on_step(self) -> bool:
         if self.n_calls % self.every:
@@ -45,11 +50,15 @@ class ValidationCallback(BaseCallback):
         self.logger.record("validation/score", score)
         self.logger.record("validation/failure_rate", failed)
         self.history.append({"timesteps": int(self.num_timesteps), "score": score, "failure_rate": failed})
+        atomic_write_text(self.run / "validation.json", json.dumps(self.history, indent=1))
         key = (failed, score)  # fewer failures first, then the score; the first validation always saves
         if self.best is None or key < self.best:
             self.best = key
             self.model.save(str(self.run / "best_model.zip"))
+            files = ["best_model.zip"]
             if vn is not None:
                 vn.save(str(self.run / "best_vecnormalize.pkl"))
-        (self.run / "validation.json").write_text(json.dumps(self.history, indent=1))
+                files.append("best_vecnormalize.pkl")
+            self.meta["best"] = {"timesteps": int(self.num_timesteps), "score": score, "failure_rate": failed}
+            record_hashes(self.run, self.meta, files)
         return True

@@ -35,6 +35,15 @@ class ControlContext:
         if not self.torque_limit > 0:
             raise ValueError(f"torque_limit must be positive, got {self.torque_limit}")
 
+    @classmethod
+    def from_scenario(cls, scenario: Any, nominal: PlantParams | None = None) -> ControlContext:
+        """The context of a controller for ``scenario``: its control period and torque limit.
+
+        The nominal plant is Table 1's unless given: a controller never sees the true parameters.
+        """
+        return cls(scenario.control_dt, scenario.torque_limit,
+                   nominal if nominal is not None else PlantParams.paper_nominal())
+
 
 @runtime_checkable
 class Controller(Protocol):
@@ -128,6 +137,16 @@ class ControllerBase:
                 raise ValueError(f"{self.name}: option {key} must be a number, got {value!r}")
         self.estimate: np.ndarray | None = None
         self._shape: tuple[int, ...] | None = None
+
+    @property
+    def fingerprint(self) -> str:
+        """Short hash of the name and every option: results made with other gains are told apart."""
+        import hashlib
+        import json
+
+        options = {k: np.asarray(v, dtype=float).tolist() for k, v in sorted(self.options.items())}
+        text = json.dumps({"name": self.name, "options": options}, sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     def opt(self, key: str) -> Any:
         """An option as a float or a float array."""

@@ -10,10 +10,6 @@ gains:
     k: 14.0
     lam: 50.0
     gamma: 1000.0
-  neurorobust-paper:
-    k: 14.0
-    lam: 50.0
-    gamma: 1000.0
   neurorobust-sp:
     k: 30.0
     lam: 70.0
@@ -42,9 +38,6 @@ scores:
     score: 0.090336
     torque_variation: 0.135536
   neurorobust:
-    score: 0.005028
-    torque_variation: 0.153261
-  neurorobust-paper:
     score: 0.005028
     torque_variation: 0.153261
   neurorobust-sp:

@@ -8,10 +8,10 @@ with b̂ the RHONN's estimate of the lumped uncertainty (:mod:`controllers.rhonn
 control step: learn from the new measurement (error of the last prediction), estimate b̂,
 choose τ, then advance the identifier with the τ actually applied (after saturation).
 
-``neurorobust-paper`` is the paper's literal form (``paper`` RHONN, constant γ);
+``neurorobust`` is the paper's literal form (``paper`` RHONN, constant γ) and the benchmark's
+reference policy (``neurorobust-paper`` is an alias of it in the registry, not a second policy);
 ``neurorobust-sp`` the series-parallel identifier (``sp`` RHONN, normalized gradient, weight
-projection).  ``neurorobust`` is the reference policy of the benchmark; which form it is, and
-why, is stated on :class:`NeuroRobust`.
+projection).
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ class _NeuroRobustBase(ControllerBase):
         return tau
 
 
-class NeuroRobustPaper(_NeuroRobustBase):
+class NeuroRobust(_NeuroRobustBase):
     """The paper's form: x̂̇ = −λx̂ + Wᵀζ(z, u), ẇ = −γζe, b̂ = x̂̇ − An u (constant γ).
 
     Options: k [1/s] control gain; lam λ [1/s]; gamma γ; s_z sigmoid scale of ω [rad/s];
@@ -64,7 +64,7 @@ class NeuroRobustPaper(_NeuroRobustBase):
     keeps S near-linear so W₀ represents λz exactly to 0.4 %; s_u = 1 (the torque limit).
     """
 
-    name = "neurorobust-paper"
+    name = "neurorobust"
     form = "paper"
     defaults: dict[str, Any] = {"k": 20.0, "lam": 50.0, "gamma": 5000.0, "s_z": 100.0, "s_u": 1.0,
                                 "normalized": False, "w_max": float("inf")}
@@ -73,7 +73,7 @@ class NeuroRobustPaper(_NeuroRobustBase):
 class NeuroRobustSP(_NeuroRobustBase):
     """Series-parallel RHONN: x̂̇ = −λ(x̂ − z) + An u + Wᵀζ(z), b̂ = Wᵀζ(z), normalized gradient.
 
-    Options as :class:`NeuroRobustPaper`; normalized gradient with γ = 0.5 (the loop gain g of
+    Options as :class:`NeuroRobust`; normalized gradient with γ = 0.5 (the loop gain g of
     :mod:`controllers.rhonn`), and a weight ball of radius 1e4 against drift under noise.
     s_z = 20 rad/s: twice the largest reference wheel speed, so the quadratic terms are not
     negligible (here W₀ = 0 represents nothing, so S need not be near-linear).
@@ -83,9 +83,3 @@ class NeuroRobustSP(_NeuroRobustBase):
     form = "sp"
     defaults: dict[str, Any] = {"k": 20.0, "lam": 50.0, "gamma": 0.5, "s_z": 20.0, "s_u": 1.0,
                                 "normalized": True, "w_max": 1e4}
-
-
-class NeuroRobust(NeuroRobustPaper):
-    """The reference policy: the paper's form (:class:`NeuroRobustPaper`) with the same defaults."""
-
-    name = "neurorobust"

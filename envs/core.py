@@ -25,17 +25,26 @@ ScenarioSampler = Callable[[np.random.Generator], Scenario]
 PARALLEL_THRESHOLD = 256
 
 
-def check_action(action: Any, shape: tuple[int, ...], who: str) -> np.ndarray:
+def check_action(action: Any, shape: tuple[int, ...], who: str, batch: str | None = None) -> np.ndarray:
     """Validate one action array: real floating dtype, exact shape, finite values.
 
-    Returns it as float64; raises ``ValueError`` naming ``who`` and the problem.
+    Returns it as float64; raises ``ValueError`` naming ``who`` and the problem (and, when
+    ``batch`` names the first axis, e.g. ``"env"``, the index of the first bad row).
     """
-    arr = np.asarray(action)
+    if action is None or isinstance(action, dict | str | bytes):
+        raise ValueError(f"{who}: action must be an array of shape {shape}, got {type(action).__name__}")
+    try:
+        arr = np.asarray(action)
+    except ValueError as err:  # ragged nested lists
+        raise ValueError(f"{who}: action must be an array of shape {shape} ({err})") from None
     if arr.dtype.kind != "f":
         raise ValueError(f"{who}: action must have a floating dtype, got {arr.dtype}")
     if arr.shape != shape:
         raise ValueError(f"{who}: action must have shape {shape}, got {arr.shape}")
     if not np.isfinite(arr).all():
+        if batch is not None and arr.ndim >= 2:
+            row = int(np.flatnonzero(~np.isfinite(arr.reshape(arr.shape[0], -1)).all(axis=1))[0])
+            raise ValueError(f"{who}: the action of {batch} {row} contains NaN or inf: {arr[row].tolist()}")
         raise ValueError(f"{who}: action contains NaN or inf: {arr.tolist() if arr.size <= 8 else '...'}")
     return arr.astype(np.float64, copy=False)
 

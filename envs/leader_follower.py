@@ -48,7 +48,8 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
-from pettingzoo.utils.conversions import parallel_to_aec
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
 from envs.core import LeaderFollowerCore, ScenarioSampler, check_action
 from envs.kernel import OBS_BOUND
@@ -150,6 +151,9 @@ class LeaderFollowerParallelEnv(ParallelEnv):
         """Apply one action per live agent; raises ``ValueError`` on bad input, leaving the state as it was."""
         if not self.agents:
             raise RuntimeError("step() called on a finished episode (or before reset()); call reset() first")
+        if not isinstance(actions, dict):
+            raise ValueError(f"actions must be a dict of agent name -> action for {self.possible_agents}, "
+                             f"got {type(actions).__name__}")
         if actions.keys() != self._index.keys():
             unknown = sorted(set(actions) - set(self._index))
             if unknown:
@@ -193,9 +197,23 @@ def parallel_env(**kwargs: Any) -> LeaderFollowerParallelEnv:
     return LeaderFollowerParallelEnv(**kwargs)
 
 
+class _CheckedAEC(parallel_to_aec_wrapper):
+    """PettingZoo's AEC view of the parallel env, validating each action at the step of the agent that acts.
+
+    The plain conversion buffers actions until the last agent of a cycle and steps the
+    parallel env then, so a bad leader action would surface only at a follower's step.
+    """
+
+    def step(self, action: Any) -> None:  # noqa: D102
+        agent = self.agent_selection
+        if not (self.terminations.get(agent) or self.truncations.get(agent)):
+            check_action(action, (2,), agent)
+        super().step(action)
+
+
 def raw_env(**kwargs: Any) -> Any:
-    """The AEC view of the parallel environment."""
-    return parallel_to_aec(LeaderFollowerParallelEnv(**kwargs))
+    """The AEC view of the parallel environment (actions validated at the acting agent's step)."""
+    return OrderEnforcingWrapper(_CheckedAEC(LeaderFollowerParallelEnv(**kwargs)))
 
 
 env = raw_env

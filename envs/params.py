@@ -85,7 +85,13 @@ class PlantParams:
         if unknown:
             raise ValueError(f"unknown plant parameter(s) {unknown}; expected a subset of {list(PARAM_NAMES)}")
         base = base if base is not None else cls()
-        return dataclasses.replace(base, **{k: float(v) for k, v in values.items()})
+        out = {}
+        for k, v in values.items():
+            try:
+                out[k] = float(v)
+            except (TypeError, ValueError):
+                raise ValueError(f"plant parameter {k} must be a number, got {v!r}") from None
+        return dataclasses.replace(base, **out)
 
     def as_array(self) -> np.ndarray:
         """Packed parameters shaped ``(..., 5)`` in :data:`PARAM_NAMES` order, float64."""

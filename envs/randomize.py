@@ -15,7 +15,8 @@ import numpy as np
 
 from envs.params import PlantParams
 from envs.reference import wheel_reference
-from envs.scenarios import Event, Reference, Scenario, paper_scenario
+from envs.reference_kinds import Reference, reference_from_mapping
+from envs.scenarios import Event, Scenario, paper_scenario
 
 #: Seeds reserved for the held-out suite; training samplers draw from [0, HELDOUT_SEEDS.start).
 HELDOUT_SEEDS = range(1_000_000, 1_010_000)
@@ -62,13 +63,13 @@ def _reference(rng: np.random.Generator) -> Reference:
     if kind == "circle":
         radius = rng.uniform(0.4, 1.5)
         speed = rng.uniform(0.1, 0.3)
-        return Reference.from_mapping({"kind": "circle", "radius": radius,
+        return reference_from_mapping({"kind": "circle", "radius": radius,
                                        "angular_rate": float(rng.choice([-1, 1])) * speed / radius,
                                        "phase": rng.uniform(0, 2 * math.pi)})
     period = rng.uniform(20.0, 45.0)
     ratio = rng.choice([1.0, 2.0, 1.5, 3.0])
     fx = 2 * math.pi / period
-    return Reference.from_mapping({
+    return reference_from_mapping({
         "kind": "lissajous", "amplitude": [rng.uniform(0.5, 1.5), rng.uniform(0.25, 1.0)],
         "frequency": [fx, fx * ratio], "phase": [0.0, rng.uniform(-0.5, 0.5)]})
 

@@ -40,7 +40,7 @@ class SB3VecEnv(VecEnv):
         n = self.core.num_robots
         from envs.core import check_action
 
-        acts = check_action(self._actions, (self.num_envs, 2 * n), "SB3VecEnv")
+        acts = check_action(self._actions, (self.num_envs, 2 * n), "SB3VecEnv", batch="env")
         self.core.action[...] = acts.reshape(self.num_envs, n, 2)
         self.core.advance()
         obs = self.core.obs.reshape(self.num_envs, -1).copy()

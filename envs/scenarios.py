@@ -23,14 +23,16 @@ sensor noise and delay.  The schema (every key optional but ``name``; see ``data
 
 Reference kinds: ``lissajous`` (amplitude, frequency, phase, center), ``circle`` (radius,
 angular_rate, phase, center), ``line`` (speed, heading, start) and ``constant`` (wheel_speeds
-[ωR, ωL] rad/s, an arc or a line).  Unknown keys anywhere are refused by name.
+[ωR, ωL] rad/s, an arc or a line), one dataclass each in :mod:`envs.reference_kinds`.  Unknown keys
+anywhere are refused by name, and every value is checked where it is built (a :class:`Scenario`
+or :class:`Event` made in code is validated as one read from a file).  YAML aliases are refused
+(:mod:`envs.safe_yaml`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -38,19 +40,19 @@ from typing import Any
 import numpy as np
 
 from envs.params import PARAM_NAMES, PlantParams
-from envs.reference import CURVE_SIZE, min_speed
+from envs.reference import min_speed
+from envs.reference_kinds import Lissajous, Reference, as_number, as_pair, reference_from_mapping
+from envs.safe_yaml import load_yaml
 
 DATA_DIR = Path(__file__).with_name("data")
 
 #: Slowest reference speed accepted [m/s]: the wheel reference is singular at vd = 0.
 MIN_REFERENCE_SPEED = 0.02
 
-_REFERENCE_KEYS: dict[str, dict[str, Any]] = {
-    "lissajous": {"amplitude": None, "frequency": None, "phase": (0.0, 0.0), "center": (0.0, 0.0)},
-    "circle": {"radius": None, "angular_rate": None, "phase": 0.0, "center": (0.0, 0.0)},
-    "line": {"speed": None, "heading": 0.0, "start": (0.0, 0.0)},
-    "constant": {"wheel_speeds": None},
-}
+#: Agent groups an event may name instead of a list of agent names.
+AGENT_GROUPS = ("all", "leader", "followers")
+
+__all__ = ["Event", "Reference", "Scenario", "agent_names", "builtin_scenarios", "load_scenario", "paper_scenario"]
 
 
 def _refuse_unknown(where: str, given: Mapping[str, Any], allowed: Sequence[str]) -> None:
@@ -59,85 +61,26 @@ def _refuse_unknown(where: str, given: Mapping[str, Any], allowed: Sequence[str]
         raise ValueError(f"{where}: unknown key(s) {unknown}; allowed keys are {sorted(allowed)}")
 
 
-def _pair(where: str, value: Any) -> tuple[float, float]:
-    arr = np.asarray(value, dtype=float)
-    if arr.shape != (2,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{where} must be two finite numbers (x, y), got {value!r}")
-    return float(arr[0]), float(arr[1])
+def _mapping(where: str, value: Any) -> Mapping[str, Any]:
+    """``value`` if it is a mapping (None reads as empty); ``ValueError`` naming ``where`` otherwise."""
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise ValueError(f"{where} must be a mapping, got {value!r}")
+    return value
 
 
-def _number(where: str, value: Any) -> float:
-    try:
-        out = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{where} must be a number, got {value!r}") from None
-    if not math.isfinite(out):
-        raise ValueError(f"{where} must be finite, got {value!r}")
-    return out
-
-
-@dataclasses.dataclass(frozen=True)
-class Reference:
-    """A reference curve of one kind with its values (units in the module docstring)."""
-
-    kind: str = "lissajous"
-    values: tuple[tuple[str, Any], ...] = (
-        ("amplitude", (1.0, 0.5)),
-        ("frequency", (0.20944, 0.41888)),
-        ("phase", (0.0, 0.0)),
-        ("center", (0.0, 0.0)),
-    )
-
-    @classmethod
-    def from_mapping(cls, spec: Mapping[str, Any]) -> Reference:
-        """Validate ``{kind: ..., ...}``; missing optional values take their defaults."""
-        spec = dict(spec)
-        kind = spec.pop("kind", "lissajous")
-        if kind not in _REFERENCE_KEYS:
-            raise ValueError(f"reference.kind {kind!r} is unknown; choose one of {sorted(_REFERENCE_KEYS)}")
-        allowed = _REFERENCE_KEYS[kind]
-        _refuse_unknown(f"reference ({kind})", spec, list(allowed))
-        values: dict[str, Any] = {}
-        for key, default in allowed.items():
-            if key not in spec and default is None:
-                raise ValueError(f"reference ({kind}) needs {key!r}")
-            raw = spec.get(key, default)
-            where = f"reference.{key}"
-            is_pair = isinstance(default, tuple) or key in ("amplitude", "frequency", "wheel_speeds")
-            values[key] = _pair(where, raw) if is_pair else _number(where, raw)
-        return cls(kind=kind, values=tuple(values.items()))
-
-    def as_dict(self) -> dict[str, Any]:
-        """The schema form, lists for pairs."""
-        return {"kind": self.kind, **{k: list(v) if isinstance(v, tuple) else v for k, v in self.values}}
-
-    def curve(self, R: float, L: float) -> np.ndarray:
-        """The packed curve ``(CURVE_SIZE,)`` of :mod:`envs.reference`; R, L [m] convert wheel speeds."""
-        v = dict(self.values)
-        c = np.zeros(CURVE_SIZE)
-        if self.kind == "lissajous":
-            c[0:2], c[4:6], c[6:8], c[8:10] = v["center"], v["amplitude"], v["frequency"], v["phase"]
-        elif self.kind == "circle":
-            r, w = v["radius"], v["angular_rate"]
-            c[0:2], c[4:6], c[6:8] = v["center"], (r, r), (w, w)
-            c[8:10] = (v["phase"] + math.pi / 2, v["phase"])
-        elif self.kind == "line":
-            c[0:2] = v["start"]
-            c[2:4] = (v["speed"] * math.cos(v["heading"]), v["speed"] * math.sin(v["heading"]))
-        else:  # constant wheel speeds: an arc of radius v / θ̇ (or a line when θ̇ = 0)
-            wR, wL = v["wheel_speeds"]
-            speed, turn = R * (wR + wL) / 2.0, R * (wR - wL) / (2.0 * L)
-            if abs(turn) < 1e-12:
-                c[2] = speed
-            else:
-                r = speed / abs(turn)
-                c[4:6], c[6:8], c[8:10] = (r, r), (turn, turn), (math.pi / 2, 0.0)
-        return c
+def _integer(where: str, value: Any) -> int:
+    """An integer from ``value`` (an int or a whole float, not a bool or a string)."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating) \
+            or not float(value).is_integer():
+        raise ValueError(f"{where} must be an integer, got {value!r}")
+    return int(value)
 
 
 @dataclasses.dataclass(frozen=True)
 class Event:
-    """A perturbation active on the window [start, end) [s] for some agents.
+    """A perturbation active on the window [start, end) [s] for some agents (validated on construction).
 
     ``params`` replace the true plant's primary parameters (absolute values, units of
     :class:`~envs.params.PlantParams`); ``disturbance`` adds wheel accelerations (right, left)
@@ -150,29 +93,51 @@ class Event:
     params: tuple[tuple[str, float], ...] = ()
     disturbance: tuple[float, float] = (0.0, 0.0)
 
+    def __post_init__(self) -> None:
+        start, end = as_number("start", self.start), as_number("end", self.end)
+        if not 0.0 <= start < end:
+            raise ValueError(f"need 0 <= start < end, got start={start}, end={end}")
+        object.__setattr__(self, "start", start)
+        object.__setattr__(self, "end", end)
+        agents = self.agents
+        if isinstance(agents, str):
+            if agents not in AGENT_GROUPS:
+                raise ValueError(f"agents {agents!r}: use one of {list(AGENT_GROUPS)} or a list of agent names")
+        elif isinstance(agents, Sequence) and agents and all(isinstance(a, str) for a in agents):
+            object.__setattr__(self, "agents", tuple(agents))
+        else:
+            raise ValueError(f"agents must be one of {list(AGENT_GROUPS)} or a non-empty list of agent names, "
+                             f"got {agents!r}")
+        params = []
+        for item in self.params:
+            name, value = item
+            if name not in PARAM_NAMES:
+                raise ValueError(f"params: unknown plant parameter {name!r}; expected one of {list(PARAM_NAMES)}")
+            value = as_number(f"params.{name}", value)
+            if not value > 0:
+                raise ValueError(f"params.{name} must be positive, got {value!r}")
+            params.append((name, value))
+        object.__setattr__(self, "params", tuple(params))
+        object.__setattr__(self, "disturbance", as_pair("disturbance (right, left) [rad/s²]", self.disturbance))
+
     @classmethod
-    def from_mapping(cls, spec: Mapping[str, Any], where: str = "event") -> Event:
+    def from_mapping(cls, spec: Any, where: str = "event") -> Event:
         """Validate one event mapping of the schema."""
+        spec = _mapping(where, spec)
         _refuse_unknown(where, spec, ["start", "end", "agents", "params", "disturbance"])
         for key in ("start", "end"):
             if key not in spec:
                 raise ValueError(f"{where} needs {key!r}")
-        start, end = _number(f"{where}.start", spec["start"]), _number(f"{where}.end", spec["end"])
-        if not 0.0 <= start < end:
-            raise ValueError(f"{where}: need 0 <= start < end, got start={start}, end={end}")
-        agents = spec.get("agents", "all")
-        if not isinstance(agents, str):
-            agents = tuple(str(a) for a in agents)
-        params = dict(spec.get("params") or {})
+        params = _mapping(f"{where}.params", spec.get("params"))
         _refuse_unknown(f"{where}.params", params, PARAM_NAMES)
-        for key, val in params.items():
-            if _number(f"{where}.params.{key}", val) <= 0:
-                raise ValueError(f"{where}.params.{key} must be positive, got {val!r}")
-        dist = dict(spec.get("disturbance") or {})
+        dist = _mapping(f"{where}.disturbance", spec.get("disturbance"))
         _refuse_unknown(f"{where}.disturbance", dist, ["right", "left"])
-        disturbance = (_number(f"{where}.disturbance.right", dist.get("right", 0.0)),
-                       _number(f"{where}.disturbance.left", dist.get("left", 0.0)))
-        return cls(start, end, agents, tuple((k, float(v)) for k, v in params.items()), disturbance)
+        try:
+            return cls(spec["start"], spec["end"], spec.get("agents", "all"), tuple(params.items()),
+                       (as_number("disturbance.right", dist.get("right", 0.0)),
+                        as_number("disturbance.left", dist.get("left", 0.0))))
+        except ValueError as err:
+            raise ValueError(f"{where}: {err}") from None
 
     def as_dict(self) -> dict[str, Any]:
         """The schema form."""
@@ -192,8 +157,6 @@ class Event:
             return np.array([i == 0 for i in range(len(agent_names))])
         if self.agents == "followers":
             return np.array([i > 0 for i in range(len(agent_names))])
-        if isinstance(self.agents, str):
-            raise ValueError(f"event agents {self.agents!r}: use all, leader, followers or a list of names")
         unknown = sorted(set(self.agents) - set(agent_names))
         if unknown:
             raise ValueError(f"event names unknown agent(s) {unknown}; agents are {list(agent_names)}")
@@ -211,7 +174,7 @@ _SCENARIO_KEYS = ["name", "duration", "control_dt", "physics_dt", "torque_limit"
 
 @dataclasses.dataclass(frozen=True)
 class Scenario:
-    """One episode's full description; see the module docstring for the schema and units."""
+    """One episode's full description, validated on construction (schema and units: module docstring)."""
 
     name: str = "paper"
     duration: float = 60.0
@@ -219,7 +182,7 @@ class Scenario:
     physics_dt: float = 0.001
     torque_limit: float = 0.05
     followers: int = 1
-    reference: Reference = Reference()
+    reference: Reference = Lissajous()
     params: PlantParams = PlantParams()
     events: tuple[Event, ...] = ()
     sensor_noise: float = 0.0
@@ -229,32 +192,54 @@ class Scenario:
     omega_max: float = 100.0
 
     def __post_init__(self) -> None:
+        where = f"scenario {self.name!r}"
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"scenario name must be a non-empty string, got {self.name!r}")
         for key in ("duration", "control_dt", "physics_dt", "torque_limit", "spacing", "omega_max"):
-            if not _number(f"scenario {self.name!r}: {key}", getattr(self, key)) > 0:
-                raise ValueError(f"scenario {self.name!r}: {key} must be positive, got {getattr(self, key)}")
+            if not as_number(f"{where}: {key}", getattr(self, key)) > 0:
+                raise ValueError(f"{where}: {key} must be positive, got {getattr(self, key)}")
         ratio = self.control_dt / self.physics_dt
-        if abs(ratio - round(ratio)) > 1e-9 * ratio:
-            raise ValueError(f"scenario {self.name!r}: control_dt {self.control_dt} must be a whole multiple "
+        if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
+            raise ValueError(f"{where}: control_dt {self.control_dt} must be a whole multiple "
                              f"of physics_dt {self.physics_dt}")
         steps = self.duration / self.control_dt
-        if abs(steps - round(steps)) > 1e-6 * steps:
-            raise ValueError(f"scenario {self.name!r}: duration {self.duration} must be a whole number of "
+        if abs(steps - round(steps)) > 1e-6 * steps or round(steps) < 1:
+            raise ValueError(f"{where}: duration {self.duration} must be a whole number of "
                              f"control steps of {self.control_dt}")
-        if not isinstance(self.followers, int) or self.followers < 0:
-            raise ValueError(f"scenario {self.name!r}: followers must be a non-negative integer, "
-                             f"got {self.followers!r}")
-        if not isinstance(self.measurement_delay, int) or self.measurement_delay < 0:
-            raise ValueError(f"scenario {self.name!r}: measurement_delay must be a non-negative integer "
-                             f"(control steps), got {self.measurement_delay!r}")
-        if not self.sensor_noise >= 0:
-            raise ValueError(f"scenario {self.name!r}: sensor_noise must be >= 0, got {self.sensor_noise}")
+        for key in ("followers", "measurement_delay", "seed"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or (key != "seed" and value < 0):
+                raise ValueError(f"{where}: {key} must be a non-negative integer, got {value!r}")
+        if self.measurement_delay >= self.num_steps:
+            raise ValueError(f"{where}: measurement_delay {self.measurement_delay} steps is not shorter than the "
+                             f"episode ({self.num_steps} control steps)")
+        if not as_number(f"{where}: sensor_noise", self.sensor_noise) >= 0:
+            raise ValueError(f"{where}: sensor_noise must be >= 0, got {self.sensor_noise}")
+        if not isinstance(self.params, PlantParams):
+            raise ValueError(f"{where}: params must be PlantParams, got {type(self.params).__name__}")
+        self._check_events(where)
+        self._check_reference(where)
+
+    def _check_events(self, where: str) -> None:
+        if not isinstance(self.events, tuple):
+            object.__setattr__(self, "events", tuple(self.events))
         names = agent_names(self.followers)
-        for event in self.events:
+        for i, event in enumerate(self.events):
+            if not isinstance(event, Event):
+                raise ValueError(f"{where}: events[{i}] must be an Event, got {event!r}")
+            if event.start >= self.duration:
+                raise ValueError(f"{where}: events[{i}] starts at {event.start:g} s, after the episode ends "
+                                 f"(duration {self.duration:g} s)")
             event.mask(names)
+
+    def _check_reference(self, where: str) -> None:
+        if not hasattr(self.reference, "curve"):
+            raise ValueError(f"{where}: reference must be a reference kind of envs.reference_kinds, "
+                             f"got {self.reference!r}")
         R, L = float(self.params.R), float(self.params.L)
         speed, when = min_speed(self.reference.curve(R, L), self.duration, self.control_dt)
         if not speed >= MIN_REFERENCE_SPEED:
-            raise ValueError(f"scenario {self.name!r}: the reference slows to {speed:.4g} m/s at t = {when:.3f} s; "
+            raise ValueError(f"{where}: the reference slows to {speed:.4g} m/s at t = {when:.3f} s; "
                              f"the wheel reference (MODEL.md §3) needs vd >= {MIN_REFERENCE_SPEED} m/s throughout")
 
     @property
@@ -273,33 +258,33 @@ class Scenario:
         return agent_names(self.followers)
 
     @classmethod
-    def from_dict(cls, spec: Mapping[str, Any]) -> Scenario:
-        """Build from the schema; unknown keys (at any level) raise ``ValueError`` naming them."""
+    def from_dict(cls, spec: Any) -> Scenario:
+        """Build from the schema; unknown keys (at any level) and wrong types raise ``ValueError`` naming them."""
         if not isinstance(spec, Mapping):
             raise ValueError(f"a scenario must be a mapping, got {type(spec).__name__}")
         _refuse_unknown("scenario", spec, _SCENARIO_KEYS)
         kw: dict[str, Any] = {k: v for k, v in spec.items() if k not in ("reference", "params", "events")}
-        name = str(kw.get("name", "unnamed"))
-        kw["name"] = name
+        name = kw.get("name", "unnamed")
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"scenario name must be a non-empty string, got {name!r}")
+        where = f"scenario {name!r}"
         for key in ("duration", "control_dt", "physics_dt", "torque_limit", "sensor_noise", "spacing", "omega_max"):
             if key in kw:
-                kw[key] = _number(f"scenario {name!r}: {key}", kw[key])
+                kw[key] = as_number(f"{where}: {key}", kw[key])
         for key in ("followers", "measurement_delay", "seed"):
             if key in kw:
-                value = kw[key]
-                if isinstance(value, bool) or not float(value).is_integer():
-                    raise ValueError(f"scenario {name!r}: {key} must be an integer, got {value!r}")
-                kw[key] = int(value)
+                kw[key] = _integer(f"{where}: {key}", kw[key])
         if "reference" in spec:
-            kw["reference"] = Reference.from_mapping(spec["reference"] or {})
+            kw["reference"] = reference_from_mapping(spec["reference"], f"{where}: reference")
+        params = _mapping(f"{where}: params", spec.get("params"))
         try:
-            kw["params"] = PlantParams.from_mapping(spec.get("params") or {})
-        except ValueError as err:
-            raise ValueError(f"scenario {name!r}: params: {err}") from None
+            kw["params"] = PlantParams.from_mapping(params)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"{where}: params: {err}") from None
         events = spec.get("events") or []
-        if not isinstance(events, Sequence):
-            raise ValueError(f"scenario {name!r}: events must be a list")
-        kw["events"] = tuple(Event.from_mapping(e, f"scenario {name!r}: events[{i}]") for i, e in enumerate(events))
+        if not isinstance(events, Sequence) or isinstance(events, str):
+            raise ValueError(f"{where}: events must be a list of mappings, got {events!r}")
+        kw["events"] = tuple(Event.from_mapping(e, f"{where}: events[{i}]") for i, e in enumerate(events))
         return cls(**kw)
 
     def as_dict(self) -> dict[str, Any]:
@@ -314,8 +299,30 @@ class Scenario:
         }
 
     def replace(self, **changes: Any) -> Scenario:
-        """A copy with fields changed (validated again)."""
+        """A copy with fields changed (validated again: an event past a shortened duration is refused)."""
         return dataclasses.replace(self, **changes)
+
+    def truncate(self, duration: float, **changes: Any) -> Scenario:
+        """The first ``duration`` seconds of this episode (other fields changed as :meth:`replace`).
+
+        Events not started by then are dropped; the others keep their windows, cut by the episode's end.
+        """
+        events = tuple(e for e in self.events if e.start < duration)
+        return dataclasses.replace(self, duration=duration, events=events, **changes)
+
+
+def read_data_file(path: Path) -> Any:
+    """The document in a ``.json``, ``.yaml`` or ``.yml`` file; ``ValueError`` naming the file if it is not valid."""
+    try:
+        text = Path(path).read_text()
+    except (OSError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path}: cannot be read ({err})") from None
+    if Path(path).suffix.lower() == ".json":
+        try:
+            return json.loads(text)
+        except ValueError as err:
+            raise ValueError(f"{path}: not valid JSON: {err}") from None
+    return load_yaml(text, str(path))
 
 
 def load_scenario(source: str | Path) -> Scenario:
@@ -329,17 +336,11 @@ def load_scenario(source: str | Path) -> Scenario:
         path = builtin
     if not path.is_file():
         raise ValueError(f"scenario file {str(path)!r} does not exist")
-    text = path.read_text()
-    if path.suffix.lower() == ".json":
-        spec = json.loads(text)
-    else:
-        import yaml
-
-        spec = yaml.safe_load(text)
     try:
-        return Scenario.from_dict(spec)
+        return Scenario.from_dict(read_data_file(path))
     except ValueError as err:
-        raise ValueError(f"{path}: {err}") from None
+        message = str(err)
+        raise ValueError(message if message.startswith(str(path)) else f"{path}: {message}") from None
 
 
 def builtin_scenarios() -> list[str]:

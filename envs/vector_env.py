@@ -84,7 +84,7 @@ class LeaderFollowerVectorEnv(gym.vector.VectorEnv):
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step every episode; those that ended on the previous step are reset instead."""
         n = self.core.num_robots
-        acts = check_action(actions, (self.num_envs, 2 * n), "LeaderFollowerVectorEnv")
+        acts = check_action(actions, (self.num_envs, 2 * n), "LeaderFollowerVectorEnv", batch="env")
         self.core.action[...] = acts.reshape(self.num_envs, n, 2)
         self.core.advance()
         reward = self.core.reward.sum(axis=1)

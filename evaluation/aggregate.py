@@ -10,6 +10,7 @@ resamples, fixed seed) over episodes.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -33,6 +34,15 @@ def bootstrap_ci(x: Sequence[float] | np.ndarray, statistic: str = "iqm", seed: 
     if x.size == 1 or np.all(x == x[0]):
         return float(x[0]), float(x[0])
     fn = (lambda a, axis: stats.trim_mean(a, 0.25, axis=axis)) if statistic == "iqm" else np.mean
+    with warnings.catch_warnings():
+        # Few or tied values make BCa's acceleration degenerate: scipy warns and returns NaN, which the
+        # percentile fallback below handles; the warning would only alarm the user.
+        warnings.simplefilter("ignore", stats.DegenerateDataWarning)
+        warnings.simplefilter("ignore", RuntimeWarning)  # the NaN arithmetic of that degenerate case
+        return _bootstrap(x, fn, seed)
+
+
+def _bootstrap(x: np.ndarray, fn: Any, seed: int) -> tuple[float, float]:
     res = stats.bootstrap((x,), fn, confidence_level=CONFIDENCE, n_resamples=RESAMPLES, method="BCa",
                           random_state=np.random.default_rng(seed), vectorized=True, axis=-1)
     lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)

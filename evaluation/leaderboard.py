@@ -117,13 +117,15 @@ def csv_text(rows: list[dict[str, Any]], suite: str) -> str:
 
 def rich_table(rows: list[dict[str, Any]], suite: str) -> Any:
     """The table as a ``rich.table.Table`` for the terminal."""
+    from rich.markup import escape
     from rich.table import Table
 
     cols = _columns(rows)
-    t = Table(title=f"{suite}: primary score = {PRIMARY_SCORE_TEXT}", caption=UNITS, title_justify="left")
+    t = Table(title=escape(f"{suite}: primary score = {PRIMARY_SCORE_TEXT}"), caption=escape(UNITS),
+              title_justify="left")
     for c in cols:
         t.add_column(HEADERS[c], justify="left" if c in ("policy", "kind", "training") else "right")
     for r in rows:
         name = r["policy"] + ("*" if r["policy"] == "oracle" else "")
-        t.add_row(*(name if c == "policy" else _fmt(r[c], c) for c in cols))
+        t.add_row(*(escape(name) if c == "policy" else escape(_fmt(r[c], c)) for c in cols))
     return t

@@ -32,6 +32,10 @@ from envs.core import LeaderFollowerCore
 from envs.reference import wheel_reference
 from envs.scenarios import Scenario
 
+_PAIRS = ("omega", "target", "ref", "curve", "tau", "estimate", "lumped", "identifier")
+#: float32 values logged per robot and control step: the (R, L) pairs above and the pose (x, y, θ).
+LOGGED_FLOATS_PER_ROBOT = 2 * len(_PAIRS) + 3
+
 
 @dataclasses.dataclass
 class Trajectory:
@@ -80,8 +84,7 @@ def rollout(policy: Controller, scenarios: Sequence[Scenario], seeds: Sequence[i
     T = int(core.num_steps.max())
     N = core.num_robots
     shape = (T + 1, B, N, 2)
-    log = {k: np.full(shape, np.nan, np.float32) for k in ("omega", "target", "ref", "curve", "tau", "estimate",
-                                                            "lumped", "identifier")}
+    log = {k: np.full(shape, np.nan, np.float32) for k in _PAIRS}
     pose = np.full((T + 1, B, N, 3), np.nan, np.float32)
     curves = core.curve.copy()
     failed = np.zeros(B, dtype=bool)

@@ -55,7 +55,6 @@ MARGIN_SCORE = 0.135  # rad/s: nominal FL with k = 20 on the paper scenario (MOD
 GRIDS: dict[str, dict[str, list[float]]] = {
     "nominal-fl": {"k": [5, 10, 15, 20, 25, 30]},
     "neurorobust": {"k": [10, 20, 30], "lam": [25, 50, 75], "gamma": [1000, 2500, 5000, 10000]},
-    "neurorobust-paper": {"k": [10, 20, 30], "lam": [25, 50, 75], "gamma": [1000, 2500, 5000, 10000]},
     "neurorobust-sp": {"k": [10, 20, 30], "lam": [25, 50, 75], "gamma": [0.1, 0.25, 0.5, 1.0]},
     "pid": {"kp": [10, 20, 30], "ki": [25, 100, 225, 400], "kd": [0.0, 0.02]},
     "adrc": {"omega_c": [10, 20, 30], "omega_o": [40, 80, 160, 240]},

@@ -22,7 +22,7 @@ def main() -> None:
             continue
         pattern = re.compile(rf"<!-- table:{suite} -->.*?<!-- /table:{suite} -->", re.S)
         block = f"<!-- table:{suite} -->\n{board.read_text().strip()}\n<!-- /table:{suite} -->"
-        text = pattern.sub(lambda _m, block=block: block, text)
+        text = pattern.sub(block.replace("\\", "\\\\"), text)  # the block literally (escape backslashes)
     readme.write_text(text)
 
 

@@ -1,6 +1,5 @@
 """RL agents: short training runs, determinism, resume, the SB3 adapter, shipped models and hashes."""
 
-import dataclasses
 import json
 import shutil
 import signal
@@ -13,10 +12,10 @@ import numpy as np
 import pytest
 import torch
 
-import agents
 import evaluate
+from agents import settings
 from agents.loading import load_policy, sha256, shipped
-from agents.training import TrainConfig, train
+from agents.training import TrainConfig, resume_config, train
 from agents.vec_env import AgentVecEnv
 from envs.scenarios import paper_scenario
 from evaluation.rollout import rollout
@@ -35,10 +34,10 @@ def _config(tmp_path, algo, name, **kw):
 
 
 def _params(run):
-    from agents.training import _algo_class
+    from agents.algorithms import algo_class
 
     meta = json.loads((run / "meta.json").read_text())
-    return _algo_class(meta["algo"]).load(str(run / "model.zip"), device="cpu").policy.state_dict()
+    return algo_class(meta["algo"]).load(str(run / "model.zip"), device="cpu").policy.state_dict()
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac", "td3"])
@@ -50,7 +49,7 @@ def test_short_training_run_writes_a_complete_run_folder(tmp_path, algo):
     for f in ("model.zip", "vecnormalize.pkl", "best_model.zip", "validation.json"):
         assert (run / f).is_file(), f
     policy = load_policy(algo, run)
-    traj = rollout(policy, [paper_scenario().replace(duration=1.0)])
+    traj = rollout(policy, [paper_scenario().truncate(1.0)])
     assert traj.omega.shape[2] == 2 and np.isfinite(traj.tau[1:]).all()
 
 
@@ -78,9 +77,9 @@ def test_killed_run_resumes_from_its_checkpoint(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert not (tmp_path / "killed" / "model.zip").exists()  # killed before the end
-    from agents.training import _latest_checkpoint
+    from agents.runs import complete_checkpoints, read_meta
 
-    ckpt, step = _latest_checkpoint(tmp_path / "killed")
+    step = complete_checkpoints(tmp_path / "killed", read_meta(tmp_path / "killed"))[0]
     assert 0 < step < 3000
     subprocess.run(cmd + ["--resume", str(tmp_path / "killed")], cwd=ROOT, check=True, stdout=subprocess.DEVNULL,
                    timeout=300)
@@ -105,7 +104,7 @@ def test_residual_policy_is_bounded_around_its_base(tmp_path):
     import controllers
 
     base = controllers.make("neurorobust")
-    scenario = [paper_scenario().replace(duration=0.5)]
+    scenario = [paper_scenario().truncate(0.5)]
     env_obs = AgentVecEnv(1, scenario[0], "shared").core.obs
     policy.reset()
     base.reset()
@@ -118,7 +117,7 @@ def test_leader_and_follower_modes_are_driven_by_a_controller(tmp_path):
         run = train(_config(tmp_path, "ppo", f"mode_{agent}", agent=agent))
         meta = json.loads((run / "meta.json").read_text())
         assert meta["agent"] == agent and meta["driver"] == "neurorobust"
-        traj = rollout(load_policy("ppo", run), [paper_scenario().replace(duration=0.5)])
+        traj = rollout(load_policy("ppo", run), [paper_scenario().truncate(0.5)])
         assert not traj.failed[0]
 
 
@@ -149,7 +148,7 @@ def test_evaluate_takes_a_run_folder(tmp_path, capsys):
     scen = tmp_path / "short.yaml"
     import yaml
 
-    scen.write_text(yaml.safe_dump(paper_scenario().replace(name="short", duration=1.0).as_dict()))
+    scen.write_text(yaml.safe_dump(paper_scenario().truncate(1.0, name="short").as_dict()))
     assert evaluate.main(["--policy", f"ppo:{run}", "--scenario", str(scen), "--quiet", "--figures", "none"]) == 0
     assert f"ppo:{run}" in capsys.readouterr().out
     with pytest.raises(SystemExit, match="does not exist"):
@@ -164,9 +163,9 @@ def test_shipped_models_load_verified_and_run(name):
 
     assert name in controllers.available()
     policy = controllers.make(name)
-    traj = rollout(policy, [paper_scenario().replace(duration=2.0)])
+    traj = rollout(policy, [paper_scenario().truncate(2.0)])
     assert not traj.failed[0]
-    assert agents.ALLOW_UNVERIFIED is False
+    assert settings.ALLOW_UNVERIFIED is False
 
 
 def test_resume_skips_a_checkpoint_cut_short_by_a_kill(tmp_path):
@@ -178,7 +177,10 @@ def test_resume_skips_a_checkpoint_cut_short_by_a_kill(tmp_path):
     (run / "checkpoints" / f"ckpt_vecnormalize_{newest}_steps.pkl").unlink()  # killed before it was written
     (run / "checkpoints" / f"ckpt_replay_buffer_{previous}_steps.pkl").write_bytes(b"cut short")  # half-written
     (run / "model.zip").unlink()
-    resumed = train(dataclasses.replace(config, resume=run, timesteps=1600))
+    meta = json.loads((run / "meta.json").read_text())
+    meta["status"] = "training"  # as a run killed before its end leaves it
+    (run / "meta.json").write_text(json.dumps(meta))
+    resumed = train(resume_config(run))
     meta = json.loads((resumed / "meta.json").read_text())
     older = sorted(int(p.name.split("_")[1]) for p in ckpts)[-3]
-    assert meta["resumed_from"] == [older] and meta["steps_done"] >= 1600
+    assert meta["resumed_from"] == [older] and meta["steps_done"] >= 1200

@@ -72,7 +72,7 @@ def test_nominal_fl_with_model_section_7_gain_reproduces_its_numbers():
     assert 0.005 < np.nanmax(np.abs(traj.tau)) < 0.007  # peak torques ≈ 6 mN·m
 
 
-@pytest.mark.parametrize("name", ["neurorobust", "neurorobust-paper", "neurorobust-sp"])
+@pytest.mark.parametrize("name", ["neurorobust", "neurorobust-sp"])
 def test_neurorobust_beats_nominal_fl_by_four_and_estimates_b(paper_runs, name):
     ours, base = rmse_per_agent(paper_runs[name]), rmse_per_agent(paper_runs["nominal-fl"])
     assert np.all(ours <= 0.25 * base), (ours, base)  # leader and follower
@@ -86,15 +86,19 @@ def test_neurorobust_beats_nominal_fl_by_four_and_estimates_b(paper_runs, name):
 
 
 def test_neurorobust_is_the_paper_form():
-    from controllers.neurorobust import NeuroRobustPaper
+    from controllers.rhonn import RHONN
 
-    assert isinstance(controllers.make("neurorobust"), NeuroRobustPaper)
+    policy = controllers.make("neurorobust")
+    policy.act(np.zeros((1, 1, 8)) + 5.0)
+    assert isinstance(policy.net, RHONN) and policy.net.form == "paper"
+    assert controllers.make("neurorobust-paper").options == policy.options  # an alias, not a second policy
+    assert "neurorobust-paper" not in registry.available(aliases=False)
 
 
 @pytest.mark.parametrize("name", MODEL_BASED)
 def test_reset_gives_identical_episodes(name):
     policy = controllers.make(name)
-    scenario = sample_scenario(5).replace(duration=3.0)
+    scenario = sample_scenario(5).truncate(3.0)
     a = rollout(policy, [scenario])
     b = rollout(policy, [scenario])
     for field in ("omega", "tau", "estimate"):
@@ -108,7 +112,7 @@ def _same(batch, single, b):
 
 
 def test_batch_of_1000_randomized_scenarios_equals_one_at_a_time():
-    scenarios = [sample_scenario(s).replace(duration=1.0) for s in range(1000)]
+    scenarios = [sample_scenario(s).truncate(1.0) for s in range(1000)]
     policy = controllers.make("neurorobust")
     batch = rollout(policy, scenarios)
     for b, s in enumerate(scenarios):
@@ -117,7 +121,7 @@ def test_batch_of_1000_randomized_scenarios_equals_one_at_a_time():
 
 @pytest.mark.parametrize("name", [n for n in MODEL_BASED if n != "neurorobust"])
 def test_batch_equals_single_for_every_controller(name):
-    scenarios = [sample_scenario(s).replace(duration=1.0) for s in range(40)]
+    scenarios = [sample_scenario(s).truncate(1.0) for s in range(40)]
     policy = controllers.make(name)
     batch = rollout(policy, scenarios)
     for b in range(0, 40, 3):

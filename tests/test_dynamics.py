@@ -7,7 +7,8 @@ from scipy.integrate import solve_ivp
 from envs.core import LeaderFollowerCore
 from envs.dynamics import drift, input_matrix, kinetic_energy, rk4_step, wheel_accel
 from envs.params import PlantParams
-from envs.scenarios import Reference, paper_scenario
+from envs.reference_kinds import reference_from_mapping
+from envs.scenarios import paper_scenario
 
 P = PlantParams.paper_nominal()
 
@@ -140,7 +141,7 @@ def test_pose_integration_matches_solve_ivp():
 
 
 def test_straight_line_kinematics():
-    ref = Reference.from_mapping({"kind": "constant", "wheel_speeds": [5.0, 5.0]})
+    ref = reference_from_mapping({"kind": "constant", "wheel_speeds": [5.0, 5.0]})
     scenario = paper_scenario().replace(reference=ref, events=(), duration=3.0)
     core = LeaderFollowerCore(scenario, 1)
     core.reset(seeds=[0])

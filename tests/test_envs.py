@@ -70,7 +70,7 @@ def test_two_rollouts_from_one_seed_are_identical_bit_for_bit():
 
 
 def test_batch_equals_single_episodes():
-    scenarios = [sample_scenario(s).replace(duration=3.0, measurement_delay=s % 3) for s in range(6)]
+    scenarios = [sample_scenario(s).truncate(3.0, measurement_delay=s % 3) for s in range(6)]
     acts = np.random.default_rng(1).uniform(-0.3, 0.3, size=(300, 6, 4)).astype(np.float32)
     vec = LeaderFollowerVectorEnv(6, scenarios)
     obs, _ = vec.reset(seed=[100 + s for s in range(6)])
@@ -92,7 +92,7 @@ def test_batch_equals_single_episodes():
 
 
 def test_parallel_kernel_equals_serial_kernel():
-    scenarios = [sample_scenario(s).replace(duration=1.0) for s in range(300)]
+    scenarios = [sample_scenario(s).truncate(1.0) for s in range(300)]
     acts = np.random.default_rng(2).uniform(-0.2, 0.2, size=(100, 300, 2, 2))
     big = LeaderFollowerCore(scenarios, 300)  # above the threshold: multi-threaded kernel
     assert big._step_kernel is not LeaderFollowerCore(scenarios[:1], 1)._step_kernel
@@ -156,7 +156,7 @@ def test_follower_reference_is_leader_measurement_and_filtered_derivative():
 
 def test_measurement_delay_and_noise():
     delay = 3
-    scenario = paper_scenario().replace(measurement_delay=delay, duration=20.0)
+    scenario = paper_scenario().truncate(20.0, measurement_delay=delay)
     core = LeaderFollowerCore(scenario, 1)
     core.reset(seeds=[0])
     true_hist, seen = [core.state[0, 0, :2].copy()], []
@@ -182,7 +182,8 @@ def test_measurement_delay_and_noise():
     (np.array([np.inf, 0.0]), "NaN or inf"),
     (np.zeros(3, np.float32), "shape"),
     (np.zeros(2, np.int64), "dtype"),
-    ("go", "dtype"),
+    ("go", "must be an array"),
+    ([[0.0, 0.0], [0.0]], "must be an array"),
 ])
 def test_bad_actions_raise_and_leave_state(bad, message):
     env = parallel_env()
@@ -190,12 +191,49 @@ def test_bad_actions_raise_and_leave_state(bad, message):
     good = np.zeros(2, np.float32)
     env.step({"leader": good, "follower_1": good})
     before = (env.core.state.copy(), env.core.obs.copy(), env.core.step_count.copy(), env.core.filt.copy())
-    with pytest.raises(ValueError, match=f"follower_1.*{message}|{message}.*follower_1|follower_1: .*"):
+    with pytest.raises(ValueError, match=f"^follower_1: .*{message}"):
         env.step({"leader": good, "follower_1": bad})
     after = (env.core.state, env.core.obs, env.core.step_count, env.core.filt)
     for x, y in zip(before, after, strict=True):
         assert np.array_equal(x, y)
     env.step({"leader": good, "follower_1": good})  # still usable
+
+
+def test_aec_refuses_a_bad_action_at_the_step_of_the_agent_that_acts():
+    from envs.leader_follower import raw_env
+
+    env = raw_env()
+    env.reset(seed=0)
+    assert env.agent_selection == "leader"
+    with pytest.raises(ValueError, match="^leader: action contains NaN"):
+        env.step(np.array([np.nan, 0.0], np.float32))
+    assert env.agent_selection == "leader"  # nothing was buffered: the leader acts again
+    good = np.zeros(2, np.float32)
+    env.step(good)
+    env.step(good)  # the follower's step runs the cycle; no stale NaN surfaces here
+    assert env.agent_selection == "leader" and np.isfinite(env.observe("follower_1")).all()
+
+
+def test_parallel_step_takes_a_dict_only():
+    env = parallel_env()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="must be a dict"):
+        env.step([np.zeros(2, np.float32)] * 2)
+
+
+def test_batched_nan_names_the_env_index():
+    from envs.vector_env import LeaderFollowerSB3VecEnv, LeaderFollowerVectorEnv
+
+    venv = LeaderFollowerVectorEnv(4)
+    venv.reset(seed=0)
+    actions = np.zeros((4, 4), np.float32)
+    actions[2, 1] = np.nan
+    with pytest.raises(ValueError, match="env 2 contains NaN"):
+        venv.step(actions)
+    sb3 = LeaderFollowerSB3VecEnv(4)
+    sb3.reset()
+    with pytest.raises(ValueError, match="env 2 contains NaN"):
+        sb3.step(actions)
 
 
 def test_unknown_or_missing_agent_is_named():
@@ -228,7 +266,7 @@ def test_gym_and_vector_bad_input():
 
 
 def test_step_after_end_raises():
-    env = parallel_env(scenario=paper_scenario().replace(duration=0.05))
+    env = parallel_env(scenario=paper_scenario().truncate(0.05))
     env.reset(seed=0)
     acts = {a: np.zeros(2, np.float32) for a in env.agents}
     for _ in range(5):
@@ -236,7 +274,7 @@ def test_step_after_end_raises():
     assert all(trunc.values()) and not any(term.values()) and env.agents == []
     with pytest.raises(RuntimeError, match="reset"):
         env.step(acts)
-    genv = LeaderFollowerEnv(paper_scenario().replace(duration=0.02))
+    genv = LeaderFollowerEnv(paper_scenario().truncate(0.02))
     with pytest.raises(RuntimeError, match="reset"):
         genv.step(np.zeros(4, np.float32))
 
@@ -258,7 +296,7 @@ def test_divergence_terminates_with_reason_and_no_nan():
 
 
 def test_vector_env_autoreset_next_step_and_sb3_same_step():
-    short = paper_scenario().replace(duration=0.03)
+    short = paper_scenario().truncate(0.03)
     vec = LeaderFollowerVectorEnv(2, short)
     first, _ = vec.reset(seed=0)
     a = np.zeros((2, 4), np.float32)

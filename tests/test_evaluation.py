@@ -82,7 +82,7 @@ def test_atomic_write_keeps_the_old_file_when_writing_fails(tmp_path, monkeypatc
 def _short_scenarios(tmp_path, n=4):
     files = []
     for i in range(n):
-        spec = paper_scenario().replace(name=f"short-{i}", duration=2.0 + i, sensor_noise=0.01 * i).as_dict()
+        spec = paper_scenario().truncate(2.0 + i, name=f"short-{i}", sensor_noise=0.01 * i).as_dict()
         path = tmp_path / f"short_{i}.yaml"
         path.write_text(yaml.safe_dump(spec))
         files.append(path)
@@ -143,7 +143,7 @@ class _Wild:
 def test_a_diverging_policy_is_reported_failed_and_the_run_goes_on(tmp_path):
     registry.register("test-wild", _Wild, kind="test")
     try:
-        suite = Suite("t", 0, "test", (SuiteEntry(paper_scenario().replace(duration=5.0, omega_max=30.0)),))
+        suite = Suite("t", 0, "test", (SuiteEntry(paper_scenario().truncate(5.0, omega_max=30.0)),))
         runner = Runner(RunConfig(["test-wild", "nominal-fl"], [suite], out=tmp_path))
         records = runner.run()
         wild = [r for r in records if r["policy"] == "test-wild"]

@@ -76,9 +76,24 @@ def test_unknown_keys_are_refused_by_name(tmp_path, patch, key):
     ({"measurement_delay": 1.5}, "integer"),
     ({"events": [{"start": 5, "end": 2}]}, "start < end"),
     ({"events": [{"start": 1, "end": 2, "agents": ["follower_7"]}]}, "follower_7"),
-    ({"reference": {"kind": "line", "speed": 0.0}}, "slows"),
+    ({"reference": {"kind": "line", "speed": 0.0}}, "speed must be > 0"),
+    ({"reference": {"kind": "lissajous", "amplitude": [1.0, 0.5], "frequency": [0.2, 0.2]}}, "slows"),
     ({"reference": {"kind": "spiral"}}, "spiral"),
     ({"torque_limit": "a lot"}, "torque_limit"),
+    # the malformed inputs of the seams review: each a one-line ValueError naming the problem
+    ({"followers": [1]}, "followers must be an integer"),
+    ({"followers": "two"}, "followers must be an integer"),
+    ({"events": [5]}, r"events\[0\] must be a mapping"),
+    ({"events": 5}, "events must be a list"),
+    ({"reference": 5}, "reference must be a mapping"),
+    ({"params": 5}, "params must be a mapping"),
+    ({"events": [{"start": 1, "end": 2, "agents": 7}]}, "agents must be"),
+    ({"events": [{"start": 1, "end": 2, "agents": "everyone"}]}, "everyone"),
+    ({"events": [{"start": 1, "end": 2, "params": {"M": "heavy"}}]}, "params.M must be a number"),
+    ({"events": [{"start": 70, "end": 80}]}, "after the episode ends"),
+    ({"measurement_delay": 6000}, "not shorter than the episode"),
+    ({"reference": {"kind": "circle", "radius": -1.0, "angular_rate": 0.2}}, "radius must be > 0"),
+    ({"reference": {"kind": "lissajous", "amplitude": [1.0, "x"], "frequency": [0.2, 0.4]}}, "amplitude"),
 ])
 def test_bad_values_get_clear_errors(patch, message):
     spec = yaml.safe_load(HAND_WRITTEN)
@@ -126,3 +141,41 @@ def test_training_sampler_never_draws_heldout_seeds():
     rng = np.random.default_rng(0)
     seeds = [sampler(rng).seed for _ in range(50)]
     assert all(s < HELDOUT_SEEDS.start for s in seeds)
+
+
+def test_objects_built_in_code_are_validated_like_files():
+    from envs.reference_kinds import Circle, Lissajous
+    from envs.scenarios import Event
+
+    with pytest.raises(ValueError, match="start < end"):
+        Event(5.0, 2.0)
+    with pytest.raises(ValueError, match="unknown plant parameter"):
+        Event(1.0, 2.0, params=(("mass", 3.0),))
+    with pytest.raises(ValueError, match="disturbance"):
+        Event(1.0, 2.0, disturbance=(float("nan"), 0.0))
+    with pytest.raises(ValueError, match="amplitude"):
+        Lissajous(amplitude=(1.0, float("inf")))
+    with pytest.raises(ValueError, match="angular_rate"):
+        Circle(radius=1.0, angular_rate=0.0)
+    with pytest.raises(ValueError, match="after the episode ends"):
+        paper_scenario().replace(events=(Event(70.0, 80.0),))
+    assert Event(1, 2, agents=["leader"]).agents == ("leader",)  # lists become tuples: hashable, frozen
+
+
+def test_a_yaml_alias_bomb_is_refused_before_it_expands(tmp_path):
+    lines = ["name: bomb", "a: &a [x, x, x, x, x, x, x, x, x]"]
+    for i in range(1, 9):
+        prev, cur = chr(ord("a") + i - 1), chr(ord("a") + i)
+        lines.append(f"{cur}: &{cur} [" + ", ".join([f"*{prev}"] * 9) + "]")
+    path = tmp_path / "bomb.yaml"
+    path.write_text("\n".join(lines) + "\n")
+    assert path.stat().st_size < 600
+    with pytest.raises(ValueError, match="aliases"):
+        load_scenario(path)
+
+
+def test_a_broken_json_file_is_named(tmp_path):
+    path = tmp_path / "broken.json"
+    path.write_text('{"name": "x", "duration": ')
+    with pytest.raises(ValueError, match=r"broken\.json: not valid JSON"):
+        load_scenario(path)
