@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.algorithms import ALGORITHMS
-from agents.cli_types import nonnegative_int, positive_float, positive_int
+from evaluation.cli_args import OneLineParser, nonnegative_int, positive_float, positive_int
 
 #: Flags whose value, when given, becomes a TrainConfig field of the same name.
 _FIELDS = ("algo", "agent", "residual", "residual_scale", "driver", "scenario", "suite", "timesteps", "seed",
@@ -32,7 +32,7 @@ _FIELDS = ("algo", "agent", "residual", "residual_scale", "driver", "scenario", 
 
 def parser() -> argparse.ArgumentParser:
     """The command line (defaults are None so that resume can tell a given flag from a default)."""
-    p = argparse.ArgumentParser(prog="lf-train", description=__doc__,
+    p = OneLineParser(prog="lf-train", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algo", choices=list(ALGORITHMS), help="default sac")
     p.add_argument("--agent", choices=["leader", "follower", "shared"], help="default shared")

@@ -74,10 +74,21 @@ def reference_pose(t: Any, curve: Any) -> tuple[Any, Any, Any]:
     return x, y, np.arctan2(yd, xd)
 
 
-def min_speed(curve: np.ndarray, duration: float, dt: float) -> tuple[float, float]:
-    """Smallest reference speed vd [m/s] on the grid 0, dt, …, duration and the time it occurs."""
-    t = np.arange(0.0, duration + 0.5 * dt, dt)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        v = unicycle_reference(t, np.asarray(curve, dtype=float))[0]
-    i = int(np.argmin(v))
-    return float(v[i]), float(t[i])
+def min_speed(curve: np.ndarray, duration: float, dt: float, chunk: int = 1_000_000) -> tuple[float, float]:
+    """Smallest reference speed vd [m/s] on the grid 0, dt, …, duration and the time it occurs.
+
+    Evaluated ``chunk`` grid points at a time, so memory stays bounded for long episodes.
+    """
+    n = int(round(duration / dt)) + 1
+    curve = np.asarray(curve, dtype=float)
+    best, when = np.inf, 0.0
+    for start in range(0, n, chunk):
+        t = np.arange(start, min(n, start + chunk)) * dt
+        with np.errstate(invalid="ignore", divide="ignore"):
+            v = unicycle_reference(t, curve)[0]
+        i = int(np.argmin(v))
+        if not v[i] >= best:  # NaN (vd = 0 exactly) counts as the slowest
+            best, when = float(v[i]), float(t[i])
+            if not np.isfinite(best):
+                break
+    return best, when

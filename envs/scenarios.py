@@ -49,6 +49,10 @@ DATA_DIR = Path(__file__).with_name("data")
 #: Slowest reference speed accepted [m/s]: the wheel reference is singular at vd = 0.
 MIN_REFERENCE_SPEED = 0.02
 
+#: Most control steps one episode may have (about 28 h at 100 Hz): beyond it the reference check and an
+#: evaluation's logs no longer fit this project's memory budget.
+MAX_STEPS = 10_000_000
+
 #: Agent groups an event may name instead of a list of agent names.
 AGENT_GROUPS = ("all", "leader", "followers")
 
@@ -206,6 +210,10 @@ class Scenario:
         if abs(steps - round(steps)) > 1e-6 * steps or round(steps) < 1:
             raise ValueError(f"{where}: duration {self.duration} must be a whole number of "
                              f"control steps of {self.control_dt}")
+        if self.num_steps > MAX_STEPS:
+            raise ValueError(f"{where}: duration {self.duration:g} s is {self.num_steps:,} control steps; at most "
+                             f"{MAX_STEPS:,} are supported (checking its reference alone would allocate "
+                             f"{self.num_steps * 8 / 1024**3:.1f} GiB)")
         for key in ("followers", "measurement_delay", "seed"):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or (key != "seed" and value < 0):

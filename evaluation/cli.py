@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from agents.cli_types import nonnegative_int, positive_int
+from evaluation.cli_args import OneLineParser, nonnegative_int, positive_int
 from evaluation.suites import available_suites
 
 PROG = "lf-evaluate"
@@ -29,7 +29,7 @@ PROG = "lf-evaluate"
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     """The command line."""
-    p = argparse.ArgumentParser(prog=PROG, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = OneLineParser(prog=PROG, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policy", required=True,
                    help="a registered name, ALGO:PATH (a trained model), module:Class (your controller), a "
                         "comma-separated list, or 'all' (every registered policy)")

@@ -69,23 +69,27 @@ def test_killed_run_resumes_from_its_checkpoint(tmp_path):
            "--checkpoint-freq", "400", "--eval-freq", "0", "--no-progress", "--no-tensorboard", "--out",
            str(tmp_path), "--name", "killed", "--hyperparams", "learning_starts=200", "batch_size=64"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    ckpts = tmp_path / "killed" / "checkpoints"
+    run = tmp_path / "killed"
     deadline = time.time() + 180
-    while time.time() < deadline and not list(ckpts.glob("ckpt_replay_buffer_*_steps.pkl")):
+    from agents.runs import complete_checkpoints, read_meta
+
+    while time.time() < deadline and not (run.is_dir() and (run / "meta.json").is_file()
+                                          and complete_checkpoints(run, read_meta(run))):
         time.sleep(0.1)
     time.sleep(0.5)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    assert not (tmp_path / "killed" / "model.zip").exists()  # killed before the end
-    from agents.runs import complete_checkpoints, read_meta
-
-    step = complete_checkpoints(tmp_path / "killed", read_meta(tmp_path / "killed"))[0]
-    assert 0 < step < 3000
-    subprocess.run(cmd + ["--resume", str(tmp_path / "killed")], cwd=ROOT, check=True, stdout=subprocess.DEVNULL,
-                   timeout=300)
-    meta = json.loads((tmp_path / "killed" / "meta.json").read_text())
-    assert meta["status"] == "done" and meta["steps_done"] >= 3000
-    assert meta["resumed_from"] == [step]
+    assert not (run / "model.zip").exists()  # killed before the end
+    killed = read_meta(run)
+    step = complete_checkpoints(run, killed)[0]
+    assert 0 < step < 3000 and killed["status"] == "training" and killed["wall_time_s"] > 0
+    # --resume alone: algorithm, target and configuration come from the run's meta.json
+    subprocess.run([sys.executable, str(ROOT / "train.py"), "--resume", str(run), "--no-progress"], cwd=ROOT,
+                   check=True, stdout=subprocess.DEVNULL, timeout=300)
+    meta = read_meta(run)
+    assert meta["status"] == "done" and meta["steps_done"] >= 3000 and meta["algo"] == "sac"
+    assert meta["resumed_from"] == [step] and meta["config"] == killed["config"]
+    assert meta["wall_time_s"] > killed["wall_time_s"]  # the killed segment's time is counted
 
 
 def test_adapter_acts_for_every_robot_in_one_batch(tmp_path):

@@ -1,0 +1,130 @@
+"""lf-evaluate at its seams: one-line errors before any simulation, output folders never silently mixed."""
+
+import json
+import re
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from agents.catalog import PRETRAINED
+from envs.scenarios import paper_scenario
+from evaluation import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _scenario(tmp_path, name="short", **changes):
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(paper_scenario().truncate(0.5, name=name, **changes).as_dict()))
+    return path
+
+
+def _evaluate(*args, timeout=120):
+    proc = subprocess.run([sys.executable, str(ROOT / "evaluate.py"), *args, "--quiet"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=timeout)
+    return proc
+
+
+def _one_line_error(proc, pattern):
+    assert proc.returncode != 0, proc.stdout
+    assert "Traceback" not in proc.stderr, proc.stderr
+    lines = [line for line in proc.stderr.strip().splitlines() if not line.startswith("usage:")]
+    assert len(lines) == 1 and re.search(pattern, lines[0]), proc.stderr
+
+
+@pytest.mark.parametrize("flags, pattern", [
+    (["--seeds", "0"], "--seeds: must be an integer >= 1"),
+    (["--chunk", "0"], "--chunk: must be an integer >= 1"),
+    (["--followers", "-1"], "--followers: must be an integer >= 0"),
+    (["--figures", "bogus"], r"--figures 'bogus'.*not among the evaluated policies"),
+    (["--policy", "no-such"], "unknown policy 'no-such'"),
+    (["--policy", "sac:/no/such/run"], "does not exist"),
+    (["--policy", "no_such_module:Thing"], "cannot import no_such_module"),
+    (["--policy", "foo:/x/y"], "expected ALGO:PATH"),
+    (["--resume", "--overwrite"], "not allowed with argument"),
+])
+def test_bad_flags_are_one_line_errors(tmp_path, flags, pattern):
+    args = ["--policy", "pid", "--scenario", str(_scenario(tmp_path))]
+    if "--policy" in flags:
+        args = args[2:]
+    _one_line_error(_evaluate(*args, *flags), pattern)
+
+
+@pytest.mark.parametrize("text, pattern", [
+    ("name: x\nfollowers: [1]\n", "followers must be an integer"),
+    ("name: x\nevents: [5]\n", r"events\[0\] must be a mapping"),
+    ("name: x\nreference: 5\n", "reference must be a mapping"),
+    ("name: x\nduration: 1.0e7\n", "10,000,000 are supported"),
+    ("name: x\nmeasurement_delay: 7000\n", "not shorter than the episode"),
+    ("name: x\nevents: [{start: 70, end: 80}]\n", "after the episode ends"),
+])
+def test_bad_scenario_files_are_one_line_errors(tmp_path, text, pattern):
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    _one_line_error(_evaluate("--policy", "pid", "--scenario", str(path)), r"bad\.yaml: .*" + pattern)
+
+
+def test_an_unwritable_out_fails_before_simulating(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    started = time.perf_counter()
+    proc = _evaluate("--policy", "pid", "--suite", "robustness", "--out", str(blocker / "sub"))
+    _one_line_error(proc, "is not writable")
+    assert time.perf_counter() - started < 60  # the robustness suite would take minutes
+
+
+def test_a_non_empty_out_is_refused_without_resume_or_overwrite(tmp_path):
+    scen = _scenario(tmp_path)
+    out = tmp_path / "out"
+    assert _evaluate("--policy", "pid", "--scenario", str(scen), "--out", str(out)).returncode == 0
+    (out / "figures" / "stale.png").write_bytes(b"old")
+    _one_line_error(_evaluate("--policy", "dob", "--scenario", str(scen), "--out", str(out)), "is not empty")
+    mine = out / "notes.txt"
+    mine.write_text("keep me")
+    assert _evaluate("--policy", "dob", "--scenario", str(scen), "--out", str(out), "--overwrite",
+                     "--figures", "none").returncode == 0
+    records = json.loads((out / "results.json").read_text())["records"]
+    assert {r["policy"] for r in records} == {"dob"}  # the earlier run's records are replaced, not mixed
+    assert not (out / "figures").exists() and mine.read_text() == "keep me"  # ours removed, the user's kept
+
+
+def test_resume_reruns_cells_whose_scenario_changed(tmp_path):
+    scen = _scenario(tmp_path, "edited")
+    out = tmp_path / "out"
+    assert _evaluate("--policy", "pid", "--scenario", str(scen), "--out", str(out)).returncode == 0
+    first = json.loads((out / "results.json").read_text())["records"]
+    _scenario(tmp_path, "edited", sensor_noise=0.0, measurement_delay=1)  # same name, other scenario
+    proc = _evaluate("--policy", "pid", "--scenario", str(scen), "--out", str(out), "--resume")
+    assert proc.returncode == 0 and "re-running 1 stale cell(s): edited seed 0" in proc.stdout
+    records = json.loads((out / "results.json").read_text())["records"]
+    assert len(records) == len(first) == 2  # leader and follower of the new scenario only
+    assert {r["scenario_hash"] for r in records} != {r["scenario_hash"] for r in first}
+    assert all(r["scenario_spec"]["measurement_delay"] == 1 for r in records)
+
+
+def test_resume_refuses_a_results_file_of_another_shape(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "results.json").write_text("[1, 2, 3]")
+    _one_line_error(_evaluate("--policy", "pid", "--scenario", str(_scenario(tmp_path)), "--out", str(out),
+                              "--resume"), "is not a results file of this project")
+
+
+def test_a_tampered_model_is_a_one_line_error(tmp_path):
+    folder = tmp_path / "ppo"
+    shutil.copytree(PRETRAINED / "ppo", folder)
+    with open(folder / "model.zip", "ab") as f:
+        f.write(b"tampered")
+    _one_line_error(_evaluate("--policy", f"ppo:{folder}", "--scenario", str(_scenario(tmp_path))),
+                    r"model\.zip: sha256 .* does not match")
+
+
+def test_the_console_table_keeps_its_units(tmp_path, capsys):
+    assert cli.main(["--policy", "pid", "--scenario", str(_scenario(tmp_path)), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "[rad/s]" in out.replace("\n", " ") or "rad/s" in out.split("primary score")[1][:200]
