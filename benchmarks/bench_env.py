@@ -16,17 +16,14 @@ import json
 import os
 import platform
 import statistics
-import sys
 import time
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from envs.leader_follower import parallel_env  # noqa: E402
-from envs.vector_env import LeaderFollowerVectorEnv  # noqa: E402
+from envs.leader_follower import parallel_env
+from envs.vector_env import LeaderFollowerVectorEnv
 
 
 def per_step_us(step, n: int) -> float:

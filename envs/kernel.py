@@ -355,8 +355,10 @@ def _step_impl(state: np.ndarray, base: np.ndarray, events: np.ndarray, curve: n
 
 
 # error_model="numpy": a division by zero gives inf/NaN (caught by the divergence check) instead
-# of a Python exception, and saves a branch per division.
-_OPTIONS = {"nogil": True, "error_model": "numpy"}
+# of a Python exception, and saves a branch per division.  cache=True: the compiled kernels are kept
+# on disk (numba's cache, keyed by the source and its inlined functions), so only the first process
+# after a change pays the JIT.
+_OPTIONS = {"nogil": True, "error_model": "numpy", "cache": True}
 reset_serial = njit(_reset_impl, parallel=False, **_OPTIONS)
 step_serial = njit(_step_impl, parallel=False, **_OPTIONS)
 reset_parallel = njit(_reset_impl, parallel=True, **_OPTIONS)

@@ -11,13 +11,10 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from agents.loading import PRETRAINED, sha256  # noqa: E402
-from evaluation.io import atomic_write_text  # noqa: E402
+from agents.loading import PRETRAINED, sha256
+from evaluation.io import atomic_write_text
 
 
 def main() -> None:

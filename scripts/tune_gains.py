@@ -29,21 +29,17 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import sys
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import yaml
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from controllers.base import ControlContext  # noqa: E402
-from controllers.registry import _CLASSES, GAINS_FILE  # noqa: E402
-from envs.scenarios import paper_scenario  # noqa: E402
-from evaluation.rollout import rollout  # noqa: E402
-from evaluation.scoring import episode_metrics  # noqa: E402
+from controllers.base import ControlContext
+from controllers.registry import _CLASSES, GAINS_FILE
+from envs.scenarios import paper_scenario
+from evaluation.rollout import rollout
+from evaluation.scoring import episode_metrics
 
 DT = 0.01
 TV_FACTOR = 3.0

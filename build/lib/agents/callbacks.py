@@ -1,0 +1,68 @@
+"""Training callbacks that keep a run folder's meta.json true while training runs.
+
+* :class:`WallClock`: the wall time of every segment of a run (killed ones included, up to
+  their last heartbeat);
+* :class:`Heartbeat`: rewrites ``wall_time_s`` and ``steps_done`` every
+  :data:`agents.training.HEARTBEAT_S` seconds;
+* :class:`HashedCheckpoints`: SB3's ``CheckpointCallback`` that records the sha256 of every
+  file of a checkpoint as soon as it is written (resume loads only verified checkpoints).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+
+from agents.runs import CHECKPOINTS, checkpoint_files, record_hashes, write_meta
+
+
+class WallClock:
+    """Seconds spent on a run: ``before`` (earlier segments) plus this segment so far."""
+
+    def __init__(self, before: float = 0.0) -> None:
+        self.before = before
+        self.start = time.monotonic()
+
+    def total(self) -> float:
+        """Wall time of the run so far [s]."""
+        return self.before + time.monotonic() - self.start
+
+
+class Heartbeat(BaseCallback):
+    """Rewrite meta.json's ``wall_time_s`` and ``steps_done`` every ``every`` seconds."""
+
+    def __init__(self, run: Path, meta: dict[str, Any], clock: WallClock, every: float | None = None) -> None:
+        super().__init__(verbose=0)
+        from agents.training import HEARTBEAT_S
+
+        self.run, self.meta, self.clock = run, meta, clock
+        self.every = HEARTBEAT_S if every is None else every
+        self._last = time.monotonic()
+
+    def _on_step(self) -> bool:
+        now = time.monotonic()
+        if now - self._last >= self.every:
+            self._last = now
+            self.meta.update(wall_time_s=self.clock.total(), steps_done=int(self.num_timesteps))
+            write_meta(self.run, self.meta)
+        return True
+
+
+class HashedCheckpoints(CheckpointCallback):
+    """``CheckpointCallback`` into ``run/checkpoints`` (prefix ``ckpt``) that hashes what it wrote."""
+
+    def __init__(self, run: Path, meta: dict[str, Any], clock: WallClock, save_freq: int,
+                 save_replay_buffer: bool, save_vecnormalize: bool) -> None:
+        super().__init__(save_freq, str(run / CHECKPOINTS), "ckpt", save_replay_buffer=save_replay_buffer,
+                         save_vecnormalize=save_vecnormalize)
+        self.run, self.meta, self.clock = run, meta, clock
+
+    def _on_step(self) -> bool:
+        result = super()._on_step()
+        if self.n_calls % self.save_freq == 0:
+            self.meta.update(wall_time_s=self.clock.total(), steps_done=int(self.num_timesteps))
+            record_hashes(self.run, self.meta, list(checkpoint_files(self.num_timesteps).values()))
+        return result

@@ -1,0 +1,115 @@
+"""Hyperparameter files (rl-baselines3-zoo convention) and the checks every value passes before training.
+
+``agents/hyperparams/<algo>.yml`` holds one block per env id; ``--hyperparams key=value``
+overrides a key, the value parsed as YAML.  Every key must be one the algorithm's constructor
+takes or one of this project's (:data:`PROJECT_KEYS`), and every value of a known key must have
+the right type and range, so that a typo or a bad value is refused by name before a run folder
+exists, not hours into training.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+from pathlib import Path
+from typing import Any
+
+from agents.algorithms import algo_class
+from envs.safe_yaml import load_yaml
+
+FOLDER = Path(__file__).with_name("hyperparams")
+ENV_ID = "LeaderFollower-v0"
+
+#: Keys of the hyperparameter files that are not constructor arguments of the algorithm.
+PROJECT_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "action_noise_std")
+
+#: Constructor arguments that training sets itself (seeded, CPU, logged to the run folder).
+_SET_BY_TRAINING = ("self", "env", "policy", "kwargs", "seed", "device", "verbose", "tensorboard_log",
+                    "_init_setup_model")
+
+_NORMALIZE_KEYS = ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "epsilon")
+
+
+def _number(lo: float, hi: float, lo_open: bool = False, hi_open: bool = False) -> Any:
+    def check(v: Any) -> str | None:
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            return "a finite number"
+        if (v <= lo if lo_open else v < lo) or (v >= hi if hi_open else v > hi):
+            return f"in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+        return None
+    return check
+
+
+def _integer(lo: int) -> Any:
+    def check(v: Any) -> str | None:
+        return None if isinstance(v, int) and not isinstance(v, bool) and v >= lo else f"an integer >= {lo}"
+    return check
+
+
+def _ent_coef(v: Any) -> str | None:
+    if isinstance(v, str) and (v == "auto" or v.startswith("auto_")):
+        return None
+    return _number(0.0, math.inf)(v)
+
+
+def _normalize(v: Any) -> str | None:
+    if isinstance(v, bool):
+        return None
+    if isinstance(v, dict) and set(v) <= set(_NORMALIZE_KEYS):
+        return None
+    return f"true, false or a mapping with keys from {list(_NORMALIZE_KEYS)}"
+
+
+_CHECKS: dict[str, Any] = {
+    "learning_rate": _number(0.0, math.inf, lo_open=True), "gamma": _number(0.0, 1.0, lo_open=True),
+    "gae_lambda": _number(0.0, 1.0), "tau": _number(0.0, 1.0, lo_open=True), "clip_range": _number(0.0, 1.0, True),
+    "max_grad_norm": _number(0.0, math.inf, lo_open=True), "vf_coef": _number(0.0, math.inf),
+    "action_noise_std": _number(0.0, math.inf), "ent_coef": _ent_coef, "normalize": _normalize,
+    "n_envs": _integer(1), "n_timesteps": _integer(1), "n_steps": _integer(2), "batch_size": _integer(1),
+    "n_epochs": _integer(1), "buffer_size": _integer(1), "learning_starts": _integer(0), "train_freq": _integer(1),
+    "gradient_steps": _integer(1), "policy_delay": _integer(1),
+    "policy": lambda v: None if isinstance(v, str) else "a policy name such as MlpPolicy",
+    "policy_kwargs": lambda v: None if isinstance(v, dict) else "a mapping",
+}
+
+
+def allowed_keys(algo: str) -> list[str]:
+    """Every key a hyperparameter file of ``algo`` may hold."""
+    params = inspect.signature(algo_class(algo).__init__).parameters
+    return sorted({*(p for p in params if p not in _SET_BY_TRAINING), *PROJECT_KEYS})
+
+
+def check_hyperparams(algo: str, hp: dict[str, Any], where: str = "hyperparameters") -> None:
+    """``ValueError`` naming the first unknown key or bad value of ``hp``."""
+    allowed = allowed_keys(algo)
+    unknown = sorted(set(hp) - set(allowed))
+    if unknown:
+        raise ValueError(f"{where}: unknown key(s) {unknown} for {algo}; allowed keys are {allowed}")
+    for key, value in hp.items():
+        check = _CHECKS.get(key)
+        problem = check(value) if check is not None else None
+        if problem:
+            raise ValueError(f"{where}: {key} must be {problem}, got {value!r}")
+
+
+def load_hyperparams(algo: str, overrides: dict[str, Any]) -> dict[str, Any]:
+    """The checked hyperparameters of ``algo`` for LeaderFollower-v0 with ``overrides`` applied."""
+    path = FOLDER / f"{algo}.yml"
+    if not path.is_file():
+        raise ValueError(f"no hyperparameters for algorithm {algo!r} ({path} is missing)")
+    data = load_yaml(path.read_text(), str(path))
+    if not isinstance(data, dict) or not isinstance(data.get(ENV_ID), dict):
+        raise ValueError(f"{path}: needs a mapping under {ENV_ID!r}")
+    hp = dict(data[ENV_ID])
+    check_hyperparams(algo, hp, str(path))
+    check_hyperparams(algo, overrides, "--hyperparams")
+    hp.update(overrides)
+    return hp
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``key=value`` with the value parsed as YAML (numbers, lists, mappings)."""
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip():
+        raise ValueError(f"hyperparameter override {text!r} must be key=value")
+    return key.strip(), load_yaml(value, f"--hyperparams {key.strip()}")

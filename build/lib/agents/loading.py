@@ -1,0 +1,100 @@
+"""Loading trained models: run folders, model zips (final, best, checkpoints) and the shipped models.
+
+An SB3 ``.zip`` and a ``VecNormalize`` ``.pkl`` are pickles: loading one runs code from it.
+Which files are loaded is decided by the run's ``meta.json`` alone, never by what else lies in
+the folder, and each is read once through :func:`agents.runs.read_verified` and unpickled from
+those very bytes.  A file whose sha256 is not recorded, or does not match, is refused unless the
+caller passes ``allow_unverified=True`` (``evaluate.py --allow-unverified-models``).
+
+What a path means:
+
+* a run or shipped folder: the model meta.json names (``policy_file``; ``model.zip`` when absent)
+  with its normalization;
+* ``model.zip`` / ``best_model.zip`` / ``checkpoints/ckpt_<N>_steps.zip``: that model, with the
+  normalization saved beside it at the same moment (``vecnormalize.pkl``,
+  ``best_vecnormalize.pkl``, ``ckpt_vecnormalize_<N>_steps.pkl``), hashes from the run's meta.json.
+
+A model trained with ``VecNormalize`` is never scored without it: a missing normalization file
+is an error.
+"""
+
+from __future__ import annotations
+
+import io
+import pickle
+import re
+from pathlib import Path
+from typing import Any
+
+from agents.catalog import PRETRAINED, budget, shipped
+from agents.policy import SB3Policy
+from agents.runs import META, read_meta, read_verified, sha256, sha256_bytes
+from controllers.base import ControlContext
+
+__all__ = ["PRETRAINED", "budget", "load_policy", "resolve_model", "sha256", "shipped"]
+
+_COMPANIONS = {"model.zip": "vecnormalize.pkl", "best_model.zip": "best_vecnormalize.pkl"}
+
+
+def _companion(model_rel: str) -> str:
+    """The normalization file saved with the model at ``model_rel`` (relative to the run folder)."""
+    name = Path(model_rel).name
+    if name in _COMPANIONS:
+        return str(Path(model_rel).with_name(_COMPANIONS[name]))
+    m = re.fullmatch(r"ckpt_(\d+)_steps\.zip", name)
+    if m:
+        return str(Path(model_rel).with_name(f"ckpt_vecnormalize_{m.group(1)}_steps.pkl"))
+    return str(Path(model_rel).with_name(Path(name).stem.replace("model", "vecnormalize") + ".pkl"))
+
+
+def resolve_model(path: Path) -> tuple[Path, str, dict[str, Any]]:
+    """(run folder, model path relative to it, the run's metadata) for a folder or a model zip.
+
+    The metadata is ``{}`` for a zip outside any run folder (nothing can then be verified).
+    """
+    path = Path(path)
+    if path.is_dir():
+        meta = read_meta(path)
+        return path, str(meta.get("policy_file", "model.zip")), meta
+    if path.suffix == ".zip" and path.is_file():
+        for folder in (path.parent, path.parent.parent):
+            if (folder / META).is_file():
+                return folder, str(path.resolve().relative_to(folder.resolve())), read_meta(folder)
+        return path.parent, path.name, {}
+    if not path.exists():
+        raise ValueError(f"{path} does not exist")
+    raise ValueError(f"{path} is neither a run folder nor a model .zip")
+
+
+def load_policy(name: str, path: Path, algo: str | None = None, context: ControlContext | None = None,
+                allow_unverified: bool = False) -> SB3Policy:
+    """An :class:`SB3Policy` from a run folder, a shipped folder or a model zip.
+
+    ``algo`` (the ``ALGO:`` of ``--policy ALGO:PATH``) must agree with the algorithm meta.json
+    records; it is required when there is no meta.json.
+    """
+    from agents.algorithms import algo_class
+
+    folder, model_rel, meta = resolve_model(path)
+    recorded = meta.get("algo")
+    if algo is not None and recorded is not None and algo != recorded:
+        raise ValueError(f"{path} was trained with {recorded!r} (meta.json), not {algo!r}; "
+                         f"use --policy {recorded}:{path}")
+    algo = recorded or algo
+    if algo is None:
+        raise ValueError(f"{path}: no meta.json says which algorithm made it; use --policy ALGO:PATH")
+    model_bytes = read_verified(folder, model_rel, meta, allow_unverified)
+    normalizer, norm_bytes = None, b""
+    norm_rel = _companion(model_rel)
+    normalized = bool((meta.get("hyperparams") or {}).get("normalize")) if meta else (folder / norm_rel).is_file()
+    if normalized:
+        if not (folder / norm_rel).is_file():
+            raise ValueError(f"{folder / model_rel} was trained with observation normalization but "
+                             f"{folder / norm_rel} is missing; refusing to score it without")
+        norm_bytes = read_verified(folder, norm_rel, meta, allow_unverified)
+        normalizer = pickle.loads(norm_bytes)  # noqa: S301 - the verified bytes
+    model = algo_class(algo).load(io.BytesIO(model_bytes), device="cpu")
+    policy = SB3Policy(name, model, normalizer, meta.get("agent", "shared"), meta.get("driver"),
+                       meta.get("residual"), float(meta.get("residual_scale", 0.0)), context)
+    policy.fingerprint = sha256_bytes(model_bytes + norm_bytes)[:16]
+    return policy

@@ -1,0 +1,83 @@
+"""A trained stable-baselines3 model behind the :class:`~controllers.base.Controller` Protocol.
+
+One ``predict`` call serves every learning robot of every episode.  Observation normalization
+(SB3 ``VecNormalize`` statistics saved with the model) is applied exactly as in training, with
+frozen statistics.  Robots the model does not drive are driven by the controller named in its
+metadata; a residual model adds its correction to its base controller's action.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+import controllers
+from agents.vec_env import controlled_robots
+from controllers.base import ControlContext, Controller
+
+
+class SB3Policy:
+    """Controller adapter of an SB3 model (see the module docstring).
+
+    Args:
+        name: the policy's name in the registry.
+        model: a loaded SB3 algorithm (PPO, SAC, TD3).
+        normalizer: the SB3 ``VecNormalize`` the model was trained with (its ``normalize_obs``
+            applies the statistics without updating them), or None.
+        agent: ``leader``, ``follower`` or ``shared`` (which robots the model drives).
+        driver: controller of the other robots; residual: base controller (or None);
+        residual_scale: β of the residual; context: control period and torque limit.
+    """
+
+    uses_ground_truth = False
+    fingerprint = ""
+    """sha256 prefix of the model's and normalizer's bytes (set by :func:`agents.loading.load_policy`)."""
+
+    def __init__(self, name: str, model: Any, normalizer: Any, agent: str, driver: str | None, residual: str | None,
+                 residual_scale: float,
+                 context: ControlContext | None = None) -> None:
+        self.name = name
+        self.model = model
+        self.normalizer = normalizer
+        self.agent = agent
+        context = context if context is not None else ControlContext()
+        self.driver: Controller | None = controllers.make(driver, context) if driver else None
+        self.base: Controller | None = controllers.make(residual, context) if residual else None
+        self.residual_scale = residual_scale
+        self.estimate: np.ndarray | None = None
+
+    def reset(self, seed: int | None = None) -> None:
+        """Reset the driver and the residual's base controller (the network has no state)."""
+        for c in (self.driver, self.base):
+            if c is not None:
+                c.reset(seed)
+        self.estimate = None
+
+    def normalize(self, rows: np.ndarray) -> np.ndarray:
+        """VecNormalize's observation transform with the frozen training statistics, as float32."""
+        out = rows if self.normalizer is None else self.normalizer.normalize_obs(rows)
+        return np.asarray(out, dtype=np.float32)
+
+    def act(self, obs: np.ndarray, truth: np.ndarray | None = None) -> np.ndarray:
+        """Normalized actions ``(B, n, 2)`` for observations ``(B, n, 8)``."""
+        obs = np.asarray(obs, dtype=np.float32)
+        B, n = obs.shape[:2]
+        robots = controlled_robots(self.agent, n)
+        full = np.zeros((B, n, 2))
+        if self.driver is not None and len(robots) < n:
+            full = np.asarray(self.driver.act(obs), dtype=float).copy()
+        rows = obs[:, robots]
+        base = None
+        if self.base is not None:
+            base = np.asarray(self.base.act(obs), dtype=float)
+            rows = np.concatenate([rows, base[:, robots].astype(np.float32)], axis=-1)
+            self.estimate = getattr(self.base, "estimate", None)
+        flat = self.normalize(rows.reshape(B * len(robots), -1))
+        action, _ = self.model.predict(flat, deterministic=True)
+        action = np.clip(np.asarray(action, dtype=float).reshape(B, len(robots), 2), -1.0, 1.0)
+        if base is not None:
+            full[:, robots] = np.clip(base[:, robots] + self.residual_scale * action, -1.0, 1.0)
+        else:
+            full[:, robots] = action
+        return full

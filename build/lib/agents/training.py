@@ -1,0 +1,333 @@
+"""Training RL policies with stable-baselines3 on the batched env (the logic behind ``train.py``).
+
+A run folder ``runs/<algo>_<agent>_<scenario>_s<seed>_<time>/`` (layout in :mod:`agents.runs`)
+is created only once the configuration, the environment and the model have been built, and
+never over an existing folder: a second run with the same ``--name`` is refused, and a start
+that fails before the first step leaves nothing behind.  Every pickle written into it is
+hashed into ``meta.json``, and ``meta.json`` records the configuration, the exact command,
+package versions, git commit, status, steps and wall time (updated while training runs, so a
+killed run still accounts for the time it spent).
+
+Resuming (``resume=RUN``) continues the run as it was configured: the configuration comes from
+its ``meta.json``, and a flag that would change it is refused by name.  It continues from the
+newest complete, verified checkpoint (weights, optimizer state, replay buffer, normalization
+statistics, step counter, best validation score); a finished run is refused, so a final model
+is never replaced by an older one.  The environments restart their episodes from seeds derived
+from the checkpoint's step and the RNG streams of torch and SB3 restart from the seed, so a
+resumed run is not bit for bit the uninterrupted one (the README says so); it trains to the
+same number of steps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import pickle
+import shlex
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.algorithms import ALGORITHMS, algo_class
+from agents.hyperparameters import load_hyperparams
+from agents.runs import (
+    OFF_POLICY,
+    checkpoint_files,
+    complete_checkpoints,
+    read_meta,
+    read_verified,
+    record_hashes,
+    write_meta,
+)
+from agents.vec_env import AGENT_MODES, AgentVecEnv
+from envs.randomize import PERTURBATION_FAMILY, VALIDATION_SEEDS, RandomScenarios, RandomScenarioSpec, sample_scenario
+from envs.scenarios import Scenario, load_scenario, paper_scenario
+from evaluation.io import provenance
+
+TRAIN_DURATION = 20.0  # s: randomized training episodes (events inside), shorter than the paper's 60 s, so
+# that a batch of episodes sees many scenarios; the reference, plant and perturbation ranges are the heldout family's
+
+
+@dataclasses.dataclass
+class TrainConfig:
+    """Options of one training run (``train.py`` flags mirror these fields)."""
+
+    algo: str = "sac"
+    """ppo, sac or td3."""
+    agent: str = "shared"
+    """leader, follower or shared (one policy for every robot)."""
+    residual: str | None = None
+    """Base controller of a residual policy (e.g. neurorobust), or None for plain RL."""
+    residual_scale: float = 0.05
+    """β: the residual's largest correction, in normalized action units."""
+    driver: str = "neurorobust"
+    """Controller of the robots that do not learn (agent leader/follower)."""
+    scenario: str = "random"
+    """'random' (domain randomization, the default), a built-in name or a scenario file."""
+    suite: str | None = None
+    """Train on a suite's scenarios instead (never 'heldout')."""
+    timesteps: int | None = None
+    """Environment steps (slot transitions); default from the hyperparameter file."""
+    seed: int = 0
+    """Seeds the model, the environments and the randomized scenarios."""
+    n_envs: int | None = None
+    """Episodes per batch; default from the hyperparameter file."""
+    hyperparams: dict[str, Any] = dataclasses.field(default_factory=dict)
+    """Overrides of agents/hyperparams/<algo>.yml."""
+    out: Path = Path("runs")
+    """Parent folder of run folders."""
+    name: str | None = None
+    """Run folder name (default: algo_agent_scenario_sSEED_TIME)."""
+    eval_freq: int = 20000
+    """Validation every this many steps (0: never)."""
+    eval_episodes: int = 8
+    """Validation scenarios (seeds from envs.randomize.VALIDATION_SEEDS)."""
+    checkpoint_freq: int = 20000
+    """Checkpoint every this many steps (0: never)."""
+    resume: Path | None = None
+    """A run folder to continue from its newest checkpoint."""
+    progress_bar: bool = True
+    """Show SB3's progress bar."""
+    tensorboard: bool = True
+    """Write TensorBoard logs."""
+    command: str = ""
+    """The command line that started the run (recorded)."""
+
+
+#: The fields that define a run: recorded in meta.json, taken from it on resume, never changed by it.
+DEFINING = ("algo", "agent", "residual", "residual_scale", "driver", "scenario", "suite", "timesteps", "seed",
+            "n_envs", "hyperparams", "eval_freq", "eval_episodes", "checkpoint_freq")
+
+#: Seconds between the updates of a running run's wall time and step count in meta.json.
+HEARTBEAT_S = 10.0
+
+
+def check_config(config: TrainConfig) -> None:
+    """``ValueError`` naming the first bad option (before anything is built)."""
+    if config.algo not in ALGORITHMS:
+        raise ValueError(f"--algo must be one of {', '.join(ALGORITHMS)}, got {config.algo!r}")
+    if config.agent not in AGENT_MODES:
+        raise ValueError(f"--agent must be one of {', '.join(AGENT_MODES)}, got {config.agent!r}")
+    for key in ("timesteps", "n_envs"):
+        value = getattr(config, key)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+            raise ValueError(f"--{key.replace('_', '-')} must be a positive integer, got {value!r}")
+    for key in ("eval_freq", "eval_episodes", "checkpoint_freq"):
+        value = getattr(config, key)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise ValueError(f"--{key.replace('_', '-')} must be an integer >= 0, got {value!r}")
+    if not (config.residual_scale > 0 and np.isfinite(config.residual_scale)):
+        raise ValueError(f"--residual-scale must be a positive number, got {config.residual_scale!r}")
+    if config.name is not None and (not config.name or Path(config.name).name != config.name):
+        raise ValueError(f"--name must be a plain folder name, got {config.name!r}")
+
+
+def resume_config(run: Path, **given: Any) -> TrainConfig:
+    """The configuration of run folder ``run``, for resuming it; ``given`` are the flags the user set.
+
+    A given flag that differs from the recorded configuration is refused by name; flags that do
+    not define the run (progress bar, TensorBoard, command) are taken as given.
+    """
+    run = Path(run)
+    meta = read_meta(run)
+    if meta.get("status") == "done":
+        raise ValueError(f"{run} finished training ({meta.get('steps_done')} of {meta.get('timesteps')} steps); "
+                         f"nothing to resume (start a new run to train longer)")
+    recorded = dict(meta.get("config") or {k: meta[k] for k in DEFINING if meta.get(k) is not None})
+    for key, value in given.items():
+        if key in DEFINING and value is not None and value != recorded.get(key):
+            raise ValueError(f"--{key.replace('_', '-')} {value!r} conflicts with the run's {recorded.get(key)!r} "
+                             f"(recorded in {run / 'meta.json'}); a resumed run keeps its configuration")
+    extra = {k: v for k, v in given.items() if k not in DEFINING and k not in ("resume", "out", "name")}
+    return TrainConfig(**{**recorded, **extra}, resume=run, out=run.parent, name=run.name)
+
+
+def training_scenarios(config: TrainConfig) -> Any:
+    """The scenario source of a run: a sampler (domain randomization) or a list of scenarios."""
+    if config.suite is not None:
+        if config.suite == "heldout":
+            raise ValueError("the heldout suite is for evaluation only; training never sees its seeds")
+        from evaluation.suites import load_suite
+
+        return load_suite(config.suite).scenarios
+    if config.scenario == "random":
+        return RandomScenarios(training_spec())
+    return [load_scenario(config.scenario)]
+
+
+def training_spec() -> RandomScenarioSpec:
+    """Domain randomization: the heldout suite's family of perturbations (other seeds), 20 s episodes."""
+    return dataclasses.replace(PERTURBATION_FAMILY, base=paper_scenario().replace(events=(), duration=TRAIN_DURATION))
+
+
+def validation_scenarios(n: int) -> list[Scenario]:
+    """Validation scenarios: the training family, from seeds neither training nor the heldout suite use."""
+    return [sample_scenario(s, training_spec()) for s in VALIDATION_SEEDS[:n]]
+
+
+def _run_name(config: TrainConfig) -> str:
+    scen = config.suite or Path(config.scenario).stem
+    kind = f"{config.residual}+{config.algo}" if config.residual else config.algo
+    return f"{kind}_{config.agent}_{scen}_s{config.seed}_{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+@dataclasses.dataclass
+class _Plan:
+    """A configuration resolved against its hyperparameter file."""
+
+    config: TrainConfig
+    hyperparams: dict[str, Any]
+    algo_kwargs: dict[str, Any]
+    n_envs: int
+    timesteps: int
+    normalize: dict[str, Any] | None
+    noise_std: float | None
+    policy: str
+
+
+def _plan(config: TrainConfig) -> _Plan:
+    check_config(config)
+    hyperparams = load_hyperparams(config.algo, config.hyperparams)
+    hp = dict(hyperparams)
+    n_envs = int(config.n_envs or hp.get("n_envs", 4))
+    timesteps = int(config.timesteps or hp["n_timesteps"])
+    for key in ("n_envs", "n_timesteps"):
+        hp.pop(key, None)
+    normalize = hp.pop("normalize", None)
+    if normalize is True:
+        normalize = {}
+    return _Plan(dataclasses.replace(config, timesteps=timesteps, n_envs=n_envs), hyperparams, hp, n_envs, timesteps,
+                 normalize if normalize is not False else None, hp.pop("action_noise_std", None),
+                 hp.pop("policy", "MlpPolicy"))
+
+
+def make_env(config: TrainConfig, n_envs: int, seed: int) -> AgentVecEnv:
+    """The training VecEnv: learning slots over the batched core (normalization is added by the caller)."""
+    return AgentVecEnv(n_envs, training_scenarios(config), config.agent,
+                       driver=config.driver if config.agent != "shared" else None, residual=config.residual,
+                       residual_scale=config.residual_scale, seed=seed)
+
+
+def _new_model(plan: _Plan, run: Path) -> tuple[Any, Any]:
+    from stable_baselines3.common.noise import NormalActionNoise
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    config = plan.config
+    env: Any = make_env(config, plan.n_envs, config.seed)
+    if plan.normalize is not None:
+        env = VecNormalize(env, gamma=float(plan.algo_kwargs.get("gamma", 0.98)), **plan.normalize)
+    kwargs = dict(plan.algo_kwargs)
+    if plan.noise_std:
+        kwargs["action_noise"] = NormalActionNoise(np.zeros(2), float(plan.noise_std) * np.ones(2))
+    model = algo_class(config.algo)(plan.policy, env, seed=config.seed, device="cpu", verbose=0,
+                                    tensorboard_log=str(run / "tb") if config.tensorboard else None, **kwargs)
+    return model, env
+
+
+def _resume_model(plan: _Plan, run: Path, meta: dict[str, Any]) -> tuple[Any, Any, int]:
+    """Load the newest complete checkpoint whose files match their hashes (a cut or late file is skipped)."""
+    steps = complete_checkpoints(run, meta)
+    if not steps:
+        raise ValueError(f"{run} has no complete checkpoint to resume from")
+    step = steps[0]
+    files = checkpoint_files(step)
+    env: Any = make_env(plan.config, plan.n_envs, plan.config.seed + 7919 * step)
+    if plan.normalize is not None:
+        normalizer = pickle.loads(read_verified(run, files["vecnormalize"], meta))  # noqa: S301 - verified
+        normalizer.set_venv(env)
+        env = normalizer
+    model = algo_class(plan.config.algo).load(io.BytesIO(read_verified(run, files["model"], meta)), env=env,
+                                              device="cpu")
+    if plan.config.algo in OFF_POLICY:
+        model.load_replay_buffer(io.BytesIO(read_verified(run, files["replay_buffer"], meta)))
+    if plan.config.tensorboard:
+        model.tensorboard_log = str(run / "tb")
+    return model, env, step
+
+
+def _meta(plan: _Plan, slots: int, previous: dict[str, Any], resumed_at: int | None) -> dict[str, Any]:
+    config = plan.config
+    defining = {k: getattr(config, k) for k in DEFINING}
+    return {
+        **previous,
+        "algo": config.algo, "agent": config.agent, "residual": config.residual,
+        "residual_scale": config.residual_scale, "driver": config.driver if config.agent != "shared" else None,
+        "scenario": config.suite or config.scenario, "seed": config.seed, "n_envs": plan.n_envs, "slots": slots,
+        "timesteps": plan.timesteps, "hyperparams": plan.hyperparams, "config": defining,
+        "command": previous.get("command") or config.command or shlex.join(sys.argv),
+        "provenance": provenance(),
+        "resume_commands": [*previous.get("resume_commands", []), config.command] if resumed_at is not None else [],
+        "resumed_from": [*previous.get("resumed_from", []), resumed_at] if resumed_at is not None else [],
+        "status": "training",
+    }
+
+
+def _callbacks(plan: _Plan, run: Path, meta: dict[str, Any], clock: Any, slots: int) -> list[Any]:
+    from agents.callbacks import HashedCheckpoints, Heartbeat
+
+    config = plan.config
+    callbacks: list[Any] = [Heartbeat(run, meta, clock)]
+    if config.checkpoint_freq:
+        callbacks.append(HashedCheckpoints(run, meta, clock, max(1, config.checkpoint_freq // slots),
+                                           save_replay_buffer=config.algo in OFF_POLICY,
+                                           save_vecnormalize=plan.normalize is not None))
+    if config.eval_freq:
+        from agents.validation import ValidationCallback
+
+        callbacks.append(ValidationCallback(config, run, meta, validation_scenarios(config.eval_episodes),
+                                            max(1, config.eval_freq // slots)))
+    return callbacks
+
+
+def train(config: TrainConfig) -> Path:
+    """Train one policy; returns its run folder (see the module docstring)."""
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList
+
+    from agents.callbacks import WallClock
+
+    torch.set_num_threads(1)  # deterministic, and leaves the other core to the environment
+    if config.resume is not None:
+        run = Path(config.resume)
+        previous = read_meta(run)
+        resume_config(run, **{k: getattr(config, k) for k in DEFINING})  # refuses a finished run or a changed flag
+        plan = _plan(config)
+        model, env, resumed_at = _resume_model(plan, run, previous)
+    else:
+        plan = _plan(config)
+        run = Path(config.out) / (config.name or _run_name(config))
+        if run.exists():
+            raise ValueError(f"run folder {run} already exists; choose another --name, or --resume {run}")
+        previous, resumed_at = {}, None
+        model, env = _new_model(plan, run)
+    clock = WallClock(float(previous.get("wall_time_s", 0.0)))
+    meta = _meta(plan, env.num_envs, previous, resumed_at)
+    created = not run.exists()
+    (run / "checkpoints").mkdir(parents=True, exist_ok=True)
+    write_meta(run, meta)
+    try:
+        remaining = plan.timesteps - (model.num_timesteps if resumed_at is not None else 0)
+        model.learn(max(0, remaining), callback=CallbackList(_callbacks(plan, run, meta, clock, env.num_envs)),
+                    progress_bar=config.progress_bar, reset_num_timesteps=resumed_at is None, tb_log_name="tb")
+    except BaseException as err:
+        if created and model.num_timesteps == 0:
+            shutil.rmtree(run, ignore_errors=True)  # nothing was trained: leave no folder behind
+        else:
+            meta.update(status=f"failed: {type(err).__name__}: {err}", wall_time_s=clock.total(),
+                        steps_done=int(model.num_timesteps))
+            write_meta(run, meta)
+        raise
+    model.save(str(run / "model.zip"))
+    files = ["model.zip"]
+    if plan.normalize is not None:
+        env.save(str(run / "vecnormalize.pkl"))
+        files.append("vecnormalize.pkl")
+    best = (meta.get("sha256") or {}).get("best_model.zip")
+    meta.update(status="done", wall_time_s=clock.total(), steps_done=int(model.num_timesteps),
+                policy_file="best_model.zip" if best else "model.zip")
+    record_hashes(run, meta, files)
+    return run

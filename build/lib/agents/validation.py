@@ -1,0 +1,64 @@
+"""Periodic validation during training: the current policy on held-apart scenarios, best model kept.
+
+Validation uses this project's own evaluation (the same rollout and primary score as the
+leaderboard) on randomized scenarios from :data:`envs.randomize.VALIDATION_SEEDS`, seeds that
+neither training nor the heldout suite draw.  The best model's files are hashed into meta.json
+with its score (``best``), so a resumed run only replaces it with a better one.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from agents.runs import record_hashes
+from envs.scenarios import Scenario
+from evaluation.io import atomic_write_text
+
+
+class ValidationCallback(BaseCallback):
+    """Every ``every`` calls: score the policy on ``scenarios``; save ``best_model.zip`` when it improves."""
+
+    def __init__(self, config: Any, run: Path, meta: dict[str, Any], scenarios: list[Scenario], every: int) -> None:
+        super().__init__(verbose=0)
+        self.config, self.run, self.meta, self.scenarios, self.every = config, run, meta, scenarios, every
+        best = meta.get("best")
+        self.best: tuple[float, float] | None = (best["failure_rate"], best["score"]) if best else None
+        path = run / "validation.json"
+        self.history: list[dict[str, float]] = json.loads(path.read_text()) if path.is_file() else []
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.every:
+            return True
+        from agents.policy import SB3Policy
+        from evaluation.rollout import rollout
+        from evaluation.scoring import episode_metrics
+
+        vn = self.model.get_vec_normalize_env()
+        policy = SB3Policy("validation", self.model, vn,
+                           self.config.agent, self.config.driver if self.config.agent != "shared" else None,
+                           self.config.residual, self.config.residual_scale)
+        traj = rollout(policy, self.scenarios, [0] * len(self.scenarios))
+        recs = [episode_metrics(traj, b) for b in range(len(self.scenarios))]
+        failed = float(np.mean([r["failed"] for r in recs]))
+        scores = [r["score"] for r in recs if not r["failed"]]
+        score = float(np.mean(scores)) if scores else float("inf")
+        self.logger.record("validation/score", score)
+        self.logger.record("validation/failure_rate", failed)
+        self.history.append({"timesteps": int(self.num_timesteps), "score": score, "failure_rate": failed})
+        atomic_write_text(self.run / "validation.json", json.dumps(self.history, indent=1))
+        key = (failed, score)  # fewer failures first, then the score; the first validation always saves
+        if self.best is None or key < self.best:
+            self.best = key
+            self.model.save(str(self.run / "best_model.zip"))
+            files = ["best_model.zip"]
+            if vn is not None:
+                vn.save(str(self.run / "best_vecnormalize.pkl"))
+                files.append("best_vecnormalize.pkl")
+            self.meta["best"] = {"timesteps": int(self.num_timesteps), "score": score, "failure_rate": failed}
+            record_hashes(self.run, self.meta, files)
+        return True

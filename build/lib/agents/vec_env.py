@@ -1,0 +1,210 @@
+"""The training view of the chain for stable-baselines3: some robots learn, a controller drives the rest.
+
+``AgentVecEnv`` is an SB3 ``VecEnv`` over the batched core (no subprocesses, no SuperSuit).
+Each of its sub-environments is one *learning slot*: one controlled robot of one episode.
+
+* ``agent="leader"``: the leader learns, the followers are driven by ``driver``;
+* ``agent="follower"``: every follower learns (one shared policy), the leader is driven;
+* ``agent="shared"``: every robot learns with one shared policy (parameter sharing).
+
+The reward is the env's (:mod:`envs.leader_follower`) minus ``divergence_penalty`` (100: as
+much as 5 000 steps, 50 s, at 0.1 rad/s of error on both wheels) on the step an
+episode diverges, so that ending an episode early by diverging never pays.
+
+With B episodes and k learning robots per episode there are B·k slots, observing the
+robot's 8 observations (see :mod:`envs.leader_follower`) and acting with its 2 normalized
+torques; the reward is that robot's reward.  With ``residual`` set, a slot's action is a
+correction added to the ``residual`` controller's action: ``a = clip(a_base + β a_rl, −1, 1)``,
+β = ``residual_scale``, and the slot also observes ``a_base`` (10 observations).
+
+Autoreset is SB3's (same step, ``terminal_observation`` in ``infos``); episodes of one batch
+start together, and every slot of an episode ends with it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
+
+from controllers.base import ControlContext, Controller
+from envs.core import LeaderFollowerCore, ScenarioSampler
+from envs.kernel import OBS_BOUND
+from envs.scenarios import Scenario
+
+AGENT_MODES = ("leader", "follower", "shared")
+
+
+def controlled_robots(agent: str, num_robots: int) -> list[int]:
+    """Indices of the learning robots for an agent mode."""
+    if agent == "leader":
+        return [0]
+    if agent == "follower":
+        if num_robots < 2:
+            raise ValueError("agent='follower' needs at least one follower")
+        return list(range(1, num_robots))
+    if agent == "shared":
+        return list(range(num_robots))
+    raise ValueError(f"agent must be one of {AGENT_MODES}, got {agent!r}")
+
+
+def slot_observation(obs: np.ndarray, robots: list[int], base_action: np.ndarray | None) -> np.ndarray:
+    """Per-slot observations ``(B·k, 8 or 10)`` float32 from the core's ``(B, N, 8)``."""
+    rows = obs[:, robots]
+    if base_action is not None:
+        rows = np.concatenate([rows, base_action[:, robots].astype(np.float32)], axis=-1)
+    return rows.reshape(-1, rows.shape[-1]).astype(np.float32, copy=False)
+
+
+class AgentVecEnv(VecEnv):
+    """SB3 ``VecEnv`` of learning slots over B episodes (module docstring).
+
+    Args:
+        num_episodes: B.
+        scenario: a scenario, B scenarios, or a sampler drawing one per episode (training).
+        agent: ``leader``, ``follower`` or ``shared``.
+        driver: controller of the robots that do not learn (ignored for ``shared``).
+        residual: base controller of a residual policy (None: plain RL).
+        residual_scale: β, the largest correction in normalized action units.
+        seed: seeds episode b with ``seed + b`` at the first reset.
+    """
+
+    def __init__(self, num_episodes: int, scenario: Scenario | Sequence[Scenario] | ScenarioSampler,
+                 agent: str = "shared", driver: str | None = None, residual: str | None = None,
+                 residual_scale: float = 0.05, seed: int = 0, effort_weight: float = 1e-3,
+                 divergence_penalty: float = 100.0) -> None:
+        import controllers
+
+        self.core = LeaderFollowerCore(scenario, num_episodes, effort_weight=effort_weight)
+        self.robots = controlled_robots(agent, self.core.num_robots)
+        self.agent = agent
+        needs_driver = len(self.robots) < self.core.num_robots
+        if needs_driver and driver is None:
+            raise ValueError(f"agent={agent!r} needs a driver controller for the other robots")
+        first = self.core.scenarios[0]
+        context = ControlContext(first.control_dt, first.torque_limit)
+        if any(s.torque_limit != first.torque_limit for s in self.core.scenarios):
+            raise ValueError("training scenarios must share one torque limit (controllers are built for one)")
+        # One controller instance per episode, so that an episode ending alone resets only its own
+        # controller state (a batch gives bit for bit what its episodes give alone, so nothing else changes).
+        self.drivers: list[Controller] | None = (
+            [controllers.make(driver, context) for _ in range(num_episodes)] if needs_driver and driver else None)
+        self.residuals: list[Controller] | None = (
+            [controllers.make(residual, context) for _ in range(num_episodes)] if residual else None)
+        self.residual = residual
+        self.residual_scale = float(residual_scale)
+        self.divergence_penalty = float(divergence_penalty)
+        self.episodes = num_episodes
+        dim = 10 if residual is not None else 8
+        obs_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (dim,), np.float32)
+        act_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.render_mode = None
+        super().__init__(num_episodes * len(self.robots), obs_space, act_space)
+        self._base_seed = seed
+        self._first = True
+        self._actions: np.ndarray | None = None
+        self._base: np.ndarray | None = None
+
+    def _act(self, policies: list[Controller]) -> np.ndarray:
+        obs, truth = self.core.obs, self.core.truth
+        return np.concatenate([np.asarray(p.act(obs[b:b + 1], truth[b:b + 1] if p.uses_ground_truth else None))
+                               for b, p in enumerate(policies)])
+
+    def _controllers_act(self) -> None:
+        self._driven = (self._act(self.drivers) if self.drivers is not None
+                        else np.zeros((self.episodes, self.core.num_robots, 2)))
+        self._base = self._act(self.residuals) if self.residuals is not None else None
+
+    def _reset_controllers(self, episodes: np.ndarray) -> None:
+        for group in (self.drivers, self.residuals):
+            if group is not None:
+                for b in episodes:
+                    group[b].reset()
+
+    def _observe(self) -> np.ndarray:
+        self._controllers_act()
+        return slot_observation(self.core.obs, self.robots, self._base)
+
+    def reset(self) -> np.ndarray:
+        """Reset all episodes (seeds from :meth:`seed`, else ``seed + b`` the first time)."""
+        seeds: list[int | None] = list(self._seeds)
+        if self._first and all(s is None for s in seeds):
+            seeds = [self._base_seed + b for b in range(self.episodes)]
+        else:
+            seeds = seeds[: self.episodes] if len(seeds) >= self.episodes else [None] * self.episodes
+        self._first = False
+        self.core.reset(seeds=seeds)
+        self._reset_controllers(np.arange(self.episodes))
+        self._reset_seeds()
+        self._reset_options()
+        return self._observe()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        """Store the slots' actions ``(B·k, 2)``."""
+        self._actions = np.asarray(actions, dtype=np.float64)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        """Step every episode; finished episodes reset at once, their slots' last observation in ``infos``."""
+        assert self._actions is not None
+        k = len(self.robots)
+        rl = np.clip(self._actions.reshape(self.episodes, k, 2), -1.0, 1.0)
+        full = self._driven.copy()
+        if self._base is not None:
+            full[:, self.robots] = np.clip(self._base[:, self.robots] + self.residual_scale * rl, -1.0, 1.0)
+        else:
+            full[:, self.robots] = rl
+        self.core.step(full)
+        terminated, truncated = self.core.terminated.copy(), self.core.truncated.copy()
+        per_robot = self.core.reward[:, self.robots] - self.divergence_penalty * terminated[:, None]
+        reward = per_robot.reshape(-1).astype(np.float32)
+        done_ep = terminated | truncated
+        dones = np.repeat(done_ep, k)
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        if done_ep.any():
+            # The base action at the terminal observation, from the finished episodes' own
+            # controllers only (they are reset just below; the running ones must not step twice).
+            base_last = None
+            if self.residuals is not None:
+                base_last = np.zeros_like(self._driven)
+                obs_all = self.core.obs
+                for b in np.flatnonzero(done_ep):
+                    base_last[b] = self.residuals[b].act(obs_all[b:b + 1])[0]
+            last = slot_observation(self.core.obs, self.robots, base_last)
+            for b in np.flatnonzero(done_ep):
+                for j in range(k):
+                    slot = b * k + j
+                    infos[slot]["terminal_observation"] = last[slot].copy()
+                    infos[slot]["TimeLimit.truncated"] = bool(truncated[b])
+            idx = np.flatnonzero(done_ep)
+            self.core.reset(indices=idx)
+            self._reset_controllers(idx)
+        obs = self._observe()
+        return obs, reward, dones, infos
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """An attribute of this env, once per index."""
+        return [getattr(self, attr_name) for _ in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Set an attribute of this env (shared by every slot)."""
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,
+                   **method_kwargs: Any) -> list[Any]:
+        """Call a method of this env once per index."""
+        return [getattr(self, method_name)(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+        """No slot is wrapped."""
+        return [False for _ in self._get_indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        """Slots do not render."""
+        return [None for _ in range(self.num_envs)]
+

@@ -1,0 +1,60 @@
+procedure: 'scripts/tune_gains.py: grid then x{0.7,1,1.4} refinement on the paper
+  scenario; admissible if not failed, torque total variation <= 3.0 x nominal-fl(k=20)
+  and linear feedback bandwidth <= 30.0 rad/s, and margins: no failure with 1 step
+  of measurement delay nor with the actuator gain x2.0; best primary score wins.'
+reference_torque_variation: 0.135252
+gains:
+  nominal-fl:
+    k: 30.0
+  neurorobust:
+    k: 14.0
+    lam: 50.0
+    gamma: 1000.0
+  neurorobust-sp:
+    k: 30.0
+    lam: 70.0
+    gamma: 0.35
+  pid:
+    kp: 30.0
+    ki: 560.0
+    kd: 0.028
+  adrc:
+    omega_c: 28.0
+    omega_o: 112.0
+  dob:
+    k: 30.0
+    l: 50.0
+  smc:
+    k: 10.0
+    eta: 7.0
+    phi: 0.35
+  super-twisting:
+    k: 30.0
+    k1: 1.4
+    k2: 100.0
+    phi: 0.035
+scores:
+  nominal-fl:
+    score: 0.090336
+    torque_variation: 0.135536
+  neurorobust:
+    score: 0.005028
+    torque_variation: 0.153261
+  neurorobust-sp:
+    score: 0.004454
+    torque_variation: 0.145607
+  pid:
+    score: 0.010349
+    torque_variation: 0.159814
+  adrc:
+    score: 0.004523
+    torque_variation: 0.143094
+  dob:
+    score: 0.004041
+    torque_variation: 0.142542
+  smc:
+    score: 0.090336
+    torque_variation: 0.135536
+  super-twisting:
+    score: 0.008872
+    torque_variation: 0.385764

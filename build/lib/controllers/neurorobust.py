@@ -1,0 +1,85 @@
+"""The neuro-robust controller (Rodriguez-Castellanos et al. 2024): feedback linearization + RHONN.
+
+Control law (the paper's eqs. (25)–(26) as one matrix equation, MODEL.md §6):
+
+    τ = An⁻¹ ( ṙ − b̂ − K (ω − r) ),   K = k I,
+
+with b̂ the RHONN's estimate of the lumped uncertainty (:mod:`controllers.rhonn`).  Each
+control step: learn from the new measurement (error of the last prediction), estimate b̂,
+choose τ, then advance the identifier with the τ actually applied (after saturation).
+
+``neurorobust`` is the paper's literal form (``paper`` RHONN, constant γ) and the benchmark's
+reference policy (``neurorobust-paper`` is an alias of it in the registry, not a second policy);
+``neurorobust-sp`` the series-parallel identifier (``sp`` RHONN, normalized gradient, weight
+projection).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from controllers.base import ControllerBase
+from controllers.rhonn import RHONN
+
+
+class _NeuroRobustBase(ControllerBase):
+    form = "paper"
+
+    def _reset_state(self, shape: tuple[int, ...]) -> None:
+        self.net = RHONN(self.form, self.model, self.context.control_dt, self.opt("lam"), self.opt("gamma"),
+                         self.opt("s_z"), self.opt("s_u") * self.context.torque_limit,
+                         bool(self.options["normalized"]), self.opt("w_max"))
+        self._started = False
+
+    def _control(self, omega: np.ndarray, ref: np.ndarray, ref_dot: np.ndarray, last_tau: np.ndarray,
+                 truth: np.ndarray | None) -> np.ndarray:
+        if not self._started:
+            self.net.reset(omega)
+            self._started = True
+        else:
+            self.net.learn(omega)
+        assert self.net.x_hat is not None
+        self.identifier_state = self.net.x_hat.copy()  # x̂_k, the identifier's ω (the paper's Figure 6)
+        b_hat = self.net.estimate(omega, last_tau)
+        tau = self.model.torque(ref_dot - b_hat - self.opt("k") * (omega - ref))
+        limit = self.context.torque_limit
+        # The identifier advances with this controller's own saturated command, so that as the base
+        # of a residual policy it stays a black box that knows only what it commanded (the usual
+        # residual-RL setting); alone, that command is exactly the torque applied.
+        applied = np.clip(tau, -limit, limit)
+        self.net.update(omega, applied)
+        self.estimate = b_hat
+        return tau
+
+
+class NeuroRobust(_NeuroRobustBase):
+    """The paper's form: x̂̇ = −λx̂ + Wᵀζ(z, u), ẇ = −γζe, b̂ = x̂̇ − An u (constant γ).
+
+    Options: k [1/s] control gain; lam λ [1/s]; gamma γ; s_z sigmoid scale of ω [rad/s];
+    s_u sigmoid scale of τ as a fraction of the torque limit; normalized (False: the paper's
+    law); w_max weight-ball radius (inf: none).  λΔ = 0.5 and γ = 0.5/Δ² follow the stability
+    analysis in :mod:`controllers.rhonn`; s_z = 100 rad/s (ten times the largest reference)
+    keeps S near-linear so W₀ represents λz exactly to 0.4 %; s_u = 1 (the torque limit).
+    """
+
+    name = "neurorobust"
+    form = "paper"
+    defaults: dict[str, Any] = {"k": 20.0, "lam": 50.0, "gamma": 5000.0, "s_z": 100.0, "s_u": 1.0,
+                                "normalized": False, "w_max": float("inf")}
+
+
+class NeuroRobustSP(_NeuroRobustBase):
+    """Series-parallel RHONN: x̂̇ = −λ(x̂ − z) + An u + Wᵀζ(z), b̂ = Wᵀζ(z), normalized gradient.
+
+    Options as :class:`NeuroRobust`; normalized gradient with γ = 0.5 (the loop gain g of
+    :mod:`controllers.rhonn`), and a weight ball of radius 1e4 against drift under noise.
+    s_z = 20 rad/s: twice the largest reference wheel speed, so the quadratic terms are not
+    negligible (here W₀ = 0 represents nothing, so S need not be near-linear).
+    """
+
+    name = "neurorobust-sp"
+    form = "sp"
+    defaults: dict[str, Any] = {"k": 20.0, "lam": 50.0, "gamma": 0.5, "s_z": 20.0, "s_u": 1.0,
+                                "normalized": True, "w_max": 1e4}

@@ -1,0 +1,203 @@
+"""The one registry of policy names: ``make(name, context, **options)``, ``available()``, ``resolve(spec)``.
+
+Where names come from (all of them present whatever was imported first):
+
+* the classical and neuro-robust controllers of this package (:data:`_CLASSES`), with default
+  gains from ``controllers/gains.yaml`` (written by ``scripts/tune_gains.py``);
+* aliases (:data:`ALIASES`): another name for the same policy, never a second leaderboard row;
+* providers loaded on first use: this project's shipped RL models (:mod:`agents.catalog`) and
+  every entry point of the group :data:`ENTRY_POINT_GROUP` that an installed package declares
+  (``name = "pkg.module:ClassOrFactory"``, imported only when that policy is built);
+* specs resolved on demand (:func:`resolve`): ``ALGO:PATH`` (a trained model) and
+  ``package.module:Name`` (a controller class or factory in the user's own module).
+
+A factory is called as ``factory(context, **options)``; a class is a factory.  What it returns
+must satisfy :class:`controllers.base.Controller`.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import re
+from collections.abc import Callable
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from controllers.adrc import ADRC
+from controllers.base import ControlContext, Controller, ControllerBase
+from controllers.dob import DOB
+from controllers.feedback_linearization import NominalFL, Oracle
+from controllers.neurorobust import NeuroRobust, NeuroRobustSP
+from controllers.pid import PID
+from controllers.sliding_mode import SMC, SuperTwisting
+from envs.safe_yaml import load_yaml
+
+GAINS_FILE = Path(__file__).with_name("gains.yaml")
+ENTRY_POINT_GROUP = "leader_follower.controllers"
+
+_CLASSES: dict[str, type[ControllerBase]] = {c.name: c for c in (
+    NeuroRobust, NeuroRobustSP, NominalFL, Oracle, PID, ADRC, DOB, SMC, SuperTwisting)}
+
+#: Other names of the same policy: ``neurorobust`` *is* the paper's form (see controllers/neurorobust.py).
+ALIASES: dict[str, str] = {"neurorobust-paper": "neurorobust"}
+
+#: Modules of this project that register more policies when the registry is first used.
+_PROVIDERS = ("agents.catalog",)
+
+_FACTORIES: dict[str, Callable[..., Controller]] = {}
+_INFO: dict[str, dict[str, str]] = {}
+_loaded = False
+
+_MODULE_SPEC = re.compile(r"[A-Za-z_][\w]*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z_]\w*)*")
+
+
+@functools.cache
+def tuned_gains() -> dict[str, dict[str, Any]]:
+    """Gains from ``gains.yaml`` (empty if the file is absent)."""
+    if not GAINS_FILE.is_file():
+        return {}
+    data = load_yaml(GAINS_FILE.read_text(), str(GAINS_FILE)) or {}
+    gains = data.get("gains", {})
+    unknown = sorted(set(gains) - set(_CLASSES))
+    if unknown:
+        raise ValueError(f"{GAINS_FILE}: gains for unknown controller(s) {unknown}")
+    return {k: dict(v) for k, v in gains.items()}
+
+
+def _load_providers() -> None:
+    global _loaded
+    if _loaded:
+        return
+    _loaded = True
+    for module in _PROVIDERS:
+        importlib.import_module(module).register_all()
+    for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name not in _CLASSES and ep.name not in _FACTORIES and ep.name not in ALIASES:
+            register(ep.name, _lazy(ep.name, ep.value, ep.load), kind=f"plugin ({ep.value.split(':')[0]})")
+
+
+def _lazy(name: str, where: str, load: Callable[[], Any]) -> Callable[..., Controller]:
+    def factory(context: ControlContext | None = None, **options: Any) -> Controller:
+        try:
+            obj = load()
+        except Exception as err:  # noqa: BLE001 - a broken plug-in is a one-line error when it is used
+            raise ValueError(f"policy {name!r}: cannot load {where} ({type(err).__name__}: {err})") from None
+        return construct(name, obj, context, **options)
+    return factory
+
+
+def construct(name: str, obj: Any, context: ControlContext | None, **options: Any) -> Controller:
+    """Build a policy from a class or factory ``obj``; ``ValueError`` if it is not a :class:`Controller`."""
+    if not callable(obj):
+        raise ValueError(f"policy {name!r}: {obj!r} is neither a class nor a factory")
+    try:
+        policy = obj(context if context is not None else ControlContext(), **options)
+    except TypeError as err:
+        raise ValueError(f"policy {name!r}: cannot build it as factory(context, **options): {err}") from None
+    missing = [m for m in ("name", "uses_ground_truth", "estimate", "reset", "act") if not hasattr(policy, m)]
+    if missing:
+        raise ValueError(f"policy {name!r}: {type(policy).__name__} lacks {missing} of the Controller Protocol "
+                         f"(controllers/base.py)")
+    return policy  # type: ignore[no-any-return]
+
+
+def register(name: str, factory: Callable[..., Controller], kind: str = "RL", training: str = "") -> None:
+    """Add a policy factory ``factory(context, **options)``, with its kind and training budget."""
+    if name in _CLASSES or name in _FACTORIES or name in ALIASES:
+        raise ValueError(f"policy {name!r} is already registered")
+    _FACTORIES[name] = factory
+    _INFO[name] = {"kind": kind, "training": training}
+
+
+def unregister(name: str) -> None:
+    """Remove a policy added by :func:`register` (tests, interactive sessions)."""
+    _FACTORIES.pop(name, None)
+    _INFO.pop(name, None)
+
+
+def canonical(name: str) -> str:
+    """The registered name behind an alias (the name itself otherwise)."""
+    return ALIASES.get(name, name)
+
+
+def kind(name: str) -> str:
+    """What a policy is, for the tables: oracle (ground truth), neuro-robust, classical, RL or plug-in."""
+    _load_providers()
+    name = canonical(name)
+    if name == "oracle":
+        return "oracle (ground truth)"
+    if name.startswith("neurorobust") and name in _CLASSES:
+        return "neuro-robust"
+    if name in _CLASSES:
+        return "classical"
+    return _INFO.get(name, {}).get("kind", "RL")
+
+
+def training_budget(name: str) -> str:
+    """The training budget of a learned policy ('' for model-based ones)."""
+    _load_providers()
+    return _INFO.get(canonical(name), {}).get("training", "")
+
+
+def available(aliases: bool = True) -> list[str]:
+    """Every registered policy name (with the aliases unless ``aliases=False``: one name per policy)."""
+    _load_providers()
+    return sorted([*_CLASSES, *_FACTORIES, *(ALIASES if aliases else ())])
+
+
+def resolve(spec: str) -> str:
+    """The registry name of ``spec``, registering ``ALGO:PATH`` and ``module:Name`` specs on first use."""
+    _load_providers()
+    if spec in _CLASSES or spec in _FACTORIES or spec in ALIASES:
+        return spec
+    from agents.algorithms import ALGORITHMS
+
+    prefix, sep, rest = spec.partition(":")
+    if sep and prefix in ALGORITHMS:
+        from agents.catalog import register_path
+
+        return register_path(spec)
+    if sep and _MODULE_SPEC.fullmatch(spec):
+        _register_module_spec(spec)
+        return spec
+    if sep:
+        raise ValueError(f"policy {spec!r}: expected ALGO:PATH (ALGO one of {', '.join(ALGORITHMS)}) or "
+                         f"package.module:ClassName")
+    raise ValueError(f"unknown policy {spec!r}; available: {', '.join(available())}")
+
+
+def _register_module_spec(spec: str) -> None:
+    module_name, _, attr = spec.partition(":")
+    try:
+        obj: Any = importlib.import_module(module_name)
+    except Exception as err:  # noqa: BLE001 - the user's module failing to import is their one-line error
+        raise ValueError(f"policy {spec!r}: cannot import {module_name} ({type(err).__name__}: {err})") from None
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise ValueError(f"policy {spec!r}: {module_name} has no attribute {attr!r}")
+        obj = getattr(obj, part)
+    construct(spec, obj, None)  # fail now, not in the middle of a run
+    register(spec, functools.partial(construct, spec, obj), kind="user", training="")
+
+
+def make(name: str, context: ControlContext | None = None, **options: Any) -> Controller:
+    """Build policy ``name``; unknown names and unknown options raise ``ValueError``."""
+    _load_providers()
+    name = canonical(name)
+    if name in _CLASSES:
+        cls = _CLASSES[name]
+        merged = {**tuned_gains().get(name, {}), **options}
+        return cls(context, **merged)
+    if name in _FACTORIES:
+        return _FACTORIES[name](context, **options)
+    raise ValueError(f"unknown policy {name!r}; available: {', '.join(available())}")
+
+
+def option_defaults(name: str) -> dict[str, Any]:
+    """The options of a classical controller with their effective defaults."""
+    name = canonical(name)
+    if name not in _CLASSES:
+        raise ValueError(f"unknown controller {name!r}")
+    return {**_CLASSES[name].defaults, **tuned_gains().get(name, {})}

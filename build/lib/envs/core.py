@@ -1,0 +1,266 @@
+"""The one batched physics core behind every environment of this project.
+
+``LeaderFollowerCore`` holds B episodes of a chain of N = 1 + followers robots and steps them
+all with a single call of the compiled kernel (:mod:`envs.kernel`); a single environment is a
+batch of one.  It owns one RNG per episode (seeded through :meth:`reset`), the scenarios, and
+the arrays the kernel works on.  It knows nothing of PettingZoo or Gymnasium.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from envs import kernel
+from envs.dynamics import input_matrix
+from envs.params import PARAM_NAMES, PlantParams
+from envs.scenarios import Scenario
+
+#: A callable drawing one scenario from the episode's RNG (domain randomization).
+ScenarioSampler = Callable[[np.random.Generator], Scenario]
+
+#: Batches at least this large run the multi-threaded kernel (threads cost more than they save below).
+PARALLEL_THRESHOLD = 256
+
+
+def check_action(action: Any, shape: tuple[int, ...], who: str, batch: str | None = None) -> np.ndarray:
+    """Validate one action array: real floating dtype, exact shape, finite values.
+
+    Returns it as float64; raises ``ValueError`` naming ``who`` and the problem (and, when
+    ``batch`` names the first axis, e.g. ``"env"``, the index of the first bad row).
+    """
+    if action is None or isinstance(action, dict | str | bytes):
+        raise ValueError(f"{who}: action must be an array of shape {shape}, got {type(action).__name__}")
+    try:
+        arr = np.asarray(action)
+    except ValueError as err:  # ragged nested lists
+        raise ValueError(f"{who}: action must be an array of shape {shape} ({err})") from None
+    if arr.dtype.kind != "f":
+        raise ValueError(f"{who}: action must have a floating dtype, got {arr.dtype}")
+    if arr.shape != shape:
+        raise ValueError(f"{who}: action must have shape {shape}, got {arr.shape}")
+    if not np.isfinite(arr).all():
+        if batch is not None and arr.ndim >= 2:
+            row = int(np.flatnonzero(~np.isfinite(arr.reshape(arr.shape[0], -1)).all(axis=1))[0])
+            raise ValueError(f"{who}: the action of {batch} {row} contains NaN or inf: {arr[row].tolist()}")
+        raise ValueError(f"{who}: action contains NaN or inf: {arr.tolist() if arr.size <= 8 else '...'}")
+    return arr.astype(np.float64, copy=False)
+
+
+class LeaderFollowerCore:
+    """B episodes of the leader–follower chain, stepped together.
+
+    Args:
+        scenarios: one :class:`Scenario` for every episode, a sequence of B scenarios, or a
+            :data:`ScenarioSampler` called with the episode's RNG at every reset.
+        num_envs: B, the batch size.
+        effort_weight: weight c of the effort penalty in the reward (see :mod:`envs.leader_follower`).
+        derivative_filter: time constant T_f [s] of the follower's reference-derivative filter.
+        nominal: the nominal plant the lumped uncertainty in ``truth`` is measured against
+            (Table 1's nominal column).
+
+    All scenarios of a batch share ``followers``, ``control_dt`` and ``physics_dt``.
+    Arrays (read them, do not write them): ``obs`` (B, N, 8) float32, ``reward`` (B, N),
+    ``truth`` (B, N, 16), ``state`` (B, N, 5), ``status`` (B,), ``step_count`` (B,),
+    ``num_steps`` (B,); meanings in :mod:`envs.kernel`.
+    """
+
+    def __init__(self, scenarios: Scenario | Sequence[Scenario] | ScenarioSampler, num_envs: int = 1, *,
+                 effort_weight: float = 1e-3, derivative_filter: float = 0.05,
+                 nominal: PlantParams | None = None) -> None:
+        if not isinstance(num_envs, int | np.integer) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if not effort_weight >= 0:
+            raise ValueError(f"effort_weight must be >= 0, got {effort_weight}")
+        if not derivative_filter > 0:
+            raise ValueError(f"derivative_filter must be > 0 s, got {derivative_filter}")
+        B = int(num_envs)
+        self.num_envs = B
+        self._sampler: ScenarioSampler | None = None
+        if isinstance(scenarios, Scenario):
+            self.scenarios = [scenarios] * B
+        elif callable(scenarios):
+            self._sampler = scenarios
+            self.scenarios = [scenarios(np.random.default_rng(b)) for b in range(B)]
+        else:
+            self.scenarios = list(scenarios)
+            if len(self.scenarios) != B:
+                raise ValueError(f"got {len(self.scenarios)} scenarios for {B} episodes")
+        first = self.scenarios[0]
+        self.followers = first.followers
+        self.control_dt = first.control_dt
+        self.physics_dt = first.physics_dt
+        self.agents = first.agents
+        self._check_compatible(self.scenarios)
+        N = first.followers + 1
+        self.num_robots = N
+        self.nominal = nominal if nominal is not None else PlantParams.paper_nominal()
+        An = input_matrix(self.nominal)
+        self._const = np.array([first.control_dt, first.physics_dt, first.substeps, derivative_filter,
+                                effort_weight, An[0, 0], An[0, 1], 0.0])
+        E = max(1, max(len(s.events) for s in self.scenarios))
+        D = max(s.measurement_delay for s in self.scenarios)
+        self.state = np.zeros((B, N, 5))
+        self.base = np.zeros((B, N, 5))
+        self.events = np.zeros((B, E, kernel.EVENT_COLUMNS + N))
+        self.curve = np.zeros((B, 12))
+        self.config = np.zeros((B, 5))
+        self.key = np.zeros(B, dtype=np.uint64)
+        self.step_count = np.zeros(B, dtype=np.int64)
+        self.num_steps = np.zeros(B, dtype=np.int64)
+        self.status = np.zeros(B, dtype=np.int64)
+        self.hist = np.zeros((B, D + 1, N, 2))
+        self.filt = np.zeros((B, N, 4))
+        self.action = np.zeros((B, N, 2))
+        self.obs = np.zeros((B, N, len(kernel.OBS_FIELDS)), dtype=np.float32)
+        self.reward = np.zeros((B, N))
+        self.truth = np.zeros((B, N, len(kernel.TRUTH_FIELDS)))
+        self._rngs: list[np.random.Generator | None] = [None] * B
+        self._reset_kernel = kernel.reset_parallel if B >= PARALLEL_THRESHOLD else kernel.reset_serial
+        self._step_kernel = kernel.step_parallel if B >= PARALLEL_THRESHOLD else kernel.step_serial
+        self._args: tuple[np.ndarray, ...] | None = None
+
+    def _check_compatible(self, scenarios: Sequence[Scenario]) -> None:
+        for s in scenarios:
+            if (s.followers, s.control_dt, s.physics_dt) != (self.followers, self.control_dt, self.physics_dt):
+                raise ValueError(
+                    f"scenario {s.name!r} (followers={s.followers}, control_dt={s.control_dt}, physics_dt="
+                    f"{s.physics_dt}) cannot share a batch with followers={self.followers}, control_dt="
+                    f"{self.control_dt}, physics_dt={self.physics_dt}")
+
+    @property
+    def terminated(self) -> np.ndarray:
+        """(B,) bool: the episode diverged (see ``status``)."""
+        return self.status != 0
+
+    @property
+    def truncated(self) -> np.ndarray:
+        """(B,) bool: the episode reached its scenario's duration without diverging."""
+        return (self.step_count >= self.num_steps) & (self.status == 0)
+
+    @property
+    def time(self) -> np.ndarray:
+        """(B,) time of the current observation [s]."""
+        return self.step_count * self.control_dt
+
+    def rng(self, b: int) -> np.random.Generator:
+        """The RNG of episode b (created from its scenario's seed + b if never seeded)."""
+        rng = self._rngs[b]
+        if rng is None:
+            rng = np.random.default_rng(self.scenarios[b].seed + b)
+            self._rngs[b] = rng
+        return rng
+
+    def reset(self, indices: Sequence[int] | np.ndarray | None = None,
+              seeds: Sequence[int | None] | None = None) -> None:
+        """Start new episodes at ``indices`` (all if None), reseeding those given a seed.
+
+        A sampler draws each new scenario from the episode's RNG; the noise key is drawn
+        from it too, so ``reset(seeds=...)`` reproduces the episodes exactly.
+        """
+        idx = np.arange(self.num_envs) if indices is None else np.asarray(indices, dtype=np.int64)
+        if seeds is not None and len(seeds) != len(idx):
+            raise ValueError(f"got {len(seeds)} seeds for {len(idx)} episodes")
+        for n, b in enumerate(idx):
+            seed = None if seeds is None else seeds[n]
+            if seed is not None:
+                self._rngs[b] = np.random.default_rng(seed)
+            rng = self.rng(int(b))
+            if self._sampler is not None:
+                scenario = self._sampler(rng)
+                self._check_compatible([scenario])
+                self.scenarios[b] = scenario
+            self.key[b] = rng.integers(0, 2**63, dtype=np.uint64)
+            self._pack(int(b), self.scenarios[b])
+        mask = np.zeros(self.num_envs, dtype=np.bool_)
+        mask[idx] = True
+        self._reset_kernel(mask, self.state, self.base, self.events, self.curve, self.config, self.key,
+                           self.step_count, self.status, self.hist, self.filt, self.action, self.obs,
+                           self.reward, self.truth, self._const)
+
+    def _pack(self, b: int, s: Scenario) -> None:
+        """Write scenario ``s`` into row b of the kernel arrays (growing them if needed)."""
+        N = self.num_robots
+        if len(s.events) > self.events.shape[1] or s.measurement_delay + 1 > self.hist.shape[1]:
+            self._args = None
+        if len(s.events) > self.events.shape[1]:
+            pad = np.zeros((self.num_envs, len(s.events) - self.events.shape[1], self.events.shape[2]))
+            self.events = np.concatenate([self.events, pad], axis=1)
+        if s.measurement_delay + 1 > self.hist.shape[1]:
+            extra = s.measurement_delay + 1 - self.hist.shape[1]
+            self.hist = np.concatenate([self.hist, np.zeros((self.num_envs, extra, N, 2))], axis=1)
+        self.base[b] = s.params.as_array()
+        self.events[b] = 0.0
+        self.events[b, :, 0:2] = np.inf  # padding rows are never active
+        names = s.agents
+        for e, event in enumerate(s.events):
+            row = self.events[b, e]
+            row[0], row[1] = event.start, event.end
+            row[2:7] = np.nan
+            for name, value in event.params:
+                row[2 + PARAM_NAMES.index(name)] = value
+            row[7:9] = event.disturbance
+            row[kernel.EVENT_COLUMNS:] = event.mask(names)
+        R, L = float(s.params.R), float(s.params.L)
+        self.curve[b, :10] = s.reference.curve(R, L)
+        self.curve[b, 10:12] = (R, L)
+        self.config[b] = (s.sensor_noise, s.measurement_delay, s.torque_limit, s.omega_max, s.spacing)
+        self.num_steps[b] = s.num_steps
+
+    def step(self, action: Any) -> None:
+        """Apply normalized actions ``(B, N, 2)`` in [-1, 1] (clipped) for one control step.
+
+        Raises ``ValueError`` (and changes nothing) for a non-float, misshapen or non-finite action.
+        """
+        self.action[...] = check_action(action, self.action.shape, "batched action")
+        if self.advance():
+            raise ValueError("batched action contains NaN or inf")
+
+    def advance(self) -> int:
+        """Step with the actions already written into ``self.action`` (for the env layers' fast paths).
+
+        Returns the number of robots whose action is not finite; when it is not 0 the step
+        was refused and nothing changed (the caller raises the error naming them).
+        """
+        return self._step_kernel(*self._kernel_args)  # type: ignore[no-any-return]
+
+    @property
+    def _kernel_args(self) -> tuple[np.ndarray, ...]:
+        args = self._args
+        if args is None:  # rebuilt only when _pack grew an array
+            args = self._args = (self.state, self.base, self.events, self.curve, self.config, self.key,
+                                 self.step_count, self.status, self.hist, self.filt, self.action, self.obs,
+                                 self.reward, self.truth, self._const)
+        return args
+
+    def divergence_reason(self, b: int) -> str:
+        """Why episode b terminated, or '' while it runs."""
+        i = int(self.status[b]) - 1
+        if i < 0:
+            return ""
+        bound = self.config[b, 3]
+        return (f"{self.agents[i]} diverged at t = {self.time[b]:.3f} s: a wheel speed became non-finite "
+                f"or exceeded omega_max = {bound:g} rad/s; the state is frozen at the last finite step")
+
+    def agent_infos(self, b: int) -> list[dict[str, Any]]:
+        """Ground truth of episode b after its last step, one dict per robot (fresh arrays, safe to keep).
+
+        Keys: ``time`` [s]; ``omega`` true wheel speeds (2,) [rad/s]; ``pose`` (x, y, θ) [m, m, rad];
+        ``b`` true drift b(ω) of MODEL.md §1 (2,) [rad/s²]; ``lumped`` the mean lumped uncertainty
+        ω̇ − An·τ over the last control step (2,) [rad/s²] (at reset b(ω) + d: no torque applied
+        yet); ``disturbance`` (2,) [rad/s²]; ``params`` the true (M, d, R, L, J) (5,) in
+        :data:`~envs.params.PARAM_NAMES` order; and, once the episode terminated, ``diverged``
+        with the reason.  Only the oracle and the scoring may read it: policies under
+        evaluation must not.
+        """
+        rows = self.truth[b].copy()
+        t = self.step_count.item(b) * self.control_dt
+        infos = [{"time": t, "omega": r[0:2], "pose": r[2:5], "b": r[5:7], "lumped": r[7:9], "disturbance": r[9:11],
+                  "params": r[11:16]} for r in rows]
+        if self.status.item(b):
+            reason = self.divergence_reason(b)
+            for info in infos:
+                info["diverged"] = reason
+        return infos

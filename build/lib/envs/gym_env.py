@@ -1,0 +1,86 @@
+"""Gymnasium single-agent view of the chain: one policy drives every robot (``LeaderFollower-v0``).
+
+Observation ``Box(-1e6, 1e6, (8 N,), float32)``: the per-agent observations of
+:mod:`envs.leader_follower` concatenated, leader first.  Action ``Box(-1, 1, (2 N,), float32)``:
+the per-agent normalized torques concatenated the same way.  Reward: the sum of the agents'
+rewards.  Terminated: divergence; truncated: the scenario's duration (the env truncates
+itself, so the registration sets no ``max_episode_steps``).  ``info``: ``time`` [s],
+``rewards`` per agent (N,), and ``truth``: agent name → ground-truth dict
+(:meth:`envs.core.LeaderFollowerCore.agent_infos`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from envs.core import ScenarioSampler, check_action
+from envs.kernel import OBS_BOUND
+from envs.leader_follower import OBS_DIM, RENDER_MODES, single_episode_core
+from envs.scenarios import Scenario
+
+
+class LeaderFollowerEnv(gym.Env[np.ndarray, np.ndarray]):
+    """One Gymnasium env over a batch of one of the physics core (module docstring is the manual)."""
+
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 20}
+
+    def __init__(self, scenario: Scenario | str | ScenarioSampler = "paper", followers: int | None = None,
+                 render_mode: str | None = None, effort_weight: float = 1e-3,
+                 derivative_filter: float = 0.05) -> None:
+        self.render_mode = render_mode
+        self.core, self._view = single_episode_core(scenario, followers, render_mode, effort_weight,
+                                                    derivative_filter)
+        n = self.core.num_robots
+        self.agents = list(self.core.agents)
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (OBS_DIM * n,), np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (2 * n,), np.float32)
+        self._done = True
+
+    @property
+    def scenario(self) -> Scenario:
+        """The scenario of the current episode."""
+        return self.core.scenarios[0]
+
+    def _info(self) -> dict[str, Any]:
+        return {"time": int(self.core.step_count[0]) * self.core.control_dt,
+                "rewards": self.core.reward[0].copy(),
+                "truth": dict(zip(self.agents, self.core.agent_infos(0), strict=True))}
+
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode; ``seed`` reseeds (the first reset without one uses the scenario's seed)."""
+        super().reset(seed=seed)
+        self.core.reset(seeds=[seed])
+        self._done = False
+        if self._view is not None:
+            self._view.start(self.core)
+        return self.core.obs[0].reshape(-1).copy(), self._info()
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Apply the concatenated action; ``ValueError`` on bad input (state unchanged)."""
+        if self._done:
+            raise RuntimeError("step() called on a finished episode (or before reset()); call reset() first")
+        n = self.core.num_robots
+        self.core.action[0] = check_action(action, (2 * n,), "LeaderFollower-v0").reshape(n, 2)
+        if self.core.advance():
+            raise ValueError("LeaderFollower-v0: action contains NaN or inf")
+        terminated = bool(self.core.status[0] != 0)
+        truncated = bool(self.core.step_count[0] >= self.core.num_steps[0]) and not terminated
+        self._done = terminated or truncated
+        if self._view is not None:
+            self._view.record(self.core)
+        return (self.core.obs[0].reshape(-1).copy(), float(self.core.reward[0].sum()), terminated, truncated,
+                self._info())
+
+    def render(self) -> np.ndarray | None:  # type: ignore[override]
+        """Draw robots, their paths and the reference in the plane (the paper's Figure 7)."""
+        return self._view.frame(self.core) if self._view is not None else None
+
+    def close(self) -> None:
+        """Release the renderer's figure."""
+        if self._view is not None:
+            self._view.close()

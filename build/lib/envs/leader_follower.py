@@ -1,0 +1,219 @@
+"""PettingZoo parallel environment of a leader and N followers (differential-drive robots).
+
+Agents
+    ``leader``, ``follower_1`` … ``follower_N``: the leader tracks the reference curve's wheel
+    speeds; follower i tracks the wheel speeds of the robot ahead of it (the paper's Section 4).
+
+Action (per agent)
+    ``Box(-1, 1, (2,), float32)``: normalized wheel torques (right, left); the plant receives
+    ``clip(a, -1, 1) · torque_limit`` [N·m], held for one control step (zero-order hold).
+
+Observation (per agent), ``Box(-1e6, 1e6, (8,), float32)``
+    0–1  measured wheel speeds (ωR, ωL) [rad/s]: true speeds plus Gaussian noise of std
+         ``sensor_noise``, seen ``measurement_delay`` control steps late;
+    2–3  reference wheel speeds [rad/s]: the leader's from the reference curve at the current
+         time (MODEL.md §3); a follower's is the robot ahead's measured (noisy, delayed) speeds;
+    4–5  reference derivative [rad/s²]: the leader's analytic; a follower's is estimated by a
+         first-order filtered difference of its reference, T_f = ``derivative_filter`` (0.05 s):
+         ``r̂̇_k = r̂̇_{k−1} + Δt/(T_f + Δt) · ((r_k − r_{k−1})/Δt − r̂̇_{k−1})``, starting at 0;
+    6–7  the last action applied, clipped to [-1, 1].
+    Typical scale: speeds 2.5–10 rad/s and derivatives below 3 rad/s² on the paper scenario.
+
+Reward (per agent)
+    ``−(eR² + eL²) − c (aR² + aL²)`` with e = true wheel speed − target [rad/s] after the step,
+    the target being the reference curve (leader) or the robot ahead's *true* speeds
+    (follower), and c = ``effort_weight`` (1e-3) on the clipped normalized action.
+
+Start
+    Wheels on the reference ωd(0); the leader on the curve's start, tangent to it; follower i
+    ``i · spacing`` behind it along the initial heading.
+
+Termination and truncation
+    If any wheel becomes non-finite or exceeds ``omega_max``, the whole chain terminates (the
+    robots are coupled through their references); ``info[agent]["diverged"]`` says who and when,
+    and the state stays at its last finite value.  The episode truncates at the scenario's
+    ``duration``, which is scenario data, so the env truncates itself.
+
+Info (per agent): ground truth for scoring and for the oracle only; see
+:meth:`envs.core.LeaderFollowerCore.agent_infos`.
+
+Version history: v0, first release.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+from pettingzoo.utils.wrappers import OrderEnforcingWrapper
+
+from envs.core import LeaderFollowerCore, ScenarioSampler, check_action
+from envs.kernel import OBS_BOUND
+from envs.scenarios import Scenario, load_scenario
+
+OBS_DIM = 8
+
+
+def resolve_scenario(scenario: Scenario | str | ScenarioSampler, followers: int | None) -> Scenario | ScenarioSampler:
+    """A scenario object from a name, a file path or an object; ``followers`` overrides its chain length."""
+    if isinstance(scenario, str):
+        scenario = load_scenario(scenario)
+    if followers is not None:
+        if not isinstance(scenario, Scenario):
+            raise ValueError("followers= can only override a fixed scenario, not a sampler")
+        scenario = scenario.replace(followers=int(followers))
+    return scenario
+
+
+RENDER_MODES = ("human", "rgb_array")
+
+
+def single_episode_core(scenario: Scenario | str | ScenarioSampler, followers: int | None, render_mode: str | None,
+                        effort_weight: float, derivative_filter: float) -> tuple[LeaderFollowerCore, Any]:
+    """The batch-of-one core of a single env and its render helper (None without a render mode)."""
+    if render_mode is not None and render_mode not in RENDER_MODES:
+        raise ValueError(f"render_mode {render_mode!r} is not one of {list(RENDER_MODES)}")
+    core = LeaderFollowerCore(resolve_scenario(scenario, followers), 1, effort_weight=effort_weight,
+                              derivative_filter=derivative_filter)
+    view = None
+    if render_mode is not None:
+        from envs.render import CoreView
+
+        view = CoreView(core.agents, render_mode)
+    return core, view
+
+
+class LeaderFollowerParallelEnv(ParallelEnv):
+    """The leader–follower chain as a PettingZoo ``ParallelEnv`` (module docstring is the manual).
+
+    Args:
+        scenario: a :class:`Scenario`, a built-in name or file path, or a sampler drawing one
+            scenario per episode from the env's RNG.
+        followers: overrides the scenario's number of followers.
+        render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
+        effort_weight: c in the reward.
+        derivative_filter: T_f [s] of the follower's reference-derivative estimate.
+    """
+
+    metadata: dict[str, Any] = {"name": "leader_follower_v0", "render_modes": list(RENDER_MODES), "render_fps": 20,
+                                "is_parallelizable": True}
+
+    def __init__(self, scenario: Scenario | str | ScenarioSampler = "paper", followers: int | None = None,
+                 render_mode: str | None = None, effort_weight: float = 1e-3,
+                 derivative_filter: float = 0.05) -> None:
+        self.render_mode = render_mode
+        self.core, self._view = single_episode_core(scenario, followers, render_mode, effort_weight,
+                                                    derivative_filter)
+        self.possible_agents: list[str] = list(self.core.agents)
+        self.agents: list[str] = []
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+
+    @functools.cache  # noqa: B019 - one space object per agent for the env's lifetime (PettingZoo API)
+    def observation_space(self, agent: str) -> spaces.Box:
+        """``Box(-1e6, 1e6, (8,), float32)``; see the module docstring for the fields."""
+        self._check_agent(agent)
+        return spaces.Box(-OBS_BOUND, OBS_BOUND, (OBS_DIM,), np.float32)
+
+    @functools.cache  # noqa: B019
+    def action_space(self, agent: str) -> spaces.Box:
+        """``Box(-1, 1, (2,), float32)``: normalized (right, left) wheel torques."""
+        self._check_agent(agent)
+        return spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+    def _check_agent(self, agent: str) -> None:
+        if agent not in self._index:
+            raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
+
+    @property
+    def scenario(self) -> Scenario:
+        """The scenario of the current episode."""
+        return self.core.scenarios[0]
+
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        """Start an episode; ``seed`` reseeds the env's RNG (first reset without one uses the scenario's seed)."""
+        self.core.reset(seeds=[seed])
+        self.agents = self.possible_agents[:]
+        if self._view is not None:
+            self._view.start(self.core)
+        obs = dict(zip(self.possible_agents, self.core.obs[0].copy()))  # noqa: B905
+        return obs, self._infos()
+
+    def _infos(self) -> dict[str, dict[str, Any]]:
+        return dict(zip(self.possible_agents, self.core.agent_infos(0)))  # noqa: B905
+
+    def step(self, actions: dict[str, Any]) -> tuple[dict[str, np.ndarray], dict[str, float], dict[str, bool],
+                                                     dict[str, bool], dict[str, dict[str, Any]]]:
+        """Apply one action per live agent; raises ``ValueError`` on bad input, leaving the state as it was."""
+        if not self.agents:
+            raise RuntimeError("step() called on a finished episode (or before reset()); call reset() first")
+        if not isinstance(actions, dict):
+            raise ValueError(f"actions must be a dict of agent name -> action for {self.possible_agents}, "
+                             f"got {type(actions).__name__}")
+        if actions.keys() != self._index.keys():
+            unknown = sorted(set(actions) - set(self._index))
+            if unknown:
+                raise ValueError(f"unknown agent(s) {unknown}; agents are {self.possible_agents}")
+            raise ValueError(f"no action for agent(s) {[a for a in self.possible_agents if a not in actions]}")
+        batch = self.core.action[0]
+        for agent, i in self._index.items():
+            a = actions[agent]
+            if type(a) is np.ndarray and a.shape == (2,) and a.dtype.kind == "f":  # fast path
+                batch[i] = a
+            else:
+                batch[i] = check_action(a, (2,), agent)
+        if self.core.advance():  # refused: some action is not finite; name the agent
+            for agent in self.possible_agents:
+                check_action(actions[agent], (2,), agent)
+        obs = dict(zip(self.possible_agents, self.core.obs[0].copy()))  # noqa: B905
+        rewards = dict(zip(self.possible_agents, self.core.reward[0].tolist()))  # noqa: B905
+        term = self.core.status.item(0) != 0
+        trunc = self.core.step_count.item(0) >= self.core.num_steps.item(0) and not term
+        terminations = dict.fromkeys(self.possible_agents, term)
+        truncations = dict.fromkeys(self.possible_agents, trunc)
+        infos = self._infos()
+        if term or trunc:
+            self.agents = []
+        if self._view is not None:
+            self._view.record(self.core)
+        return obs, rewards, terminations, truncations, infos
+
+    def render(self) -> np.ndarray | None:  # type: ignore[override]
+        """Draw robots, their paths and the reference in the plane (the paper's Figure 7)."""
+        return self._view.frame(self.core) if self._view is not None else None
+
+    def close(self) -> None:
+        """Release the renderer's figure."""
+        if self._view is not None:
+            self._view.close()
+
+
+def parallel_env(**kwargs: Any) -> LeaderFollowerParallelEnv:
+    """The parallel environment (PettingZoo module convention)."""
+    return LeaderFollowerParallelEnv(**kwargs)
+
+
+class _CheckedAEC(parallel_to_aec_wrapper):
+    """PettingZoo's AEC view of the parallel env, validating each action at the step of the agent that acts.
+
+    The plain conversion buffers actions until the last agent of a cycle and steps the
+    parallel env then, so a bad leader action would surface only at a follower's step.
+    """
+
+    def step(self, action: Any) -> None:  # noqa: D102
+        agent = self.agent_selection
+        if not (self.terminations.get(agent) or self.truncations.get(agent)):
+            check_action(action, (2,), agent)
+        super().step(action)
+
+
+def raw_env(**kwargs: Any) -> Any:
+    """The AEC view of the parallel environment (actions validated at the acting agent's step)."""
+    return OrderEnforcingWrapper(_CheckedAEC(LeaderFollowerParallelEnv(**kwargs)))
+
+
+env = raw_env

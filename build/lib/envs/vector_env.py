@@ -1,0 +1,109 @@
+"""Native batched environments: B episodes stepped by one kernel call, no subprocesses.
+
+* :class:`LeaderFollowerVectorEnv` is a Gymnasium ``VectorEnv`` (autoreset ``NEXT_STEP``, the
+  Gymnasium default): the step after an episode ends resets it and returns its first
+  observation with reward 0.  It is the ``vector_entry_point`` of ``LeaderFollower-v0``.
+* :class:`LeaderFollowerSB3VecEnv` is a stable-baselines3 ``VecEnv`` (SB3 resets in the same
+  step and puts the last observation in ``info["terminal_observation"]``).
+
+Both observe and act like :class:`envs.gym_env.LeaderFollowerEnv`, one row per episode:
+observations ``(B, 8 N)`` float32, actions ``(B, 2 N)``, reward the sum over agents.
+Episode ``b`` seeded with ``s`` reproduces the single env reset with seed ``s``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector.utils import batch_space
+from gymnasium.vector.vector_env import AutoresetMode
+
+from envs.core import LeaderFollowerCore, ScenarioSampler, check_action
+from envs.kernel import OBS_BOUND
+from envs.leader_follower import OBS_DIM, resolve_scenario
+from envs.scenarios import Scenario
+
+
+def _seeds(seed: int | Sequence[int | None] | None, n: int) -> list[int | None]:
+    if seed is None:
+        return [None] * n
+    if isinstance(seed, int | np.integer):
+        return [int(seed) + i for i in range(n)]
+    seeds = list(seed)
+    if len(seeds) != n:
+        raise ValueError(f"got {len(seeds)} seeds for {n} environments")
+    return seeds
+
+
+class LeaderFollowerVectorEnv(gym.vector.VectorEnv):
+    """B leader–follower episodes as one Gymnasium ``VectorEnv`` (see the module docstring).
+
+    Args:
+        num_envs: B.
+        scenario: one scenario for all, a sequence of B, a name/file, or a sampler.
+        followers, effort_weight, derivative_filter: as in :class:`envs.gym_env.LeaderFollowerEnv`.
+
+    ``info`` holds arrays over the batch: ``time`` (B,), ``rewards`` (B, N) and ``truth``
+    (B, N, 16) in :data:`envs.kernel.TRUTH_FIELDS` order (ground truth for scoring only).
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, scenario: Scenario | Sequence[Scenario] | str | ScenarioSampler = "paper",
+                 followers: int | None = None, effort_weight: float = 1e-3, derivative_filter: float = 0.05,
+                 render_mode: str | None = None) -> None:
+        if render_mode is not None:
+            raise ValueError("the batched env does not render; render a single env instead")
+        source = scenario if isinstance(scenario, Sequence) and not isinstance(scenario, str) else \
+            resolve_scenario(scenario, followers)  # type: ignore[arg-type]
+        self.core = LeaderFollowerCore(source, num_envs, effort_weight=effort_weight,
+                                       derivative_filter=derivative_filter)
+        n = self.core.num_robots
+        self.num_envs = num_envs
+        self.render_mode = None
+        self.single_observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (OBS_DIM * n,), np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (2 * n,), np.float32)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self._needs_reset = np.zeros(num_envs, dtype=bool)
+
+    def _info(self) -> dict[str, Any]:
+        return {"time": self.core.time.copy(), "rewards": self.core.reward.copy(), "truth": self.core.truth.copy()}
+
+    def reset(self, *, seed: int | Sequence[int | None] | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset every episode; an int seed s seeds episode b with s + b."""
+        self.core.reset(seeds=_seeds(seed, self.num_envs))
+        self._needs_reset[:] = False
+        return self.core.obs.reshape(self.num_envs, -1).copy(), self._info()
+
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Step every episode; those that ended on the previous step are reset instead."""
+        n = self.core.num_robots
+        acts = check_action(actions, (self.num_envs, 2 * n), "LeaderFollowerVectorEnv", batch="env")
+        self.core.action[...] = acts.reshape(self.num_envs, n, 2)
+        self.core.advance()
+        reward = self.core.reward.sum(axis=1)
+        terminated = self.core.terminated.copy()
+        truncated = self.core.truncated.copy()
+        if self._needs_reset.any():
+            idx = np.flatnonzero(self._needs_reset)
+            self.core.reset(indices=idx)
+            reward[idx] = 0.0
+            terminated[idx] = False
+            truncated[idx] = False
+        self._needs_reset = terminated | truncated
+        return self.core.obs.reshape(self.num_envs, -1).copy(), reward, terminated, truncated, self._info()
+
+
+class LeaderFollowerSB3VecEnv:
+    """Factory of the stable-baselines3 ``VecEnv`` over the core (imported lazily: SB3 pulls torch)."""
+
+    def __new__(cls, *args: Any, **kwargs: Any) -> Any:  # noqa: D102
+        from envs.sb3_vec_env import SB3VecEnv
+
+        return SB3VecEnv(*args, **kwargs)

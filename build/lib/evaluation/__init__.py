@@ -1,0 +1,1 @@
+"""Running policies on scenarios and scoring them: rollouts, metrics, suites, leaderboards."""

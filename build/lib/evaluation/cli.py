@@ -1,0 +1,159 @@
+"""``lf-evaluate`` / ``python evaluate.py``: run any policy on any scenario or suite, print the leaderboard.
+
+Examples::
+
+    lf-evaluate --policy neurorobust --scenario paper
+    lf-evaluate --policy all --suite robustness --out results/robustness
+    lf-evaluate --policy pid,adrc --scenario my_scenario.yaml --seeds 5 --out results/mine --resume
+    lf-evaluate --policy sac:runs/my_run --suite heldout                # a trained model (ALGO:PATH)
+    lf-evaluate --policy my_pkg.my_module:MyController --scenario paper   # your own controller class
+
+The primary score (lower is better) is the mean tracking RMSE over all robots and wheels,
+each robot against its own target; see ``evaluation/scoring.py``.  A user mistake (an unknown
+policy, a bad scenario file, an output folder that cannot be written) ends with one line on
+stderr and exit status 1, before anything is simulated.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from evaluation.cli_args import OneLineParser, nonnegative_int, positive_int
+from evaluation.suites import available_suites
+
+PROG = "lf-evaluate"
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The command line."""
+    p = OneLineParser(prog=PROG, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--policy", required=True,
+                   help="a registered name, ALGO:PATH (a trained model), module:Class (your controller), a "
+                        "comma-separated list, or 'all' (every registered policy)")
+    p.add_argument("--scenario", action="append", default=[],
+                   help="built-in scenario name or a .yaml/.json file (repeatable)")
+    p.add_argument("--suite", action="append", default=[], choices=available_suites(),
+                   help="a named suite (repeatable)")
+    p.add_argument("--seeds", type=positive_int, default=1,
+                   help="noise seeds per scenario with sensor noise (default 1; noise-free scenarios run once)")
+    p.add_argument("--followers", type=nonnegative_int, default=None,
+                   help="override the chain length of every scenario")
+    p.add_argument("--out", type=Path, default=None, help="folder for results.json, leaderboard.md/.csv and figures")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--resume", action="store_true",
+                       help="continue OUT: skip the cells already recorded there (stale ones are re-run)")
+    group.add_argument("--overwrite", action="store_true", help="replace this project's result files in OUT")
+    p.add_argument("--figures", default="first",
+                   help="policies whose paper Figures 3-7 are drawn on each suite's first scenario (comma list, "
+                        "'all', 'none'; default 'first': neurorobust if evaluated, else the first policy)")
+    p.add_argument("--chunk", type=positive_int, default=256, help="most episodes per batch")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--allow-unverified-models", action="store_true",
+                   help="load RL models whose sha256 is not recorded or does not match (they are pickles: only for "
+                        "files you trust)")
+    return p.parse_args(argv)
+
+
+def resolve_policies(spec: str) -> list[str]:
+    """Policy names from ``--policy`` (registering ``ALGO:PATH`` and ``module:Class`` specs)."""
+    from controllers import registry
+
+    if spec == "all":
+        return registry.available(aliases=False)
+    names = [s.strip() for s in spec.split(",") if s.strip()]
+    if not names:
+        raise ValueError(f"--policy {spec!r} names no policy")
+    return [registry.resolve(n) for n in names]
+
+
+def figure_policies(spec: str, policies: list[str]) -> list[str]:
+    """The policies ``--figures`` asks for; a name not being evaluated is an error."""
+    if spec == "first":
+        return ["neurorobust"] if "neurorobust" in policies else policies[:1]
+    if spec == "all":
+        return list(policies)
+    if spec == "none":
+        return []
+    names = [p.strip() for p in spec.split(",") if p.strip()]
+    unknown = [n for n in names if n not in policies]
+    if unknown or not names:
+        raise ValueError(f"--figures {spec!r}: {unknown or 'no policy'} not among the evaluated policies "
+                         f"({', '.join(policies)}); use first, all, none or a comma list of them")
+    return names
+
+
+def build_suites(args: argparse.Namespace) -> list[Any]:
+    """The suites of the run: named suites, then the ``--scenario`` arguments as the suite ``scenarios``."""
+    from envs.scenarios import load_scenario
+    from evaluation.suites import Suite, SuiteEntry, load_suite
+
+    suites = [load_suite(name, args.followers) for name in args.suite]
+    if args.scenario:
+        scenarios = [load_scenario(s) for s in args.scenario]
+        if args.followers is not None:
+            scenarios = [s.replace(followers=args.followers) for s in scenarios]
+        suites.append(Suite("scenarios", 0, "scenarios given on the command line",
+                            tuple(SuiteEntry(s) for s in scenarios)))
+    if not suites:
+        raise ValueError("give --scenario NAME|FILE or --suite NAME")
+    return suites
+
+
+def _run_with_progress(runner: Any, console: Any) -> None:
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
+                  TimeElapsedColumn(), console=console, transient=True) as bar:
+        tasks: dict[str, Any] = {}
+
+        def progress(label: str, k: int, total: int) -> None:
+            if label not in tasks:
+                tasks[label] = bar.add_task(label, total=total)
+            if k % 50 == 0 or k == total:
+                bar.update(tasks[label], completed=k)
+
+        runner.progress = progress
+        runner.run()
+
+
+def run(args: argparse.Namespace) -> int:
+    """Evaluate as ``args`` say and print the tables (``ValueError`` for a user mistake)."""
+    from rich.console import Console
+
+    from agents import settings
+    from evaluation.leaderboard import rich_table
+    from evaluation.report import agent_table
+    from evaluation.runner import RunConfig, Runner
+
+    settings.ALLOW_UNVERIFIED = args.allow_unverified_models
+    console = Console(width=None if sys.stdout.isatty() else 200)
+    policies = resolve_policies(args.policy)
+    suites = build_suites(args)
+    config = RunConfig(policies, suites, args.seeds, args.out, args.resume, args.chunk,
+                       figure_policies(args.figures, policies), overwrite=args.overwrite)
+    runner = Runner(config)
+    if args.quiet:
+        runner.run()
+    else:
+        _run_with_progress(runner, console)
+    for notice in runner.notices:
+        console.print(notice, markup=False)
+    for suite, rows in runner.leaderboards().items():
+        console.print(rich_table(rows, suite))
+        if suite == "scenarios" or len(runner.records) <= 4 * len(policies):
+            console.print(agent_table(runner.records, suite))
+    if args.out is not None:
+        console.print(f"results in {args.out}/ (results.json, leaderboard.md, leaderboard.csv, figures)", markup=False)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: one line on stderr and exit status 1 for a user mistake."""
+    args = parse_args(argv)
+    try:
+        return run(args)
+    except ValueError as err:
+        raise SystemExit(f"{PROG}: {err}") from None

@@ -1,0 +1,131 @@
+"""Leaderboard tables from per-episode records: one row per policy, as Markdown, CSV and rich."""
+
+from __future__ import annotations
+
+import csv
+import io
+from collections import defaultdict
+from typing import Any
+
+import numpy as np
+
+from evaluation.aggregate import rank, summarize
+from evaluation.scoring import PRIMARY_SCORE_TEXT
+
+COLUMNS = ("rank", "policy", "kind", "iqm", "iqm_ci", "mean", "mean_ci", "failure_rate", "episodes", "leader_rmse",
+           "follower_rmse", "peak_error", "control_energy", "torque_variation", "estimate_rmse", "training")
+
+
+def _nanmean(values: list[float]) -> float:
+    arr = np.asarray(values, dtype=float)
+    arr = arr[np.isfinite(arr)]
+    return float(arr.mean()) if arr.size else float("nan")
+
+
+def table(records: list[dict[str, Any]], suite: str, kinds: dict[str, str] | None = None,
+          training: dict[str, str] | None = None) -> list[dict[str, Any]]:
+    """Rows of the leaderboard of ``suite``, best first (ranking rule: :func:`evaluation.aggregate.rank`)."""
+    kinds, training = kinds or {}, training or {}
+    episodes: dict[str, dict[tuple[str, int], dict[str, Any]]] = defaultdict(dict)
+    per_agent: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for r in records:
+        if r["suite"] != suite:
+            continue
+        episodes[r["policy"]][(r["scenario_hash"], r["seed"])] = r
+        if r["failed"]:
+            continue
+        acc = per_agent[r["policy"]]
+        role = "leader" if r["agent"] == "leader" else "follower"
+        acc[f"{role}_rmse"].append(r["metrics"]["rmse_mean"])
+        acc["peak_error"].append(max(r["metrics"]["peak_error"]))
+        acc["control_energy"].append(r["metrics"]["control_energy"])
+        acc["torque_variation"].append(sum(r["metrics"]["torque_variation"]))
+        if "estimate_rmse" in r["metrics"]:
+            acc["estimate_rmse"].append(float(np.mean(r["metrics"]["estimate_rmse"])))
+    summaries = {p: summarize([e["score"] for e in eps.values()], [e["failed"] for e in eps.values()])
+                 for p, eps in episodes.items()}
+    rows = []
+    for i, policy in enumerate(rank(summaries), start=1):
+        s = summaries[policy]
+        acc = per_agent[policy]
+        rows.append({"rank": i, "policy": policy, "kind": kinds.get(policy, ""), "iqm": s["iqm"],
+                     "iqm_ci": s["iqm_ci"], "mean": s["mean"], "mean_ci": s["mean_ci"],
+                     "failure_rate": s["failure_rate"], "episodes": s["episodes"],
+                     **{k: _nanmean(acc[k]) for k in ("leader_rmse", "follower_rmse", "peak_error", "control_energy",
+                                                      "torque_variation", "estimate_rmse")},
+                     "training": training.get(policy, "")})
+    return rows
+
+
+def _fmt(value: Any, key: str) -> str:
+    if isinstance(value, tuple | list):
+        return f"[{_fmt(value[0], key)}, {_fmt(value[1], key)}]"
+    if isinstance(value, float):
+        if not np.isfinite(value):
+            return "–"
+        if key == "failure_rate":
+            return f"{100 * value:.0f} %"
+        if key == "control_energy":
+            return f"{value:.3g}"
+        return f"{value:.4f}" if abs(value) >= 1e-3 or value == 0 else f"{value:.2e}"
+    return str(value)
+
+
+HEADERS = {"rank": "#", "policy": "policy", "kind": "kind", "iqm": "score IQM", "iqm_ci": "95 % CI",
+           "mean": "score mean", "mean_ci": "95 % CI", "failure_rate": "failed", "episodes": "episodes",
+           "leader_rmse": "leader RMSE", "follower_rmse": "follower RMSE", "peak_error": "peak |e|",
+           "control_energy": "∫τᵀτ dt", "torque_variation": "TV(τ)", "estimate_rmse": "b̂ RMSE",
+           "training": "training budget"}
+UNITS = ("Scores and RMSE in rad/s, peak |e| in rad/s (after the first second), ∫τᵀτ dt in N²·m²·s, "
+         "TV(τ) (total variation of the torque, chattering) in N·m, b̂ RMSE (estimate of the lumped "
+         "uncertainty against the truth) in rad/s².  * the oracle reads ground truth: a bound, not a competitor.")
+
+
+def _columns(rows: list[dict[str, Any]]) -> list[str]:
+    """Columns with content; CIs and the episode count only when some policy has several episodes."""
+    several = any(r["episodes"] > 1 for r in rows)
+    return [c for c in COLUMNS if any(r.get(c) not in ("", None) for r in rows)
+            and (several or c not in ("iqm_ci", "mean_ci", "mean"))]
+
+
+def markdown(rows: list[dict[str, Any]], suite: str, provenance: str = "") -> str:
+    """The table as Markdown with the primary score stated in its header (and where it came from)."""
+    cols = _columns(rows)
+    lines = [f"**{suite}** — primary score: {PRIMARY_SCORE_TEXT}." + (f" {provenance}" if provenance else ""), "",
+             "| " + " | ".join(HEADERS[c].replace("|", "\\|") for c in cols) + " |", "|" + "---|" * len(cols)]
+    for r in rows:
+        name = r["policy"] + ("*" if r["policy"] == "oracle" else "")
+        lines.append("| " + " | ".join(name if c == "policy" else _fmt(r[c], c) for c in cols) + " |")
+    lines += ["", UNITS, ""]
+    return "\n".join(lines)
+
+
+def csv_text(rows: list[dict[str, Any]], suite: str) -> str:
+    """The table as CSV, one row per policy, CIs split into low/high columns."""
+    buf = io.StringIO()
+    fields = ["suite"] + [c for c in COLUMNS if not c.endswith("_ci")] + ["iqm_ci_low", "iqm_ci_high",
+                                                                          "mean_ci_low", "mean_ci_high"]
+    writer = csv.DictWriter(buf, fieldnames=fields)
+    writer.writeheader()
+    for r in rows:
+        row = {k: v for k, v in r.items() if not k.endswith("_ci")}
+        row.update(suite=suite, iqm_ci_low=r["iqm_ci"][0], iqm_ci_high=r["iqm_ci"][1], mean_ci_low=r["mean_ci"][0],
+                   mean_ci_high=r["mean_ci"][1])
+        writer.writerow(row)
+    return buf.getvalue()
+
+
+def rich_table(rows: list[dict[str, Any]], suite: str) -> Any:
+    """The table as a ``rich.table.Table`` for the terminal."""
+    from rich.markup import escape
+    from rich.table import Table
+
+    cols = _columns(rows)
+    t = Table(title=escape(f"{suite}: primary score = {PRIMARY_SCORE_TEXT}"), caption=escape(UNITS),
+              title_justify="left")
+    for c in cols:
+        t.add_column(HEADERS[c], justify="left" if c in ("policy", "kind", "training") else "right")
+    for r in rows:
+        name = r["policy"] + ("*" if r["policy"] == "oracle" else "")
+        t.add_row(*(escape(name) if c == "policy" else escape(_fmt(r[c], c)) for c in cols))
+    return t

@@ -1,0 +1,88 @@
+"""Per-episode metric records from a :class:`~evaluation.rollout.Trajectory`.
+
+The primary score of the benchmark (stated once here, in the README and in every table):
+**mean tracking RMSE [rad/s] over every robot of the chain and both wheels, over the whole
+episode, each robot against its own target** (the reference curve for the leader, the true
+speeds of the robot ahead for a follower).  Lower is better.  A failed (diverged) episode
+has no score (NaN); tables count it in the failure rate and rank by failure rate first.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from evaluation import metrics as m
+from evaluation.rollout import Trajectory
+
+PRIMARY_SCORE = "score"
+PRIMARY_SCORE_TEXT = ("mean tracking RMSE [rad/s] over all robots and both wheels, each robot against its target "
+                      "(reference for the leader, robot ahead for followers); lower is better")
+
+#: After an event ends, recovery is measured over this long [s] (or until the next event or the end).
+RELEASE_WINDOW = 5.0
+
+
+def _pair(x: np.ndarray) -> list[float]:
+    return [float(v) for v in np.asarray(x).ravel()]
+
+
+def episode_metrics(traj: Trajectory, b: int) -> dict[str, Any]:
+    """Every metric of episode b: ``{"failed", "reason", "score", "agents": {name: {...}}, "events": [...]}``."""
+    scenario = traj.scenarios[b]
+    dt = scenario.control_dt
+    time = traj.time
+    end = scenario.duration + 0.5 * dt  # entries 0 … num_steps
+    whole = m.window_mask(time, 0.0, end)
+    after_start = m.window_mask(time, m.PEAK_SKIP, end)
+    e_all = (traj.omega[:, b] - traj.target[:, b]).astype(float)  # (T+1, N, 2)
+    e_curve = (traj.omega[:, b] - traj.curve[:, b]).astype(float)
+    tau = traj.tau[:, b].astype(float)
+    est_err = (traj.estimate[:, b] - traj.lumped[:, b]).astype(float)
+    failed = bool(traj.failed[b])
+    agents: dict[str, Any] = {}
+    rmse_all = m.rmse(e_all, whole)  # (N, 2)
+    for i, name in enumerate(traj.agents):
+        e = e_all[:, i]
+        rec: dict[str, Any] = {
+            "rmse": _pair(rmse_all[i]),
+            "rmse_mean": float(np.mean(rmse_all[i])),
+            "iae": _pair(m.iae(e, whole, dt)),
+            "ise": _pair(m.ise(e, whole, dt)),
+            "itae": _pair(m.itae(e, time, whole, dt)),
+            "peak_error": _pair(m.peak_error(e, after_start)),
+            "control_energy": float(m.control_energy(tau[:, i], whole, dt)),
+            "torque_variation": _pair(m.torque_variation(tau[:, i], whole)),
+            "peak_torque": float(np.nanmax(np.abs(tau[:, i]))) if np.isfinite(tau[:, i]).any() else float("nan"),
+            "rmse_vs_reference": _pair(m.rmse(e_curve[:, i], whole)),
+        }
+        if np.isfinite(est_err[1:, i]).any():
+            rec["estimate_rmse"] = _pair(m.rmse(est_err[:, i], whole & (time > 0)))
+        agents[name] = rec
+    norms = np.sqrt(np.nansum(e_all[whole] ** 2, axis=(0, 2)))
+    events = []
+    for j, ev in enumerate(scenario.events):
+        onset = m.window_mask(time, ev.start, min(ev.end, end))
+        nxt = min([e.start for e in scenario.events if e.start >= ev.end] + [ev.end + RELEASE_WINDOW, end])
+        release = m.window_mask(time, ev.end, nxt)
+        per_agent = {}
+        for i, name in enumerate(traj.agents):
+            e = e_all[:, i]
+            per_agent[name] = {
+                "rmse": _pair(m.rmse(e, onset)), "iae": _pair(m.iae(e, onset, dt)),
+                "itae": _pair(m.itae(e, time, onset, dt)) if onset.any() else [float("nan")] * 2,
+                "peak_error": _pair(m.peak_error(e, onset)),
+                "recovery_time": _pair(m.recovery_time(e, time, ev.start, min(ev.end, end))),
+                "release_recovery_time": _pair(m.recovery_time(e, time, ev.end, nxt)) if release.any()
+                else [float("nan")] * 2,
+            }
+        events.append({"index": j, "start": ev.start, "end": ev.end, "agents": per_agent})
+    return {
+        "failed": failed,
+        "reason": traj.reason[b],
+        PRIMARY_SCORE: float("nan") if failed else float(np.mean(rmse_all)),
+        "string_stability": _pair(m.string_stability(norms)),
+        "agents": agents,
+        "events": events,
+    }

@@ -1,0 +1,119 @@
+"""Named, versioned suites of scenarios (a suite's version changes whenever its scenarios do).
+
+``paper``       v1  the paper's scenario (MODEL.md §5).
+``robustness``  v1  one perturbation dimension at a time, each swept over a grid, from the
+                    paper's reference and plant with no other perturbation (``nominal``): a curve
+                    per dimension for every policy.  Parameter changes act for the whole episode;
+                    disturbances on the paper's window [30, 40) s.
+``heldout``     v1  100 randomized scenarios from seeds training never draws
+                    (:data:`envs.randomize.HELDOUT_SEEDS`), each with one or two parameter events
+                    and one or two disturbance events at once, noise, delay up to 2 steps, and
+                    Lissajous or circle references other than the paper's.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+from envs.randomize import HELDOUT_SEEDS, PERTURBATION_FAMILY, sample_scenario
+from envs.scenarios import Event, Scenario, load_scenario
+
+
+@dataclasses.dataclass(frozen=True)
+class SuiteEntry:
+    """One scenario of a suite; ``dimension``/``value`` locate it on a robustness curve."""
+
+    scenario: Scenario
+    dimension: str | None = None
+    value: float | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class Suite:
+    """A named, versioned list of scenarios."""
+
+    name: str
+    version: int
+    description: str
+    entries: tuple[SuiteEntry, ...]
+
+    @property
+    def scenarios(self) -> list[Scenario]:
+        """The scenarios, in order."""
+        return [e.scenario for e in self.entries]
+
+
+#: Robustness grid: dimension → (values, unit, how a value changes the base scenario).
+ROBUSTNESS_GRID: dict[str, tuple[tuple[float, ...], str]] = {
+    "mass_scale": ((0.5, 0.75, 1.0, 1.5, 2.0, 2.5, 3.0), "× M"),
+    "d_scale": ((0.5, 0.75, 1.0, 1.5, 2.0), "× d"),
+    "J_scale": ((0.5, 1.0, 2.0, 5.0), "× J"),
+    "disturbance_right": ((0.0, 2.5, 5.0, 7.5, 10.0, 15.0, 20.0), "rad/s² on the right wheel, 30–40 s"),
+    "disturbance_left": ((0.0, 2.5, 5.0, 7.5, 10.0, 15.0, 20.0), "rad/s² on the left wheel, 30–40 s"),
+    "sensor_noise": ((0.0, 0.01, 0.02, 0.05, 0.1), "rad/s std"),
+    "measurement_delay": ((0, 1, 2, 3, 4, 5), "control steps"),
+    "torque_limit": ((0.004, 0.006, 0.008, 0.01, 0.02, 0.05), "N·m"),
+}
+
+
+def _perturb(base: Scenario, dimension: str, value: float) -> Scenario:
+    p = base.params
+    name = f"robustness/{dimension}={value:g}"
+    if dimension == "mass_scale":
+        return base.replace(name=name, params=dataclasses.replace(p, M=p.M * value))
+    if dimension == "d_scale":
+        return base.replace(name=name, params=dataclasses.replace(p, d=p.d * value))
+    if dimension == "J_scale":
+        return base.replace(name=name, params=dataclasses.replace(p, J=p.J * value))
+    if dimension in ("disturbance_right", "disturbance_left"):
+        dist = (value, 0.0) if dimension == "disturbance_right" else (0.0, value)
+        return base.replace(name=name, events=(Event(30.0, 40.0, "all", (), dist),) if value else ())
+    if dimension == "sensor_noise":
+        return base.replace(name=name, sensor_noise=float(value))
+    if dimension == "measurement_delay":
+        return base.replace(name=name, measurement_delay=int(value))
+    if dimension == "torque_limit":
+        return base.replace(name=name, torque_limit=float(value))
+    raise ValueError(f"unknown robustness dimension {dimension!r}")
+
+
+def _paper() -> Suite:
+    return Suite("paper", 1, "the paper's scenario (MODEL.md §5)", (SuiteEntry(load_scenario("paper")),))
+
+
+def _robustness() -> Suite:
+    base = load_scenario("nominal")
+    entries = tuple(SuiteEntry(_perturb(base, dim, v), dim, float(v))
+                    for dim, (values, _) in ROBUSTNESS_GRID.items() for v in values)
+    return Suite("robustness", 1, "one perturbation dimension at a time over a grid", entries)
+
+
+HELDOUT_SPEC = PERTURBATION_FAMILY
+HELDOUT_SIZE = 100
+
+
+def _heldout() -> Suite:
+    entries = tuple(SuiteEntry(sample_scenario(s, HELDOUT_SPEC).replace(name=f"heldout-{s}"))
+                    for s in HELDOUT_SEEDS[:HELDOUT_SIZE])
+    return Suite("heldout", 1, f"{HELDOUT_SIZE} randomized scenarios from held-out seeds, several perturbations "
+                               "at once", entries)
+
+
+_SUITES: dict[str, Callable[[], Suite]] = {"paper": _paper, "robustness": _robustness, "heldout": _heldout}
+
+
+def available_suites() -> list[str]:
+    """Suite names."""
+    return list(_SUITES)
+
+
+def load_suite(name: str, followers: int | None = None) -> Suite:
+    """Build suite ``name``; ``followers`` changes every scenario's chain length."""
+    if name not in _SUITES:
+        raise ValueError(f"unknown suite {name!r}; available: {', '.join(_SUITES)}")
+    suite = _SUITES[name]()
+    if followers is not None:
+        suite = dataclasses.replace(suite, entries=tuple(dataclasses.replace(
+            e, scenario=e.scenario.replace(followers=followers)) for e in suite.entries))
+    return suite
