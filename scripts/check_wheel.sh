@@ -6,7 +6,8 @@ root="$(cd "$(dirname "$0")/.." && pwd)"
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 python3 -m venv "$work/venv"
-"$work/venv/bin/pip" wheel -q --no-deps -w "$work/dist" "$root"
+cp -r "$root" "$work/src" && rm -rf "$work/src/.venv" "$work/src/build"  # build outside the tree
+"$work/venv/bin/pip" wheel -q --no-deps -w "$work/dist" "$work/src"
 "$work/venv/bin/pip" install -q -c "$root/constraints.txt" "$work"/dist/*.whl
 cd "$work"
 "$work/venv/bin/lf-evaluate" --policy neurorobust,ppo --scenario paper --quiet --out "$work/results" --figures none

@@ -1,1 +1,0 @@
-"""Running policies on scenarios and scoring them: rollouts, metrics, suites, leaderboards."""
