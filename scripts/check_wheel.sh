@@ -6,7 +6,9 @@ root="$(cd "$(dirname "$0")/.." && pwd)"
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 python3 -m venv "$work/venv"
-cp -r "$root" "$work/src" && rm -rf "$work/src/.venv" "$work/src/build"  # build outside the tree
+mkdir "$work/src"  # build from a copy: setuptools leaves build/ beside the sources
+tar -C "$root" --exclude=./.venv --exclude=./build --exclude=./dist --exclude=./.git --exclude=./runs -cf - . \
+    | tar -C "$work/src" -xf -
 "$work/venv/bin/pip" wheel -q --no-deps -w "$work/dist" "$work/src"
 "$work/venv/bin/pip" install -q -c "$root/constraints.txt" "$work"/dist/*.whl
 cd "$work"
