@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 import controllers
+from agents.residual import residual_action
 from agents.vec_env import controlled_robots
 from controllers.base import ControlContext, Controller
 
@@ -47,11 +48,11 @@ class SB3Policy:
         self.residual_scale = residual_scale
         self.estimate: np.ndarray | None = None
 
-    def reset(self, seed: int | None = None) -> None:
-        """Reset the driver and the residual's base controller (the network has no state)."""
+    def reset(self, indices: Any = None) -> None:
+        """Reset the driver and the residual's base controller for ``indices`` (the network has no state)."""
         for c in (self.driver, self.base):
             if c is not None:
-                c.reset(seed)
+                c.reset(indices)
         self.estimate = None
 
     def normalize(self, rows: np.ndarray) -> np.ndarray:
@@ -77,7 +78,7 @@ class SB3Policy:
         action, _ = self.model.predict(flat, deterministic=True)
         action = np.clip(np.asarray(action, dtype=float).reshape(B, len(robots), 2), -1.0, 1.0)
         if base is not None:
-            full[:, robots] = np.clip(base[:, robots] + self.residual_scale * action, -1.0, 1.0)
+            full[:, robots] = residual_action(base[:, robots], action, self.residual_scale)
         else:
             full[:, robots] = action
         return full

@@ -14,8 +14,10 @@ episode diverges, so that ending an episode early by diverging never pays.
 With B episodes and k learning robots per episode there are B·k slots, observing the
 robot's 8 observations (see :mod:`envs.leader_follower`) and acting with its 2 normalized
 torques; the reward is that robot's reward.  With ``residual`` set, a slot's action is a
-correction added to the ``residual`` controller's action: ``a = clip(a_base + β a_rl, −1, 1)``,
-β = ``residual_scale``, and the slot also observes ``a_base`` (10 observations).
+correction added to the ``residual`` controller's action by :func:`agents.residual.residual_action`
+(``a = clip(a_base + β a_rl, −1, 1)``, β = ``residual_scale``), and the slot also observes
+``a_base`` (10 observations).  The driver and the residual base are each one controller for the
+whole batch; an episode that ends resets its rows alone (``reset(indices)``).
 
 Autoreset is SB3's (same step, ``terminal_observation`` in ``infos``); episodes of one batch
 start together, and every slot of an episode ends with it.
@@ -23,6 +25,7 @@ start together, and every slot of an episode ends with it.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 from typing import Any
 
@@ -30,6 +33,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
+from agents.residual import residual_action
 from controllers.base import ControlContext, Controller
 from envs.core import LeaderFollowerCore, ScenarioSampler
 from envs.kernel import OBS_BOUND
@@ -88,12 +92,8 @@ class AgentVecEnv(VecEnv):
         context = ControlContext(first.control_dt, first.torque_limit)
         if any(s.torque_limit != first.torque_limit for s in self.core.scenarios):
             raise ValueError("training scenarios must share one torque limit (controllers are built for one)")
-        # One controller instance per episode, so that an episode ending alone resets only its own
-        # controller state (a batch gives bit for bit what its episodes give alone, so nothing else changes).
-        self.drivers: list[Controller] | None = (
-            [controllers.make(driver, context) for _ in range(num_episodes)] if needs_driver and driver else None)
-        self.residuals: list[Controller] | None = (
-            [controllers.make(residual, context) for _ in range(num_episodes)] if residual else None)
+        self.driver: Controller | None = controllers.make(driver, context) if needs_driver and driver else None
+        self.base: Controller | None = controllers.make(residual, context) if residual else None
         self.residual = residual
         self.residual_scale = float(residual_scale)
         self.divergence_penalty = float(divergence_penalty)
@@ -108,21 +108,19 @@ class AgentVecEnv(VecEnv):
         self._actions: np.ndarray | None = None
         self._base: np.ndarray | None = None
 
-    def _act(self, policies: list[Controller]) -> np.ndarray:
-        obs, truth = self.core.obs, self.core.truth
-        return np.concatenate([np.asarray(p.act(obs[b:b + 1], truth[b:b + 1] if p.uses_ground_truth else None))
-                               for b, p in enumerate(policies)])
+    def _act(self, policy: Controller) -> np.ndarray:
+        truth = self.core.truth if policy.uses_ground_truth else None
+        return np.asarray(policy.act(self.core.obs, truth), dtype=float)
 
     def _controllers_act(self) -> None:
-        self._driven = (self._act(self.drivers) if self.drivers is not None
+        self._driven = (self._act(self.driver) if self.driver is not None
                         else np.zeros((self.episodes, self.core.num_robots, 2)))
-        self._base = self._act(self.residuals) if self.residuals is not None else None
+        self._base = self._act(self.base) if self.base is not None else None
 
-    def _reset_controllers(self, episodes: np.ndarray) -> None:
-        for group in (self.drivers, self.residuals):
-            if group is not None:
-                for b in episodes:
-                    group[b].reset()
+    def _reset_controllers(self, episodes: np.ndarray | None) -> None:
+        for c in (self.driver, self.base):
+            if c is not None:
+                c.reset(None if episodes is None else episodes)
 
     def _observe(self) -> np.ndarray:
         self._controllers_act()
@@ -137,7 +135,7 @@ class AgentVecEnv(VecEnv):
             seeds = seeds[: self.episodes] if len(seeds) >= self.episodes else [None] * self.episodes
         self._first = False
         self.core.reset(seeds=seeds)
-        self._reset_controllers(np.arange(self.episodes))
+        self._reset_controllers(None)
         self._reset_seeds()
         self._reset_options()
         return self._observe()
@@ -153,7 +151,7 @@ class AgentVecEnv(VecEnv):
         rl = np.clip(self._actions.reshape(self.episodes, k, 2), -1.0, 1.0)
         full = self._driven.copy()
         if self._base is not None:
-            full[:, self.robots] = np.clip(self._base[:, self.robots] + self.residual_scale * rl, -1.0, 1.0)
+            full[:, self.robots] = residual_action(self._base[:, self.robots], rl, self.residual_scale)
         else:
             full[:, self.robots] = rl
         self.core.step(full)
@@ -164,14 +162,9 @@ class AgentVecEnv(VecEnv):
         dones = np.repeat(done_ep, k)
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         if done_ep.any():
-            # The base action at the terminal observation, from the finished episodes' own
-            # controllers only (they are reset just below; the running ones must not step twice).
-            base_last = None
-            if self.residuals is not None:
-                base_last = np.zeros_like(self._driven)
-                obs_all = self.core.obs
-                for b in np.flatnonzero(done_ep):
-                    base_last[b] = self.residuals[b].act(obs_all[b:b + 1])[0]
+            # The base action at the terminal observation, from a copy of the base: the real one must
+            # not step twice (it acts once below, on the running episodes and the restarted ones).
+            base_last = self._act(copy.deepcopy(self.base)) if self.base is not None else None
             last = slot_observation(self.core.obs, self.robots, base_last)
             for b in np.flatnonzero(done_ep):
                 for j in range(k):

@@ -4,12 +4,15 @@ Observations are the env's per-agent observations stacked over episodes and robo
 ``obs`` shaped ``(B, n, 8)`` (fields in :data:`envs.kernel.OBS_FIELDS`), and actions are
 normalized torques ``(B, n, 2)`` in [-1, 1].  The same object drives 1 or 10 000 episodes;
 its internal state (integrators, observers, network weights) is allocated at the first
-``act`` after ``reset`` and cleared by ``reset``.
+``act`` after ``reset()`` and cleared by it; ``reset(indices)`` clears the state of those
+episodes alone (an episode of a batch that ended and restarted), so one object serves a
+batch whose episodes end at different times.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -59,8 +62,8 @@ class Controller(Protocol):
     uses_ground_truth: bool
     estimate: np.ndarray | None
 
-    def reset(self, seed: int | None = None) -> None:
-        """Clear all internal state."""
+    def reset(self, indices: Sequence[int] | np.ndarray | None = None) -> None:
+        """Clear the internal state of episodes ``indices`` of the batch (all of it if None)."""
         ...
 
     def act(self, obs: np.ndarray, truth: np.ndarray | None = None) -> np.ndarray:
@@ -118,11 +121,18 @@ class ControllerBase:
     ``_reset_state(shape)`` and ``_control(omega, ref, ref_dot, last_tau, truth) -> tau``.
     Options may be scalars or arrays broadcastable to ``(B, n, 2)`` (one gain set per
     episode, which the tuning script uses to try many gains in one batch).
+
+    Per-episode reset (``reset(indices)``) is generic: at the next ``act`` a fresh instance
+    acts on those episodes alone and its state replaces theirs.  The state is every array
+    attribute whose first axis is the batch (and such arrays inside tuples and inside the
+    objects named in ``_state_objects``); a subclass keeps its per-episode state there.
     """
 
     name = "base"
     uses_ground_truth = False
     defaults: dict[str, Any] = {}
+    _state_objects: tuple[str, ...] = ()
+    _not_state = ("context", "model", "options", "estimate_scale", "_shape", "_pending")
 
     def __init__(self, context: ControlContext | None = None, **options: Any) -> None:
         unknown = sorted(set(options) - set(self.defaults))
@@ -137,6 +147,7 @@ class ControllerBase:
                 raise ValueError(f"{self.name}: option {key} must be a number, got {value!r}")
         self.estimate: np.ndarray | None = None
         self._shape: tuple[int, ...] | None = None
+        self._pending: np.ndarray | None = None
 
     @property
     def fingerprint(self) -> str:
@@ -153,10 +164,17 @@ class ControllerBase:
         value = self.options[key]
         return float(value) if np.ndim(value) == 0 else np.asarray(value, dtype=float)
 
-    def reset(self, seed: int | None = None) -> None:
-        """Clear all internal state (it is re-created at the next ``act``)."""
-        self._shape = None
-        self.estimate = None
+    def reset(self, indices: Sequence[int] | np.ndarray | None = None) -> None:
+        """Clear the state of episodes ``indices`` (all if None: it is re-created at the next ``act``)."""
+        if indices is None or self._shape is None:
+            self._shape = None
+            self.estimate = None
+            self._pending = None
+            return
+        idx = np.unique(np.asarray(indices, dtype=np.int64))
+        if idx.size and (idx[0] < 0 or idx[-1] >= self._shape[0]):
+            raise ValueError(f"{self.name}: reset indices {idx.tolist()} outside the batch of {self._shape[0]}")
+        self._pending = idx if self._pending is None else np.union1d(self._pending, idx)
 
     def act(self, obs: np.ndarray, truth: np.ndarray | None = None) -> np.ndarray:
         """Normalized actions ``(B, n, 2)`` for observations ``(B, n, 8)``."""
@@ -171,7 +189,21 @@ class ControllerBase:
             self._reset_state(obs.shape[:2])
         limit = self.context.torque_limit
         tau = self._control(obs[..., 0:2], obs[..., 2:4], obs[..., 4:6], obs[..., 6:8] * limit, truth)
-        return np.clip(tau / limit, -1.0, 1.0)
+        action = np.clip(tau / limit, -1.0, 1.0)
+        if self._pending is not None and self._pending.size:
+            action[self._pending] = self._restart(self._pending, obs, truth)
+        self._pending = None
+        return action
+
+    def _restart(self, idx: np.ndarray, obs: np.ndarray, truth: np.ndarray | None) -> np.ndarray:
+        """Act for episodes ``idx`` as a fresh controller would, and take its state for those rows."""
+        B = obs.shape[0]
+        options = {k: (np.asarray(v)[idx] if np.ndim(v) and np.shape(v)[0] == B else v)
+                   for k, v in self.options.items()}
+        fresh = type(self)(self.context, **options)
+        action = fresh.act(obs[idx], None if truth is None else truth[idx])
+        _splice(self, fresh, idx, B, self._not_state, self._state_objects)
+        return action
 
     def _reset_state(self, shape: tuple[int, ...]) -> None:
         """Allocate internal state for ``shape`` = (B, n)."""
@@ -180,3 +212,35 @@ class ControllerBase:
                  truth: np.ndarray | None) -> np.ndarray:
         """Torques [N·m] ``(B, n, 2)``: measured ω, reference r and ṙ, last applied torque."""
         raise NotImplementedError
+
+
+def _splice(target: Any, source: Any, idx: np.ndarray, B: int, skip: tuple[str, ...],
+            objects: tuple[str, ...]) -> None:
+    """Copy rows ``idx`` of the per-episode state of ``target`` from ``source`` (a batch of ``len(idx)``).
+
+    Per-episode state is an array whose first axis is the batch (B in ``target``, ``len(idx)`` in
+    ``source``, the other axes equal), alone or in a tuple; ``objects`` name attributes whose own
+    attributes are searched the same way.
+    """
+    def rows(old: Any, new: Any) -> Any:
+        if isinstance(old, np.ndarray) and old.ndim and old.shape[0] == B and isinstance(new, np.ndarray) \
+                and new.shape == (len(idx),) + old.shape[1:]:
+            out = old.copy()
+            out[idx] = new
+            return out
+        return None
+
+    for name, value in list(vars(target).items()):
+        if name in skip:
+            continue
+        new = getattr(source, name, None)
+        if name in objects:
+            _splice(value, new, idx, B, skip, ())
+        elif isinstance(value, tuple) and isinstance(new, tuple) and len(value) == len(new):
+            parts = [rows(a, b) for a, b in zip(value, new, strict=True)]
+            if value and all(p is not None for p in parts):
+                setattr(target, name, tuple(parts))
+        else:
+            out = rows(value, new)
+            if out is not None:
+                setattr(target, name, out)

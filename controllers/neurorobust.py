@@ -26,6 +26,7 @@ from controllers.rhonn import RHONN
 
 class _NeuroRobustBase(ControllerBase):
     form = "paper"
+    _state_objects = ("net",)
 
     def _reset_state(self, shape: tuple[int, ...]) -> None:
         self.net = RHONN(self.form, self.model, self.context.control_dt, self.opt("lam"), self.opt("gamma"),

@@ -188,3 +188,26 @@ def test_resume_skips_a_checkpoint_cut_short_by_a_kill(tmp_path):
     meta = json.loads((resumed / "meta.json").read_text())
     older = sorted(int(p.name.split("_")[1]) for p in ckpts)[-3]
     assert meta["resumed_from"] == [older] and meta["steps_done"] >= 1200
+
+
+@pytest.mark.parametrize("base", ["pid", "neurorobust"])
+def test_a_residual_with_zero_output_is_its_base_bit_for_bit(base):
+    import controllers
+    from envs.core import LeaderFollowerCore
+    from envs.randomize import sample_scenario
+
+    scenarios = [sample_scenario(s).truncate(0.3) for s in (21, 22)]
+    venv = AgentVecEnv(2, scenarios, "shared", residual=base, residual_scale=0.5, seed=7)
+    venv.reset()
+    core = LeaderFollowerCore(scenarios, 2)
+    core.reset(seeds=[7, 8])
+    ref = controllers.make(base)
+    zeros = np.zeros((venv.num_envs, 2), np.float32)
+    for k in range(70):  # past the end of the 30-step episodes: both restart, rows reset alone
+        venv.step(zeros)
+        core.step(ref.act(core.obs))
+        if core.truncated.any():
+            idx = np.flatnonzero(core.truncated)
+            core.reset(indices=idx)
+            ref.reset(idx)
+        np.testing.assert_array_equal(venv.core.obs, core.obs)

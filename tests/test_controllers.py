@@ -7,6 +7,7 @@ import controllers
 from controllers import registry
 from controllers.base import ControlContext, Controller
 from controllers.registry import option_defaults
+from envs.core import LeaderFollowerCore
 from envs.randomize import sample_scenario
 from envs.scenarios import paper_scenario
 from evaluation.rollout import rollout
@@ -162,3 +163,30 @@ def test_bad_options_and_observations_raise():
         controllers.make("pid").act(np.zeros((2, 8)))
     with pytest.raises(ValueError, match="ground truth"):
         controllers.make("oracle").act(np.zeros((1, 2, 8)))
+
+
+@pytest.mark.parametrize("name", MODEL_BASED)
+def test_resetting_one_episode_of_a_batch_equals_restarting_it_alone(name):
+    scenarios = [sample_scenario(s).truncate(1.0) for s in (11, 12, 13)]
+    core = LeaderFollowerCore(scenarios, 3)
+    core.reset(seeds=[0, 1, 2])
+    batched = controllers.make(name)
+    alone = [(LeaderFollowerCore([s], 1), controllers.make(name)) for s in scenarios]
+    for b, (c, _) in enumerate(alone):
+        c.reset(seeds=[b])
+    got, want = [], []
+    for k in range(60):
+        if k == 30:  # episode 1 ends and restarts; the others run on
+            core.reset(indices=[1])
+            batched.reset([1])
+            alone[1][0].reset()
+            alone[1][1].reset()
+        truth = core.truth if batched.uses_ground_truth else None
+        got.append(batched.act(core.obs, truth))
+        core.step(got[-1])
+        row = []
+        for c, ctl in alone:
+            row.append(ctl.act(c.obs, c.truth if ctl.uses_ground_truth else None)[0])
+            c.step(row[-1][None])
+        want.append(np.stack(row))
+    np.testing.assert_array_equal(np.stack(got), np.stack(want))
