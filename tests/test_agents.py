@@ -203,7 +203,7 @@ def test_a_residual_with_zero_output_is_its_base_bit_for_bit(base):
     core.reset(seeds=[7, 8])
     ref = controllers.make(base)
     zeros = np.zeros((venv.num_envs, 2), np.float32)
-    for k in range(70):  # past the end of the 30-step episodes: both restart, rows reset alone
+    for _ in range(70):  # past the end of the 30-step episodes: both restart, rows reset alone
         venv.step(zeros)
         core.step(ref.act(core.obs))
         if core.truncated.any():
