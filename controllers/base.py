@@ -17,7 +17,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from envs.dynamics import input_matrix, model_coefficients
+from envs.dynamics import coriolis, input_matrix, model_coefficients
+from envs.fields import OBS
 from envs.params import PlantParams
 
 
@@ -53,7 +54,7 @@ class Controller(Protocol):
     """A policy: ``reset`` clears its state, ``act`` maps observations to normalized actions.
 
     ``uses_ground_truth`` is True only for the oracle, which reads ``truth``
-    (``(B, n, 16)`` in :data:`envs.kernel.TRUTH_FIELDS` order); every other policy ignores it.
+    (``(B, n, 20)``, named in :data:`envs.fields.TRUTH`); every other policy ignores it.
     ``estimate`` is the lumped uncertainty ω̇ − An·τ [rad/s²] the controller assumed for its last
     action, ``(B, n, 2)``, or None when it forms no such estimate.
     """
@@ -85,12 +86,9 @@ class NominalModel:
         self._m1, self._m2, self._c = m1, m2, c
 
     def drift(self, omega: np.ndarray) -> np.ndarray:
-        """b_n(ω), the nominal Coriolis drift, shaped like ``omega``."""
-        wR, wL = omega[..., 0], omega[..., 1]
-        e = wL - wR
+        """b_n(ω), the nominal Coriolis drift of :func:`envs.dynamics.coriolis`, shaped like ``omega``."""
         out = np.empty_like(omega)
-        out[..., 0] = self._c * e * (self._m1 * wL + self._m2 * wR)
-        out[..., 1] = -self._c * e * (self._m2 * wL + self._m1 * wR)
+        out[..., 0], out[..., 1] = coriolis(omega[..., 0], omega[..., 1], self._m1, self._m2, self._c)
         return out
 
     def torque(self, accel: np.ndarray) -> np.ndarray:
@@ -179,8 +177,8 @@ class ControllerBase:
     def act(self, obs: np.ndarray, truth: np.ndarray | None = None) -> np.ndarray:
         """Normalized actions ``(B, n, 2)`` for observations ``(B, n, 8)``."""
         obs = np.asarray(obs, dtype=np.float64)
-        if obs.ndim != 3 or obs.shape[-1] != 8:
-            raise ValueError(f"{self.name}: observations must be shaped (B, n, 8), got {obs.shape}")
+        if obs.ndim != 3 or obs.shape[-1] != OBS.size:
+            raise ValueError(f"{self.name}: observations must be shaped (B, n, {OBS.size}), got {obs.shape}")
         if self._shape != obs.shape[:2]:
             if self._shape is not None:
                 raise ValueError(f"{self.name}: observation batch changed from {self._shape} to {obs.shape[:2]} "
@@ -188,7 +186,8 @@ class ControllerBase:
             self._shape = obs.shape[:2]
             self._reset_state(obs.shape[:2])
         limit = self.context.torque_limit
-        tau = self._control(obs[..., 0:2], obs[..., 2:4], obs[..., 4:6], obs[..., 6:8] * limit, truth)
+        tau = self._control(obs[..., OBS.omega], obs[..., OBS.ref], obs[..., OBS.ref_dot],
+                            obs[..., OBS.last_action] * limit, truth)
         action = np.clip(tau / limit, -1.0, 1.0)
         if self._pending is not None and self._pending.size:
             action[self._pending] = self._restart(self._pending, obs, truth)

@@ -20,6 +20,7 @@ import numpy as np
 
 from controllers.base import ControllerBase
 from envs.dynamics import input_matrix
+from envs.fields import TRUTH
 from envs.params import PlantParams
 
 
@@ -51,11 +52,12 @@ class Oracle(ControllerBase):
     def _control(self, omega: np.ndarray, ref: np.ndarray, ref_dot: np.ndarray, last_tau: np.ndarray,
                  truth: np.ndarray | None) -> np.ndarray:
         if truth is None or np.shape(truth)[:2] != omega.shape[:2]:
-            raise ValueError(f"oracle needs the env's ground truth shaped {omega.shape[:2] + (16,)}, got "
+            raise ValueError(f"oracle needs the env's ground truth shaped {omega.shape[:2] + (TRUTH.size,)}, got "
                              f"{None if truth is None else np.shape(truth)}")
         truth = np.asarray(truth, dtype=float)
-        w, b, d = truth[..., 0:2], truth[..., 5:7], truth[..., 9:11]
-        A = input_matrix(PlantParams(*(truth[..., 11 + j] for j in range(5))))
+        w, b, d = truth[..., TRUTH.omega], truth[..., TRUTH.drift], truth[..., TRUTH.disturbance]
+        params = truth[..., TRUTH.params]
+        A = input_matrix(PlantParams(*(params[..., j] for j in range(params.shape[-1]))))
         k = np.broadcast_to(self.opt("k"), omega.shape)
         tau = np.empty_like(omega)
         r, r_dot = ref[:, 0], ref_dot[:, 0]

@@ -15,6 +15,7 @@ import numpy as np
 
 from envs import kernel
 from envs.dynamics import input_matrix
+from envs.fields import CONFIG, TRUTH
 from envs.params import PARAM_NAMES, PlantParams
 from envs.scenarios import Scenario
 
@@ -63,8 +64,8 @@ class LeaderFollowerCore:
 
     All scenarios of a batch share ``followers``, ``control_dt`` and ``physics_dt``.
     Arrays (read them, do not write them): ``obs`` (B, N, 8) float32, ``reward`` (B, N),
-    ``truth`` (B, N, 16), ``state`` (B, N, 5), ``status`` (B,), ``step_count`` (B,),
-    ``num_steps`` (B,); meanings in :mod:`envs.kernel`.
+    ``truth`` (B, N, 20), ``state`` (B, N, 5), ``config`` (B, 5), ``status`` (B,), ``step_count``
+    (B,), ``num_steps`` (B,); meanings in :mod:`envs.kernel`, named slices in :mod:`envs.fields`.
     """
 
     def __init__(self, scenarios: Scenario | Sequence[Scenario] | ScenarioSampler, num_envs: int = 1, *,
@@ -206,7 +207,7 @@ class LeaderFollowerCore:
         R, L = float(s.params.R), float(s.params.L)
         self.curve[b, :10] = s.reference.curve(R, L)
         self.curve[b, 10:12] = (R, L)
-        self.config[b] = (s.sensor_noise, s.measurement_delay, s.torque_limit, s.omega_max, s.spacing)
+        self.config[b] = [float(getattr(s, name)) for name in kernel.CONFIG_FIELDS]
         self.num_steps[b] = s.num_steps
 
     def step(self, action: Any) -> None:
@@ -240,7 +241,7 @@ class LeaderFollowerCore:
         i = int(self.status[b]) - 1
         if i < 0:
             return ""
-        bound = self.config[b, 3]
+        bound = self.config[b, CONFIG.omega_max]
         return (f"{self.agents[i]} diverged at t = {self.time[b]:.3f} s: a wheel speed became non-finite "
                 f"or exceeded omega_max = {bound:g} rad/s; the state is frozen at the last finite step")
 
@@ -251,14 +252,15 @@ class LeaderFollowerCore:
         ``b`` true drift b(ω) of MODEL.md §1 (2,) [rad/s²]; ``lumped`` the mean lumped uncertainty
         ω̇ − An·τ over the last control step (2,) [rad/s²] (at reset b(ω) + d: no torque applied
         yet); ``disturbance`` (2,) [rad/s²]; ``params`` the true (M, d, R, L, J) (5,) in
-        :data:`~envs.params.PARAM_NAMES` order; and, once the episode terminated, ``diverged``
-        with the reason.  Only the oracle and the scoring may read it: policies under
-        evaluation must not.
+        :data:`~envs.params.PARAM_NAMES` order; ``target`` what the robot must track (2,) [rad/s]
+        (the reward's target); and, once the episode terminated, ``diverged`` with the reason.  Only
+        the oracle and the scoring may read it: policies under evaluation must not.
         """
         rows = self.truth[b].copy()
         t = self.step_count.item(b) * self.control_dt
-        infos = [{"time": t, "omega": r[0:2], "pose": r[2:5], "b": r[5:7], "lumped": r[7:9], "disturbance": r[9:11],
-                  "params": r[11:16]} for r in rows]
+        infos = [{"time": t, "omega": r[TRUTH.omega], "pose": r[TRUTH.pose], "b": r[TRUTH.drift],
+                  "lumped": r[TRUTH.lumped], "disturbance": r[TRUTH.disturbance], "params": r[TRUTH.params],
+                  "target": r[TRUTH.target]} for r in rows]
         if self.status.item(b):
             reason = self.divergence_reason(b)
             for info in infos:

@@ -12,7 +12,8 @@ Array layout (B episodes, N robots, E events padded with never-active rows, D ma
 ``base``   (B, N, 5)  float64  true plant M, d, R, L, J outside events
 ``events`` (B, E, 9 + N)      start, end [s], M, d, R, L, J (NaN = unchanged), dR, dL [rad/s²], mask (N)
 ``curve``  (B, 12)            packed reference curve (10) then R, L [m] used to form wheel references
-``config`` (B, 5)             sensor std [rad/s], delay [steps], torque limit [N·m], ω bound [rad/s], spacing [m]
+``config`` (B, 5)             :data:`CONFIG_FIELDS`: sensor std [rad/s], delay [steps], torque limit [N·m],
+                              ω bound [rad/s], spacing [m]
 ``key``    (B,)     uint64    noise key of the episode
 ``step``   (B,)     int64     control steps taken
 ``status`` (B,)     int64     0 running; i + 1 when robot i diverged (the episode is frozen)
@@ -21,7 +22,8 @@ Array layout (B episodes, N robots, E events padded with never-active rows, D ma
 ``action`` (B, N, 2)          normalized action in (input), clipped to [-1, 1] for the torque
 ``obs``    (B, N, 8) float32  out, :data:`OBS_FIELDS`
 ``reward`` (B, N)    float64  out
-``truth``  (B, N, 16)         out, :data:`TRUTH_FIELDS` (the true state, then ground truth)
+``truth``  (B, N, 20)         out, :data:`TRUTH_FIELDS`: the true state, ground truth, the reward's
+                              target and the reference curve's wheel speeds [rad/s]
 ``const``  (8,)               control_dt, physics_dt, substeps, deriv filter T_f [s], effort weight,
                               nominal a11, a12 [(rad/s²)/(N·m)], spare
 """
@@ -36,7 +38,8 @@ from envs.reference import reference_pose, wheel_reference
 
 OBS_FIELDS = ("omega_R", "omega_L", "ref_R", "ref_L", "ref_dot_R", "ref_dot_L", "last_action_R", "last_action_L")
 TRUTH_FIELDS = ("omega_R", "omega_L", "x", "y", "theta", "b_R", "b_L", "lumped_R", "lumped_L", "dist_R", "dist_L",
-                "M", "d", "R", "L", "J")
+                "M", "d", "R", "L", "J", "target_R", "target_L", "curve_R", "curve_L")
+CONFIG_FIELDS = ("sensor_noise", "measurement_delay", "torque_limit", "omega_max", "spacing")
 EVENT_COLUMNS = 9
 _TIME_EPS = 1e-9  # s: event windows compare against sub-step times with this tolerance
 
@@ -133,8 +136,8 @@ def _write_truth(truth_bi: np.ndarray, state_bi: np.ndarray, events: np.ndarray,
 @njit(inline="always")
 def _observe(b: int, k: int, state: np.ndarray, curve: np.ndarray, config: np.ndarray, key: np.ndarray,
              hist: np.ndarray, filt: np.ndarray, action: np.ndarray, obs: np.ndarray, reward: np.ndarray,
-             const: np.ndarray, first: bool) -> None:
-    """Measurement, references and reward of episode b after k steps (or at reset when ``first``)."""
+             truth: np.ndarray, const: np.ndarray, first: bool) -> None:
+    """Measurement, references, reward and targets of episode b after k steps (or at reset when ``first``)."""
     n_robots = state.shape[1]
     slots = hist.shape[1]
     delay = int(config[b, 1])
@@ -157,10 +160,12 @@ def _observe(b: int, k: int, state: np.ndarray, curve: np.ndarray, config: np.nd
     seen = (k - delay) % slots
     alpha = dt / (const[3] + dt)
     weight = const[4]
+    cR, cL = 0.0, 0.0
     for i in range(n_robots):
         if i == 0:
             rR, rL, rdR, rdL = wheel_reference(t, curve[b], curve[b, 10], curve[b, 11])
             tR, tL = rR, rL
+            cR, cL = rR, rL
         else:
             rR, rL = hist[b, seen, i - 1, 0], hist[b, seen, i - 1, 1]
             if first:
@@ -187,6 +192,10 @@ def _observe(b: int, k: int, state: np.ndarray, curve: np.ndarray, config: np.nd
         eR = state[b, i, 0] - tR
         eL = state[b, i, 1] - tL
         reward[b, i] = -(eR * eR + eL * eL) - weight * (aR * aR + aL * aL)
+        truth[b, i, 16] = tR
+        truth[b, i, 17] = tL
+        truth[b, i, 18] = cR
+        truth[b, i, 19] = cL
 
 
 def _reset_impl(mask: np.ndarray, state: np.ndarray, base: np.ndarray, events: np.ndarray, curve: np.ndarray,
@@ -210,7 +219,7 @@ def _reset_impl(mask: np.ndarray, state: np.ndarray, base: np.ndarray, events: n
             action[b, i, 1] = 0.0
         step[b] = 0
         status[b] = 0
-        _observe(b, 0, state, curve, config, key, hist, filt, action, obs, reward, const, True)
+        _observe(b, 0, state, curve, config, key, hist, filt, action, obs, reward, truth, const, True)
         for i in range(state.shape[1]):
             M, d, R, L, J, dR, dL = _plant_at(events[b], base[b, i], i, 0.0)
             m1, m2, c, _, _ = model_coefficients(M, d, R, L, J)
@@ -347,7 +356,7 @@ def _step_impl(state: np.ndarray, base: np.ndarray, events: np.ndarray, curve: n
                 state[b, i, 4] = th_e
             k = step[b]
             step[b] = k + 1
-            _observe(b, k + 1, state, curve, config, key, hist, filt, action, obs, reward, const, False)
+            _observe(b, k + 1, state, curve, config, key, hist, filt, action, obs, reward, truth, const, False)
             t1 = (k + 1) * dt
             for i in range(n_robots):
                 _write_truth(truth[b, i], state[b, i], events[b], base[b, i], i, t1, truth[b, i, 7], truth[b, i, 8])

@@ -171,8 +171,8 @@ class LeaderFollowerParallelEnv(ParallelEnv):
                 check_action(actions[agent], (2,), agent)
         obs = dict(zip(self.possible_agents, self.core.obs[0].copy()))  # noqa: B905
         rewards = dict(zip(self.possible_agents, self.core.reward[0].tolist()))  # noqa: B905
-        term = self.core.status.item(0) != 0
-        trunc = self.core.step_count.item(0) >= self.core.num_steps.item(0) and not term
+        term = bool(self.core.terminated[0])
+        trunc = bool(self.core.truncated[0])
         terminations = dict.fromkeys(self.possible_agents, term)
         truncations = dict.fromkeys(self.possible_agents, trunc)
         infos = self._infos()

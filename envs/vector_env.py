@@ -48,7 +48,7 @@ class LeaderFollowerVectorEnv(gym.vector.VectorEnv):
         followers, effort_weight, derivative_filter: as in :class:`envs.gym_env.LeaderFollowerEnv`.
 
     ``info`` holds arrays over the batch: ``time`` (B,), ``rewards`` (B, N) and ``truth``
-    (B, N, 16) in :data:`envs.kernel.TRUTH_FIELDS` order (ground truth for scoring only).
+    (B, N, 20) named in :data:`envs.fields.TRUTH` (ground truth for scoring only).
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}

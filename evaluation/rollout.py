@@ -29,7 +29,7 @@ import numpy as np
 
 from controllers.base import Controller
 from envs.core import LeaderFollowerCore
-from envs.reference import wheel_reference
+from envs.fields import CONFIG, OBS, TRUTH
 from envs.scenarios import Scenario
 
 _PAIRS = ("omega", "target", "ref", "curve", "tau", "estimate", "lumped", "identifier")
@@ -58,15 +58,6 @@ class Trajectory:
     reason: list[str]
     valid_steps: np.ndarray
 
-    def episode(self, b: int) -> Trajectory:
-        """The trajectory of episode b alone (a batch of one)."""
-        cut = slice(b, b + 1)
-        arrays = {f: getattr(self, f)[:, cut] for f in ("omega", "target", "ref", "curve", "tau", "estimate",
-                                                        "lumped", "pose", "identifier")}
-        return Trajectory(scenarios=[self.scenarios[b]], seeds=[self.seeds[b]], agents=self.agents, time=self.time,
-                          failed=self.failed[cut], reason=[self.reason[b]], valid_steps=self.valid_steps[cut],
-                          **arrays)
-
 
 def rollout(policy: Controller, scenarios: Sequence[Scenario], seeds: Sequence[int] | None = None,
             progress: Callable[[int, int], None] | None = None) -> Trajectory:
@@ -86,26 +77,20 @@ def rollout(policy: Controller, scenarios: Sequence[Scenario], seeds: Sequence[i
     shape = (T + 1, B, N, 2)
     log = {k: np.full(shape, np.nan, np.float32) for k in _PAIRS}
     pose = np.full((T + 1, B, N, 3), np.nan, np.float32)
-    curves = core.curve.copy()
     failed = np.zeros(B, dtype=bool)
     reason = [""] * B
     valid = np.zeros(B, dtype=np.int64)
     dt = core.control_dt
 
     def record(k: int, live: np.ndarray) -> None:
-        t = k * dt
-        w = core.state[:, :, 0:2]
-        log["omega"][k, live] = w[live]
-        tgt = np.empty((B, N, 2))
-        cR, cL, _, _ = wheel_reference(t, curves.T, curves[:, 10], curves[:, 11])
-        tgt[:, 0, 0], tgt[:, 0, 1] = cR, cL
-        tgt[:, 1:] = w[:, :-1]
-        log["target"][k, live] = tgt[live]
-        log["curve"][k, live] = np.stack([cR, cL], -1)[live, None, :]
-        log["ref"][k, live] = core.obs[live, :, 2:4]
-        pose[k, live] = core.state[live, :, 2:5]
+        truth = core.truth[live]
+        log["omega"][k, live] = truth[..., TRUTH.omega]
+        log["target"][k, live] = truth[..., TRUTH.target]
+        log["curve"][k, live] = truth[:, :1, TRUTH.curve]  # the chain's reference, as the leader tracks it
+        log["ref"][k, live] = core.obs[live][..., OBS.ref]
+        pose[k, live] = truth[..., TRUTH.pose]
         if k > 0:
-            log["lumped"][k, live] = core.truth[live, :, 7:9]
+            log["lumped"][k, live] = truth[..., TRUTH.lumped]
 
     record(0, np.ones(B, dtype=bool))
     for k in range(T):
@@ -134,7 +119,8 @@ def rollout(policy: Controller, scenarios: Sequence[Scenario], seeds: Sequence[i
                 log["identifier"][k, live] = np.asarray(ident)[live]
         core.step(action)
         step_live = live & ~failed
-        log["tau"][k + 1, step_live] = (np.clip(action, -1, 1) * core.config[:, None, 2:3])[step_live]
+        limit = core.config[:, CONFIG.torque_limit, None, None]
+        log["tau"][k + 1, step_live] = (np.clip(action, -1, 1) * limit)[step_live]  # the kernel's rule
         if estimate is not None:
             with np.errstate(all="ignore"):
                 log["estimate"][k + 1, step_live] = np.asarray(estimate)[step_live]

@@ -129,11 +129,20 @@ def test_batch_equals_single_for_every_controller(name):
         _same(batch, rollout(policy, [scenarios[b]]), b)
 
 
-def test_controllers_know_only_the_nominal_plant():
-    ctx = ControlContext()
-    for name in CLASSICAL:
-        policy = controllers.make(name, ctx)
-        assert policy.context.nominal == ctx.nominal  # type: ignore[attr-defined]
+@pytest.mark.parametrize("name", CLASSICAL)
+def test_controllers_know_only_the_nominal_plant(name):
+    """Same observations, different true plants: a controller that cannot see the plant acts the same."""
+    from envs.params import PlantParams
+
+    nominal = paper_scenario().truncate(0.05)
+    heavy = nominal.replace(params=PlantParams(M=6.6, d=0.08, J=2e-5))
+    taus = []
+    for scenario in (nominal, heavy):
+        policy = controllers.make(name, ControlContext.from_scenario(scenario))
+        taus.append(rollout(policy, [scenario]).tau[1])  # the first action: observations are identical at t = 0
+    np.testing.assert_array_equal(taus[0], taus[1])
+    oracle = [rollout(controllers.make("oracle"), [s]).tau[1] for s in (nominal, heavy)]
+    assert not np.array_equal(oracle[0], oracle[1])  # the one that reads ground truth does see it
 
 
 def test_a_diverging_policy_is_a_failure_not_a_crash():
@@ -190,3 +199,52 @@ def test_resetting_one_episode_of_a_batch_equals_restarting_it_alone(name):
             c.step(row[-1][None])
         want.append(np.stack(row))
     np.testing.assert_array_equal(np.stack(got), np.stack(want))
+
+
+def _step_scenario(**changes):
+    """Constant wheel speeds (an arc) with the paper's 7.5 rad/s² step on the right wheel from 1 s on."""
+    from envs.reference_kinds import ConstantWheels
+    from envs.scenarios import Event, Scenario
+
+    spec = dict(name="step", duration=4.0, followers=0, reference=ConstantWheels((6.0, 4.0)),
+                events=(Event(1.0, 4.0, disturbance=(7.5, 0.0)),))
+    spec.update(changes)
+    return Scenario(**spec)
+
+
+def _settled_error(name, scenario, **options):
+    """Mean error (R, L) of the leader over the last second of the disturbance window [rad/s]."""
+    traj = rollout(controllers.make(name, ControlContext.from_scenario(scenario), **options), [scenario])
+    e = (traj.omega - traj.target)[:, 0, 0].astype(float)
+    return e[traj.time >= scenario.duration - 1.0].mean(axis=0)
+
+
+@pytest.mark.parametrize("name", ["pid", "dob", "adrc", "super-twisting", "neurorobust"])
+def test_laws_with_integral_action_reject_the_step_with_zero_steady_error(name):
+    assert np.all(np.abs(_settled_error(name, _step_scenario())) < 1e-3)
+
+
+def test_nominal_fl_and_smc_keep_the_steady_error_their_gains_predict():
+    scenario = _step_scenario()
+    k = option_defaults("nominal-fl")["k"]
+    np.testing.assert_allclose(_settled_error("nominal-fl", scenario), [7.5 / k, 0.0], atol=2e-3)
+    g = option_defaults("smc")
+    inside = 7.5 / (g["k"] + g["eta"] / g["phi"])  # inside the boundary layer the law is P with gain k + η/φ
+    assert inside < g["phi"]
+    np.testing.assert_allclose(_settled_error("smc", scenario), [inside, 0.0], atol=2e-3)
+
+
+def test_pid_anti_windup_keeps_the_recovery_from_overshooting():
+    """A saturated disturbance (3 mN·m cannot hold 7.5 rad/s²) winds a plain integrator up."""
+    from envs.reference_kinds import ConstantWheels
+    from envs.scenarios import Event
+
+    scenario = _step_scenario(duration=6.0, torque_limit=0.003, reference=ConstantWheels((5.0, 5.0)),
+                              events=(Event(1.0, 3.0, disturbance=(7.5, 0.0)),))
+    undershoot = {}
+    for label, t_track in (("anti-windup", option_defaults("pid")["t_track"]), ("none", 1e12)):
+        traj = rollout(controllers.make("pid", ControlContext.from_scenario(scenario), t_track=t_track), [scenario])
+        e = (traj.omega - traj.target)[:, 0, 0, 0].astype(float)
+        assert e[(traj.time >= 1.0) & (traj.time < 3.0)].max() > 1.0  # saturated: the step is not held
+        undershoot[label] = -e[traj.time >= 3.0].min()
+    assert undershoot["anti-windup"] < 0.1 * undershoot["none"] and undershoot["none"] > 3.0, undershoot

@@ -352,3 +352,28 @@ def test_gym_view_renders_too():
     assert img.shape[2] == 3 and img.std() > 5
     assert LeaderFollowerEnv().render() is None
     env.close()
+
+
+def test_the_named_fields_are_what_the_kernel_writes():
+    from envs.fields import OBS, TRUTH
+    from envs.reference import wheel_reference
+
+    scenario = paper_scenario().replace(followers=2, sensor_noise=0.0)
+    core = LeaderFollowerCore(scenario, 1)
+    core.reset(seeds=[0])
+    rng = np.random.default_rng(0)
+    for _ in range(25):
+        core.step(rng.uniform(-0.2, 0.2, (1, 3, 2)))
+    t = core.time[0]
+    truth, obs, state = core.truth[0], core.obs[0], core.state[0]
+    curve = np.array(wheel_reference(t, core.curve[0], core.curve[0, 10], core.curve[0, 11])[:2])
+    np.testing.assert_allclose(truth[0, TRUTH.target], curve, rtol=1e-12)  # the leader tracks the curve
+    np.testing.assert_array_equal(truth[1:, TRUTH.target], state[:-1, 0:2])  # a follower the robot ahead
+    np.testing.assert_allclose(truth[:, TRUTH.curve], np.broadcast_to(curve, (3, 2)), rtol=1e-12)
+    np.testing.assert_array_equal(truth[:, TRUTH.omega], state[:, 0:2])
+    np.testing.assert_array_equal(truth[:, TRUTH.pose], state[:, 2:5])
+    np.testing.assert_array_equal(obs[:, OBS.omega], state[:, 0:2].astype(np.float32))  # no noise, no delay
+    np.testing.assert_allclose(obs[0, OBS.ref], curve, rtol=1e-6)
+    err = state[:, 0:2] - truth[:, TRUTH.target]
+    effort = 1e-3 * np.sum(obs[:, OBS.last_action].astype(float) ** 2, axis=-1)
+    np.testing.assert_allclose(core.reward[0], -np.sum(err ** 2, axis=-1) - effort, rtol=1e-5)
