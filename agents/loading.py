@@ -36,7 +36,7 @@ __all__ = ["PRETRAINED", "budget", "load_policy", "resolve_model", "sha256", "sh
 _COMPANIONS = {"model.zip": "vecnormalize.pkl", "best_model.zip": "best_vecnormalize.pkl"}
 
 
-def _companion(model_rel: str) -> str:
+def normalizer_file(model_rel: str) -> str:
     """The normalization file saved with the model at ``model_rel`` (relative to the run folder)."""
     name = Path(model_rel).name
     if name in _COMPANIONS:
@@ -85,7 +85,7 @@ def load_policy(name: str, path: Path, algo: str | None = None, context: Control
         raise ValueError(f"{path}: no meta.json says which algorithm made it; use --policy ALGO:PATH")
     model_bytes = read_verified(folder, model_rel, meta, allow_unverified)
     normalizer, norm_bytes = None, b""
-    norm_rel = _companion(model_rel)
+    norm_rel = normalizer_file(model_rel)
     normalized = bool((meta.get("hyperparams") or {}).get("normalize")) if meta else (folder / norm_rel).is_file()
     if normalized:
         if not (folder / norm_rel).is_file():

@@ -89,7 +89,7 @@ class AgentVecEnv(VecEnv):
         if needs_driver and driver is None:
             raise ValueError(f"agent={agent!r} needs a driver controller for the other robots")
         first = self.core.scenarios[0]
-        context = ControlContext(first.control_dt, first.torque_limit)
+        context = ControlContext.from_scenario(first)
         if any(s.torque_limit != first.torque_limit for s in self.core.scenarios):
             raise ValueError("training scenarios must share one torque limit (controllers are built for one)")
         self.driver: Controller | None = controllers.make(driver, context) if needs_driver and driver else None

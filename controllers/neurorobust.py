@@ -58,11 +58,16 @@ class _NeuroRobustBase(ControllerBase):
 class NeuroRobust(_NeuroRobustBase):
     """The paper's form: x̂̇ = −λx̂ + Wᵀζ(z, u), ẇ = −γζe, b̂ = x̂̇ − An u (constant γ).
 
-    Options: k [1/s] control gain; lam λ [1/s]; gamma γ; s_z sigmoid scale of ω [rad/s];
-    s_u sigmoid scale of τ as a fraction of the torque limit; normalized (False: the paper's
-    law); w_max weight-ball radius (inf: none).  λΔ = 0.5 and γ = 0.5/Δ² follow the stability
-    analysis in :mod:`controllers.rhonn`; s_z = 100 rad/s (ten times the largest reference)
-    keeps S near-linear so W₀ represents λz exactly to 0.4 %; s_u = 1 (the torque limit).
+    Options: k [1/s] control gain; lam λ [1/s]; gamma γ [1/s per unit ζ²]; s_z sigmoid scale of
+    ω [rad/s]; s_u sigmoid scale of τ as a fraction of the torque limit; normalized (False: the
+    paper's law); w_max weight-ball radius (inf: none).  The class defaults are the stability
+    analysis' starting point (:mod:`controllers.rhonn`): λΔ = 0.5 and γ = 0.5/Δ², i.e. a learning
+    loop gain g = γΔ²‖ζ‖² ≈ 0.5 (‖ζ‖² ≈ 1.02 on the paper scenario: the constant term dominates).
+    The registry runs the gains of ``controllers/gains.yaml`` instead, chosen by
+    ``scripts/tune_gains.py``: k = 14 s⁻¹, λ = 50 s⁻¹ (λΔ = 0.5) and γ = 1000 (g ≈ 0.1, inside the
+    same stable region, a slower learning loop that scored better with the margins the tuning
+    demands).  s_z = 100 rad/s (ten times the largest reference) keeps S near-linear so W₀
+    represents λz exactly to 0.4 %; s_u = 1 (the torque limit).
     """
 
     name = "neurorobust"

@@ -22,6 +22,10 @@ from envs.scenarios import Scenario
 #: A callable drawing one scenario from the episode's RNG (domain randomization).
 ScenarioSampler = Callable[[np.random.Generator], Scenario]
 
+#: The ground-truth fields :meth:`LeaderFollowerCore.agent_infos` shows (omega, pose, b, lumped, disturbance,
+#: params, target), bound once: the single-env step builds these dicts every step.
+_INFO_SLICES = (TRUTH.omega, TRUTH.pose, TRUTH.drift, TRUTH.lumped, TRUTH.disturbance, TRUTH.params, TRUTH.target)
+
 #: Batches at least this large run the multi-threaded kernel (threads cost more than they save below).
 PARALLEL_THRESHOLD = 256
 
@@ -141,6 +145,15 @@ class LeaderFollowerCore:
         """(B,) bool: the episode reached its scenario's duration without diverging."""
         return (self.step_count >= self.num_steps) & (self.status == 0)
 
+    def ended(self, b: int) -> tuple[bool, bool]:
+        """(terminated, truncated) of episode b as Python bools.
+
+        The rule of :attr:`terminated` and :attr:`truncated` for one episode, without array
+        operations: the single-env views' fast path (the array properties cost 3 µs a step).
+        """
+        running = self.status.item(b) == 0
+        return not running, running and self.step_count.item(b) >= self.num_steps.item(b)
+
     @property
     def time(self) -> np.ndarray:
         """(B,) time of the current observation [s]."""
@@ -258,9 +271,9 @@ class LeaderFollowerCore:
         """
         rows = self.truth[b].copy()
         t = self.step_count.item(b) * self.control_dt
-        infos = [{"time": t, "omega": r[TRUTH.omega], "pose": r[TRUTH.pose], "b": r[TRUTH.drift],
-                  "lumped": r[TRUTH.lumped], "disturbance": r[TRUTH.disturbance], "params": r[TRUTH.params],
-                  "target": r[TRUTH.target]} for r in rows]
+        om, po, dr, lu, di, pa, ta = _INFO_SLICES
+        infos = [{"time": t, "omega": r[om], "pose": r[po], "b": r[dr], "lumped": r[lu], "disturbance": r[di],
+                  "params": r[pa], "target": r[ta]} for r in rows]
         if self.status.item(b):
             reason = self.divergence_reason(b)
             for info in infos:

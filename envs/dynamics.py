@@ -30,7 +30,11 @@ ParamsLike = PlantParams | np.ndarray
 
 @register_jitable
 def model_coefficients(M: Any, d: Any, R: Any, L: Any, J: Any) -> tuple[Any, Any, Any, Any, Any]:
-    """Return ``(m1, m2, c, a11, a12)`` with c = V / Δ [1/(rad)·dimensionless] and a in (rad/s²)/(N·m)."""
+    """Return ``(m1, m2, c, a11, a12)``: m1, m2 [kg·m], c = V / Δ [1/(kg·m)], a11, a12 [(rad/s²)/(N·m)].
+
+    Units: m1, m2, V are [kg·m] (MODEL.md §2), Δ = m1² − m2² [kg²·m²]; so b(ω) = c·(…) is in
+    rad/s² (radians dimensionless) and a = m/(RΔ) in 1/(kg·m²) = (rad/s²)/(N·m).
+    """
     m1, m2, V = lumped_params(M, d, R, L, J)
     det = m1 * m1 - m2 * m2
     return m1, m2, V / det, m1 / (R * det), -m2 / (R * det)
@@ -122,7 +126,11 @@ def rk4_step(omega: Any, tau: Any, params: ParamsLike, dt: float, disturbance: A
 
 
 def kinetic_energy(omega: Any, params: ParamsLike) -> np.ndarray:
-    """½ ωᵀ [[m1, m2], [m2, m1]] ω, shaped ``(...)`` [kg·m·rad²/s², i.e. J/m·m: the model's energy scale]."""
+    """½ ωᵀ [[m1, m2], [m2, m1]] ω, shaped ``(...)`` [N]: the kinetic energy [J] divided by R [m].
+
+    Eq. (16) is the Newton–Euler model divided by R (its right side is τ/R), so R·[[m1, m2], [m2, m1]]
+    is the wheels' inertia matrix [kg·m²]; the conserved quantity of the test is this energy over R.
+    """
     omega = _pair(omega, "omega")
     m1, m2, _ = lumped_params(*_unpack(params))
     wR, wL = omega[..., 0], omega[..., 1]

@@ -68,8 +68,7 @@ class LeaderFollowerEnv(gym.Env[np.ndarray, np.ndarray]):
         self.core.action[0] = check_action(action, (2 * n,), "LeaderFollower-v0").reshape(n, 2)
         if self.core.advance():
             raise ValueError("LeaderFollower-v0: action contains NaN or inf")
-        terminated = bool(self.core.terminated[0])
-        truncated = bool(self.core.truncated[0])
+        terminated, truncated = self.core.ended(0)
         self._done = terminated or truncated
         if self._view is not None:
             self._view.record(self.core)

@@ -134,15 +134,11 @@ def _write_truth(truth_bi: np.ndarray, state_bi: np.ndarray, events: np.ndarray,
 
 
 @njit(inline="always")
-def _observe(b: int, k: int, state: np.ndarray, curve: np.ndarray, config: np.ndarray, key: np.ndarray,
-             hist: np.ndarray, filt: np.ndarray, action: np.ndarray, obs: np.ndarray, reward: np.ndarray,
-             truth: np.ndarray, const: np.ndarray, first: bool) -> None:
-    """Measurement, references, reward and targets of episode b after k steps (or at reset when ``first``)."""
+def _measure(b: int, k: int, state: np.ndarray, config: np.ndarray, key: np.ndarray, hist: np.ndarray,
+             first: bool) -> None:
+    """Write the measured wheel speeds of step k (true + noise) into the delay ring buffer (all slots at reset)."""
     n_robots = state.shape[1]
     slots = hist.shape[1]
-    delay = int(config[b, 1])
-    dt = const[0]
-    t = k * dt
     sigma = config[b, 0]
     for i in range(n_robots):
         zR, zL = 0.0, 0.0
@@ -157,6 +153,19 @@ def _observe(b: int, k: int, state: np.ndarray, curve: np.ndarray, config: np.nd
         else:
             hist[b, k % slots, i, 0] = mR
             hist[b, k % slots, i, 1] = mL
+
+
+@njit(inline="always")
+def _observe(b: int, k: int, state: np.ndarray, curve: np.ndarray, config: np.ndarray, key: np.ndarray,
+             hist: np.ndarray, filt: np.ndarray, action: np.ndarray, obs: np.ndarray, reward: np.ndarray,
+             truth: np.ndarray, const: np.ndarray, first: bool) -> None:
+    """Measurement, references, reward and targets of episode b after k steps (or at reset when ``first``)."""
+    n_robots = state.shape[1]
+    slots = hist.shape[1]
+    delay = int(config[b, 1])
+    dt = const[0]
+    t = k * dt
+    _measure(b, k, state, config, key, hist, first)
     seen = (k - delay) % slots
     alpha = dt / (const[3] + dt)
     weight = const[4]
@@ -228,6 +237,11 @@ def _reset_impl(mask: np.ndarray, state: np.ndarray, base: np.ndarray, events: n
             reward[b, i] = 0.0
 
 
+#: Rows of a chunk's lane array (one column per robot of the chunk's episodes).
+_WR, _WL, _GR, _GL, _M1, _M2, _CC, _PR, _PL, _SCALE, _TR, _TL = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11
+_DTH_MID, _DTH_END, _V_MID, _V0, _V_END, _RADIUS = 12, 13, 14, 15, 16, 17
+_LANES = 18
+
 #: Episodes integrated in lock-step by one thread: their robots' RK4 chains interleave, which
 #: keeps the CPU's pipelines full (one robot alone is latency-bound).
 CHUNK = 8
@@ -255,6 +269,104 @@ def _integrate_slow(events_b: np.ndarray, base_bi: np.ndarray, i: int, k: int, n
     return wR, wL, dth_mid, dth, v_mid
 
 
+@njit(inline="always")
+def _load_lanes(b0: int, nl: int, n_robots: int, lane: np.ndarray, slow: np.ndarray, state: np.ndarray,
+                base: np.ndarray, events: np.ndarray, config: np.ndarray, step: np.ndarray, action: np.ndarray,
+                const: np.ndarray) -> None:
+    """Fill the lanes of one chunk: torques, wheel speeds, the plant at the step's start, input terms."""
+    dt, h, n_sub = const[0], const[1], int(const[2])
+    for q in range(nl):
+        b = b0 + q // n_robots
+        i = q % n_robots
+        limit = config[b, 2]
+        lane[_TR, q] = min(1.0, max(-1.0, action[b, i, 0])) * limit
+        lane[_TL, q] = min(1.0, max(-1.0, action[b, i, 1])) * limit
+        lane[_WR, q] = state[b, i, 0]
+        lane[_WL, q] = state[b, i, 1]
+        t0 = step[b] * n_sub * h
+        M, d, R, L, J, dR, dL = _plant_at(events[b], base[b, i], i, t0)
+        lane[_M1, q], lane[_M2, q], lane[_CC, q], a11, a12 = model_coefficients(M, d, R, L, J)
+        lane[_GR, q] = a11 * lane[_TR, q] + a12 * lane[_TL, q] + dR
+        lane[_GL, q] = a12 * lane[_TR, q] + a11 * lane[_TL, q] + dL
+        lane[_SCALE, q] = R / (2.0 * L)
+        lane[_RADIUS, q] = R
+        lane[_V0, q] = R * (lane[_WR, q] + lane[_WL, q]) / 2.0
+        lane[_PR, q] = 0.0
+        lane[_PL, q] = 0.0
+        slow[q] = not _constant_over(events[b], i, t0, t0 + dt)
+
+
+@njit(inline="always")
+def _integrate_lanes(nl: int, lane: np.ndarray, slow: np.ndarray, b0: int, n_robots: int, state: np.ndarray,
+                     base: np.ndarray, events: np.ndarray, step: np.ndarray, const: np.ndarray) -> None:
+    """RK4 sub-steps of every lane in lock-step; lanes with an event edge inside the step redone slowly."""
+    h, n_sub = const[1], int(const[2])
+    half = n_sub // 2
+    for j in range(n_sub):
+        for q in range(nl):
+            nR, nL, qR, qL = rk4_wheels(lane[_WR, q], lane[_WL, q], lane[_GR, q], lane[_GL, q], lane[_M1, q],
+                                        lane[_M2, q], lane[_CC, q], h)
+            lane[_WR, q] = nR
+            lane[_WL, q] = nL
+            lane[_PR, q] += qR
+            lane[_PL, q] += qL
+        if j + 1 == half:
+            for q in range(nl):
+                lane[_DTH_MID, q] = lane[_SCALE, q] * (lane[_PR, q] - lane[_PL, q])
+                lane[_V_MID, q] = lane[_RADIUS, q] * (lane[_WR, q] + lane[_WL, q]) / 2.0
+    for q in range(nl):
+        if slow[q]:
+            b = b0 + q // n_robots
+            i = q % n_robots
+            lane[_WR, q], lane[_WL, q], lane[_DTH_MID, q], lane[_DTH_END, q], lane[_V_MID, q] = _integrate_slow(
+                events[b], base[b, i], i, step[b], n_sub, h, lane[_TR, q], lane[_TL, q], state[b, i, 0],
+                state[b, i, 1])
+            lane[_RADIUS, q] = _plant_at(events[b], base[b, i], i, (step[b] * n_sub + n_sub - 1) * h)[2]
+        else:
+            lane[_DTH_END, q] = lane[_SCALE, q] * (lane[_PR, q] - lane[_PL, q])
+        lane[_V_END, q] = lane[_RADIUS, q] * (lane[_WR, q] + lane[_WL, q]) / 2.0
+
+
+@njit(inline="always")
+def _commit(b: int, b0: int, n_robots: int, lane: np.ndarray, state: np.ndarray, base: np.ndarray,
+            events: np.ndarray, curve: np.ndarray, config: np.ndarray, key: np.ndarray, step: np.ndarray,
+            status: np.ndarray, hist: np.ndarray, filt: np.ndarray, action: np.ndarray, obs: np.ndarray,
+            reward: np.ndarray, truth: np.ndarray, const: np.ndarray) -> None:
+    """Episode b after its lanes were integrated: divergence check, pose, lumped truth, measurement."""
+    dt, n_sub = const[0], int(const[2])
+    an11, an12 = const[5], const[6]
+    bound = config[b, 3]
+    for i in range(n_robots):
+        q = (b - b0) * n_robots + i
+        wR, wL = lane[_WR, q], lane[_WL, q]
+        if not (np.isfinite(wR) and np.isfinite(wL) and abs(wR) <= bound and abs(wL) <= bound):
+            status[b] = i + 1
+    if status[b] != 0:
+        return
+    for i in range(n_robots):
+        q = (b - b0) * n_robots + i
+        th0 = state[b, i, 4]
+        th_m, th_e = th0 + lane[_DTH_MID, q], th0 + lane[_DTH_END, q]
+        v0, vm, ve = lane[_V0, q], lane[_V_MID, q], lane[_V_END, q]
+        if n_sub % 2 == 1:  # no sub-step boundary at the middle: trapezoid
+            vm, th_m = 0.5 * (v0 + ve), 0.5 * (th0 + th_e)
+        # Simpson's rule over the control step for ẋ = v cos θ, ẏ = v sin θ (4th order in dt).
+        state[b, i, 2] += dt / 6.0 * (v0 * np.cos(th0) + 4.0 * vm * np.cos(th_m) + ve * np.cos(th_e))
+        state[b, i, 3] += dt / 6.0 * (v0 * np.sin(th0) + 4.0 * vm * np.sin(th_m) + ve * np.sin(th_e))
+        # Mean lumped uncertainty over the step: what ω̇ − An τ was on average (MODEL.md §6).
+        truth[b, i, 7] = (lane[_WR, q] - state[b, i, 0]) / dt - (an11 * lane[_TR, q] + an12 * lane[_TL, q])
+        truth[b, i, 8] = (lane[_WL, q] - state[b, i, 1]) / dt - (an12 * lane[_TR, q] + an11 * lane[_TL, q])
+        state[b, i, 0] = lane[_WR, q]
+        state[b, i, 1] = lane[_WL, q]
+        state[b, i, 4] = th_e
+    k = step[b]
+    step[b] = k + 1
+    _observe(b, k + 1, state, curve, config, key, hist, filt, action, obs, reward, truth, const, False)
+    t1 = (k + 1) * dt
+    for i in range(n_robots):
+        _write_truth(truth[b, i], state[b, i], events[b], base[b, i], i, t1, truth[b, i, 7], truth[b, i, 8])
+
+
 def _step_impl(state: np.ndarray, base: np.ndarray, events: np.ndarray, curve: np.ndarray, config: np.ndarray,
                key: np.ndarray, step: np.ndarray, status: np.ndarray, hist: np.ndarray, filt: np.ndarray,
                action: np.ndarray, obs: np.ndarray, reward: np.ndarray, truth: np.ndarray,
@@ -264,7 +376,8 @@ def _step_impl(state: np.ndarray, base: np.ndarray, events: np.ndarray, curve: n
     Returns the number of robots whose action is not finite; if it is not 0 nothing was changed.
 
     Within a control step the plant is read at every RK4 sub-step start (events act on the
-    physics grid); when no event edge falls inside the step it is read once.
+    physics grid); when no event edge falls inside the step it is read once.  Episodes go by
+    chunks of :data:`CHUNK` (one thread each), their robots' lanes integrated in lock-step.
     """
     bad = 0
     for b in range(action.shape[0]):
@@ -273,102 +386,30 @@ def _step_impl(state: np.ndarray, base: np.ndarray, events: np.ndarray, curve: n
                 bad += 1
     if bad:
         return bad
-    dt, h = const[0], const[1]
-    n_sub = int(const[2])
-    half = n_sub // 2
-    an11, an12 = const[5], const[6]
     n_eps, n_robots = state.shape[0], state.shape[1]
     n_chunks = (n_eps + CHUNK - 1) // CHUNK
     for ch in prange(n_chunks):
         b0 = ch * CHUNK
         nl = (min(n_eps, b0 + CHUNK) - b0) * n_robots
-        lane = np.empty((18, nl))
-        wR, wL, gR, gL, m1, m2, cc = lane[0], lane[1], lane[2], lane[3], lane[4], lane[5], lane[6]
-        pR, pL, scale, tR, tL = lane[7], lane[8], lane[9], lane[10], lane[11]
-        dth_mid, dth_end, v_mid, v0, v_end, radius = lane[12], lane[13], lane[14], lane[15], lane[16], lane[17]
+        lane = np.empty((_LANES, nl))
         slow = np.zeros(nl, dtype=np.bool_)
-        for q in range(nl):
-            b = b0 + q // n_robots
-            i = q % n_robots
-            k = step[b]
-            limit = config[b, 2]
-            tR[q] = min(1.0, max(-1.0, action[b, i, 0])) * limit
-            tL[q] = min(1.0, max(-1.0, action[b, i, 1])) * limit
-            wR[q] = state[b, i, 0]
-            wL[q] = state[b, i, 1]
-            t0 = k * n_sub * h
-            M, d, R, L, J, dR, dL = _plant_at(events[b], base[b, i], i, t0)
-            m1[q], m2[q], cc[q], a11, a12 = model_coefficients(M, d, R, L, J)
-            gR[q] = a11 * tR[q] + a12 * tL[q] + dR
-            gL[q] = a12 * tR[q] + a11 * tL[q] + dL
-            scale[q] = R / (2.0 * L)
-            radius[q] = R
-            v0[q] = R * (wR[q] + wL[q]) / 2.0
-            pR[q] = 0.0
-            pL[q] = 0.0
-            slow[q] = not _constant_over(events[b], i, t0, t0 + dt)
-        for j in range(n_sub):
-            for q in range(nl):
-                nR, nL, qR, qL = rk4_wheels(wR[q], wL[q], gR[q], gL[q], m1[q], m2[q], cc[q], h)
-                wR[q] = nR
-                wL[q] = nL
-                pR[q] += qR
-                pL[q] += qL
-            if j + 1 == half:
-                for q in range(nl):
-                    dth_mid[q] = scale[q] * (pR[q] - pL[q])
-                    v_mid[q] = radius[q] * (wR[q] + wL[q]) / 2.0
-        for q in range(nl):
-            if slow[q]:
-                b = b0 + q // n_robots
-                i = q % n_robots
-                wR[q], wL[q], dth_mid[q], dth_end[q], v_mid[q] = _integrate_slow(
-                    events[b], base[b, i], i, step[b], n_sub, h, tR[q], tL[q], state[b, i, 0], state[b, i, 1])
-                radius[q] = _plant_at(events[b], base[b, i], i, (step[b] * n_sub + n_sub - 1) * h)[2]
-            else:
-                dth_end[q] = scale[q] * (pR[q] - pL[q])
-            v_end[q] = radius[q] * (wR[q] + wL[q]) / 2.0
+        _load_lanes(b0, nl, n_robots, lane, slow, state, base, events, config, step, action, const)
+        _integrate_lanes(nl, lane, slow, b0, n_robots, state, base, events, step, const)
         for b in range(b0, min(n_eps, b0 + CHUNK)):
-            if status[b] != 0:
-                continue
-            bound = config[b, 3]
-            for i in range(n_robots):
-                q = (b - b0) * n_robots + i
-                if not (np.isfinite(wR[q]) and np.isfinite(wL[q]) and abs(wR[q]) <= bound and abs(wL[q]) <= bound):
-                    status[b] = i + 1
-            if status[b] != 0:
-                continue
-            for i in range(n_robots):
-                q = (b - b0) * n_robots + i
-                th0 = state[b, i, 4]
-                th_m, th_e = th0 + dth_mid[q], th0 + dth_end[q]
-                vm, ve = v_mid[q], v_end[q]
-                if n_sub % 2 == 1:  # no sub-step boundary at the middle: trapezoid
-                    vm, th_m = 0.5 * (v0[q] + ve), 0.5 * (th0 + th_e)
-                # Simpson's rule over the control step for ẋ = v cos θ, ẏ = v sin θ (4th order in dt).
-                state[b, i, 2] += dt / 6.0 * (v0[q] * np.cos(th0) + 4.0 * vm * np.cos(th_m) + ve * np.cos(th_e))
-                state[b, i, 3] += dt / 6.0 * (v0[q] * np.sin(th0) + 4.0 * vm * np.sin(th_m) + ve * np.sin(th_e))
-                # Mean lumped uncertainty over the step: what ω̇ − An τ was on average (MODEL.md §6).
-                truth[b, i, 7] = (wR[q] - state[b, i, 0]) / dt - (an11 * tR[q] + an12 * tL[q])
-                truth[b, i, 8] = (wL[q] - state[b, i, 1]) / dt - (an12 * tR[q] + an11 * tL[q])
-                state[b, i, 0] = wR[q]
-                state[b, i, 1] = wL[q]
-                state[b, i, 4] = th_e
-            k = step[b]
-            step[b] = k + 1
-            _observe(b, k + 1, state, curve, config, key, hist, filt, action, obs, reward, truth, const, False)
-            t1 = (k + 1) * dt
-            for i in range(n_robots):
-                _write_truth(truth[b, i], state[b, i], events[b], base[b, i], i, t1, truth[b, i, 7], truth[b, i, 8])
+            if status[b] == 0:
+                _commit(b, b0, n_robots, lane, state, base, events, curve, config, key, step, status, hist, filt,
+                        action, obs, reward, truth, const)
     return 0
 
 
 # error_model="numpy": a division by zero gives inf/NaN (caught by the divergence check) instead
-# of a Python exception, and saves a branch per division.  cache=True: the compiled kernels are kept
+# of a Python exception, and saves a branch per division.  cache=True: the serial kernels are kept
 # on disk (numba's cache, keyed by the source and its inlined functions), so only the first process
-# after a change pays the JIT.
+# after a change pays the JIT.  The parallel kernels are not cached: loaded from numba 0.62's cache
+# they ran 2.5x slower here (benchmarks/bench_env.py: 8.6e5 against 2.2-2.4e6 episode-steps/s).
 _OPTIONS = {"nogil": True, "error_model": "numpy", "cache": True}
+_PARALLEL = {**_OPTIONS, "cache": False}
 reset_serial = njit(_reset_impl, parallel=False, **_OPTIONS)
 step_serial = njit(_step_impl, parallel=False, **_OPTIONS)
-reset_parallel = njit(_reset_impl, parallel=True, **_OPTIONS)
-step_parallel = njit(_step_impl, parallel=True, **_OPTIONS)
+reset_parallel = njit(_reset_impl, parallel=True, **_PARALLEL)
+step_parallel = njit(_step_impl, parallel=True, **_PARALLEL)

@@ -171,8 +171,7 @@ class LeaderFollowerParallelEnv(ParallelEnv):
                 check_action(actions[agent], (2,), agent)
         obs = dict(zip(self.possible_agents, self.core.obs[0].copy()))  # noqa: B905
         rewards = dict(zip(self.possible_agents, self.core.reward[0].tolist()))  # noqa: B905
-        term = bool(self.core.terminated[0])
-        trunc = bool(self.core.truncated[0])
+        term, trunc = self.core.ended(0)
         terminations = dict.fromkeys(self.possible_agents, term)
         truncations = dict.fromkeys(self.possible_agents, trunc)
         infos = self._infos()

@@ -5,6 +5,7 @@ Every function draws one figure and writes it atomically; nothing is shown on sc
 
 from __future__ import annotations
 
+import dataclasses
 import io
 from collections import defaultdict
 from pathlib import Path
@@ -52,89 +53,131 @@ def _insets(ax: Any, t: np.ndarray, series: list[tuple[np.ndarray, str, str]], e
         inset.set_title(f"t = {edge:g} s", fontsize=6, pad=1)
 
 
+@dataclasses.dataclass(frozen=True)
+class _Episode:
+    """What every paper figure of one episode needs: its valid span, agents, event edges and title."""
+
+    traj: Trajectory
+    b: int
+    t: np.ndarray
+    n: int
+    edges: list[float]
+    title: str
+
+    @property
+    def agents(self) -> list[str]:
+        return self.traj.agents
+
+
+_COLORS = ("tab:blue", "tab:orange")
+
+
 def paper_figures(traj: Trajectory, b: int, out_dir: Path, policy: str) -> list[Path]:
-    """The paper's Figures 3–7 for episode b of ``traj`` (policy ``policy``), as PNG files in ``out_dir``."""
+    """The paper's Figures 3–7 for episode b of ``traj`` (policy ``policy``), as PNG files in ``out_dir``.
+
+    Figures 4 and 6 are drawn only when the policy forms an estimate or has an identifier state.
+    """
     out_dir = Path(out_dir)
     t = traj.time[: traj.valid_steps[b] + 1]
-    n = len(t)
-    agents = traj.agents
-    edges = _edges(traj, b)
-    title = f"{policy} on {traj.scenarios[b].name}"
-    colors = ("tab:blue", "tab:orange")
-    written = []
+    ep = _Episode(traj, b, t, len(t), _edges(traj, b), f"{policy} on {traj.scenarios[b].name}")
+    written = [_save(_fig3(ep), out_dir / "fig3_wheel_speeds.png")]
+    if np.isfinite(traj.estimate[1:ep.n, b]).any():
+        written.append(_save(_fig4(ep), out_dir / "fig4_estimate.png"))
+    written.append(_save(_fig5(ep), out_dir / "fig5_torques.png"))
+    if np.isfinite(traj.identifier[:ep.n, b]).any():
+        written.append(_save(_fig6(ep), out_dir / "fig6_identifier.png"))
+    written.append(_save(_fig7(ep), out_dir / "fig7_paths.png"))
+    return written
 
-    fig, axes = _figure(2 * len(agents), 1, (9, 4.6 * len(agents)))
-    for i, name in enumerate(agents):
+
+def _fig3(ep: _Episode) -> Any:
+    """Wheel speeds against their targets, and the errors with insets at the event edges."""
+    traj, b, t, n = ep.traj, ep.b, ep.t, ep.n
+    fig, axes = _figure(2 * len(ep.agents), 1, (9, 4.6 * len(ep.agents)))
+    for i, name in enumerate(ep.agents):
         ax, ax_e = axes[2 * i, 0], axes[2 * i + 1, 0]
         series = []
-        for w, color in enumerate(colors):
+        for w, color in enumerate(_COLORS):
             ax.plot(t, traj.target[:n, b, i, w], "--", color="k", lw=0.8, label="target" if w == 0 else None)
             ax.plot(t, traj.omega[:n, b, i, w], color=color, lw=1.0, label=f"ω {_WHEELS[w]}")
             err = traj.omega[:n, b, i, w] - traj.target[:n, b, i, w]
             ax_e.plot(t, err, color=color, lw=0.8, label=f"e {_WHEELS[w]}")
             series.append((err, "-", color))
-        for edge in edges:
+        for edge in ep.edges:
             ax_e.axvline(edge, color="grey", lw=0.6, ls=":")
         peak = float(np.nanmax(np.abs([s_[0] for s_ in series]))) if n > 1 else 1.0
         ax_e.set_ylim(-1.15 * peak, 2.9 * peak)  # headroom for the insets
-        _insets(ax_e, t, series, edges)
+        _insets(ax_e, t, series, ep.edges)
         ax.set_ylabel(f"{name}\nwheel speed [rad/s]")
         ax_e.set_ylabel("error ω − target\n[rad/s]")
         ax.legend(loc="lower right", fontsize=7)
         ax_e.legend(loc="lower right", fontsize=7)
     axes[-1, 0].set_xlabel("t [s]")
-    fig.suptitle(f"Fig. 3 — wheel speeds, targets and errors, zoomed at the events ({title})", fontsize=9)
-    written.append(_save(fig, out_dir / "fig3_wheel_speeds.png"))
+    fig.suptitle(f"Fig. 3 — wheel speeds, targets and errors, zoomed at the events ({ep.title})", fontsize=9)
+    return fig
 
-    if np.isfinite(traj.estimate[1:n, b]).any():
-        fig, axes = _figure(len(agents), 2, (10, 2.8 * len(agents)))
-        for i, name in enumerate(agents):
-            for w in range(2):
-                ax = axes[i, w]
-                ax.plot(t[1:], traj.lumped[1:n, b, i, w], "k", lw=0.9, label="true (mean over step)")
-                ax.plot(t[1:], traj.estimate[1:n, b, i, w], "--", color=colors[w], lw=0.9, label="estimate b̂")
-                ax.set_title(f"{name}, {_WHEELS[w]} wheel", fontsize=8)
-                ax.set_ylabel("lumped uncertainty [rad/s²]", fontsize=7)
-                ax.legend(fontsize=6)
-        fig.suptitle(f"Fig. 4 — estimated and true lumped uncertainty b ({title})", fontsize=9)
-        written.append(_save(fig, out_dir / "fig4_estimate.png"))
 
-    fig, axes = _figure(len(agents), 1, (9, 2.6 * len(agents)))
-    for i, name in enumerate(agents):
+def _per_wheel(ep: _Episode, true: np.ndarray, estimate: np.ndarray, start: int, labels: tuple[str, str],
+               ylabel: str, suptitle: str) -> Any:
+    """One panel per robot and wheel: a true series (black) against its estimate (dashed), from entry ``start``."""
+    t, n = ep.t[start:], ep.n
+    fig, axes = _figure(len(ep.agents), 2, (10, 2.8 * len(ep.agents)))
+    for i, name in enumerate(ep.agents):
+        for w in range(2):
+            ax = axes[i, w]
+            ax.plot(t, true[start:n, ep.b, i, w], "k", lw=0.9, label=labels[0])
+            ax.plot(t, estimate[start:n, ep.b, i, w], "--", color=_COLORS[w], lw=0.9, label=labels[1])
+            ax.set_title(f"{name}, {_WHEELS[w]} wheel", fontsize=8)
+            ax.set_ylabel(ylabel, fontsize=7)
+            ax.legend(fontsize=6)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    fig.suptitle(f"{suptitle} ({ep.title})", fontsize=9)
+    return fig
+
+
+def _fig4(ep: _Episode) -> Any:
+    """The lumped-uncertainty estimate against the truth (from the first step: entry 0 has no step)."""
+    return _per_wheel(ep, ep.traj.lumped, ep.traj.estimate, 1, ("true (mean over step)", "estimate b̂"),
+                      "lumped uncertainty [rad/s²]", "Fig. 4 — estimated and true lumped uncertainty b")
+
+
+def _fig5(ep: _Episode) -> Any:
+    """The applied torques."""
+    traj, b, t, n = ep.traj, ep.b, ep.t, ep.n
+    fig, axes = _figure(len(ep.agents), 1, (9, 2.6 * len(ep.agents)))
+    for i, name in enumerate(ep.agents):
         ax = axes[i, 0]
-        for w, color in enumerate(colors):
+        for w, color in enumerate(_COLORS):
             ax.plot(t[1:], 1e3 * traj.tau[1:n, b, i, w], color=color, lw=0.9, label=f"τ {_WHEELS[w]}")
-        for edge in edges:
+        for edge in ep.edges:
             ax.axvline(edge, color="grey", lw=0.6, ls=":")
         ax.set_ylabel(f"{name}\ntorque [mN·m]")
         ax.legend(fontsize=7)
     axes[-1, 0].set_xlabel("t [s]")
-    fig.suptitle(f"Fig. 5 — control torques ({title})", fontsize=9)
-    written.append(_save(fig, out_dir / "fig5_torques.png"))
+    fig.suptitle(f"Fig. 5 — control torques ({ep.title})", fontsize=9)
+    return fig
 
-    if np.isfinite(traj.identifier[:n, b]).any():
-        fig, axes = _figure(len(agents), 2, (10, 2.8 * len(agents)))
-        for i, name in enumerate(agents):
-            for w in range(2):
-                ax = axes[i, w]
-                ax.plot(t, traj.omega[:n, b, i, w], "k", lw=0.9, label="ω (plant)")
-                ax.plot(t, traj.identifier[:n, b, i, w], "--", color=colors[w], lw=0.9, label="x̂ (RHONN)")
-                ax.set_title(f"{name}, {_WHEELS[w]} wheel", fontsize=8)
-                ax.legend(fontsize=6)
-        fig.suptitle(f"Fig. 6 — plant states and their RHONN estimates ({title})", fontsize=9)
-        written.append(_save(fig, out_dir / "fig6_identifier.png"))
 
-    fig, axes = _figure(1, 1, (6.5, 5))
-    ax = axes[0, 0]
-    curve = traj.scenarios[b].reference
+def _fig6(ep: _Episode) -> Any:
+    """The plant's wheel speeds against the identifier's states."""
+    return _per_wheel(ep, ep.traj.omega, ep.traj.identifier, 0, ("ω (plant)", "x̂ (RHONN)"), "wheel speed [rad/s]",
+                      "Fig. 6 — plant states and their RHONN estimates")
+
+
+def _fig7(ep: _Episode) -> Any:
+    """Paths in the plane with the reference and the robots' positions at the event edges."""
     from envs.reference import reference_pose
 
+    traj, b, t, n = ep.traj, ep.b, ep.t, ep.n
+    fig, axes = _figure(1, 1, (6.5, 5))
+    ax = axes[0, 0]
     s = traj.scenarios[b]
-    rx, ry, _ = reference_pose(t, curve.curve(float(s.params.R), float(s.params.L)))
+    rx, ry, _ = reference_pose(t, s.reference.curve(float(s.params.R), float(s.params.L)))
     ax.plot(rx, ry, "k--", lw=0.8, label="reference")
-    for i, name in enumerate(agents):
+    for i, name in enumerate(ep.agents):
         ax.plot(traj.pose[:n, b, i, 0], traj.pose[:n, b, i, 1], lw=1.0, label=name)
-        for edge in edges:
+        for edge in ep.edges:
             k = int(round(edge / s.control_dt))
             if k < n:
                 ax.plot(traj.pose[k, b, i, 0], traj.pose[k, b, i, 1], "o", ms=4, color="red")
@@ -143,9 +186,8 @@ def paper_figures(traj: Trajectory, b: int, out_dir: Path, policy: str) -> list[
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.legend(fontsize=7)
-    ax.set_title(f"Fig. 7 — paths in the plane ({title})", fontsize=9)
-    written.append(_save(fig, out_dir / "fig7_paths.png"))
-    return written
+    ax.set_title(f"Fig. 7 — paths in the plane ({ep.title})", fontsize=9)
+    return fig
 
 
 def robustness_curves(records: list[dict[str, Any]], out_dir: Path, units: dict[str, str]) -> list[Path]:

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -59,6 +60,72 @@ class Trajectory:
     valid_steps: np.ndarray
 
 
+class _Log:
+    """The arrays a rollout fills (see the module docstring), and where each value comes from."""
+
+    def __init__(self, core: LeaderFollowerCore) -> None:
+        self.core = core
+        T, B, N = int(core.num_steps.max()), core.num_envs, core.num_robots
+        self.arrays = {k: np.full((T + 1, B, N, 2), np.nan, np.float32) for k in _PAIRS}
+        self.pose = np.full((T + 1, B, N, 3), np.nan, np.float32)
+        self.failed = np.zeros(B, dtype=bool)
+        self.reason = [""] * B
+        self.valid = np.zeros(B, dtype=np.int64)
+
+    def state(self, k: int, live: np.ndarray) -> None:
+        """Entry k of the episodes ``live``: the state after k steps, as the kernel reports it."""
+        truth = self.core.truth[live]
+        log = self.arrays
+        log["omega"][k, live] = truth[..., TRUTH.omega]
+        log["target"][k, live] = truth[..., TRUTH.target]
+        log["curve"][k, live] = truth[:, :1, TRUTH.curve]  # the chain's reference, as the leader tracks it
+        log["ref"][k, live] = self.core.obs[live][..., OBS.ref]
+        self.pose[k, live] = truth[..., TRUTH.pose]
+        if k > 0:
+            log["lumped"][k, live] = truth[..., TRUTH.lumped]
+
+    def step(self, k: int, action: np.ndarray, estimate: Any, live: np.ndarray) -> None:
+        """What the policy did in step k (ending at entry k + 1): torque and estimate."""
+        limit = self.core.config[:, CONFIG.torque_limit, None, None]
+        self.arrays["tau"][k + 1, live] = (np.clip(action, -1, 1) * limit)[live]  # the kernel's rule
+        if estimate is not None:
+            with np.errstate(all="ignore"):
+                self.arrays["estimate"][k + 1, live] = np.asarray(estimate)[live]
+
+    def fail(self, which: np.ndarray, why: str) -> None:
+        """Mark the episodes ``which`` failed with ``why`` (those already failed keep their first reason)."""
+        for b in np.flatnonzero(which & ~self.failed):
+            self.reason[b] = why if why else self.core.divergence_reason(int(b))
+        self.failed |= which
+
+    def trajectory(self, scenarios: list[Scenario], seeds: list[int]) -> Trajectory:
+        """The finished log as a :class:`Trajectory`."""
+        log, T = self.arrays, self.pose.shape[0] - 1
+        return Trajectory(scenarios, seeds, list(self.core.agents), np.arange(T + 1) * self.core.control_dt,
+                          log["omega"], log["target"], log["ref"], log["curve"], log["tau"], log["estimate"],
+                          log["lumped"], self.pose, log["identifier"], self.failed, self.reason, self.valid)
+
+
+def _act(policy: Controller, core: LeaderFollowerCore, log: _Log, k: int, live: np.ndarray) -> np.ndarray | None:
+    """The policy's actions for step k, with its failures recorded; None if it raised (the run ends)."""
+    t = k * core.control_dt
+    try:
+        with np.errstate(all="ignore"):  # a policy blowing up is caught below as a failure, not a warning
+            action = np.asarray(policy.act(core.obs, core.truth if policy.uses_ground_truth else None), dtype=float)
+    except Exception as err:  # noqa: BLE001 - a policy's crash is scored as its failure
+        log.fail(live, f"policy raised at t = {t:.2f} s: {type(err).__name__}: {err}")
+        return None
+    bad = ~np.isfinite(action).all(axis=(1, 2))
+    if bad.any():
+        log.fail(bad & live, f"policy returned a non-finite action at t = {t:.2f} s")
+        action = np.where(bad[:, None, None], 0.0, action)
+    ident = getattr(policy, "identifier_state", None)
+    if ident is not None:
+        with np.errstate(all="ignore"):
+            log.arrays["identifier"][k, live] = np.asarray(ident)[live]
+    return action
+
+
 def rollout(policy: Controller, scenarios: Sequence[Scenario], seeds: Sequence[int] | None = None,
             progress: Callable[[int, int], None] | None = None) -> Trajectory:
     """Run ``policy`` on ``scenarios`` (one episode each, seeded by ``seeds``, default the scenarios' own).
@@ -67,72 +134,28 @@ def rollout(policy: Controller, scenarios: Sequence[Scenario], seeds: Sequence[i
     itself never raises for that (a diverging policy is a result, not an error).
     """
     scenarios = list(scenarios)
-    B = len(scenarios)
     seeds = [s.seed for s in scenarios] if seeds is None else [int(s) for s in seeds]
-    core = LeaderFollowerCore(scenarios, B)
+    core = LeaderFollowerCore(scenarios, len(scenarios))
     core.reset(seeds=seeds)
     policy.reset()
+    log = _Log(core)
     T = int(core.num_steps.max())
-    N = core.num_robots
-    shape = (T + 1, B, N, 2)
-    log = {k: np.full(shape, np.nan, np.float32) for k in _PAIRS}
-    pose = np.full((T + 1, B, N, 3), np.nan, np.float32)
-    failed = np.zeros(B, dtype=bool)
-    reason = [""] * B
-    valid = np.zeros(B, dtype=np.int64)
-    dt = core.control_dt
-
-    def record(k: int, live: np.ndarray) -> None:
-        truth = core.truth[live]
-        log["omega"][k, live] = truth[..., TRUTH.omega]
-        log["target"][k, live] = truth[..., TRUTH.target]
-        log["curve"][k, live] = truth[:, :1, TRUTH.curve]  # the chain's reference, as the leader tracks it
-        log["ref"][k, live] = core.obs[live][..., OBS.ref]
-        pose[k, live] = truth[..., TRUTH.pose]
-        if k > 0:
-            log["lumped"][k, live] = truth[..., TRUTH.lumped]
-
-    record(0, np.ones(B, dtype=bool))
+    log.state(0, np.ones(core.num_envs, dtype=bool))
     for k in range(T):
-        live = (~failed) & (k < core.num_steps)
+        live = (~log.failed) & (k < core.num_steps)
         if not live.any():
             break
-        try:
-            with np.errstate(all="ignore"):  # a policy blowing up is caught below as a failure, not a warning
-                action = np.asarray(policy.act(core.obs, core.truth if policy.uses_ground_truth else None),
-                                    dtype=float)
-        except Exception as err:  # noqa: BLE001 - a policy's crash is scored as its failure
-            failed[live] = True
-            for b in np.flatnonzero(live):
-                reason[b] = f"policy raised at t = {k * dt:.2f} s: {type(err).__name__}: {err}"
+        action = _act(policy, core, log, k, live)
+        if action is None:
             break
-        bad = ~np.isfinite(action).all(axis=(1, 2))
-        if bad.any():
-            for b in np.flatnonzero(bad & live):
-                reason[b] = f"policy returned a non-finite action at t = {k * dt:.2f} s"
-            failed |= bad & live
-            action = np.where(bad[:, None, None], 0.0, action)
         estimate = getattr(policy, "estimate", None)
-        ident = getattr(policy, "identifier_state", None)
-        if ident is not None:
-            with np.errstate(all="ignore"):
-                log["identifier"][k, live] = np.asarray(ident)[live]
         core.step(action)
-        step_live = live & ~failed
-        limit = core.config[:, CONFIG.torque_limit, None, None]
-        log["tau"][k + 1, step_live] = (np.clip(action, -1, 1) * limit)[step_live]  # the kernel's rule
-        if estimate is not None:
-            with np.errstate(all="ignore"):
-                log["estimate"][k + 1, step_live] = np.asarray(estimate)[step_live]
-        diverged = step_live & (core.status != 0)
-        for b in np.flatnonzero(diverged):
-            reason[b] = core.divergence_reason(int(b))
-        failed |= diverged
-        ok = step_live & ~diverged
-        record(k + 1, ok)
-        valid[ok] = k + 1
+        step_live = live & ~log.failed
+        log.step(k, action, estimate, step_live)
+        log.fail(step_live & (core.status != 0), "")
+        ok = step_live & ~log.failed
+        log.state(k + 1, ok)
+        log.valid[ok] = k + 1
         if progress is not None:
             progress(k + 1, T)
-    return Trajectory(scenarios, seeds, list(core.agents), np.arange(T + 1) * dt, log["omega"], log["target"],
-                      log["ref"], log["curve"], log["tau"], log["estimate"], log["lumped"], pose, log["identifier"],
-                      failed, reason, valid)
+    return log.trajectory(scenarios, seeds)

@@ -1,46 +1,61 @@
-"""Copy a run's best model into agents/pretrained/<name>/ with its metadata and sha256.
+"""Copy a finished run's chosen model into agents/pretrained/<name>/ with its metadata and sha256.
 
-Usage: ``python scripts/ship_model.py runs/<run> <name>`` (e.g. ``sac``, ``neurorobust+sac``).
-The shipped folder holds ``model.zip``, ``vecnormalize.pkl`` and ``meta.json`` (the run's
-metadata, the command that made it, its validation history and the files' sha256); loading
-verifies the hashes before unpickling anything.
+Usage: ``python scripts/ship_model.py runs/<run> <name> [--dest FOLDER]`` (e.g. ``sac``,
+``neurorobust+sac``).  The shipped folder holds ``model.zip``, ``vecnormalize.pkl`` (when the run
+normalized observations) and ``meta.json``: the run's metadata, the command that made it, its
+validation history and the files' sha256.  The files copied are the ones the run's meta.json
+names (``policy_file``: the best validation model, else the final one), read once and checked
+against the hashes the run recorded, and written from those bytes: nothing else in the run
+folder is shipped.  Loading verifies the hashes again before unpickling anything.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import shutil
 from pathlib import Path
 
-from agents.loading import PRETRAINED, sha256
-from evaluation.io import atomic_write_text
+from agents.catalog import PRETRAINED
+from agents.loading import normalizer_file
+from agents.runs import read_meta, read_verified, sha256_bytes, write_meta
+from evaluation.io import atomic_write_bytes
 
 
-def main() -> None:
+def ship(run: Path, name: str, dest: Path = PRETRAINED) -> Path:
+    """Ship ``run`` as ``dest/name``; returns the folder.  ``ValueError`` for an unfinished or unverifiable run."""
+    meta = read_meta(run)
+    if meta.get("status") != "done":
+        raise ValueError(f"{run} has not finished training (status {meta.get('status')!r})")
+    model_rel = str(meta.get("policy_file", "model.zip"))
+    files = {"model.zip": read_verified(run, model_rel, meta)}
+    if (meta.get("hyperparams") or {}).get("normalize"):
+        files["vecnormalize.pkl"] = read_verified(run, normalizer_file(model_rel), meta)
+    folder = dest / name
+    if folder.exists():
+        raise ValueError(f"{folder} already exists; remove it first to ship a new model under that name")
+    path = run / "validation.json"
+    validation = json.loads(path.read_text()) if path.is_file() else []
+    for file, data in files.items():
+        atomic_write_bytes(folder / file, data)
+    shipped = {k: v for k, v in meta.items() if k not in ("sha256", "policy_file", "best")}
+    shipped.update(shipped_from=run.name, checkpoint="best validation score" if model_rel == "best_model.zip"
+                   else "final", validation=validation, sha256={f: sha256_bytes(d) for f, d in files.items()})
+    write_meta(folder, shipped)
+    return folder
+
+
+def main(argv: list[str] | None = None) -> None:
     """Ship one run."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("run", type=Path)
     parser.add_argument("name")
-    args = parser.parse_args()
-    meta = json.loads((args.run / "meta.json").read_text())
-    if meta.get("status") != "done":
-        raise SystemExit(f"{args.run} has not finished training (status {meta.get('status')!r})")
-    best = (args.run / "best_model.zip").is_file()
-    dest = PRETRAINED / args.name
-    dest.mkdir(parents=True, exist_ok=True)
-    shutil.copy(args.run / ("best_model.zip" if best else "model.zip"), dest / "model.zip")
-    norm = args.run / ("best_vecnormalize.pkl" if best else "vecnormalize.pkl")
-    files = ["model.zip"]
-    if norm.is_file():
-        shutil.copy(norm, dest / "vecnormalize.pkl")
-        files.append("vecnormalize.pkl")
-    validation = json.loads((args.run / "validation.json").read_text()) if (args.run / "validation.json").is_file() \
-        else []
-    meta.update(shipped_from=args.run.name, checkpoint="best validation score" if best else "final",
-                validation=validation, sha256={f: sha256(dest / f) for f in files})
-    atomic_write_text(dest / "meta.json", json.dumps(meta, indent=1, default=str))
-    print(f"shipped {args.run} as {dest}")
+    parser.add_argument("--dest", type=Path, default=PRETRAINED, help="parent folder (default agents/pretrained)")
+    args = parser.parse_args(argv)
+    try:
+        folder = ship(args.run, args.name, args.dest)
+    except ValueError as err:
+        raise SystemExit(f"ship_model.py: {err}") from None
+    print(f"shipped {args.run} as {folder}")
 
 
 if __name__ == "__main__":

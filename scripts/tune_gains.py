@@ -28,8 +28,10 @@ Usage: ``python scripts/tune_gains.py [--only NAME ...]``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import itertools
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -37,11 +39,12 @@ import yaml
 
 from controllers.base import ControlContext
 from controllers.registry import _CLASSES, GAINS_FILE
+from envs.safe_yaml import load_yaml
 from envs.scenarios import paper_scenario
+from evaluation.io import atomic_write_text
 from evaluation.rollout import rollout
 from evaluation.scoring import episode_metrics
 
-DT = 0.01
 TV_FACTOR = 3.0
 BANDWIDTH_CEILING = 30.0  # rad/s
 MARGIN_DELAY = 1  # control steps
@@ -80,10 +83,12 @@ def evaluate(name: str, candidates: list[dict[str, float]]) -> list[dict[str, An
     delayed = scenario.replace(measurement_delay=MARGIN_DELAY)
     options2 = {k: np.concatenate([v, v]) for k, v in options.items()}
     fixed = {k: v for k, v in base.items() if k not in options}
-    policy = _CLASSES[name](ControlContext(DT, scenario.torque_limit), **fixed, **options2)
+    context = ControlContext.from_scenario(scenario)
+    policy = _CLASSES[name](context, **fixed, **options2)
     # Gain margin: the controller believes the torque limit is half the real one, so every torque
     # it commands reaches the plant doubled.
-    doubled = _CLASSES[name](ControlContext(DT, scenario.torque_limit / MARGIN_GAIN), **fixed, **options)
+    doubled = _CLASSES[name](dataclasses.replace(context, torque_limit=context.torque_limit / MARGIN_GAIN), **fixed,
+                             **options)
     with np.errstate(all="ignore"):  # diverging candidates overflow before they are flagged failed
         traj = rollout(policy, [scenario] * n + [delayed] * n)
         traj_gain = rollout(doubled, [scenario] * n)
@@ -117,14 +122,15 @@ def tune(name: str, tv_ref: float) -> dict[str, Any]:
     return best(name, evaluate(name, around), tv_ref)
 
 
-def main() -> None:
-    """Tune, print and write ``controllers/gains.yaml``."""
+def main(argv: list[str] | None = None) -> None:
+    """Tune, print and write the gains file (``controllers/gains.yaml`` unless ``--out``)."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--only", nargs="*", default=list(GRIDS))
-    args = parser.parse_args()
+    parser.add_argument("--only", nargs="*", default=list(GRIDS), choices=list(GRIDS))
+    parser.add_argument("--out", type=Path, default=GAINS_FILE, help="gains file to update (default: the shipped one)")
+    args = parser.parse_args(argv)
     t0 = time.time()
     ref = evaluate("nominal-fl", [{"k": 20.0}])[0]
-    data = yaml.safe_load(GAINS_FILE.read_text()) if GAINS_FILE.is_file() else {}
+    data = load_yaml(args.out.read_text(), str(args.out)) if args.out.is_file() else {}
     gains = data.get("gains", {})
     scores = data.get("scores", {})
     for name in args.only:
@@ -142,10 +148,8 @@ def main() -> None:
         "gains": gains,
         "scores": scores,
     }
-    tmp = GAINS_FILE.with_suffix(".tmp")
-    tmp.write_text(yaml.safe_dump(record, sort_keys=False))
-    tmp.replace(GAINS_FILE)
-    print(f"wrote {GAINS_FILE} in {time.time() - t0:.0f} s")
+    atomic_write_text(args.out, yaml.safe_dump(record, sort_keys=False))
+    print(f"wrote {args.out} in {time.time() - t0:.0f} s")
 
 
 if __name__ == "__main__":

@@ -377,3 +377,19 @@ def test_the_named_fields_are_what_the_kernel_writes():
     err = state[:, 0:2] - truth[:, TRUTH.target]
     effort = 1e-3 * np.sum(obs[:, OBS.last_action].astype(float) ** 2, axis=-1)
     np.testing.assert_allclose(core.reward[0], -np.sum(err ** 2, axis=-1) - effort, rtol=1e-5)
+
+
+def test_the_scalar_end_flags_follow_the_array_rule():
+    scenarios = [paper_scenario().truncate(d) for d in (0.05, 0.1, 0.2)]
+    wild = np.ones((3, 2, 2))
+    wild[1] = [[1.0, -1.0], [1.0, -1.0]]  # spins episode 1 up until it diverges (low omega_max below)
+    core = LeaderFollowerCore([s.replace(omega_max=12.0) for s in scenarios], 3)
+    core.reset(seeds=[0, 1, 2])
+    seen = set()
+    for _ in range(20):
+        flags = [core.ended(b) for b in range(3)]
+        assert flags == list(zip(core.terminated.tolist(), core.truncated.tolist(), strict=True))
+        seen.update(flags)
+        live = ~(core.terminated | core.truncated)
+        core.step(np.where(live[:, None, None], wild * (np.arange(3) == 1)[:, None, None], 0.0))
+    assert {(True, False), (False, True)} <= seen  # both kinds of end were checked

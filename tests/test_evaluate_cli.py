@@ -127,4 +127,16 @@ def test_a_tampered_model_is_a_one_line_error(tmp_path):
 def test_the_console_table_keeps_its_units(tmp_path, capsys):
     assert cli.main(["--policy", "pid", "--scenario", str(_scenario(tmp_path)), "--quiet"]) == 0
     out = capsys.readouterr().out
-    assert "[rad/s]" in out.replace("\n", " ") or "rad/s" in out.split("primary score")[1][:200]
+    assert "primary score = mean tracking RMSE [rad/s] over all robots" in out  # rich would eat "[rad/s]" as markup
+
+
+def test_degenerate_bootstrap_samples_raise_no_warning():
+    import warnings
+
+    from evaluation.aggregate import bootstrap_ci
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for sample in ([1.0, 1.0, 2.0], [0.5, 0.7], [0.1, 0.1, 0.1, 0.1, 0.3]):
+            lo, hi = bootstrap_ci(sample)
+            assert min(sample) <= lo <= hi <= max(sample)

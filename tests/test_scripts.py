@@ -1,0 +1,66 @@
+"""Smoke tests of scripts/ and benchmarks/: each runs for real on something small, outside the shipped files."""
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from agents.loading import load_policy
+from agents.runs import read_meta
+from agents.training import TrainConfig, train
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _script(*args, timeout=300):
+    return subprocess.run([sys.executable, *map(str, args)], cwd=ROOT, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def test_tune_gains_reproduces_the_committed_gains(tmp_path):
+    out = tmp_path / "gains.yaml"
+    proc = _script(ROOT / "scripts" / "tune_gains.py", "--only", "nominal-fl", "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    committed = yaml.safe_load((ROOT / "controllers" / "gains.yaml").read_text())
+    fresh = yaml.safe_load(out.read_text())
+    assert fresh["gains"]["nominal-fl"] == committed["gains"]["nominal-fl"]
+    assert fresh["scores"]["nominal-fl"] == committed["scores"]["nominal-fl"]
+
+
+def test_ship_model_copies_only_the_verified_files_meta_names(tmp_path):
+    run = train(TrainConfig(algo="ppo", timesteps=128, n_envs=2, out=tmp_path, name="r", eval_freq=64,
+                            eval_episodes=1, checkpoint_freq=0, progress_bar=False, tensorboard=False,
+                            hyperparams={"n_steps": 64, "batch_size": 64, "n_epochs": 1}))
+    (run / "notes.pkl").write_bytes(b"planted")
+    dest = tmp_path / "pretrained"
+    proc = _script(ROOT / "scripts" / "ship_model.py", run, "tiny", "--dest", dest)
+    assert proc.returncode == 0, proc.stderr
+    folder = dest / "tiny"
+    assert sorted(p.name for p in folder.iterdir()) == ["meta.json", "model.zip", "vecnormalize.pkl"]
+    meta = read_meta(folder)
+    assert meta["checkpoint"] == "best validation score" and set(meta["sha256"]) == {"model.zip", "vecnormalize.pkl"}
+    assert (folder / "model.zip").read_bytes() == (run / "best_model.zip").read_bytes()
+    load_policy("tiny", folder)  # verified
+    again = _script(ROOT / "scripts" / "ship_model.py", run, "tiny", "--dest", dest)
+    assert again.returncode == 1 and "already exists" in again.stderr and "Traceback" not in again.stderr
+    unfinished = tmp_path / "unfinished"
+    shutil.copytree(run, unfinished)
+    meta = read_meta(unfinished)
+    meta["status"] = "training"
+    (unfinished / "meta.json").write_text(__import__("json").dumps(meta))
+    proc = _script(ROOT / "scripts" / "ship_model.py", unfinished, "x", "--dest", dest)
+    assert proc.returncode == 1 and "has not finished training" in proc.stderr
+
+
+def test_the_readme_tables_are_the_committed_leaderboards():
+    proc = _script(ROOT / "scripts" / "update_readme.py", "--check")
+    assert proc.returncode == 0, proc.stdout
+
+
+@pytest.mark.parametrize("script", ["benchmarks/bench_env.py", "benchmarks/bench_training.py"])
+def test_benchmarks_parse_their_options(script):
+    proc = _script(ROOT / script, "--help", timeout=120)
+    assert proc.returncode == 0 and "usage" in proc.stdout, proc.stderr
