@@ -16,6 +16,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from agents.runs import record_hashes
+from controllers.base import ControlContext
 from envs.scenarios import Scenario
 from evaluation.io import atomic_write_text
 
@@ -41,7 +42,8 @@ class ValidationCallback(BaseCallback):
         vn = self.model.get_vec_normalize_env()
         policy = SB3Policy("validation", self.model, vn,
                            self.config.agent, self.config.driver if self.config.agent != "shared" else None,
-                           self.config.residual, self.config.residual_scale)
+                           self.config.residual, self.config.residual_scale,
+                           ControlContext.from_scenario(self.scenarios[0]))
         traj = rollout(policy, self.scenarios, [0] * len(self.scenarios))
         recs = [episode_metrics(traj, b) for b in range(len(self.scenarios))]
         failed = float(np.mean([r["failed"] for r in recs]))

@@ -240,3 +240,21 @@ def test_big_suites_end_to_end(tmp_path, suite):
         assert len(list(tmp_path.glob("robustness_*.png"))) == len(ROBUSTNESS_GRID)
 
 
+
+
+def test_batches_fit_the_memory_budget_and_an_episode_that_cannot_is_refused(monkeypatch):
+    from evaluation import runner
+    from evaluation.suites import Suite, SuiteEntry
+
+    short = paper_scenario().truncate(1.0)
+    suite = Suite("t", 0, "test", tuple(SuiteEntry(short.replace(name=f"s{i}")) for i in range(10)))
+    cells = runner._cells(suite, 1)
+    one = runner.trajectory_bytes(short)
+    assert one == 101 * 2 * 19 * 4  # (steps + 1) × robots × logged floats × float32
+    monkeypatch.setattr(runner, "MEMORY_BUDGET", 3 * one)
+    assert [len(b) for b in runner._batches(cells, chunk=256)] == [3, 3, 3, 1]
+    assert [len(b) for b in runner._batches(cells, chunk=2)] == [2, 2, 2, 2, 2]
+    big = paper_scenario().truncate(1e5, followers=9)  # 10 million steps of 10 robots: 7.1 GiB of logs
+    monkeypatch.setattr(runner, "MEMORY_BUDGET", 2 * 1024**3)
+    with pytest.raises(ValueError, match=r"one episode logs 7\.1 GiB \(10,000,000 steps\)"):
+        runner._batches(runner._cells(Suite("big", 0, "big", (SuiteEntry(big),)), 1), chunk=256)
