@@ -1,7 +1,11 @@
 procedure: 'scripts/tune_gains.py: grid then x{0.7,1,1.4} refinement on the paper
   scenario; admissible if not failed, torque total variation <= 3.0 x nominal-fl(k=20)
   and linear feedback bandwidth <= 30.0 rad/s, and margins: no failure with 1 step
-  of measurement delay nor with the actuator gain x2.0; best primary score wins.'
+  of measurement delay nor with the actuator gain x2.0; best primary score wins. neurorobust-lp:
+  grid pruned by the linear analysis (gain-ratio bound >= 3 at 1 step, >= 2 at 2 steps
+  of delay), admissible if paper RMSE <= 0.25 x nominal-fl per robot and no failure
+  with 2 steps of delay nor actuator gain x3.0; fewest failures then lowest IQM on
+  24 validation-seed scenarios of the heldout family wins.'
 reference_torque_variation: 0.135252
 gains:
   nominal-fl:
@@ -33,6 +37,14 @@ gains:
     k1: 1.4
     k2: 100.0
     phi: 0.035
+  neurorobust-lp:
+    k: 8.0
+    lam: 50.0
+    p: 0.8
+    gamma: 500.0
+    sigma: 0.0001
+    w_max: 100.0
+    order: 1.0
 scores:
   nominal-fl:
     score: 0.090336
@@ -58,3 +70,8 @@ scores:
   super-twisting:
     score: 0.008872
     torque_variation: 0.385764
+  neurorobust-lp:
+    score: 0.020367
+    torque_variation: 0.145855
+    validation_iqm: 0.032414
+    validation_failure_rate: 0.0

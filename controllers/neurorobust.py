@@ -31,8 +31,9 @@ class _NeuroRobustBase(ControllerBase):
     def _reset_state(self, shape: tuple[int, ...]) -> None:
         self.net = RHONN(self.form, self.model, self.context.control_dt, self.opt("lam"), self.opt("gamma"),
                          self.opt("s_z"), self.opt("s_u") * self.context.torque_limit,
-                         bool(self.options["normalized"]), self.opt("w_max"))
+                         bool(self.options["normalized"]), self.opt("w_max"), self.opt("sigma"))
         self._started = False
+        self.b_filtered = np.zeros(shape + (2,))
 
     def _control(self, omega: np.ndarray, ref: np.ndarray, ref_dot: np.ndarray, last_tau: np.ndarray,
                  truth: np.ndarray | None) -> np.ndarray:
@@ -43,7 +44,7 @@ class _NeuroRobustBase(ControllerBase):
             self.net.learn(omega)
         assert self.net.x_hat is not None
         self.identifier_state = self.net.x_hat.copy()  # x̂_k, the identifier's ω (the paper's Figure 6)
-        b_hat = self.net.estimate(omega, last_tau)
+        b_hat = self._filtered(self.net.estimate(omega, last_tau))
         tau = self.model.torque(ref_dot - b_hat - self.opt("k") * (omega - ref))
         limit = self.context.torque_limit
         # The identifier advances with this controller's own saturated command, so that as the base
@@ -53,6 +54,11 @@ class _NeuroRobustBase(ControllerBase):
         self.net.update(omega, applied)
         self.estimate = b_hat
         return tau
+
+
+    def _filtered(self, b_hat: np.ndarray) -> np.ndarray:
+        """The estimate the law uses: the RHONN's, unfiltered (``neurorobust-lp`` low-passes it)."""
+        return b_hat
 
 
 class NeuroRobust(_NeuroRobustBase):
@@ -73,7 +79,25 @@ class NeuroRobust(_NeuroRobustBase):
     name = "neurorobust"
     form = "paper"
     defaults: dict[str, Any] = {"k": 20.0, "lam": 50.0, "gamma": 5000.0, "s_z": 100.0, "s_u": 1.0,
-                                "normalized": False, "w_max": float("inf")}
+                                "normalized": False, "w_max": float("inf"), "sigma": 0.0}
+
+
+class NeuroRobustNoLearn(NeuroRobust):
+    """Ablation of :class:`NeuroRobust`: the same structure and tuned gains with the learning rate γ = 0.
+
+    The weights stay at W₀ (the nominal model), so b̂ = x̂̇ − An u comes from the identifier's
+    −λx̂ structure alone: a first-order disturbance observer.  Beside ``neurorobust`` in every
+    table, it shows what the gradient law adds.  ``gamma`` is not an option here.
+    """
+
+    name = "neurorobust-nolearn"
+    gains_from = "neurorobust"
+    fixed: dict[str, Any] = {"gamma": 0.0}
+
+    def __init__(self, context: Any = None, **options: Any) -> None:
+        if "gamma" in options and float(np.max(np.abs(options["gamma"]))) != 0.0:
+            raise ValueError(f"{self.name}: gamma is fixed at 0 (the ablation); use neurorobust to learn")
+        super().__init__(context, **{**options, **self.fixed})
 
 
 class NeuroRobustSP(_NeuroRobustBase):
@@ -88,4 +112,35 @@ class NeuroRobustSP(_NeuroRobustBase):
     name = "neurorobust-sp"
     form = "sp"
     defaults: dict[str, Any] = {"k": 20.0, "lam": 50.0, "gamma": 0.5, "s_z": 20.0, "s_u": 1.0,
-                                "normalized": True, "w_max": 1e4}
+                                "normalized": True, "w_max": 1e4, "sigma": 0.0}
+
+
+class NeuroRobustLP(NeuroRobust):
+    """The paper's law made robust to delay and input-gain mismatch (design: :mod:`controllers.stability`).
+
+    τ = An⁻¹(ṙ − b̂_f − k(ω − r)) with b̂_f the RHONN's estimate through a first-order low-pass,
+    b̂_f,k = p b̂_f,k−1 + (1 − p) b̂_k, and the weight law projected onto ‖W − W₀‖ ≤ w_max and
+    σ-modified.  Options as :class:`NeuroRobust`, plus p (the filter pole, 0 ≤ p < 1) and order
+    (1 or 2 such stages in cascade).
+    """
+
+    name = "neurorobust-lp"
+    defaults: dict[str, Any] = {**NeuroRobust.defaults, "p": 0.8, "order": 1, "sigma": 1e-4, "w_max": 100.0}
+
+    def _filtered(self, b_hat: np.ndarray) -> np.ndarray:
+        p = self.opt("p")
+        if not self._filter_started:  # the filter starts at the first estimate (no start-up transient)
+            self.stages = np.repeat(b_hat[..., None], int(self.options["order"]), axis=-1)
+            self._filter_started = True
+        else:
+            x = b_hat
+            for j in range(self.stages.shape[-1]):
+                self.stages[..., j] = p * self.stages[..., j] + (1.0 - p) * x
+                x = self.stages[..., j]
+        self.b_filtered = self.stages[..., -1].copy()
+        return self.b_filtered
+
+    def _reset_state(self, shape: tuple[int, ...]) -> None:
+        super()._reset_state(shape)
+        self._filter_started = False
+        self.stages = np.zeros(shape + (2, int(self.options["order"])))  # (B, n, wheel, stage): batch first

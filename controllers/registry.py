@@ -29,7 +29,7 @@ from controllers.adrc import ADRC
 from controllers.base import ControlContext, Controller, ControllerBase
 from controllers.dob import DOB
 from controllers.feedback_linearization import NominalFL, Oracle
-from controllers.neurorobust import NeuroRobust, NeuroRobustSP
+from controllers.neurorobust import NeuroRobust, NeuroRobustLP, NeuroRobustNoLearn, NeuroRobustSP
 from controllers.pid import PID
 from controllers.sliding_mode import SMC, SuperTwisting
 from envs.safe_yaml import load_yaml
@@ -38,7 +38,7 @@ GAINS_FILE = Path(__file__).with_name("gains.yaml")
 ENTRY_POINT_GROUP = "leader_follower.controllers"
 
 _CLASSES: dict[str, type[ControllerBase]] = {c.name: c for c in (
-    NeuroRobust, NeuroRobustSP, NominalFL, Oracle, PID, ADRC, DOB, SMC, SuperTwisting)}
+    NeuroRobust, NeuroRobustLP, NeuroRobustNoLearn, NeuroRobustSP, NominalFL, Oracle, PID, ADRC, DOB, SMC, SuperTwisting)}
 
 #: Other names of the same policy: ``neurorobust`` *is* the paper's form (see controllers/neurorobust.py).
 ALIASES: dict[str, str] = {"neurorobust-paper": "neurorobust"}
@@ -128,6 +128,8 @@ def kind(name: str) -> str:
     name = canonical(name)
     if name == "oracle":
         return "oracle (ground truth)"
+    if name == "neurorobust-nolearn":
+        return "neuro-robust (ablation: γ = 0)"
     if name.startswith("neurorobust") and name in _CLASSES:
         return "neuro-robust"
     if name in _CLASSES:
@@ -188,8 +190,9 @@ def make(name: str, context: ControlContext | None = None, **options: Any) -> Co
     name = canonical(name)
     if name in _CLASSES:
         cls = _CLASSES[name]
-        merged = {**tuned_gains().get(name, {}), **options}
-        return cls(context, **merged)
+        fixed = getattr(cls, "fixed", {})
+        tuned = {k: v for k, v in tuned_gains().get(_gains_of(name), {}).items() if k not in fixed}
+        return cls(context, **{**tuned, **options})
     if name in _FACTORIES:
         return _FACTORIES[name](context, **options)
     raise ValueError(f"unknown policy {name!r}; available: {', '.join(available())}")
@@ -200,4 +203,10 @@ def option_defaults(name: str) -> dict[str, Any]:
     name = canonical(name)
     if name not in _CLASSES:
         raise ValueError(f"unknown controller {name!r}")
-    return {**_CLASSES[name].defaults, **tuned_gains().get(name, {})}
+    cls = _CLASSES[name]
+    return {**cls.defaults, **tuned_gains().get(_gains_of(name), {}), **getattr(cls, "fixed", {})}
+
+
+def _gains_of(name: str) -> str:
+    """Whose tuned gains a controller runs with: its own, or (an ablation) those of ``gains_from``."""
+    return str(getattr(_CLASSES[name], "gains_from", name))

@@ -72,11 +72,14 @@ class RHONN:
         model: the nominal model (An).
         dt: control period Δ [s].
         lam: λ [1/s]; gamma: γ; s_z: sigmoid scale of ω [rad/s]; s_u: of τ [N·m].
-        normalized: divide γ by ‖ζ‖²; w_max: radius of the weight ball (inf: none).
+        normalized: divide γ by ‖ζ‖²; w_max: radius of the weight ball ‖W − W₀‖ ≤ w_max (inf: none);
+        sigma: σ of the σ-modification ẇ = −γ(ζ e + σ (w − w₀)) [1/s·(unit ζ)⁻²] (0: the plain
+        gradient law), which pulls the weights back to their initial values W₀ and so keeps them
+        bounded under noise and persistent disturbances (Ioannou & Kokotović's σ-modification).
     """
 
     def __init__(self, form: str, model: NominalModel, dt: float, lam: float, gamma: float, s_z: float, s_u: float,
-                 normalized: bool, w_max: float) -> None:
+                 normalized: bool, w_max: float, sigma: float = 0.0) -> None:
         if form not in ("paper", "sp"):
             raise ValueError(f"RHONN form must be 'paper' or 'sp', got {form!r}")
         self.form, self.model, self.dt = form, model, dt
@@ -84,8 +87,10 @@ class RHONN:
         self.lam, self.s_z, self.s_u = lam, s_z, s_u
         self.gamma = np.asarray(gamma)[..., None] if np.ndim(gamma) else gamma
         self.normalized, self.w_max = normalized, w_max
+        self.sigma = np.asarray(sigma)[..., None] if np.ndim(sigma) else sigma
         self.x_hat: np.ndarray | None = None
         self.W: np.ndarray | None = None
+        self.W0: np.ndarray | None = None
         self._zeta: np.ndarray | None = None
 
     @property
@@ -111,6 +116,7 @@ class RHONN:
             W[..., 2, 1] = lam[..., 1] * self.s_z
             W[..., 3:5, :] = self.model.An.T * self.s_u  # row j (input u_j) → column i: An[i, j] s_u
         self.W = W
+        self.W0 = W.copy()
         self._zeta = None
 
     def estimate(self, z: np.ndarray, u_last: np.ndarray) -> np.ndarray:
@@ -148,6 +154,11 @@ class RHONN:
         if self.normalized:
             gain = gain / (self.dt * self.dt * _sumsq(self._zeta))[..., None, None]
         self.W = self.W - gain * self._zeta[..., :, None] * e[..., None, :]
-        if np.isfinite(self.w_max):
-            norm = np.sqrt(_sumsq(self.W.reshape(self.W.shape[:2] + (-1,))))[..., None, None]
-            self.W = self.W * np.minimum(1.0, self.w_max / np.maximum(norm, 1e-300))
+        if np.any(np.asarray(self.sigma) != 0):
+            assert self.W0 is not None
+            self.W = self.W - self.gamma * self.dt * self.sigma * (self.W - self.W0)
+        if np.isfinite(self.w_max):  # projection onto the ball ‖W − W₀‖ ≤ w_max (W₀ = 0 for ``sp``)
+            assert self.W0 is not None
+            dW = self.W - self.W0
+            norm = np.sqrt(_sumsq(dW.reshape(dW.shape[:2] + (-1,))))[..., None, None]
+            self.W = self.W0 + dW * np.minimum(1.0, self.w_max / np.maximum(norm, 1e-300))

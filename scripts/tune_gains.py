@@ -21,6 +21,21 @@ Procedure (the same for every controller):
    of ×{0.7, 1, 1.4} around the winner on every gain, same rules.
 4. The winners are written to ``controllers/gains.yaml`` with their scores.
 
+The robust variant ``neurorobust-lp`` has its own procedure (``ROBUST_GRIDS``), designed for the
+heldout family's delays and gain mismatches rather than for the paper scenario alone, and never
+looking at the heldout seeds:
+1. The grid is pruned by the sampled-loop analysis (:mod:`controllers.stability`): a candidate
+   is kept only if its linear gain-ratio bound is at least 3 with one step of delay and at least
+   2 with two (``ROBUST_BOUNDS``).
+2. Admissible if, on the paper scenario, it does not fail and every robot's RMSE is at most
+   ``PAPER_FACTOR`` = 0.25 × nominal FL's (the bar the paper's controller meets), and the margins
+   hold on the real plant with two steps of measurement delay and with the actuator gain ×3
+   (each not failing and tracking at least as well as untuned nominal FL), chatter within
+   ``TV_FACTOR``.
+3. Among those, the fewest failures and then the lowest IQM of the primary score on
+   ``ROBUST_VALIDATION`` = 24 scenarios of the heldout family drawn from
+   :data:`envs.randomize.VALIDATION_SEEDS` wins.  No refinement step.
+
 The oracle is not tuned (k = 20, MODEL.md §7; it is the bound, tracking to 5e-4 rad/s).
 Usage: ``python scripts/tune_gains.py [--only NAME ...]``.
 """
@@ -36,9 +51,10 @@ from typing import Any
 
 import numpy as np
 import yaml
+from scipy.stats import trim_mean
 
 from controllers.base import ControlContext
-from controllers.registry import _CLASSES, GAINS_FILE
+from controllers.registry import _CLASSES, GAINS_FILE, option_defaults
 from envs.safe_yaml import load_yaml
 from envs.scenarios import paper_scenario
 from evaluation.io import atomic_write_text
@@ -61,6 +77,18 @@ GRIDS: dict[str, dict[str, list[float]]] = {
     "smc": {"k": [5, 10, 20], "eta": [1, 2.5, 5, 10], "phi": [0.1, 0.2, 0.5, 1.0]},
     "super-twisting": {"k": [10, 20, 30], "k1": [0.5, 1, 2, 4], "k2": [10, 30, 100, 300], "phi": [0.0, 0.01, 0.05]},
 }
+
+
+#: neurorobust-lp: the grid of the robust procedure; σ and the projection radius are fixed (σ = 1e-4 holds
+#: ‖W − W₀‖ at about 8 over a 10-minute noisy run where the plain law drifts past 50; w_max = 100 ≫ that).
+ROBUST_GRIDS: dict[str, dict[str, list[float]]] = {
+    "neurorobust-lp": {"k": [8, 10, 12], "lam": [35, 50], "p": [0.7, 0.8, 0.85, 0.9], "gamma": [250, 500]},
+}
+ROBUST_FIXED: dict[str, dict[str, float]] = {"neurorobust-lp": {"sigma": 1e-4, "w_max": 100.0, "order": 1}}
+ROBUST_BOUNDS = {1: 3.0, 2: 2.0}  # steps of delay -> least linear gain-ratio bound
+ROBUST_DELAY, ROBUST_GAIN = 2, 3.0
+ROBUST_VALIDATION = 24
+PAPER_FACTOR = 0.25
 
 
 def bandwidth(name: str, g: dict[str, float]) -> float:
@@ -122,10 +150,67 @@ def tune(name: str, tv_ref: float) -> dict[str, Any]:
     return best(name, evaluate(name, around), tv_ref)
 
 
+def _batched(name: str, candidates: list[dict[str, float]], scenarios: list[Any], context: ControlContext,
+             fixed: dict[str, float]) -> Any:
+    """Every candidate on every scenario in one rollout (candidate-major), gains as per-episode arrays."""
+    m = len(scenarios)
+    options = {key: np.repeat([c[key] for c in candidates], m).astype(float).reshape(-1, 1, 1)
+               for key in candidates[0]}
+    with np.errstate(all="ignore"):
+        return rollout(_CLASSES[name](context, **fixed, **options), scenarios * len(candidates))
+
+
+def _agent_rmse(rec: dict[str, Any]) -> np.ndarray:
+    return np.array([a["rmse_mean"] for a in rec["agents"].values()])
+
+
+def tune_robust(name: str, tv_ref: float) -> dict[str, Any]:
+    """The robust procedure of the module docstring; returns the winner with its scores."""
+    from controllers.stability import gain_ratio_bound
+    from envs.randomize import PERTURBATION_FAMILY, VALIDATION_SEEDS, sample_scenario
+
+    grid, fixed = ROBUST_GRIDS[name], ROBUST_FIXED[name]
+    keys = list(grid)
+    paper = paper_scenario()
+    context = ControlContext.from_scenario(paper)
+    dt = context.control_dt
+    candidates = [c for c in (dict(zip(keys, v, strict=True)) for v in itertools.product(*(grid[k] for k in keys)))
+                  if all(gain_ratio_bound(1 - c["lam"] * dt, c["p"], c["k"], dt, d, int(fixed["order"])) >= bound
+                         for d, bound in ROBUST_BOUNDS.items())]
+    nominal = _agent_rmse(episode_metrics(rollout(_CLASSES["nominal-fl"](context, **option_defaults("nominal-fl")),
+                                                  [paper]), 0))
+    margins = [paper, paper.replace(measurement_delay=ROBUST_DELAY)]
+    traj = _batched(name, candidates, margins, context, fixed)
+    gain = _batched(name, candidates, [paper], dataclasses.replace(context, torque_limit=context.torque_limit /
+                                                                    ROBUST_GAIN), fixed)
+    val = [sample_scenario(s, PERTURBATION_FAMILY) for s in VALIDATION_SEEDS[:ROBUST_VALIDATION]]
+    vtraj = _batched(name, candidates, val, context, fixed)
+    out = []
+    for i, c in enumerate(candidates):
+        rec = episode_metrics(traj, 2 * i)
+        margin_ok = all(not t.failed[j] and episode_metrics(t, j)["score"] <= MARGIN_SCORE
+                        for t, j in ((traj, 2 * i + 1), (gain, i)))
+        tv = float(np.mean([np.sum(a["torque_variation"]) for a in rec["agents"].values()]))
+        ok = not rec["failed"] and margin_ok and tv <= TV_FACTOR * tv_ref and \
+            bool(np.all(_agent_rmse(rec) <= PAPER_FACTOR * nominal))
+        vals = [episode_metrics(vtraj, i * len(val) + b) for b in range(len(val))]
+        scores = np.array([v["score"] for v in vals if not v["failed"]])
+        out.append({"gains": {**c, **fixed}, "score": rec["score"], "tv": tv, "admissible": ok,
+                    "validation_failure_rate": float(np.mean([v["failed"] for v in vals])),
+                    "validation_iqm": float(trim_mean(scores, 0.25)) if scores.size else float("inf")})
+    admissible = [r for r in out if r["admissible"]]
+    if not admissible:
+        raise RuntimeError(f"{name}: no admissible gain set in the grid")
+    win = min(admissible, key=lambda r: (r["validation_failure_rate"], r["validation_iqm"]))
+    print(f"{name}: {len(candidates)} of {len(list(itertools.product(*grid.values())))} candidates pass the "
+          f"analysis, {len(admissible)} are admissible")
+    return win
+
+
 def main(argv: list[str] | None = None) -> None:
     """Tune, print and write the gains file (``controllers/gains.yaml`` unless ``--out``)."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--only", nargs="*", default=list(GRIDS), choices=list(GRIDS))
+    parser.add_argument("--only", nargs="*", default=[*GRIDS, *ROBUST_GRIDS], choices=[*GRIDS, *ROBUST_GRIDS])
     parser.add_argument("--out", type=Path, default=GAINS_FILE, help="gains file to update (default: the shipped one)")
     args = parser.parse_args(argv)
     t0 = time.time()
@@ -135,15 +220,22 @@ def main(argv: list[str] | None = None) -> None:
     scores = data.get("scores", {})
     for name in args.only:
         t = time.time()
-        win = tune(name, ref["tv"])
+        win = tune_robust(name, ref["tv"]) if name in ROBUST_GRIDS else tune(name, ref["tv"])
         gains[name] = {k: round(float(v), 6) for k, v in win["gains"].items()}
         scores[name] = {"score": round(win["score"], 6), "torque_variation": round(win["tv"], 6)}
+        if "validation_iqm" in win:
+            scores[name].update(validation_iqm=round(win["validation_iqm"], 6),
+                                validation_failure_rate=round(win["validation_failure_rate"], 6))
         print(f"{name:18s} {gains[name]}  score {win['score']:.5f}  TV {win['tv']:.4f}  ({time.time() - t:.0f} s)")
     record = {
         "procedure": "scripts/tune_gains.py: grid then x{0.7,1,1.4} refinement on the paper scenario; admissible "
                      f"if not failed, torque total variation <= {TV_FACTOR} x nominal-fl(k=20) and linear feedback "
                      f"bandwidth <= {BANDWIDTH_CEILING} rad/s, and margins: no failure with {MARGIN_DELAY} step of "
-                     f"measurement delay nor with the actuator gain x{MARGIN_GAIN}; best primary score wins.",
+                     f"measurement delay nor with the actuator gain x{MARGIN_GAIN}; best primary score wins. "
+                     f"neurorobust-lp: grid pruned by the linear analysis (gain-ratio bound >= 3 at 1 step, >= 2 at "
+                     f"2 steps of delay), admissible if paper RMSE <= {PAPER_FACTOR} x nominal-fl per robot and no "
+                     f"failure with {ROBUST_DELAY} steps of delay nor actuator gain x{ROBUST_GAIN}; fewest failures "
+                     f"then lowest IQM on {ROBUST_VALIDATION} validation-seed scenarios of the heldout family wins.",
         "reference_torque_variation": round(ref["tv"], 6),
         "gains": gains,
         "scores": scores,

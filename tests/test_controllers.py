@@ -248,3 +248,40 @@ def test_pid_anti_windup_keeps_the_recovery_from_overshooting():
         assert e[(traj.time >= 1.0) & (traj.time < 3.0)].max() > 1.0  # saturated: the step is not held
         undershoot[label] = -e[traj.time >= 3.0].min()
     assert undershoot["anti-windup"] < 0.1 * undershoot["none"] and undershoot["none"] > 3.0, undershoot
+
+
+def test_the_nolearn_ablation_is_neurorobust_with_frozen_weights(paper_runs):
+    nolearn, full = controllers.make("neurorobust-nolearn"), controllers.make("neurorobust")
+    assert {k: v for k, v in nolearn.options.items() if k != "gamma"} == \
+        {k: v for k, v in full.options.items() if k != "gamma"}
+    assert nolearn.options["gamma"] == 0.0 and option_defaults("neurorobust-nolearn")["gamma"] == 0.0
+    with pytest.raises(ValueError, match="gamma is fixed at 0"):
+        controllers.make("neurorobust-nolearn", gamma=10.0)
+    traj = rollout(nolearn, [paper_scenario()])
+    W, g = nolearn.net.W, nolearn.options
+    assert np.all(W[..., 0, :] == 0.0) and np.all(W[..., 5:, :] == 0.0)  # no constant or quadratic terms learned
+    assert np.all(W[..., 1, 0] == g["lam"] * g["s_z"]) and np.all(W[..., 2, 1] == g["lam"] * g["s_z"])  # still W₀
+    ours, learned, base = (rmse_per_agent(t) for t in (traj, paper_runs["neurorobust"], paper_runs["nominal-fl"]))
+    assert np.all(learned < ours) and np.all(ours < 0.25 * base)  # structure gives most, learning the rest
+
+
+def test_lp_weights_stay_bounded_where_the_plain_gradient_law_drifts():
+    """Five minutes of a persistent disturbance and sensor noise (σ-modification and projection)."""
+    from envs.scenarios import Event
+
+    scenario = paper_scenario().replace(name="drift", duration=300.0, sensor_noise=0.05, followers=0,
+                                        events=(Event(0.0, 300.0, disturbance=(5.0, -3.0)),))
+    growth = {}
+    for name in ("neurorobust", "neurorobust-lp"):
+        core = LeaderFollowerCore(scenario, 1)
+        core.reset(seeds=[0])
+        policy = controllers.make(name, ControlContext.from_scenario(scenario))
+        norms = []
+        for k in range(scenario.num_steps):
+            core.step(policy.act(core.obs))
+            if (k + 1) % 6000 == 0:
+                norms.append(float(np.sqrt(np.sum((policy.net.W - policy.net.W0) ** 2))))
+        growth[name] = norms
+    assert growth["neurorobust"][-1] > 1.3 * growth["neurorobust"][0]  # the plain law drifts (~+40 % here)
+    lp = growth["neurorobust-lp"]
+    assert max(lp[1:]) < 1.15 * lp[1] and max(lp) < option_defaults("neurorobust-lp")["w_max"], growth
