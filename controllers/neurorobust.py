@@ -122,10 +122,24 @@ class NeuroRobustLP(NeuroRobust):
     b̂_f,k = p b̂_f,k−1 + (1 − p) b̂_k, and the weight law projected onto ‖W − W₀‖ ≤ w_max and
     σ-modified.  Options as :class:`NeuroRobust`, plus p (the filter pole, 0 ≤ p < 1) and order
     (1 or 2 such stages in cascade).
+
+    Design (:mod:`controllers.stability`).  With frozen weights the paper's RHONN is a first-order
+    observer of the lumped uncertainty with pole p₀ = 1 − λΔ; one that pairs a delayed measurement
+    with the latest torque, which is why delay destabilizes it: the tuned ``neurorobust`` (p₀ = 0.5,
+    k = 14) is stable only for input-gain ratios r < 3.3, 1.5 and 0.87 at D = 0, 1 and 2 steps of
+    delay (unstable at nominal gain with two steps).  The filter pole p multiplies that margin: with
+    the tuned gains of ``gains.yaml`` (λ = 50 s⁻¹ so p₀ = 0.5, p = 0.8, k = 8 s⁻¹, γ = 500) the linear
+    region is r < 13.5, 4.2, 2.3 at D = 0, 1, 2, which the real plant reproduces within 3 % with
+    frozen weights (test); with learning on, the measured limits are about 12.5, 3.8 and 2.0.  The
+    price is a slower estimate: on the paper scenario 0.019/0.022 rad/s (leader/follower) against
+    the paper form's 0.004/0.006.  σ = 1e-4 keeps ‖W − W₀‖ near 8 over a 10-minute noisy run where
+    the plain law drifts past 50; the ball w_max = 100 is the hard bound.
     """
 
     name = "neurorobust-lp"
     defaults: dict[str, Any] = {**NeuroRobust.defaults, "p": 0.8, "order": 1, "sigma": 1e-4, "w_max": 100.0}
+    _filter_started: bool
+    stages: np.ndarray
 
     def _filtered(self, b_hat: np.ndarray) -> np.ndarray:
         p = self.opt("p")

@@ -38,7 +38,8 @@ GAINS_FILE = Path(__file__).with_name("gains.yaml")
 ENTRY_POINT_GROUP = "leader_follower.controllers"
 
 _CLASSES: dict[str, type[ControllerBase]] = {c.name: c for c in (
-    NeuroRobust, NeuroRobustLP, NeuroRobustNoLearn, NeuroRobustSP, NominalFL, Oracle, PID, ADRC, DOB, SMC, SuperTwisting)}
+    NeuroRobust, NeuroRobustLP, NeuroRobustNoLearn, NeuroRobustSP, NominalFL, Oracle, PID, ADRC, DOB, SMC,
+    SuperTwisting)}
 
 #: Other names of the same policy: ``neurorobust`` *is* the paper's form (see controllers/neurorobust.py).
 ALIASES: dict[str, str] = {"neurorobust-paper": "neurorobust"}
