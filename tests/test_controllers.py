@@ -285,3 +285,11 @@ def test_lp_weights_stay_bounded_where_the_plain_gradient_law_drifts():
     assert growth["neurorobust"][-1] > 1.3 * growth["neurorobust"][0]  # the plain law drifts (~+40 % here)
     lp = growth["neurorobust-lp"]
     assert max(lp[1:]) < 1.15 * lp[1] and max(lp) < option_defaults("neurorobust-lp")["w_max"], growth
+
+
+def test_lp_survives_two_steps_of_delay_where_the_paper_form_does_not():
+    nominal = paper_scenario().replace(events=(), measurement_delay=2)
+    lp = episode_metrics(rollout(controllers.make("neurorobust-lp"), [nominal]), 0)
+    paper = episode_metrics(rollout(controllers.make("neurorobust"), [nominal]), 0)
+    assert not lp["failed"] and lp["score"] < 0.05
+    assert paper["failed"] or paper["score"] > 1.0

@@ -64,3 +64,15 @@ def test_the_readme_tables_are_the_committed_leaderboards():
 def test_benchmarks_parse_their_options(script):
     proc = _script(ROOT / script, "--help", timeout=120)
     assert proc.returncode == 0 and "usage" in proc.stdout, proc.stderr
+
+
+def test_margins_measures_what_the_analysis_predicts(tmp_path):
+    out = tmp_path / "margins.md"
+    proc = _script(ROOT / "scripts" / "margins.py", "--policies", "neurorobust-lp", "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    row = next(line for line in out.read_text().splitlines() if line.startswith("| neurorobust-lp |"))
+    cells = [c.strip() for c in row.strip("|").split("|")][1:]
+    for cell in cells:  # "measured (analysis)": learning erodes the linear bound by at most 20 %
+        measured, analysis = (float(x) for x in cell.replace("(", "").replace(")", "").split())
+        assert 0.8 * analysis <= measured <= 1.02 * analysis, cell
+    assert "| 2 | 39 |" in out.read_text()  # 39 heldout scenarios with two steps of delay
