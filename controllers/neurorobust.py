@@ -132,8 +132,8 @@ class NeuroRobustLP(NeuroRobust):
     region is r < 13.5, 4.2, 2.3 at D = 0, 1, 2, which the real plant reproduces within 3 % with
     frozen weights (test); with learning on, the measured limits are about 12.5, 3.8 and 2.0.  The
     price is a slower estimate: on the paper scenario 0.019/0.022 rad/s (leader/follower) against
-    the paper form's 0.004/0.006.  σ = 1e-4 keeps ‖W − W₀‖ near 8 over a 10-minute noisy run where
-    the plain law drifts past 50; the ball w_max = 100 is the hard bound.
+    the paper form's 0.004/0.006.  σ = 1e-4 keeps ‖W − W₀‖ in a band of 5–17 (about 8 at each minute)
+    over a 10-minute noisy run where the plain law drifts past 50; the ball w_max = 100 is the hard bound.
     """
 
     name = "neurorobust-lp"

@@ -160,9 +160,31 @@ def _fig5(ep: _Episode) -> Any:
 
 
 def _fig6(ep: _Episode) -> Any:
-    """The plant's wheel speeds against the identifier's states."""
-    return _per_wheel(ep, ep.traj.omega, ep.traj.identifier, 0, ("ω (plant)", "x̂ (RHONN)"), "wheel speed [rad/s]",
-                      "Fig. 6 — plant states and their RHONN estimates")
+    """Both identifier states against the plant's, as the paper draws them: ω against x̂, and ω̇ against x̂̇.
+
+    ω̇ is the plant's mean acceleration over each control step, (ω_{k+1} − ω_k)/Δ, and x̂̇ the
+    identifier's, (x̂_{k+1} − x̂_k)/Δ: the RHONN's Euler step makes the latter its model's ω̇ exactly.
+    """
+    traj, b, t, n = ep.traj, ep.b, ep.t, ep.n
+    dt = float(t[1] - t[0]) if n > 1 else 1.0
+    fig, axes = _figure(2 * len(ep.agents), 2, (10, 5.2 * len(ep.agents)))
+    for i, name in enumerate(ep.agents):
+        for w in range(2):
+            top, bottom = axes[2 * i, w], axes[2 * i + 1, w]
+            omega, ident = traj.omega[:n, b, i, w].astype(float), traj.identifier[:n, b, i, w].astype(float)
+            top.plot(t, omega, "k", lw=0.9, label="ω (plant)")
+            top.plot(t, ident, "--", color=_COLORS[w], lw=0.9, label="x̂ (RHONN)")
+            top.set_title(f"{name}, {_WHEELS[w]} wheel", fontsize=8)
+            top.set_ylabel("wheel speed [rad/s]", fontsize=7)
+            bottom.plot(t[:-1], np.diff(omega) / dt, "k", lw=0.7, label="ω̇ (plant, mean over step)")
+            bottom.plot(t[:-1], np.diff(ident) / dt, "--", color=_COLORS[w], lw=0.7, label="x̂̇ (RHONN)")
+            bottom.set_ylabel("wheel acceleration [rad/s²]", fontsize=7)
+            for ax in (top, bottom):
+                ax.legend(fontsize=6)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    fig.suptitle(f"Fig. 6 — identifier states against the plant's: ω and ω̇ ({ep.title})", fontsize=9)
+    return fig
 
 
 def _fig7(ep: _Episode) -> Any:

@@ -293,3 +293,21 @@ def test_lp_survives_two_steps_of_delay_where_the_paper_form_does_not():
     paper = episode_metrics(rollout(controllers.make("neurorobust"), [nominal]), 0)
     assert not lp["failed"] and lp["score"] < 0.05
     assert paper["failed"] or paper["score"] > 1.0
+
+
+def test_the_rhonn_learns_through_its_constant_term():
+    """What learning adds to b̂ on the paper scenario is carried by the bias weight, not by the quadratic terms."""
+    core = LeaderFollowerCore(PAPER, 1)
+    core.reset(seeds=[0])
+    policy = controllers.make("neurorobust")
+    parts = []
+    for _ in range(PAPER.num_steps):
+        core.step(policy.act(core.obs))
+        net = policy.net
+        if net._zeta is not None:
+            parts.append(net._zeta[0, 0][:, None] * (net.W[0, 0] - net.W0[0, 0]))  # (terms, wheels) [rad/s²]
+    c = np.array(parts)
+    rms = np.sqrt(np.mean(c ** 2, axis=0))
+    total = np.sqrt(np.mean(c.sum(axis=1) ** 2, axis=0))
+    assert np.all(rms[0] >= 0.95 * total)  # the constant term
+    assert np.all(rms[5:] < 1e-2) and np.all(total > 5.0)  # the quadratic terms contribute nothing
