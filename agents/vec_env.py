@@ -120,7 +120,7 @@ class AgentVecEnv(VecEnv):
     def _reset_controllers(self, episodes: np.ndarray | None) -> None:
         for c in (self.driver, self.base):
             if c is not None:
-                c.reset(None if episodes is None else episodes)
+                c.reset(episodes)
 
     def _observe(self) -> np.ndarray:
         self._controllers_act()

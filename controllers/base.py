@@ -130,7 +130,7 @@ class ControllerBase:
     uses_ground_truth = False
     defaults: dict[str, Any] = {}
     _state_objects: tuple[str, ...] = ()
-    _not_state = ("context", "model", "options", "estimate_scale", "_shape", "_pending")
+    _not_state = ("context", "model", "options", "_shape", "_pending")
 
     def __init__(self, context: ControlContext | None = None, **options: Any) -> None:
         unknown = sorted(set(options) - set(self.defaults))
