@@ -33,7 +33,6 @@ class _NeuroRobustBase(ControllerBase):
                          self.opt("s_z"), self.opt("s_u") * self.context.torque_limit,
                          bool(self.options["normalized"]), self.opt("w_max"), self.opt("sigma"))
         self._started = False
-        self.b_filtered = np.zeros(shape + (2,))
 
     def _control(self, omega: np.ndarray, ref: np.ndarray, ref_dot: np.ndarray, last_tau: np.ndarray,
                  truth: np.ndarray | None) -> np.ndarray:
@@ -151,8 +150,7 @@ class NeuroRobustLP(NeuroRobust):
             for j in range(self.stages.shape[-1]):
                 self.stages[..., j] = p * self.stages[..., j] + (1.0 - p) * x
                 x = self.stages[..., j]
-        self.b_filtered = self.stages[..., -1].copy()
-        return self.b_filtered
+        return self.stages[..., -1].copy()
 
     def _reset_state(self, shape: tuple[int, ...]) -> None:
         super()._reset_state(shape)
