@@ -91,6 +91,34 @@ ROBUST_VALIDATION = 24
 PAPER_FACTOR = 0.25
 
 
+def _batched(name: str, candidates: list[dict[str, float]], scenarios: list[Any], context: ControlContext,
+             fixed: dict[str, float]) -> Any:
+    """Every candidate on every scenario in one rollout (candidate-major), gains as per-episode arrays."""
+    m = len(scenarios)
+    options = {key: np.repeat([c[key] for c in candidates], m).astype(float).reshape(-1, 1, 1)
+               for key in candidates[0]}
+    with np.errstate(all="ignore"):  # diverging candidates overflow before they are flagged failed
+        return rollout(_CLASSES[name](context, **fixed, **options), scenarios * len(candidates))
+
+
+def _gain_scaled(context: ControlContext, gain: float) -> ControlContext:
+    """The context of the gain-margin test: every torque commanded reaches the plant × ``gain``.
+
+    The controller believes the torque limit is 1/gain of the real one.
+    """
+    return dataclasses.replace(context, torque_limit=context.torque_limit / gain)
+
+
+def _tv(rec: dict[str, Any]) -> float:
+    """Torque total variation of an episode record [N·m], mean over robots of the sum over wheels."""
+    return float(np.mean([np.sum(a["torque_variation"]) for a in rec["agents"].values()]))
+
+
+def _tracks(traj: Any, j: int) -> bool:
+    """A margin episode passes: it does not fail and tracks at least as well as untuned nominal FL."""
+    return not traj.failed[j] and episode_metrics(traj, j)["score"] <= MARGIN_SCORE
+
+
 def bandwidth(name: str, g: dict[str, float]) -> float:
     """The linear feedback bandwidth [rad/s] of a gain set (the ceiling's argument)."""
     if name == "pid":
@@ -105,28 +133,14 @@ def bandwidth(name: str, g: dict[str, float]) -> float:
 def evaluate(name: str, candidates: list[dict[str, float]]) -> list[dict[str, Any]]:
     """Run every candidate on the paper scenario in one batch; return their scores and TV."""
     scenario = paper_scenario()
-    n = len(candidates)
-    options = {key: np.array([c[key] for c in candidates], dtype=float).reshape(n, 1, 1) for key in candidates[0]}
-    base = _CLASSES[name].defaults
-    delayed = scenario.replace(measurement_delay=MARGIN_DELAY)
-    options2 = {k: np.concatenate([v, v]) for k, v in options.items()}
-    fixed = {k: v for k, v in base.items() if k not in options}
     context = ControlContext.from_scenario(scenario)
-    policy = _CLASSES[name](context, **fixed, **options2)
-    # Gain margin: the controller believes the torque limit is half the real one, so every torque
-    # it commands reaches the plant doubled.
-    doubled = _CLASSES[name](dataclasses.replace(context, torque_limit=context.torque_limit / MARGIN_GAIN), **fixed,
-                             **options)
-    with np.errstate(all="ignore"):  # diverging candidates overflow before they are flagged failed
-        traj = rollout(policy, [scenario] * n + [delayed] * n)
-        traj_gain = rollout(doubled, [scenario] * n)
+    traj = _batched(name, candidates, [scenario, scenario.replace(measurement_delay=MARGIN_DELAY)], context, {})
+    traj_gain = _batched(name, candidates, [scenario], _gain_scaled(context, MARGIN_GAIN), {})
     out = []
     for b, c in enumerate(candidates):
-        rec = episode_metrics(traj, b)
-        tv = float(np.mean([np.sum(a["torque_variation"]) for a in rec["agents"].values()]))
-        margins_ok = all(not t.failed[i] and episode_metrics(t, i)["score"] <= MARGIN_SCORE
-                         for t, i in ((traj, n + b), (traj_gain, b)))
-        out.append({"gains": c, "score": rec["score"], "failed": rec["failed"] or not margins_ok, "tv": tv})
+        rec = episode_metrics(traj, 2 * b)
+        margins_ok = _tracks(traj, 2 * b + 1) and _tracks(traj_gain, b)
+        out.append({"gains": c, "score": rec["score"], "failed": rec["failed"] or not margins_ok, "tv": _tv(rec)})
     return out
 
 
@@ -150,16 +164,6 @@ def tune(name: str, tv_ref: float) -> dict[str, Any]:
     return best(name, evaluate(name, around), tv_ref)
 
 
-def _batched(name: str, candidates: list[dict[str, float]], scenarios: list[Any], context: ControlContext,
-             fixed: dict[str, float]) -> Any:
-    """Every candidate on every scenario in one rollout (candidate-major), gains as per-episode arrays."""
-    m = len(scenarios)
-    options = {key: np.repeat([c[key] for c in candidates], m).astype(float).reshape(-1, 1, 1)
-               for key in candidates[0]}
-    with np.errstate(all="ignore"):
-        return rollout(_CLASSES[name](context, **fixed, **options), scenarios * len(candidates))
-
-
 def _agent_rmse(rec: dict[str, Any]) -> np.ndarray:
     return np.array([a["rmse_mean"] for a in rec["agents"].values()])
 
@@ -181,16 +185,14 @@ def tune_robust(name: str, tv_ref: float) -> dict[str, Any]:
                                                   [paper]), 0))
     margins = [paper, paper.replace(measurement_delay=ROBUST_DELAY)]
     traj = _batched(name, candidates, margins, context, fixed)
-    gain = _batched(name, candidates, [paper], dataclasses.replace(context, torque_limit=context.torque_limit /
-                                                                    ROBUST_GAIN), fixed)
+    gain = _batched(name, candidates, [paper], _gain_scaled(context, ROBUST_GAIN), fixed)
     val = [sample_scenario(s, PERTURBATION_FAMILY) for s in VALIDATION_SEEDS[:ROBUST_VALIDATION]]
     vtraj = _batched(name, candidates, val, context, fixed)
     out = []
     for i, c in enumerate(candidates):
         rec = episode_metrics(traj, 2 * i)
-        margin_ok = all(not t.failed[j] and episode_metrics(t, j)["score"] <= MARGIN_SCORE
-                        for t, j in ((traj, 2 * i + 1), (gain, i)))
-        tv = float(np.mean([np.sum(a["torque_variation"]) for a in rec["agents"].values()]))
+        margin_ok = _tracks(traj, 2 * i + 1) and _tracks(gain, i)
+        tv = _tv(rec)
         ok = not rec["failed"] and margin_ok and tv <= TV_FACTOR * tv_ref and \
             bool(np.all(_agent_rmse(rec) <= PAPER_FACTOR * nominal))
         vals = [episode_metrics(vtraj, i * len(val) + b) for b in range(len(val))]
