@@ -133,7 +133,13 @@ def resume_config(run: Path, **given: Any) -> TrainConfig:
     not define the run (progress bar, TensorBoard, command) are taken as given.
     """
     run = Path(run)
-    meta = read_meta(run)
+    recorded = _resumable(run, read_meta(run), given)
+    extra = {k: v for k, v in given.items() if k not in DEFINING and k not in ("resume", "out", "name")}
+    return TrainConfig(**{**recorded, **extra}, resume=run, out=run.parent, name=run.name)
+
+
+def _resumable(run: Path, meta: dict[str, Any], given: dict[str, Any]) -> dict[str, Any]:
+    """The recorded defining configuration of ``run``; ``ValueError`` for a finished run or a changed flag."""
     if meta.get("status") == "done":
         raise ValueError(f"{run} finished training ({meta.get('steps_done')} of {meta.get('timesteps')} steps); "
                          f"nothing to resume (start a new run to train longer)")
@@ -142,8 +148,7 @@ def resume_config(run: Path, **given: Any) -> TrainConfig:
         if key in DEFINING and value is not None and value != recorded.get(key):
             raise ValueError(f"--{key.replace('_', '-')} {value!r} conflicts with the run's {recorded.get(key)!r} "
                              f"(recorded in {run / 'meta.json'}); a resumed run keeps its configuration")
-    extra = {k: v for k, v in given.items() if k not in DEFINING and k not in ("resume", "out", "name")}
-    return TrainConfig(**{**recorded, **extra}, resume=run, out=run.parent, name=run.name)
+    return recorded
 
 
 def training_scenarios(config: TrainConfig) -> Any:
@@ -291,14 +296,13 @@ def train(config: TrainConfig) -> Path:
     from agents.callbacks import WallClock
 
     torch.set_num_threads(1)  # deterministic, and leaves the other core to the environment
+    plan = _plan(config)
     if config.resume is not None:
         run = Path(config.resume)
         previous = read_meta(run)
-        resume_config(run, **{k: getattr(config, k) for k in DEFINING})  # refuses a finished run or a changed flag
-        plan = _plan(config)
+        _resumable(run, previous, {k: getattr(config, k) for k in DEFINING})  # a finished run, a changed flag
         model, env, resumed_at = _resume_model(plan, run, previous)
     else:
-        plan = _plan(config)
         run = Path(config.out) / (config.name or _run_name(config))
         if run.exists():
             raise ValueError(f"run folder {run} already exists; choose another --name, or --resume {run}")
