@@ -117,6 +117,15 @@ def _fig3(ep: _Episode) -> Any:
     return fig
 
 
+def _compare(ax: Any, t: np.ndarray, true: np.ndarray, estimate: np.ndarray, color: str, labels: tuple[str, str],
+             ylabel: str, lw: float) -> None:
+    """One panel: a true series (black) against its estimate (dashed), labelled, with a legend."""
+    ax.plot(t, true, "k", lw=lw, label=labels[0])
+    ax.plot(t, estimate, "--", color=color, lw=lw, label=labels[1])
+    ax.set_ylabel(ylabel, fontsize=7)
+    ax.legend(fontsize=6)
+
+
 def _per_wheel(ep: _Episode, true: np.ndarray, estimate: np.ndarray, start: int, labels: tuple[str, str],
                ylabel: str, suptitle: str) -> Any:
     """One panel per robot and wheel: a true series (black) against its estimate (dashed), from entry ``start``."""
@@ -124,12 +133,9 @@ def _per_wheel(ep: _Episode, true: np.ndarray, estimate: np.ndarray, start: int,
     fig, axes = _figure(len(ep.agents), 2, (10, 2.8 * len(ep.agents)))
     for i, name in enumerate(ep.agents):
         for w in range(2):
-            ax = axes[i, w]
-            ax.plot(t, true[start:n, ep.b, i, w], "k", lw=0.9, label=labels[0])
-            ax.plot(t, estimate[start:n, ep.b, i, w], "--", color=_COLORS[w], lw=0.9, label=labels[1])
-            ax.set_title(f"{name}, {_WHEELS[w]} wheel", fontsize=8)
-            ax.set_ylabel(ylabel, fontsize=7)
-            ax.legend(fontsize=6)
+            _compare(axes[i, w], t, true[start:n, ep.b, i, w], estimate[start:n, ep.b, i, w], _COLORS[w], labels,
+                     ylabel, 0.9)
+            axes[i, w].set_title(f"{name}, {_WHEELS[w]} wheel", fontsize=8)
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
     fig.suptitle(f"{suptitle} ({ep.title})", fontsize=9)
@@ -172,15 +178,10 @@ def _fig6(ep: _Episode) -> Any:
         for w in range(2):
             top, bottom = axes[2 * i, w], axes[2 * i + 1, w]
             omega, ident = traj.omega[:n, b, i, w].astype(float), traj.identifier[:n, b, i, w].astype(float)
-            top.plot(t, omega, "k", lw=0.9, label="ω (plant)")
-            top.plot(t, ident, "--", color=_COLORS[w], lw=0.9, label="x̂ (RHONN)")
+            _compare(top, t, omega, ident, _COLORS[w], ("ω (plant)", "x̂ (RHONN)"), "wheel speed [rad/s]", 0.9)
             top.set_title(f"{name}, {_WHEELS[w]} wheel", fontsize=8)
-            top.set_ylabel("wheel speed [rad/s]", fontsize=7)
-            bottom.plot(t[:-1], np.diff(omega) / dt, "k", lw=0.7, label="ω̇ (plant, mean over step)")
-            bottom.plot(t[:-1], np.diff(ident) / dt, "--", color=_COLORS[w], lw=0.7, label="x̂̇ (RHONN)")
-            bottom.set_ylabel("wheel acceleration [rad/s²]", fontsize=7)
-            for ax in (top, bottom):
-                ax.legend(fontsize=6)
+            _compare(bottom, t[:-1], np.diff(omega) / dt, np.diff(ident) / dt, _COLORS[w],
+                     ("ω̇ (plant, mean over step)", "x̂̇ (RHONN)"), "wheel acceleration [rad/s²]", 0.7)
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
     fig.suptitle(f"Fig. 6 — identifier states against the plant's: ω and ω̇ ({ep.title})", fontsize=9)
