@@ -21,7 +21,8 @@ FOLDER = Path(__file__).with_name("hyperparams")
 ENV_ID = "LeaderFollower-v0"
 
 #: Keys of the hyperparameter files that are not constructor arguments of the algorithm.
-PROJECT_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "action_noise_std")
+PROJECT_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "action_noise_std", "interface", "zero_init",
+                "init_log_std")
 
 #: Constructor arguments that training sets itself (seeded, CPU, logged to the run folder).
 _SET_BY_TRAINING = ("self", "env", "policy", "kwargs", "seed", "device", "verbose", "tensorboard_log",
@@ -60,6 +61,18 @@ def _normalize(v: Any) -> str | None:
     return f"true, false or a mapping with keys from {list(_NORMALIZE_KEYS)}"
 
 
+def _interface(v: Any) -> str | None:
+    from envs.interface import Interface
+
+    if not isinstance(v, dict):
+        return "a mapping of interface options (envs.interface)"
+    try:
+        Interface.from_mapping(v)
+    except ValueError as err:
+        return f"valid ({err})"
+    return None
+
+
 _CHECKS: dict[str, Any] = {
     "learning_rate": _number(0.0, math.inf, lo_open=True), "gamma": _number(0.0, 1.0, lo_open=True),
     "gae_lambda": _number(0.0, 1.0), "tau": _number(0.0, 1.0, lo_open=True), "clip_range": _number(0.0, 1.0, True),
@@ -70,6 +83,8 @@ _CHECKS: dict[str, Any] = {
     "gradient_steps": _integer(1), "policy_delay": _integer(1),
     "policy": lambda v: None if isinstance(v, str) else "a policy name such as MlpPolicy",
     "policy_kwargs": lambda v: None if isinstance(v, dict) else "a mapping",
+    "interface": _interface, "zero_init": lambda v: None if isinstance(v, bool) else "true or false",
+    "init_log_std": _number(-20.0, 2.0),
 }
 
 
@@ -107,9 +122,9 @@ def load_hyperparams(algo: str, overrides: dict[str, Any]) -> dict[str, Any]:
     return hp
 
 
-def parse_override(text: str) -> tuple[str, Any]:
+def parse_override(text: str, flag: str = "--hyperparams") -> tuple[str, Any]:
     """``key=value`` with the value parsed as YAML (numbers, lists, mappings)."""
     key, sep, value = text.partition("=")
     if not sep or not key.strip():
-        raise ValueError(f"hyperparameter override {text!r} must be key=value")
-    return key.strip(), load_yaml(value, f"--hyperparams {key.strip()}")
+        raise ValueError(f"{flag} override {text!r} must be key=value")
+    return key.strip(), load_yaml(value, f"{flag} {key.strip()}")

@@ -30,6 +30,7 @@ from agents.catalog import PRETRAINED, budget, shipped
 from agents.policy import SB3Policy
 from agents.runs import META, read_meta, read_verified, sha256, sha256_bytes
 from controllers.base import ControlContext
+from envs.interface import Interface
 
 __all__ = ["PRETRAINED", "budget", "load_policy", "resolve_model", "sha256", "shipped"]
 
@@ -95,6 +96,7 @@ def load_policy(name: str, path: Path, algo: str | None = None, context: Control
         normalizer = pickle.loads(norm_bytes)  # noqa: S301 - the verified bytes
     model = algo_class(algo).load(io.BytesIO(model_bytes), device="cpu")
     policy = SB3Policy(name, model, normalizer, meta.get("agent", "shared"), meta.get("driver"),
-                       meta.get("residual"), float(meta.get("residual_scale", 0.0)), context)
+                       meta.get("residual"), float(meta.get("residual_scale", 0.0)), context,
+                       Interface.from_mapping(meta.get("interface")))
     policy.fingerprint = sha256_bytes(model_bytes + norm_bytes)[:16]
     return policy

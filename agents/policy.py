@@ -3,7 +3,10 @@
 One ``predict`` call serves every learning robot of every episode.  Observation normalization
 (SB3 ``VecNormalize`` statistics saved with the model) is applied exactly as in training, with
 frozen statistics.  Robots the model does not drive are driven by the controller named in its
-metadata; a residual model adds its correction to its base controller's action.
+metadata; a residual model adds its correction to its base controller's action.  The model's
+observation and action mapping are its run's :class:`~envs.interface.Interface` (recorded in
+meta.json), applied by the same :class:`~envs.interface.AgentInterface` as in training.  A recurrent
+model (RecurrentPPO) keeps its LSTM state per episode, restarted by :meth:`SB3Policy.reset`.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import controllers
 from agents.residual import residual_action
 from agents.vec_env import controlled_robots
 from controllers.base import ControlContext, Controller
+from envs.interface import AgentInterface, Interface
 
 
 class SB3Policy:
@@ -29,6 +33,7 @@ class SB3Policy:
         agent: ``leader``, ``follower`` or ``shared`` (which robots the model drives).
         driver: controller of the other robots; residual: base controller (or None);
         residual_scale: β of the residual; context: control period and torque limit.
+        interface: the observation and action options the model was trained with.
     """
 
     uses_ground_truth = False
@@ -37,7 +42,7 @@ class SB3Policy:
 
     def __init__(self, name: str, model: Any, normalizer: Any, agent: str, driver: str | None, residual: str | None,
                  residual_scale: float,
-                 context: ControlContext | None = None) -> None:
+                 context: ControlContext | None = None, interface: Interface | None = None) -> None:
         self.name = name
         self.model = model
         self.normalizer = normalizer
@@ -46,14 +51,36 @@ class SB3Policy:
         self.driver: Controller | None = controllers.make(driver, context) if driver else None
         self.base: Controller | None = controllers.make(residual, context) if residual else None
         self.residual_scale = residual_scale
+        self.context = context
+        self.interface = interface if interface is not None else Interface()
+        self.io: AgentInterface | None = None
+        self.recurrent = type(model).__name__ == "RecurrentPPO"
+        self._lstm: Any = None
+        self._restart: np.ndarray | None = None
         self.estimate: np.ndarray | None = None
 
     def reset(self, indices: Any = None) -> None:
-        """Reset the driver and the residual's base controller for ``indices`` (the network has no state)."""
+        """Restart episodes ``indices`` (None: all): driver, base, interface state and LSTM state."""
         for c in (self.driver, self.base):
             if c is not None:
                 c.reset(indices)
+        if indices is None:
+            self.io, self._lstm, self._restart = None, None, None
+        else:
+            rows = np.asarray(indices, dtype=np.int64).reshape(-1)
+            self._restart = rows if self._restart is None else np.union1d(self._restart, rows)
         self.estimate = None
+
+    def _features(self, obs: np.ndarray, robots: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        """The interface features (B, N, F) of ``obs`` and the episodes that start at this step."""
+        B, n = obs.shape[:2]
+        if self.io is None or self.io.previous.shape[:2] != (B, n):
+            self.io = AgentInterface(self.interface, B, n, self.context.control_dt, self.context.torque_limit,
+                                     self.context.nominal)
+            self._restart, self._lstm = np.arange(B), None
+        starts = self._restart if self._restart is not None else np.zeros(0, dtype=np.int64)
+        self._restart = None
+        return self.io.observe(obs, starts), starts
 
     def normalize(self, rows: np.ndarray) -> np.ndarray:
         """VecNormalize's observation transform with the frozen training statistics, as float32."""
@@ -68,15 +95,23 @@ class SB3Policy:
         full = np.zeros((B, n, 2))
         if self.driver is not None and len(robots) < n:
             full = np.asarray(self.driver.act(obs), dtype=float).copy()
-        rows = obs[:, robots]
+        features, starts = self._features(obs, robots)
+        rows = features[:, robots]
         base = None
         if self.base is not None:
             base = np.asarray(self.base.act(obs), dtype=float)
             rows = np.concatenate([rows, base[:, robots].astype(np.float32)], axis=-1)
             self.estimate = getattr(self.base, "estimate", None)
         flat = self.normalize(rows.reshape(B * len(robots), -1))
-        action, _ = self.model.predict(flat, deterministic=True)
-        action = np.clip(np.asarray(action, dtype=float).reshape(B, len(robots), 2), -1.0, 1.0)
+        if self.recurrent:
+            first = np.zeros((B, len(robots)), dtype=bool)
+            first[starts] = True
+            action, self._lstm = self.model.predict(flat, state=self._lstm, episode_start=first.reshape(-1),
+                                                    deterministic=True)
+        else:
+            action, _ = self.model.predict(flat, deterministic=True)
+        assert self.io is not None
+        action = self.io.command(np.asarray(action, dtype=float).reshape(B, len(robots), 2), robots)
         if base is not None:
             full[:, robots] = residual_action(base[:, robots], action, self.residual_scale)
         else:

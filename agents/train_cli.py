@@ -45,6 +45,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=nonnegative_int, help="default 0")
     p.add_argument("--n-envs", type=positive_int, help="episodes per batch")
     p.add_argument("--hyperparams", nargs="*", default=None, metavar="KEY=VALUE")
+    p.add_argument("--interface", nargs="*", default=None, metavar="KEY=VALUE",
+                   help="observation/action/reward options (envs.interface), e.g. observation=tracking reward=log")
     p.add_argument("--out", type=Path, help="parent folder of run folders (runs)")
     p.add_argument("--name", help="run folder name")
     p.add_argument("--eval-freq", type=nonnegative_int, help="default 20000 (0: never)")
@@ -64,6 +66,8 @@ def config_from_args(args: argparse.Namespace, argv: list[str]) -> Any:
     given: dict[str, Any] = {k: getattr(args, k) for k in _FIELDS if getattr(args, k) is not None}
     if args.hyperparams is not None:
         given["hyperparams"] = dict(parse_override(h) for h in args.hyperparams)
+    if args.interface is not None:
+        given["interface"] = dict(parse_override(h, "--interface") for h in args.interface)
     command = shlex.join(["python", "train.py", *argv])
     flags: dict[str, Any] = dict(progress_bar=not args.no_progress, tensorboard=not args.no_tensorboard,
                                  command=command)

@@ -32,8 +32,9 @@ from typing import Any
 
 import numpy as np
 
-from agents.algorithms import ALGORITHMS, algo_class
+from agents.algorithms import ALGORITHMS, DEFAULT_POLICY, algo_class
 from agents.hyperparameters import load_hyperparams
+from agents.initialization import zero_output
 from agents.runs import (
     OFF_POLICY,
     checkpoint_files,
@@ -44,6 +45,7 @@ from agents.runs import (
     write_meta,
 )
 from agents.vec_env import AGENT_MODES, AgentVecEnv
+from envs.interface import Interface
 from envs.randomize import PERTURBATION_FAMILY, VALIDATION_SEEDS, RandomScenarios, RandomScenarioSpec, sample_scenario
 from envs.scenarios import Scenario, load_scenario, paper_scenario
 from evaluation.io import provenance
@@ -78,6 +80,8 @@ class TrainConfig:
     """Episodes per batch; default from the hyperparameter file."""
     hyperparams: dict[str, Any] = dataclasses.field(default_factory=dict)
     """Overrides of agents/hyperparams/<algo>.yml."""
+    interface: dict[str, Any] = dataclasses.field(default_factory=dict)
+    """Overrides of the hyperparameter file's ``interface`` (observation, action, reward; envs.interface)."""
     out: Path = Path("runs")
     """Parent folder of run folders."""
     name: str | None = None
@@ -100,7 +104,7 @@ class TrainConfig:
 
 #: The fields that define a run: recorded in meta.json, taken from it on resume, never changed by it.
 DEFINING = ("algo", "agent", "residual", "residual_scale", "driver", "scenario", "suite", "timesteps", "seed",
-            "n_envs", "hyperparams", "eval_freq", "eval_episodes", "checkpoint_freq")
+            "n_envs", "hyperparams", "interface", "eval_freq", "eval_episodes", "checkpoint_freq")
 
 #: Seconds between the updates of a running run's wall time and step count in meta.json.
 HEARTBEAT_S = 10.0
@@ -122,6 +126,9 @@ def check_config(config: TrainConfig) -> None:
             raise ValueError(f"--{key.replace('_', '-')} must be an integer >= 0, got {value!r}")
     if not (config.residual_scale > 0 and np.isfinite(config.residual_scale)):
         raise ValueError(f"--residual-scale must be a positive number, got {config.residual_scale!r}")
+    if not isinstance(config.interface, dict):
+        raise ValueError(f"--interface must be KEY=VALUE options, got {config.interface!r}")
+    Interface.from_mapping(config.interface)  # unknown options and bad values, by name
     if config.name is not None and (not config.name or Path(config.name).name != config.name):
         raise ValueError(f"--name must be a plain folder name, got {config.name!r}")
 
@@ -192,6 +199,9 @@ class _Plan:
     normalize: dict[str, Any] | None
     noise_std: float | None
     policy: str
+    interface: Interface
+    zero_init: bool
+    init_log_std: float | None
 
 
 def _plan(config: TrainConfig) -> _Plan:
@@ -205,16 +215,20 @@ def _plan(config: TrainConfig) -> _Plan:
     normalize = hp.pop("normalize", None)
     if normalize is True:
         normalize = {}
+    interface = Interface.from_mapping({**(hp.pop("interface", None) or {}), **config.interface})
+    zero_init = bool(hp.pop("zero_init", config.residual is not None))
+    init_log_std = hp.pop("init_log_std", None)
     return _Plan(dataclasses.replace(config, timesteps=timesteps, n_envs=n_envs), hyperparams, hp, n_envs, timesteps,
                  normalize if normalize is not False else None, hp.pop("action_noise_std", None),
-                 hp.pop("policy", "MlpPolicy"))
+                 hp.pop("policy", DEFAULT_POLICY.get(config.algo, "MlpPolicy")), interface, zero_init,
+                 None if init_log_std is None else float(init_log_std))
 
 
-def make_env(config: TrainConfig, n_envs: int, seed: int) -> AgentVecEnv:
+def make_env(config: TrainConfig, n_envs: int, seed: int, interface: Interface) -> AgentVecEnv:
     """The training VecEnv: learning slots over the batched core (normalization is added by the caller)."""
     return AgentVecEnv(n_envs, training_scenarios(config), config.agent,
                        driver=config.driver if config.agent != "shared" else None, residual=config.residual,
-                       residual_scale=config.residual_scale, seed=seed)
+                       residual_scale=config.residual_scale, seed=seed, interface=interface)
 
 
 def _new_model(plan: _Plan, run: Path) -> tuple[Any, Any]:
@@ -222,7 +236,7 @@ def _new_model(plan: _Plan, run: Path) -> tuple[Any, Any]:
     from stable_baselines3.common.vec_env import VecNormalize
 
     config = plan.config
-    env: Any = make_env(config, plan.n_envs, config.seed)
+    env: Any = make_env(config, plan.n_envs, config.seed, plan.interface)
     if plan.normalize is not None:
         env = VecNormalize(env, gamma=float(plan.algo_kwargs.get("gamma", 0.98)), **plan.normalize)
     kwargs = dict(plan.algo_kwargs)
@@ -230,6 +244,8 @@ def _new_model(plan: _Plan, run: Path) -> tuple[Any, Any]:
         kwargs["action_noise"] = NormalActionNoise(np.zeros(2), float(plan.noise_std) * np.ones(2))
     model = algo_class(config.algo)(plan.policy, env, seed=config.seed, device="cpu", verbose=0,
                                     tensorboard_log=str(run / "tb") if config.tensorboard else None, **kwargs)
+    if plan.zero_init:
+        zero_output(model, plan.init_log_std)
     return model, env
 
 
@@ -240,7 +256,7 @@ def _resume_model(plan: _Plan, run: Path, meta: dict[str, Any]) -> tuple[Any, An
         raise ValueError(f"{run} has no complete checkpoint to resume from")
     step = steps[0]
     files = checkpoint_files(step)
-    env: Any = make_env(plan.config, plan.n_envs, plan.config.seed + 7919 * step)
+    env: Any = make_env(plan.config, plan.n_envs, plan.config.seed + 7919 * step, plan.interface)
     if plan.normalize is not None:
         normalizer = pickle.loads(read_verified(run, files["vecnormalize"], meta))  # noqa: S301 - verified
         normalizer.set_venv(env)
@@ -263,6 +279,7 @@ def _meta(plan: _Plan, slots: int, previous: dict[str, Any], resumed_at: int | N
         "residual_scale": config.residual_scale, "driver": config.driver if config.agent != "shared" else None,
         "scenario": config.suite or config.scenario, "seed": config.seed, "n_envs": plan.n_envs, "slots": slots,
         "timesteps": plan.timesteps, "hyperparams": plan.hyperparams, "config": defining,
+        "interface": plan.interface.as_dict(),
         "command": previous.get("command") or config.command or shlex.join(sys.argv),
         "provenance": provenance(),
         "resume_commands": [*previous.get("resume_commands", []), config.command] if resumed_at is not None else [],

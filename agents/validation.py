@@ -17,6 +17,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from agents.runs import record_hashes
 from controllers.base import ControlContext
+from envs.interface import Interface
 from envs.scenarios import Scenario
 from evaluation.io import atomic_write_text
 
@@ -40,10 +41,11 @@ class ValidationCallback(BaseCallback):
         from evaluation.scoring import episode_metrics
 
         vn = self.model.get_vec_normalize_env()
+        interface = Interface.from_mapping(self.meta.get("interface"))
         policy = SB3Policy("validation", self.model, vn,
                            self.config.agent, self.config.driver if self.config.agent != "shared" else None,
                            self.config.residual, self.config.residual_scale,
-                           ControlContext.from_scenario(self.scenarios[0]))
+                           ControlContext.from_scenario(self.scenarios[0]), interface)
         traj = rollout(policy, self.scenarios, [0] * len(self.scenarios))
         recs = [episode_metrics(traj, b) for b in range(len(self.scenarios))]
         failed = float(np.mean([r["failed"] for r in recs]))

@@ -11,12 +11,13 @@ The reward is the env's (:mod:`envs.leader_follower`) minus ``divergence_penalty
 much as 5 000 steps, 50 s, at 0.1 rad/s of error on both wheels) on the step an
 episode diverges, so that ending an episode early by diverging never pays.
 
-With B episodes and k learning robots per episode there are B·k slots, observing the
-robot's 8 observations (see :mod:`envs.leader_follower`) and acting with its 2 normalized
-torques; the reward is that robot's reward.  With ``residual`` set, a slot's action is a
-correction added to the ``residual`` controller's action by :func:`agents.residual.residual_action`
+With B episodes and k learning robots per episode there are B·k slots.  What a slot observes,
+how its 2 outputs become torques and what it is rewarded are the ``interface`` options
+(:mod:`envs.interface`; the default is the robot's 8 raw observations, normalized torques and the
+kernel's reward).  With ``residual`` set, a slot's mapped output is a correction added to the
+``residual`` controller's action by :func:`agents.residual.residual_action`
 (``a = clip(a_base + β a_rl, −1, 1)``, β = ``residual_scale``), and the slot also observes
-``a_base`` (10 observations).  The driver and the residual base are each one controller for the
+``a_base`` (2 more observations).  The driver and the residual base are each one controller for the
 whole batch; an episode that ends resets its rows alone (``reset(indices)``).
 
 Autoreset is SB3's (same step, ``terminal_observation`` in ``infos``); episodes of one batch
@@ -36,6 +37,8 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 from agents.residual import residual_action
 from controllers.base import ControlContext, Controller
 from envs.core import LeaderFollowerCore, ScenarioSampler
+from envs.interface import AgentInterface, Interface
+from envs.interface import reward as interface_reward
 from envs.kernel import OBS_BOUND
 from envs.scenarios import Scenario
 
@@ -56,7 +59,7 @@ def controlled_robots(agent: str, num_robots: int) -> list[int]:
 
 
 def slot_observation(obs: np.ndarray, robots: list[int], base_action: np.ndarray | None) -> np.ndarray:
-    """Per-slot observations ``(B·k, 8 or 10)`` float32 from the core's ``(B, N, 8)``."""
+    """Per-slot observations ``(B·k, F (+2 with a base))`` float32 from the agent features ``(B, N, F)``."""
     rows = obs[:, robots]
     if base_action is not None:
         rows = np.concatenate([rows, base_action[:, robots].astype(np.float32)], axis=-1)
@@ -74,12 +77,14 @@ class AgentVecEnv(VecEnv):
         residual: base controller of a residual policy (None: plain RL).
         residual_scale: β, the largest correction in normalized action units.
         seed: seeds episode b with ``seed + b`` at the first reset.
+        interface: observation, action and reward options (:class:`envs.interface.Interface` or a dict).
     """
 
     def __init__(self, num_episodes: int, scenario: Scenario | Sequence[Scenario] | ScenarioSampler,
                  agent: str = "shared", driver: str | None = None, residual: str | None = None,
                  residual_scale: float = 0.05, seed: int = 0, effort_weight: float = 1e-3,
-                 divergence_penalty: float = 100.0) -> None:
+                 divergence_penalty: float = 100.0,
+                 interface: Interface | dict[str, Any] | None = None) -> None:
         import controllers
 
         self.core = LeaderFollowerCore(scenario, num_episodes, effort_weight=effort_weight)
@@ -98,7 +103,11 @@ class AgentVecEnv(VecEnv):
         self.residual_scale = float(residual_scale)
         self.divergence_penalty = float(divergence_penalty)
         self.episodes = num_episodes
-        dim = 10 if residual is not None else 8
+        self.interface = Interface.from_mapping(interface)
+        self.effort_weight = float(effort_weight)
+        self.io = AgentInterface(self.interface, num_episodes, self.core.num_robots, first.control_dt,
+                                 first.torque_limit)
+        dim = self.interface.obs_dim() + (2 if residual is not None else 0)
         obs_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (dim,), np.float32)
         act_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         self.render_mode = None
@@ -122,9 +131,10 @@ class AgentVecEnv(VecEnv):
             if c is not None:
                 c.reset(episodes)
 
-    def _observe(self) -> np.ndarray:
+    def _observe(self, restart: np.ndarray | None) -> np.ndarray:
+        features = self.io.observe(self.core.obs, restart)
         self._controllers_act()
-        return slot_observation(self.core.obs, self.robots, self._base)
+        return slot_observation(features, self.robots, self._base)
 
     def reset(self) -> np.ndarray:
         """Reset all episodes (seeds from :meth:`seed`, else ``seed + b`` the first time)."""
@@ -138,7 +148,7 @@ class AgentVecEnv(VecEnv):
         self._reset_controllers(None)
         self._reset_seeds()
         self._reset_options()
-        return self._observe()
+        return self._observe(np.arange(self.episodes))
 
     def step_async(self, actions: np.ndarray) -> None:
         """Store the slots' actions ``(B·k, 2)``."""
@@ -150,13 +160,15 @@ class AgentVecEnv(VecEnv):
         k = len(self.robots)
         rl = np.clip(self._actions.reshape(self.episodes, k, 2), -1.0, 1.0)
         full = self._driven.copy()
+        mapped = self.io.command(rl, self.robots)
         if self._base is not None:
-            full[:, self.robots] = residual_action(self._base[:, self.robots], rl, self.residual_scale)
+            full[:, self.robots] = residual_action(self._base[:, self.robots], mapped, self.residual_scale)
         else:
-            full[:, self.robots] = rl
+            full[:, self.robots] = mapped
         self.core.step(full)
         terminated, truncated = self.core.terminated.copy(), self.core.truncated.copy()
-        per_robot = self.core.reward[:, self.robots] - self.divergence_penalty * terminated[:, None]
+        rewards = interface_reward(self.interface, self.core.reward, self.core.truth, full, self.effort_weight)
+        per_robot = rewards[:, self.robots] - self.divergence_penalty * terminated[:, None]
         reward = per_robot.reshape(-1).astype(np.float32)
         done_ep = terminated | truncated
         dones = np.repeat(done_ep, k)
@@ -165,16 +177,17 @@ class AgentVecEnv(VecEnv):
             # The base action at the terminal observation, from a copy of the base: the real one must
             # not step twice (it acts once below, on the running episodes and the restarted ones).
             base_last = self._act(copy.deepcopy(self.base)) if self.base is not None else None
-            last = slot_observation(self.core.obs, self.robots, base_last)
+            last = slot_observation(copy.deepcopy(self.io).observe(self.core.obs), self.robots, base_last)
             for b in np.flatnonzero(done_ep):
                 for j in range(k):
                     slot = b * k + j
                     infos[slot]["terminal_observation"] = last[slot].copy()
                     infos[slot]["TimeLimit.truncated"] = bool(truncated[b])
-            idx = np.flatnonzero(done_ep)
+        idx = np.flatnonzero(done_ep)
+        if len(idx):
             self.core.reset(indices=idx)
             self._reset_controllers(idx)
-        obs = self._observe()
+        obs = self._observe(idx)
         return obs, reward, dones, infos
 
     def close(self) -> None:

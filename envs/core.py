@@ -83,6 +83,7 @@ class LeaderFollowerCore:
             raise ValueError(f"derivative_filter must be > 0 s, got {derivative_filter}")
         B = int(num_envs)
         self.num_envs = B
+        self.effort_weight = float(effort_weight)
         self._sampler: ScenarioSampler | None = None
         if isinstance(scenarios, Scenario):
             self.scenarios = [scenarios] * B

@@ -18,8 +18,9 @@ import numpy as np
 from gymnasium import spaces
 
 from envs.core import ScenarioSampler, check_action
+from envs.interface import Interface
 from envs.kernel import OBS_BOUND
-from envs.leader_follower import OBS_DIM, RENDER_MODES, single_episode_core
+from envs.leader_follower import RENDER_MODES, core_interface, single_episode_core
 from envs.scenarios import Scenario
 
 
@@ -30,13 +31,15 @@ class LeaderFollowerEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def __init__(self, scenario: Scenario | str | ScenarioSampler = "paper", followers: int | None = None,
                  render_mode: str | None = None, effort_weight: float = 1e-3,
-                 derivative_filter: float = 0.05) -> None:
+                 derivative_filter: float = 0.05, interface: Interface | dict[str, Any] | None = None) -> None:
         self.render_mode = render_mode
         self.core, self._view = single_episode_core(scenario, followers, render_mode, effort_weight,
                                                     derivative_filter)
+        self.interface = Interface.from_mapping(interface)
+        self._io = core_interface(self.interface, self.core)
         n = self.core.num_robots
         self.agents = list(self.core.agents)
-        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (OBS_DIM * n,), np.float32)
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (self.interface.obs_dim() * n,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (2 * n,), np.float32)
         self._done = True
 
@@ -45,9 +48,9 @@ class LeaderFollowerEnv(gym.Env[np.ndarray, np.ndarray]):
         """The scenario of the current episode."""
         return self.core.scenarios[0]
 
-    def _info(self) -> dict[str, Any]:
+    def _info(self, rewards: np.ndarray | None = None) -> dict[str, Any]:
         return {"time": int(self.core.step_count[0]) * self.core.control_dt,
-                "rewards": self.core.reward[0].copy(),
+                "rewards": (self.core.reward[0] if rewards is None else rewards).copy(),
                 "truth": dict(zip(self.agents, self.core.agent_infos(0), strict=True))}
 
     def reset(self, *, seed: int | None = None,
@@ -58,22 +61,30 @@ class LeaderFollowerEnv(gym.Env[np.ndarray, np.ndarray]):
         self._done = False
         if self._view is not None:
             self._view.start(self.core)
-        return self.core.obs[0].reshape(-1).copy(), self._info()
+        obs = self.core.obs[0] if self._io is None else self._io.start()[0]
+        return obs.reshape(-1).copy(), self._info()
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Apply the concatenated action; ``ValueError`` on bad input (state unchanged)."""
         if self._done:
             raise RuntimeError("step() called on a finished episode (or before reset()); call reset() first")
         n = self.core.num_robots
-        self.core.action[0] = check_action(action, (2 * n,), "LeaderFollower-v0").reshape(n, 2)
+        u = check_action(action, (2 * n,), "LeaderFollower-v0").reshape(n, 2)
+        if self._io is None:
+            self.core.action[0] = u
+        else:
+            self._io.apply(u[None])
         if self.core.advance():
             raise ValueError("LeaderFollower-v0: action contains NaN or inf")
         terminated, truncated = self.core.ended(0)
         self._done = terminated or truncated
         if self._view is not None:
             self._view.record(self.core)
-        return (self.core.obs[0].reshape(-1).copy(), float(self.core.reward[0].sum()), terminated, truncated,
-                self._info())
+        if self._io is None:
+            obs, rewards = self.core.obs[0], self.core.reward[0]
+        else:
+            obs, rewards = self._io.observe()[0], self._io.reward()[0]
+        return obs.reshape(-1).copy(), float(rewards.sum()), terminated, truncated, self._info(rewards)
 
     def render(self) -> np.ndarray | None:  # type: ignore[override]
         """Draw robots, their paths and the reference in the plane (the paper's Figure 7)."""

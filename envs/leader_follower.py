@@ -34,6 +34,11 @@ Termination and truncation
     and the state stays at its last finite value.  The episode truncates at the scenario's
     ``duration``, which is scenario data, so the env truncates itself.
 
+Interface
+    ``interface=`` (an :class:`envs.interface.Interface` or a dict of its options) changes what the
+    agents observe (``tracking``: 14 + 2·history fields), how their action becomes a torque
+    (``accel``, ``incremental``) and the reward (``log``); the default is what this docstring says.
+
 Info (per agent): ground truth for scoring and for the oracle only; see
 :meth:`envs.core.LeaderFollowerCore.agent_infos`.
 
@@ -52,6 +57,7 @@ from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
 from envs.core import LeaderFollowerCore, ScenarioSampler, check_action
+from envs.interface import CoreInterface, Interface
 from envs.kernel import OBS_BOUND
 from envs.scenarios import Scenario, load_scenario
 
@@ -70,6 +76,12 @@ def resolve_scenario(scenario: Scenario | str | ScenarioSampler, followers: int 
 
 
 RENDER_MODES = ("human", "rgb_array")
+
+
+def core_interface(interface: Interface | dict[str, Any] | None, core: LeaderFollowerCore) -> CoreInterface | None:
+    """The views' interface helper, or None for the default interface (the views' fast path)."""
+    options = Interface.from_mapping(interface)
+    return None if options.is_default else CoreInterface(options, core)
 
 
 def single_episode_core(scenario: Scenario | str | ScenarioSampler, followers: int | None, render_mode: str | None,
@@ -97,6 +109,7 @@ class LeaderFollowerParallelEnv(ParallelEnv):
         render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
         effort_weight: c in the reward.
         derivative_filter: T_f [s] of the follower's reference-derivative estimate.
+        interface: observation, action and reward options (:mod:`envs.interface`; default: the first round's).
     """
 
     metadata: dict[str, Any] = {"name": "leader_follower_v0", "render_modes": list(RENDER_MODES), "render_fps": 20,
@@ -104,19 +117,21 @@ class LeaderFollowerParallelEnv(ParallelEnv):
 
     def __init__(self, scenario: Scenario | str | ScenarioSampler = "paper", followers: int | None = None,
                  render_mode: str | None = None, effort_weight: float = 1e-3,
-                 derivative_filter: float = 0.05) -> None:
+                 derivative_filter: float = 0.05, interface: Interface | dict[str, Any] | None = None) -> None:
         self.render_mode = render_mode
         self.core, self._view = single_episode_core(scenario, followers, render_mode, effort_weight,
                                                     derivative_filter)
+        self.interface = Interface.from_mapping(interface)
+        self._io = core_interface(self.interface, self.core)
         self.possible_agents: list[str] = list(self.core.agents)
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
 
     @functools.cache  # noqa: B019 - one space object per agent for the env's lifetime (PettingZoo API)
     def observation_space(self, agent: str) -> spaces.Box:
-        """``Box(-1e6, 1e6, (8,), float32)``; see the module docstring for the fields."""
+        """``Box(-1e6, 1e6, (F,), float32)``, F = 8 by default; see the module docstring for the fields."""
         self._check_agent(agent)
-        return spaces.Box(-OBS_BOUND, OBS_BOUND, (OBS_DIM,), np.float32)
+        return spaces.Box(-OBS_BOUND, OBS_BOUND, (self.interface.obs_dim(),), np.float32)
 
     @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Box:
@@ -140,7 +155,8 @@ class LeaderFollowerParallelEnv(ParallelEnv):
         self.agents = self.possible_agents[:]
         if self._view is not None:
             self._view.start(self.core)
-        obs = dict(zip(self.possible_agents, self.core.obs[0].copy()))  # noqa: B905
+        rows = self.core.obs[0] if self._io is None else self._io.start()[0]
+        obs = dict(zip(self.possible_agents, rows.copy()))  # noqa: B905
         return obs, self._infos()
 
     def _infos(self) -> dict[str, dict[str, Any]]:
@@ -159,18 +175,25 @@ class LeaderFollowerParallelEnv(ParallelEnv):
             if unknown:
                 raise ValueError(f"unknown agent(s) {unknown}; agents are {self.possible_agents}")
             raise ValueError(f"no action for agent(s) {[a for a in self.possible_agents if a not in actions]}")
-        batch = self.core.action[0]
-        for agent, i in self._index.items():
-            a = actions[agent]
-            if type(a) is np.ndarray and a.shape == (2,) and a.dtype.kind == "f":  # fast path
-                batch[i] = a
-            else:
-                batch[i] = check_action(a, (2,), agent)
-        if self.core.advance():  # refused: some action is not finite; name the agent
-            for agent in self.possible_agents:
-                check_action(actions[agent], (2,), agent)
-        obs = dict(zip(self.possible_agents, self.core.obs[0].copy()))  # noqa: B905
-        rewards = dict(zip(self.possible_agents, self.core.reward[0].tolist()))  # noqa: B905
+        if self._io is None:
+            batch = self.core.action[0]
+            for agent, i in self._index.items():
+                a = actions[agent]
+                if type(a) is np.ndarray and a.shape == (2,) and a.dtype.kind == "f":  # fast path
+                    batch[i] = a
+                else:
+                    batch[i] = check_action(a, (2,), agent)
+            if self.core.advance():  # refused: some action is not finite; name the agent
+                for agent in self.possible_agents:
+                    check_action(actions[agent], (2,), agent)
+            obs = dict(zip(self.possible_agents, self.core.obs[0].copy()))  # noqa: B905
+            rewards = dict(zip(self.possible_agents, self.core.reward[0].tolist()))  # noqa: B905
+        else:
+            u = np.stack([check_action(actions[agent], (2,), agent) for agent in self.possible_agents])
+            self._io.apply(u[None])
+            self.core.advance()
+            obs = dict(zip(self.possible_agents, self._io.observe()[0].copy()))  # noqa: B905
+            rewards = dict(zip(self.possible_agents, self._io.reward()[0].tolist()))  # noqa: B905
         term, trunc = self.core.ended(0)
         terminations = dict.fromkeys(self.possible_agents, term)
         truncations = dict.fromkeys(self.possible_agents, trunc)

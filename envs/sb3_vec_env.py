@@ -29,7 +29,7 @@ class SB3VecEnv(VecEnv):
         self.core.reset(seeds=self._seeds)
         self._reset_seeds()
         self._reset_options()
-        return self.core.obs.reshape(self.num_envs, -1).copy()
+        return self.venv.features(np.arange(self.num_envs))
 
     def step_async(self, actions: np.ndarray) -> None:
         """Store the actions ``(B, 2 N)``."""
@@ -41,10 +41,10 @@ class SB3VecEnv(VecEnv):
         from envs.core import check_action
 
         acts = check_action(self._actions, (self.num_envs, 2 * n), "SB3VecEnv", batch="env")
-        self.core.action[...] = acts.reshape(self.num_envs, n, 2)
+        self.venv.apply(acts)
         self.core.advance()
-        obs = self.core.obs.reshape(self.num_envs, -1).copy()
-        reward = self.core.reward.sum(axis=1).astype(np.float32)
+        reward = self.venv.rewards().sum(axis=1).astype(np.float32)
+        obs = self.venv.features()
         terminated, truncated = self.core.terminated, self.core.truncated
         dones = terminated | truncated
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
@@ -56,7 +56,10 @@ class SB3VecEnv(VecEnv):
                 if terminated[b]:
                     infos[b]["diverged"] = self.core.divergence_reason(int(b))
             self.core.reset(indices=idx)
-            obs[idx] = self.core.obs.reshape(self.num_envs, -1)[idx]
+            if self.venv._io is None:
+                obs[idx] = self.core.obs.reshape(self.num_envs, -1)[idx]
+            else:  # the restarted episodes' first features (the others' state already advanced this step)
+                obs[idx] = self.venv._io.restart(idx).reshape(self.num_envs, -1)[idx]
         return obs, reward, dones, infos
 
     def close(self) -> None:

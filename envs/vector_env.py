@@ -23,8 +23,9 @@ from gymnasium.vector.utils import batch_space
 from gymnasium.vector.vector_env import AutoresetMode
 
 from envs.core import LeaderFollowerCore, ScenarioSampler, check_action
+from envs.interface import Interface
 from envs.kernel import OBS_BOUND
-from envs.leader_follower import OBS_DIM, resolve_scenario
+from envs.leader_follower import core_interface, resolve_scenario
 from envs.scenarios import Scenario
 
 
@@ -45,7 +46,7 @@ class LeaderFollowerVectorEnv(gym.vector.VectorEnv):
     Args:
         num_envs: B.
         scenario: one scenario for all, a sequence of B, a name/file, or a sampler.
-        followers, effort_weight, derivative_filter: as in :class:`envs.gym_env.LeaderFollowerEnv`.
+        followers, effort_weight, derivative_filter, interface: as in :class:`envs.gym_env.LeaderFollowerEnv`.
 
     ``info`` holds arrays over the batch: ``time`` (B,), ``rewards`` (B, N) and ``truth``
     (B, N, 20) named in :data:`envs.fields.TRUTH` (ground truth for scoring only).
@@ -55,49 +56,78 @@ class LeaderFollowerVectorEnv(gym.vector.VectorEnv):
 
     def __init__(self, num_envs: int = 1, scenario: Scenario | Sequence[Scenario] | str | ScenarioSampler = "paper",
                  followers: int | None = None, effort_weight: float = 1e-3, derivative_filter: float = 0.05,
-                 render_mode: str | None = None) -> None:
+                 render_mode: str | None = None, interface: Interface | dict[str, Any] | None = None) -> None:
         if render_mode is not None:
             raise ValueError("the batched env does not render; render a single env instead")
         source = scenario if isinstance(scenario, Sequence) and not isinstance(scenario, str) else \
             resolve_scenario(scenario, followers)  # type: ignore[arg-type]
         self.core = LeaderFollowerCore(source, num_envs, effort_weight=effort_weight,
                                        derivative_filter=derivative_filter)
+        self.interface = Interface.from_mapping(interface)
+        self._io = core_interface(self.interface, self.core)
         n = self.core.num_robots
         self.num_envs = num_envs
         self.render_mode = None
-        self.single_observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (OBS_DIM * n,), np.float32)
+        self.single_observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (self.interface.obs_dim() * n,),
+                                                   np.float32)
         self.single_action_space = spaces.Box(-1.0, 1.0, (2 * n,), np.float32)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._needs_reset = np.zeros(num_envs, dtype=bool)
 
-    def _info(self) -> dict[str, Any]:
-        return {"time": self.core.time.copy(), "rewards": self.core.reward.copy(), "truth": self.core.truth.copy()}
+    def _info(self, rewards: np.ndarray | None = None) -> dict[str, Any]:
+        return {"time": self.core.time.copy(), "rewards": (self.core.reward if rewards is None else rewards).copy(),
+                "truth": self.core.truth.copy()}
+
+    def features(self, restart: np.ndarray | None = None) -> np.ndarray:
+        """The agents' observations ``(B, F N)`` after a reset of episodes ``restart`` (all: None) or a step.
+
+        With the default interface these are the core's; otherwise the interface's features, its
+        state advanced once (so call it once per reset or step).
+        """
+        if self._io is None:
+            return self.core.obs.reshape(self.num_envs, -1).copy()
+        feats = self._io.start(restart) if restart is not None else self._io.observe()
+        return feats.reshape(self.num_envs, -1).copy()
+
+    def apply(self, acts: np.ndarray) -> None:
+        """Write the checked outputs ``(B, 2 N)`` into the core, mapped by the interface."""
+        u = acts.reshape(self.num_envs, self.core.num_robots, 2)
+        if self._io is None:
+            self.core.action[...] = u
+        else:
+            self._io.apply(u)
+
+    def rewards(self) -> np.ndarray:
+        """The step's per-robot rewards (B, N)."""
+        return self.core.reward if self._io is None else self._io.reward()
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset every episode; an int seed s seeds episode b with s + b."""
         self.core.reset(seeds=_seeds(seed, self.num_envs))
         self._needs_reset[:] = False
-        return self.core.obs.reshape(self.num_envs, -1).copy(), self._info()
+        return self.features(np.arange(self.num_envs)), self._info()
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step every episode; those that ended on the previous step are reset instead."""
         n = self.core.num_robots
         acts = check_action(actions, (self.num_envs, 2 * n), "LeaderFollowerVectorEnv", batch="env")
-        self.core.action[...] = acts.reshape(self.num_envs, n, 2)
+        self.apply(acts)
         self.core.advance()
-        reward = self.core.reward.sum(axis=1)
+        rewards = self.rewards()
+        reward = rewards.sum(axis=1)
         terminated = self.core.terminated.copy()
         truncated = self.core.truncated.copy()
-        if self._needs_reset.any():
-            idx = np.flatnonzero(self._needs_reset)
+        idx = np.flatnonzero(self._needs_reset)
+        if len(idx):
             self.core.reset(indices=idx)
             reward[idx] = 0.0
             terminated[idx] = False
             truncated[idx] = False
+        obs = self.features(idx) if len(idx) else self.features(None)
         self._needs_reset = terminated | truncated
-        return self.core.obs.reshape(self.num_envs, -1).copy(), reward, terminated, truncated, self._info()
+        return obs, reward, terminated, truncated, self._info(rewards)
 
 
 class LeaderFollowerSB3VecEnv:
