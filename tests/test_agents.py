@@ -23,7 +23,10 @@ from evaluation.rollout import rollout
 ROOT = Path(__file__).resolve().parents[1]
 FAST = {"ppo": {"n_steps": 64, "batch_size": 64, "n_epochs": 2},
         "sac": {"learning_starts": 200, "batch_size": 64, "buffer_size": 5000},
-        "td3": {"learning_starts": 200, "batch_size": 64, "buffer_size": 5000}}
+        "td3": {"learning_starts": 200, "batch_size": 64, "buffer_size": 5000},
+        "recurrentppo": {"n_steps": 64, "batch_size": 64, "n_epochs": 2},
+        "tqc": {"learning_starts": 200, "batch_size": 64, "buffer_size": 5000},
+        "crossq": {"learning_starts": 200, "batch_size": 64, "buffer_size": 5000}}
 
 
 def _config(tmp_path, algo, name, **kw):
@@ -40,7 +43,7 @@ def _params(run):
     return algo_class(meta["algo"]).load(str(run / "model.zip"), device="cpu").policy.state_dict()
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac", "td3"])
+@pytest.mark.parametrize("algo", ["ppo", "sac", "td3", "recurrentppo", "tqc", "crossq"])
 def test_short_training_run_writes_a_complete_run_folder(tmp_path, algo):
     run = train(_config(tmp_path, algo, f"{algo}_run", eval_freq=800, eval_episodes=1))
     meta = json.loads((run / "meta.json").read_text())
@@ -51,6 +54,7 @@ def test_short_training_run_writes_a_complete_run_folder(tmp_path, algo):
     policy = load_policy(algo, run)
     traj = rollout(policy, [paper_scenario().truncate(1.0)])
     assert traj.omega.shape[2] == 2 and np.isfinite(traj.tau[1:]).all()
+    assert meta["interface"] == policy.interface.as_dict()  # scored with the interface it trained with
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
@@ -211,3 +215,24 @@ def test_a_residual_with_zero_output_is_its_base_bit_for_bit(base):
             core.reset(indices=idx)
             ref.reset(idx)
         np.testing.assert_array_equal(venv.core.obs, core.obs)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac", "td3", "recurrentppo", "tqc", "crossq"])
+@pytest.mark.parametrize("base", ["pid", "neurorobust-lp"])
+def test_a_new_residual_model_scores_exactly_as_its_base(tmp_path, algo, base):
+    """Zero-initialized output layer: the untrained residual's deterministic correction is 0, bit for bit."""
+    import controllers
+    from agents.policy import SB3Policy
+    from agents.training import _new_model, _plan
+    from controllers.base import ControlContext
+
+    config = _config(tmp_path, algo, "zero", residual=base, interface={"observation": "tracking", "action": "accel"})
+    plan = _plan(config)
+    model, env = _new_model(plan, tmp_path / "zero")  # a residual run zeroes its output layer
+    scenario = paper_scenario().truncate(0.5)
+    policy = SB3Policy("r", model, env, "shared", None, base, 0.05, ControlContext.from_scenario(scenario),
+                       plan.interface)
+    ours = rollout(policy, [scenario])
+    theirs = rollout(controllers.make(base, ControlContext.from_scenario(scenario)), [scenario])
+    np.testing.assert_array_equal(ours.tau, theirs.tau)
+    np.testing.assert_array_equal(ours.omega, theirs.omega)
