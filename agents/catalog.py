@@ -11,7 +11,10 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from controllers import registry
+from envs.interface import Interface
 
 PRETRAINED = Path(__file__).with_name("pretrained")
 
@@ -29,10 +32,28 @@ def _factory(name: str, path: Path, algo: str | None = None) -> Any:
 
 
 def register_all() -> None:
-    """Register every shipped model of ``agents/pretrained`` under its folder name."""
-    for name, meta in shipped().items():
-        registry.register(name, _factory(name, PRETRAINED / name),
-                          kind="RL (residual)" if meta.get("residual") else "RL", training=budget(meta))
+    """Register every shipped model of ``agents/pretrained``.
+
+    A folder with ``meta.json`` is one policy under the folder's name.  A folder of per-seed
+    folders (``ppo/seed0``, ``ppo/seed1``, …) is one policy trained with several seeds: each seed's
+    model is registered as ``ppo@seed0`` …, and ``ppo`` names the group (evaluation runs every
+    member on every episode; building ``ppo`` alone gives its first seed).
+    """
+    for name, group in groups().items():
+        metas = [shipped()[m] for m in group]
+        kind = "RL (residual)" if metas[0].get("residual") else "RL"
+        if Interface.from_mapping(metas[0].get("interface")).uses_model:
+            kind += " + nominal model"
+        for member in group:
+            if member != name:
+                registry.register(member, _factory(member, _folder(member)), kind=kind,
+                                  training=budget(shipped()[member]), member_of=name)
+        registry.register(name, _factory(name, _folder(group[0])), kind=kind, training=group_budget(metas),
+                          members=group if group != [name] else ())
+
+
+def _folder(member: str) -> Path:
+    return PRETRAINED / member.replace("@", "/")
 
 
 def register_path(spec: str) -> str:
@@ -50,11 +71,30 @@ def register_path(spec: str) -> str:
 
 
 def shipped() -> dict[str, dict[str, Any]]:
-    """Metadata of the shipped models by policy name."""
+    """Metadata of every shipped model by registry name (``ppo`` or, in a seed group, ``ppo@seed0``)."""
     out = {}
-    for meta_path in sorted(PRETRAINED.glob("*/meta.json")):
-        out[meta_path.parent.name] = json.loads(meta_path.read_text())
+    for meta_path in sorted(PRETRAINED.glob("*/meta.json")) + sorted(PRETRAINED.glob("*/*/meta.json")):
+        rel = meta_path.parent.relative_to(PRETRAINED)
+        out["@".join(rel.parts)] = json.loads(meta_path.read_text())
     return out
+
+
+def groups() -> dict[str, list[str]]:
+    """Shipped policies and the models each is evaluated with (its seeds, or itself)."""
+    out: dict[str, list[str]] = {}
+    for name in shipped():
+        out.setdefault(name.split("@")[0], []).append(name)
+    return {k: sorted(v) for k, v in sorted(out.items())}
+
+
+def group_budget(metas: list[dict[str, Any]]) -> str:
+    """Training budget of a policy trained with ``len(metas)`` seeds: seeds × steps, wall time per seed."""
+    if len(metas) == 1:
+        return budget(metas[0])
+    steps = [int(m.get("steps_done") or m.get("timesteps") or 0) for m in metas]
+    walls = [float(m.get("wall_time_s") or 0.0) for m in metas]
+    cpus = metas[0].get("provenance", {}).get("cpus", "?")
+    return f"{len(metas)} seeds × {max(steps):,} steps, {np.mean(walls) / 60:.0f} min each on {cpus} cores"
 
 
 def budget(meta: dict[str, Any]) -> str:

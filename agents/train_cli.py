@@ -6,6 +6,7 @@ Examples::
     lf-train --algo ppo --agent leader --timesteps 200000    # followers driven by neurorobust
     lf-train --algo sac --residual neurorobust               # the residual policy neurorobust+sac
     lf-train --resume runs/sac_shared_random_s0_20261213-150000
+    lf-train --algo ppo --tune 20 --timesteps 300000         # Optuna search, validation seeds only
 
 Hyperparameters come from ``agents/hyperparams/<algo>.yml``; ``--hyperparams key=value``
 overrides them (unknown keys and bad values are refused).  ``--resume RUN`` continues a killed
@@ -53,6 +54,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-episodes", type=nonnegative_int, help="default 8")
     p.add_argument("--checkpoint-freq", type=nonnegative_int, help="default 20000 (0: never)")
     p.add_argument("--resume", type=Path, default=None, help="run folder to continue")
+    p.add_argument("--tune", type=positive_int, default=None, metavar="N",
+                   help="run N Optuna trials (validation seeds only) instead of one run; see agents/tuning.py")
+    p.add_argument("--study", default=None, help="study name for --tune (default tune_<algo>_<agent>)")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--no-tensorboard", action="store_true")
     return p
@@ -83,7 +87,15 @@ def main(argv: list[str] | None = None) -> int:
     try:
         from agents.training import train
 
-        run = train(config_from_args(args, argv))
+        config = config_from_args(args, argv)
+        if args.tune is not None:
+            if args.resume is not None:
+                raise ValueError("--tune and --resume cannot be combined (a study resumes from its journal)")
+            from agents.tuning import tune
+
+            print(tune(config, args.tune, args.study))
+            return 0
+        run = train(config)
     except ValueError as err:
         raise SystemExit(f"lf-train: {err}") from None
     print(run)

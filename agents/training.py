@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import io
+import json
 import pickle
 import shlex
 import shutil
@@ -288,7 +289,8 @@ def _meta(plan: _Plan, slots: int, previous: dict[str, Any], resumed_at: int | N
     }
 
 
-def _callbacks(plan: _Plan, run: Path, meta: dict[str, Any], clock: Any, slots: int) -> list[Any]:
+def _callbacks(plan: _Plan, run: Path, meta: dict[str, Any], clock: Any, slots: int,
+               report: Any = None) -> list[Any]:
     from agents.callbacks import HashedCheckpoints, Heartbeat
 
     config = plan.config
@@ -301,12 +303,16 @@ def _callbacks(plan: _Plan, run: Path, meta: dict[str, Any], clock: Any, slots: 
         from agents.validation import ValidationCallback
 
         callbacks.append(ValidationCallback(config, run, meta, validation_scenarios(config.eval_episodes),
-                                            max(1, config.eval_freq // slots)))
+                                            max(1, config.eval_freq // slots), clock, report))
     return callbacks
 
 
-def train(config: TrainConfig) -> Path:
-    """Train one policy; returns its run folder (see the module docstring)."""
+def train(config: TrainConfig, report: Any = None) -> Path:
+    """Train one policy; returns its run folder (see the module docstring).
+
+    ``report(steps, score, failure_rate) -> bool`` is told every validation; False stops training
+    early (the run is then recorded as ``status: stopped``), which is how a search prunes a trial.
+    """
     import torch
     from stable_baselines3.common.callbacks import CallbackList
 
@@ -332,7 +338,8 @@ def train(config: TrainConfig) -> Path:
     write_meta(run, meta)
     try:
         remaining = plan.timesteps - (model.num_timesteps if resumed_at is not None else 0)
-        model.learn(max(0, remaining), callback=CallbackList(_callbacks(plan, run, meta, clock, env.num_envs)),
+        model.learn(max(0, remaining),
+                    callback=CallbackList(_callbacks(plan, run, meta, clock, env.num_envs, report)),
                     progress_bar=config.progress_bar, reset_num_timesteps=resumed_at is None, tb_log_name="tb")
     except BaseException as err:
         if created and model.num_timesteps == 0:
@@ -348,7 +355,21 @@ def train(config: TrainConfig) -> Path:
         env.save(str(run / "vecnormalize.pkl"))
         files.append("vecnormalize.pkl")
     best = (meta.get("sha256") or {}).get("best_model.zip")
-    meta.update(status="done", wall_time_s=clock.total(), steps_done=int(model.num_timesteps),
-                policy_file="best_model.zip" if best else "model.zip")
+    stopped = model.num_timesteps < plan.timesteps
+    meta.update(status="stopped" if stopped else "done", wall_time_s=clock.total(),
+                steps_done=int(model.num_timesteps), policy_file="best_model.zip" if best else "model.zip")
     record_hashes(run, meta, files)
+    if (run / "validation.json").is_file():
+        from evaluation.figures import learning_curves
+
+        learning_curves({_run_label(meta): [json.loads((run / "validation.json").read_text())]},
+                        run / "learning_curve.png")
     return run
+
+
+def _run_label(meta: dict[str, Any]) -> str:
+    """A run's label in learning-curve figures: algorithm, residual base and interface."""
+    kind = f"{meta['residual']}+{meta['algo']}" if meta.get("residual") else meta["algo"]
+    it = Interface.from_mapping(meta.get("interface"))
+    extra = [] if it.is_default else [it.observation, it.action, it.reward, *(["incremental"] * it.incremental)]
+    return kind + (f" ({', '.join(extra)})" if extra else "")

@@ -9,6 +9,7 @@ with its score (``best``), so a resumed run only replaces it with a better one.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -21,13 +22,22 @@ from envs.interface import Interface
 from envs.scenarios import Scenario
 from evaluation.io import atomic_write_text
 
+#: ``report(steps, score, failure_rate) -> keep_going``: told each validation (hyperparameter search prunes with it).
+Report = Callable[[int, float, float], bool]
+
 
 class ValidationCallback(BaseCallback):
-    """Every ``every`` calls: score the policy on ``scenarios``; save ``best_model.zip`` when it improves."""
+    """Every ``every`` calls: score the policy on ``scenarios``; save ``best_model.zip`` when it improves.
 
-    def __init__(self, config: Any, run: Path, meta: dict[str, Any], scenarios: list[Scenario], every: int) -> None:
+    The history (steps, wall time, score, failure rate) goes to ``validation.json``: the run's
+    learning curve.  ``report`` returning False stops training (a pruned search trial).
+    """
+
+    def __init__(self, config: Any, run: Path, meta: dict[str, Any], scenarios: list[Scenario], every: int,
+                 clock: Any = None, report: Report | None = None) -> None:
         super().__init__(verbose=0)
         self.config, self.run, self.meta, self.scenarios, self.every = config, run, meta, scenarios, every
+        self.clock, self.report = clock, report
         best = meta.get("best")
         self.best: tuple[float, float] | None = (best["failure_rate"], best["score"]) if best else None
         path = run / "validation.json"
@@ -53,7 +63,8 @@ class ValidationCallback(BaseCallback):
         score = float(np.mean(scores)) if scores else float("inf")
         self.logger.record("validation/score", score)
         self.logger.record("validation/failure_rate", failed)
-        self.history.append({"timesteps": int(self.num_timesteps), "score": score, "failure_rate": failed})
+        self.history.append({"timesteps": int(self.num_timesteps), "score": score, "failure_rate": failed,
+                             **({"wall_time_s": self.clock.total()} if self.clock is not None else {})})
         atomic_write_text(self.run / "validation.json", json.dumps(self.history, indent=1))
         key = (failed, score)  # fewer failures first, then the score; the first validation always saves
         if self.best is None or key < self.best:
@@ -65,4 +76,6 @@ class ValidationCallback(BaseCallback):
                 files.append("best_vecnormalize.pkl")
             self.meta["best"] = {"timesteps": int(self.num_timesteps), "score": score, "failure_rate": failed}
             record_hashes(self.run, self.meta, files)
+        if self.report is not None:
+            return bool(self.report(int(self.num_timesteps), score, failed))
         return True

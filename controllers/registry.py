@@ -20,7 +20,7 @@ from __future__ import annotations
 import functools
 import importlib
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -48,7 +48,7 @@ ALIASES: dict[str, str] = {"neurorobust-paper": "neurorobust"}
 _PROVIDERS = ("agents.catalog",)
 
 _FACTORIES: dict[str, Callable[..., Controller]] = {}
-_INFO: dict[str, dict[str, str]] = {}
+_INFO: dict[str, dict[str, Any]] = {}
 _loaded = False
 
 _MODULE_SPEC = re.compile(r"[A-Za-z_][\w]*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z_]\w*)*")
@@ -104,12 +104,24 @@ def construct(name: str, obj: Any, context: ControlContext | None, **options: An
     return policy  # type: ignore[no-any-return]
 
 
-def register(name: str, factory: Callable[..., Controller], kind: str = "RL", training: str = "") -> None:
-    """Add a policy factory ``factory(context, **options)``, with its kind and training budget."""
+def register(name: str, factory: Callable[..., Controller], kind: str = "RL", training: str = "",
+             members: Sequence[str] = (), member_of: str | None = None) -> None:
+    """Add a policy factory ``factory(context, **options)``, with its kind and training budget.
+
+    A learned policy trained with several seeds is one row of the tables: it is registered with
+    ``members`` (the names of its per-seed models, each registered with ``member_of`` this name),
+    and evaluation runs every member on every episode (:func:`members`).
+    """
     if name in _CLASSES or name in _FACTORIES or name in ALIASES:
         raise ValueError(f"policy {name!r} is already registered")
     _FACTORIES[name] = factory
-    _INFO[name] = {"kind": kind, "training": training}
+    _INFO[name] = {"kind": kind, "training": training, "members": list(members), "member_of": member_of}
+
+
+def members(name: str) -> list[str]:
+    """The per-seed models evaluated for policy ``name`` (the policy itself when it has one model)."""
+    _load_providers()
+    return list(_INFO.get(canonical(name), {}).get("members") or [canonical(name)])
 
 
 def unregister(name: str) -> None:
@@ -145,9 +157,10 @@ def training_budget(name: str) -> str:
 
 
 def available(aliases: bool = True) -> list[str]:
-    """Every registered policy name (with the aliases unless ``aliases=False``: one name per policy)."""
+    """Every registered policy name (with aliases and per-seed members unless ``aliases=False``: one per row)."""
     _load_providers()
-    return sorted([*_CLASSES, *_FACTORIES, *(ALIASES if aliases else ())])
+    factories = [f for f in _FACTORIES if aliases or not _INFO.get(f, {}).get("member_of")]
+    return sorted([*_CLASSES, *factories, *(ALIASES if aliases else ())])
 
 
 def resolve(spec: str) -> str:

@@ -6,6 +6,11 @@ policy cannot climb by failing on the hard scenarios.  The IQM (mean of the midd
 ``scipy.stats.trim_mean(x, 0.25)``) is robust to the few outlying scenarios a suite always
 has (Agarwal et al. 2021); its CI comes from ``scipy.stats.bootstrap`` (BCa, 2 000
 resamples, fixed seed) over episodes.
+
+A learned policy trained with several seeds is scored over seeds × episodes, and its CIs come
+from a two-level bootstrap (:func:`hierarchical_ci`): resample the training seeds, then the
+episodes within each drawn seed, so the interval carries the seed-to-seed spread and not only the
+episode noise; the per-seed IQMs are reported beside it.
 """
 
 from __future__ import annotations
@@ -53,17 +58,51 @@ def _bootstrap(x: np.ndarray, fn: Any, seed: int) -> tuple[float, float]:
     return lo, hi
 
 
-def summarize(scores: Sequence[float], failed: Sequence[bool]) -> dict[str, Any]:
-    """Summary of one policy on one suite from per-episode primary scores and failure flags."""
+def hierarchical_ci(groups: Sequence[np.ndarray], statistic: str = "iqm", seed: int = 0,
+                    resamples: int = RESAMPLES) -> tuple[float, float]:
+    """95 % percentile CI of the statistic of pooled values under a two-level bootstrap.
+
+    Each resample draws len(groups) groups (training seeds) with replacement, then, within each
+    drawn group, as many of its values (episodes) with replacement, and pools them.
+    """
+    groups = [np.asarray(g, dtype=float) for g in groups if len(g)]
+    if not groups:
+        return float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    fn = iqm if statistic == "iqm" else (lambda a: float(np.mean(a)))
+    stats_ = np.empty(resamples)
+    for i in range(resamples):
+        picked = rng.integers(0, len(groups), len(groups))
+        stats_[i] = fn(np.concatenate([g[rng.integers(0, g.size, g.size)] for g in (groups[j] for j in picked)]))
+    lo, hi = np.percentile(stats_, [50 * (1 - CONFIDENCE), 50 * (1 + CONFIDENCE)])
+    return float(lo), float(hi)
+
+
+def summarize(scores: Sequence[float], failed: Sequence[bool], groups: Sequence[str] | None = None) -> dict[str, Any]:
+    """Summary of one policy on one suite from per-episode primary scores and failure flags.
+
+    ``groups`` names each episode's model (training seed); with two or more, the CIs are the
+    two-level bootstrap's and ``group_iqm`` lists each model's IQM.
+    """
     s = np.asarray(scores, dtype=float)
     f = np.asarray(failed, dtype=bool)
-    ok = s[~f & np.isfinite(s)]
+    keep = ~f & np.isfinite(s)
+    ok = s[keep]
     out: dict[str, Any] = {"episodes": int(s.size), "failures": int(f.sum()),
                            "failure_rate": float(f.mean()) if f.size else float("nan")}
     out["mean"] = float(np.mean(ok)) if ok.size else float("nan")
     out["iqm"] = iqm(ok) if ok.size else float("nan")
-    out["mean_ci"] = bootstrap_ci(ok, "mean")
-    out["iqm_ci"] = bootstrap_ci(ok, "iqm")
+    names = sorted(set(groups)) if groups is not None else []
+    if len(names) > 1:
+        g = np.asarray(groups)
+        per = [s[keep & (g == n)] for n in names]
+        out["mean_ci"] = hierarchical_ci(per, "mean")
+        out["iqm_ci"] = hierarchical_ci(per, "iqm")
+        out["group_iqm"] = [iqm(x) if x.size else float("nan") for x in per]
+        out["group_failure_rate"] = [float(f[g == n].mean()) for n in names]
+    else:
+        out["mean_ci"] = bootstrap_ci(ok, "mean")
+        out["iqm_ci"] = bootstrap_ci(ok, "iqm")
     return out
 
 

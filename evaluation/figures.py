@@ -270,3 +270,46 @@ def leaderboard_bars(rows: list[dict[str, Any]], suite: str, path: Path) -> Path
     ax.set_xlabel("score IQM, mean tracking RMSE [rad/s] (95 % CI)")
     ax.set_title(f"leaderboard: {suite}", fontsize=9)
     return _save(fig, path)
+
+
+def learning_curves(curves: dict[str, list[list[dict[str, Any]]]], path: Path,
+                    references: dict[str, float] | None = None) -> Path:
+    """Validation score against environment steps and wall time: per label, mean and min–max band over seeds.
+
+    Args:
+        curves: label → one validation history per seed (``validation.json`` rows: ``timesteps``,
+            ``score`` [rad/s], ``wall_time_s`` when recorded).  Seeds are aligned by validation index.
+        path: the PNG to write.
+        references: horizontal lines (e.g. a controller's score on the same validation scenarios).
+    """
+    fig, grid = _figure(1, 2, (11, 4))
+    axes = grid[0]
+    for i, (label, runs) in enumerate(curves.items()):
+        runs = [r for r in runs if r]
+        if not runs:
+            continue
+        n = min(len(r) for r in runs)
+        score = np.array([[row["score"] for row in r[:n]] for r in runs], dtype=float)
+        steps = np.array([row["timesteps"] for row in runs[0][:n]], dtype=float)
+        walls = [[row.get("wall_time_s", np.nan) for row in r[:n]] for r in runs]
+        wall = np.nanmean(np.array(walls, dtype=float), axis=0) / 60
+        color = f"C{i % 10}"
+        for ax, x in ((axes[0], steps), (axes[1], wall)):
+            if not np.isfinite(x).all():
+                continue
+            with np.errstate(invalid="ignore"):
+                ax.plot(x, np.nanmean(score, axis=0), color=color, label=f"{label} ({len(runs)} seeds)")
+                if len(runs) > 1:
+                    ax.fill_between(x, np.nanmin(score, axis=0), np.nanmax(score, axis=0), color=color, alpha=0.2)
+    for name, value in (references or {}).items():
+        for ax in axes:
+            ax.axhline(value, color="k", linestyle="--", linewidth=0.8)
+            ax.text(ax.get_xlim()[0], value, f" {name}", va="bottom", fontsize=7)
+    for ax, xlabel in zip(axes, ("environment steps", "wall time [min]"), strict=True):
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("validation score [rad/s]")
+        ax.set_yscale("log")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle("Learning curves: mean over training seeds, band min–max (validation scenarios only)")
+    return _save(fig, path)

@@ -12,7 +12,8 @@ import numpy as np
 from evaluation.aggregate import rank, summarize
 from evaluation.scoring import PRIMARY_SCORE_TEXT
 
-COLUMNS = ("rank", "policy", "kind", "iqm", "iqm_ci", "mean", "mean_ci", "failure_rate", "episodes", "leader_rmse",
+COLUMNS = ("rank", "policy", "kind", "iqm", "iqm_ci", "seed_iqm", "mean", "mean_ci", "failure_rate", "episodes",
+           "leader_rmse",
            "follower_rmse", "peak_error", "control_energy", "torque_variation", "estimate_rmse", "training")
 
 
@@ -26,12 +27,12 @@ def table(records: list[dict[str, Any]], suite: str, kinds: dict[str, str] | Non
           training: dict[str, str] | None = None) -> list[dict[str, Any]]:
     """Rows of the leaderboard of ``suite``, best first (ranking rule: :func:`evaluation.aggregate.rank`)."""
     kinds, training = kinds or {}, training or {}
-    episodes: dict[str, dict[tuple[str, int], dict[str, Any]]] = defaultdict(dict)
+    episodes: dict[str, dict[tuple[str, int, str], dict[str, Any]]] = defaultdict(dict)
     per_agent: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
     for r in records:
         if r["suite"] != suite:
             continue
-        episodes[r["policy"]][(r["scenario_hash"], r["seed"])] = r
+        episodes[r["policy"]][(r["scenario_hash"], r["seed"], r.get("member", r["policy"]))] = r
         if r["failed"]:
             continue
         acc = per_agent[r["policy"]]
@@ -42,19 +43,32 @@ def table(records: list[dict[str, Any]], suite: str, kinds: dict[str, str] | Non
         acc["torque_variation"].append(sum(r["metrics"]["torque_variation"]))
         if "estimate_rmse" in r["metrics"]:
             acc["estimate_rmse"].append(float(np.mean(r["metrics"]["estimate_rmse"])))
-    summaries = {p: summarize([e["score"] for e in eps.values()], [e["failed"] for e in eps.values()])
+    summaries = {p: summarize([e["score"] for e in eps.values()], [e["failed"] for e in eps.values()],
+                              [k[2] for k in eps])
                  for p, eps in episodes.items()}
     rows = []
     for i, policy in enumerate(rank(summaries), start=1):
         s = summaries[policy]
         acc = per_agent[policy]
         rows.append({"rank": i, "policy": policy, "kind": kinds.get(policy, ""), "iqm": s["iqm"],
-                     "iqm_ci": s["iqm_ci"], "mean": s["mean"], "mean_ci": s["mean_ci"],
+                     "iqm_ci": s["iqm_ci"], "seed_iqm": _spread(s), "mean": s["mean"], "mean_ci": s["mean_ci"],
                      "failure_rate": s["failure_rate"], "episodes": s["episodes"],
                      **{k: _nanmean(acc[k]) for k in ("leader_rmse", "follower_rmse", "peak_error", "control_energy",
                                                       "torque_variation", "estimate_rmse")},
                      "training": training.get(policy, "")})
     return rows
+
+
+def _spread(summary: dict[str, Any]) -> str:
+    """Per-seed IQMs of a policy trained with several seeds ('' otherwise), e.g. '0.031 / 0.035 / 0.052'."""
+    values = summary.get("group_iqm")
+    if not values:
+        return ""
+    text = " / ".join("–" if not np.isfinite(v) else f"{v:.3g}" for v in values)
+    failures = summary.get("group_failure_rate", [])
+    if any(f > 0 for f in failures):
+        text += " (failed " + " / ".join(f"{100 * f:.0f} %" for f in failures) + ")"
+    return text
 
 
 def _fmt(value: Any, key: str) -> str:
@@ -72,13 +86,16 @@ def _fmt(value: Any, key: str) -> str:
 
 
 HEADERS = {"rank": "#", "policy": "policy", "kind": "kind", "iqm": "score IQM", "iqm_ci": "95 % CI",
+           "seed_iqm": "IQM per training seed",
            "mean": "score mean", "mean_ci": "95 % CI", "failure_rate": "failed", "episodes": "episodes",
            "leader_rmse": "leader RMSE", "follower_rmse": "follower RMSE", "peak_error": "peak |e|",
            "control_energy": "∫τᵀτ dt", "torque_variation": "TV(τ)", "estimate_rmse": "b̂ RMSE",
            "training": "training budget"}
 UNITS = ("Scores and RMSE in rad/s, peak |e| in rad/s (after the first second), ∫τᵀτ dt in N²·m²·s, "
          "TV(τ) (total variation of the torque, chattering) in N·m, b̂ RMSE (estimate of the lumped "
-         "uncertainty against the truth) in rad/s².  * the oracle reads ground truth: a bound, not a competitor.")
+         "uncertainty against the truth) in rad/s².  * the oracle reads ground truth: a bound, not a competitor.  "
+         "A learned policy trained with several seeds is scored over seeds × episodes; its CIs resample the "
+         "seeds, then the episodes (two-level bootstrap).")
 
 
 def _columns(rows: list[dict[str, Any]]) -> list[str]:

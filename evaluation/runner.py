@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 import controllers
+from controllers import registry
 from controllers.base import ControlContext, Controller
 from controllers.registry import kind, training_budget
 from envs.scenarios import Scenario
@@ -129,13 +130,14 @@ def load_records(path: Path) -> list[dict[str, Any]]:
     return records
 
 
-def _records_for(traj: Any, b: int, policy: str, version: str, suite: Suite, entry: Any, seed: int,
+def _records_for(traj: Any, b: int, policy: str, member: str, version: str, suite: Suite, entry: Any, seed: int,
                  spec: dict[str, Any], digest: str) -> list[dict[str, Any]]:
     ep = episode_metrics(traj, b)
     out = []
     for name, agent in ep["agents"].items():
         out.append({
-            "policy": policy, "kind": kind(policy), "suite": suite.name, "suite_version": suite.version,
+            "policy": policy, "member": member, "kind": kind(policy), "suite": suite.name,
+            "suite_version": suite.version,
             "scenario": entry.scenario.name, "scenario_hash": digest, "dimension": entry.dimension,
             "value": entry.value, "seed": seed, "agent": name, "code_version": CODE_VERSION,
             "policy_fingerprint": version, "failed": ep["failed"], "reason": ep["reason"],
@@ -242,14 +244,18 @@ class Runner:
         self.fingerprints.setdefault(policy, fingerprint(controller))
         return controller
 
-    def _todo(self, suite: Suite, policy: str, cells: list[_Cell], version: str) -> list[_Cell]:
-        """The cells not validly recorded yet; drops (with a notice) recorded cells that are stale."""
+    def _todo(self, suite: Suite, policy: str, member: str, cells: list[_Cell], version: str) -> list[_Cell]:
+        """The cells of ``member`` not validly recorded yet; drops (with a notice) recorded cells that are stale."""
         planned = {(c.digest, c.seed) for c in cells}
+        members = registry.members(policy)
         valid, stale = set(), []
         kept = []
         for r in self.records:
-            if r["policy"] != policy or r["suite"] != suite.name:
+            owner = r.get("member", r["policy"])
+            if r["policy"] != policy or r["suite"] != suite.name or (owner != member and owner in members):
                 kept.append(r)
+            elif owner != member:
+                stale.append(f"{r['scenario']} seed {r['seed']} (model {owner} is no longer one of {policy}'s)")
             elif (r["scenario_hash"], int(r["seed"])) not in planned:
                 stale.append(f"{r['scenario']} seed {r['seed']} (scenario changed or no longer in the suite)")
             elif r.get("code_version") != CODE_VERSION or r.get("policy_fingerprint", "") != version:
@@ -260,7 +266,7 @@ class Runner:
                 valid.add((r["scenario_hash"], int(r["seed"])))
         if stale:
             unique = sorted(set(stale))
-            self.notices.append(f"{policy} on {suite.name}: re-running {len(unique)} stale cell(s): "
+            self.notices.append(f"{member} on {suite.name}: re-running {len(unique)} stale cell(s): "
                                 f"{'; '.join(unique[:5])}{' …' if len(unique) > 5 else ''}")
         self.records = kept
         return [c for c in cells if (c.digest, c.seed) not in valid]
@@ -269,20 +275,21 @@ class Runner:
         cells = _cells(suite, self.config.seeds)
         if not cells:
             return
-        self._controller(policy, cells[0].entry.scenario)
-        todo = self._todo(suite, policy, cells, self.fingerprints[policy])
-        finished = 0
-        for batch in _batches(todo, self.config.chunk):
-            controller = self._controller(policy, batch[0].entry.scenario)
-            label = f"{policy} on {suite.name} ({finished + len(batch)}/{len(todo)} episodes)"
-            report = self.progress
-            callback = (lambda k, T, label=label, report=report: report(label, k, T)) if report else None
-            traj = rollout(controller, [c.entry.scenario for c in batch], [c.seed for c in batch], callback)
-            for b, c in enumerate(batch):
-                self.records.extend(_records_for(traj, b, policy, self.fingerprints[policy], suite, c.entry, c.seed,
-                                                 c.spec, c.digest))
-            finished += len(batch)
-            self.write()
+        for member in registry.members(policy):  # a policy trained with several seeds: every seed's model
+            self._controller(member, cells[0].entry.scenario)
+            todo = self._todo(suite, policy, member, cells, self.fingerprints[member])
+            finished = 0
+            for batch in _batches(todo, self.config.chunk):
+                controller = self._controller(member, batch[0].entry.scenario)
+                label = f"{member} on {suite.name} ({finished + len(batch)}/{len(todo)} episodes)"
+                report = self.progress
+                callback = (lambda k, T, label=label, report=report: report(label, k, T)) if report else None
+                traj = rollout(controller, [c.entry.scenario for c in batch], [c.seed for c in batch], callback)
+                for b, c in enumerate(batch):
+                    self.records.extend(_records_for(traj, b, policy, member, self.fingerprints[member], suite,
+                                                     c.entry, c.seed, c.spec, c.digest))
+                finished += len(batch)
+                self.write()
         if policy in self.config.figures_for and self.config.out is not None:
             first = suite.entries[0].scenario
             traj = rollout(self._controller(policy, first), [first], [0])

@@ -258,3 +258,43 @@ def test_batches_fit_the_memory_budget_and_an_episode_that_cannot_is_refused(mon
     monkeypatch.setattr(runner, "MEMORY_BUDGET", 2 * 1024**3)
     with pytest.raises(ValueError, match=r"one episode logs 7\.1 GiB \(10,000,000 steps\)"):
         runner._batches(runner._cells(Suite("big", 0, "big", (SuiteEntry(big),)), 1), chunk=256)
+
+
+def test_hierarchical_bootstrap_carries_the_seed_spread():
+    from evaluation.aggregate import hierarchical_ci
+
+    rng = np.random.default_rng(0)
+    tight = [rng.normal(1.0, 0.01, 50) for _ in range(3)]
+    spread = [rng.normal(mu, 0.01, 50) for mu in (0.8, 1.0, 1.2)]
+    lo_t, hi_t = hierarchical_ci(tight)
+    lo_s, hi_s = hierarchical_ci(spread)
+    assert lo_t < 1.0 < hi_t and hi_t - lo_t < 0.02
+    assert hi_s - lo_s > 0.2  # three seeds far apart: the interval spans them, not just the episode noise
+    pooled = bootstrap_ci(np.concatenate(spread))
+    assert pooled[1] - pooled[0] < (hi_s - lo_s) / 3  # the one-level bootstrap would claim far more precision
+    s = summarize(np.concatenate(spread), np.zeros(150, bool), ["a"] * 50 + ["b"] * 50 + ["c"] * 50)
+    assert s["iqm_ci"] == (lo_s, hi_s) and len(s["group_iqm"]) == 3
+
+
+def test_a_policy_trained_with_several_seeds_runs_every_seed_on_every_episode(tmp_path):
+    """A group policy: each member (training seed) is run on each cell; the table shows the per-seed IQMs."""
+    registry.register("test-seed0", lambda c, **o: controllers.make("nominal-fl", c), member_of="test-group")
+    registry.register("test-seed1", lambda c, **o: controllers.make("pid", c), member_of="test-group")
+    registry.register("test-group", lambda c, **o: controllers.make("nominal-fl", c),
+                      members=["test-seed0", "test-seed1"])
+    try:
+        assert "test-seed0" not in controllers.available(aliases=False)  # `--policy all` lists the group only
+        suite = Suite("t", 0, "test", (SuiteEntry(paper_scenario().truncate(2.0)),
+                                       SuiteEntry(paper_scenario().truncate(3.0))))
+        runner = Runner(RunConfig(["test-group", "nominal-fl", "pid"], [suite], out=tmp_path))
+        records = runner.run()
+        group = [r for r in records if r["policy"] == "test-group"]
+        assert sorted({r["member"] for r in group}) == ["test-seed0", "test-seed1"] and len(group) == 2 * 2 * 2
+        rows = {r["policy"]: r for r in runner.leaderboards()["t"]}
+        assert rows["test-group"]["episodes"] == 4
+        a, b = rows["nominal-fl"]["iqm"], rows["pid"]["iqm"]
+        assert rows["test-group"]["seed_iqm"] == f"{a:.3g} / {b:.3g}"
+        assert "IQM per training seed" in (tmp_path / "leaderboard.md").read_text()
+    finally:
+        for name in ("test-seed0", "test-seed1", "test-group"):
+            registry.unregister(name)

@@ -1,0 +1,134 @@
+"""Hyperparameter search with Optuna (``train.py --tune N``): rl-baselines3-zoo's search spaces, journal storage.
+
+Each trial trains one run (the given configuration with sampled hyperparameters, ``--timesteps``
+steps) into ``<out>/<study>/trial_<k>/`` and is scored on the **validation** scenarios only
+(:data:`envs.randomize.VALIDATION_SEEDS`; the heldout suite never takes part).  The objective is
+the best validation score [rad/s] (capped at 100) plus 10 rad/s per unit of validation failure
+rate, so a trial that diverges never beats one that does not.  Sampled values override
+``--hyperparams``.  Trials report every validation to Optuna's median pruner, which stops the
+unpromising ones early.  The study lives in a journal file (``<out>/<study>/journal.log``,
+Optuna's ``JournalStorage``): a killed search resumes where it stopped, and several processes may
+share one.  The best parameters are written to ``<out>/<study>/best_hyperparams.yml``, ready for
+``--hyperparams`` or a hyperparameter file, and every trial to ``trials.md``.
+
+The search spaces follow rl-baselines3-zoo's ``hyperparams_opt.py`` (PPO's and SAC's), narrowed
+to what this task's 100 Hz control loop makes sensible (γ ≥ 0.95: a horizon of at least 0.2 s).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any
+
+from agents.training import TrainConfig, train
+from evaluation.io import atomic_write_text
+
+#: The objective's price of validation failures [rad/s per unit failure rate].
+FAILURE_PENALTY = 10.0
+#: Validation scores are capped here [rad/s] (a validation where every episode failed scores inf).
+SCORE_CAP = 100.0
+
+
+def _value(score: float, failure_rate: float) -> float:
+    return min(float(score), SCORE_CAP) + FAILURE_PENALTY * float(failure_rate)
+
+
+def _cell(v: Any) -> str:
+    return f"{v:.3g}" if isinstance(v, float) else str(v)
+
+
+def sample_params(trial: Any, algo: str) -> dict[str, Any]:
+    """Hyperparameter overrides for ``algo`` drawn by ``trial`` (zoo search spaces, see the module docstring)."""
+    gamma = trial.suggest_categorical("gamma", [0.95, 0.98, 0.99, 0.995])
+    lr = trial.suggest_float("learning_rate", 1e-5, 3e-3, log=True)
+    width = trial.suggest_categorical("net_width", [64, 128, 256])
+    if algo in ("ppo", "recurrentppo"):
+        n_steps = trial.suggest_categorical("n_steps", [64, 128, 256, 512])
+        return {"gamma": gamma, "learning_rate": lr, "n_steps": n_steps,
+                "batch_size": trial.suggest_categorical("batch_size", [256, 512, 1024]),
+                "n_epochs": trial.suggest_categorical("n_epochs", [5, 10, 20]),
+                "gae_lambda": trial.suggest_categorical("gae_lambda", [0.9, 0.95, 0.98]),
+                "clip_range": trial.suggest_categorical("clip_range", [0.1, 0.2, 0.3]),
+                "ent_coef": trial.suggest_float("ent_coef", 1e-8, 1e-2, log=True),
+                "policy_kwargs": {"net_arch": [width, width],
+                                  "log_std_init": trial.suggest_float("log_std_init", -3.0, 0.0)}}
+    params = {"gamma": gamma, "learning_rate": lr,
+              "batch_size": trial.suggest_categorical("batch_size", [128, 256, 512]),
+              "tau": trial.suggest_categorical("tau", [0.005, 0.01, 0.02]),
+              "policy_kwargs": {"net_arch": [width, width]}}
+    if algo in ("sac", "tqc", "crossq"):
+        params["policy_kwargs"]["log_std_init"] = trial.suggest_float("log_std_init", -3.0, 0.0)
+    if algo == "crossq":
+        params.pop("tau")
+    if algo == "td3":
+        params["action_noise_std"] = trial.suggest_float("action_noise_std", 0.02, 0.3, log=True)
+    return params
+
+
+def objective_value(meta: dict[str, Any]) -> float:
+    """The trial's value: best validation score + FAILURE_PENALTY × its failure rate (inf without validation)."""
+    best = meta.get("best")
+    if not best:
+        return math.inf
+    return _value(best["score"], best["failure_rate"])
+
+
+def tune(config: TrainConfig, n_trials: int, study_name: str | None = None) -> Path:
+    """Run ``n_trials`` more trials of the study for ``config``; returns the study folder."""
+    import optuna
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+
+    from agents.runs import read_meta
+
+    if n_trials < 1:
+        raise ValueError(f"--tune needs at least 1 trial, got {n_trials}")
+    if not config.eval_freq:
+        raise ValueError("--tune scores trials on validation: --eval-freq must be > 0")
+    name = study_name or f"tune_{config.residual + '+' if config.residual else ''}{config.algo}_{config.agent}"
+    folder = Path(config.out) / name
+    folder.mkdir(parents=True, exist_ok=True)
+    storage = JournalStorage(JournalFileBackend(str(folder / "journal.log")))
+    study = optuna.create_study(study_name=name, storage=storage, direction="minimize", load_if_exists=True,
+                                sampler=optuna.samplers.TPESampler(seed=config.seed),
+                                pruner=optuna.pruners.MedianPruner(n_startup_trials=3, n_warmup_steps=1))
+
+    def objective(trial: Any) -> float:
+        params = sample_params(trial, config.algo)
+        step = {"k": 0}
+
+        def report(steps: int, score: float, failed: float) -> bool:
+            trial.report(_value(score, failed), step["k"])
+            step["k"] += 1
+            return not trial.should_prune()
+
+        run_config = dataclasses.replace(config, hyperparams={**config.hyperparams, **params}, out=folder,
+                                         name=f"trial_{trial.number}", progress_bar=False, tensorboard=False)
+        run = train(run_config, report=report)
+        meta = read_meta(run)
+        value = objective_value(meta)
+        if meta.get("status") == "stopped":
+            raise optuna.TrialPruned(f"pruned at {meta.get('steps_done')} steps (validation {value:.4g})")
+        return value
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study.optimize(objective, n_trials=n_trials)
+    done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    if done:
+        best = min(done, key=lambda t: t.value)
+        import yaml
+
+        params = sample_params(optuna.trial.FixedTrial(best.params), config.algo)
+        head = (f"# Best of {len(done)} complete trials of study {name} (objective {best.value:.5g}: best validation\n"
+                f"# score [rad/s] + {FAILURE_PENALTY:g} x failure rate; trial_{best.number}).\n")
+        atomic_write_text(folder / "best_hyperparams.yml", head + yaml.safe_dump(params, default_flow_style=None))
+        summary = ["| trial | state | objective | " + " | ".join(sorted(best.params)) + " |",
+                   "|---|---|---|" + "---|" * len(best.params)]
+        for t in study.trials:
+            value = f"{t.value:.4g}" if t.value is not None else "–"
+            summary.append(f"| {t.number} | {t.state.name.lower()} | {value} | "
+                           + " | ".join(_cell(t.params.get(k, "")) for k in sorted(best.params)) + " |")
+        atomic_write_text(folder / "trials.md", "\n".join(summary) + "\n")
+    return folder
