@@ -77,6 +77,12 @@ def test_a_failed_start_leaves_no_run_folder(tmp_path):
     (["--n-envs", "0"], "--n-envs: must be an integer >= 1"),
     (["--residual-scale", "nan"], "--residual-scale: must be a positive finite number"),
     (["--name", "../up"], "plain folder name"),
+    (["--interface", "obs=tracking"], "unknown interface option 'obs'"),
+    (["--interface", "reward=cubic"], "reward must be one of quadratic, log"),
+    (["--interface", "sigma=-1"], "sigma must be a positive number"),
+    (["--hyperparams", "interface={action: force}"], "action must be one of torque, accel"),
+    (["--tune", "0"], "--tune: must be an integer >= 1"),
+    (["--tune", "2", "--eval-freq", "0"], "--eval-freq must be > 0"),
 ])
 def test_bad_training_flags_are_one_line_errors(tmp_path, flags, message):
     cmd = [sys.executable, str(ROOT / "train.py"), "--algo", "ppo", "--out", str(tmp_path), "--no-progress", *flags]
@@ -85,3 +91,23 @@ def test_bad_training_flags_are_one_line_errors(tmp_path, flags, message):
     err = proc.stderr.strip().splitlines()
     assert "Traceback" not in proc.stderr and any(__import__("re").search(message, line) for line in err), err
     assert list(tmp_path.iterdir()) == []  # refused before any folder exists
+
+
+def test_tune_runs_trials_on_validation_and_resumes_from_its_journal(tmp_path):
+    from agents.tuning import tune
+
+    config = _config(tmp_path, None, timesteps=256, eval_freq=128, eval_episodes=1, checkpoint_freq=0)
+    folder = tune(config, 2)
+    assert (folder / "journal.log").is_file() and (folder / "best_hyperparams.yml").is_file()
+    metas = [read_meta(folder / f"trial_{k}") for k in (0, 1)]
+    assert all(m["best"] and m["hyperparams"]["learning_rate"] for m in metas)
+    assert metas[0]["hyperparams"] != metas[1]["hyperparams"]  # sampled, not the file's
+    tune(config, 1)  # a second call continues the same study
+    import optuna
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+
+    study = optuna.load_study(study_name=folder.name,
+                              storage=JournalStorage(JournalFileBackend(str(folder / "journal.log"))))
+    assert len(study.trials) == 3 and (folder / "trial_2").is_dir()
+    assert "| 2 |" in (folder / "trials.md").read_text()
