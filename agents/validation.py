@@ -43,9 +43,21 @@ class ValidationCallback(BaseCallback):
         path = run / "validation.json"
         self.history: list[dict[str, float]] = json.loads(path.read_text()) if path.is_file() else []
 
+    def _on_training_start(self) -> None:
+        """A new run validates its untrained model first (the learning curve's origin).
+
+        For a residual (zero output) that is its base's score, which a trained model must beat to
+        become the best model.
+        """
+        if self.num_timesteps == 0 and not self.history:
+            self._validate()
+
     def _on_step(self) -> bool:
         if self.n_calls % self.every:
             return True
+        return self._validate()
+
+    def _validate(self) -> bool:
         from agents.policy import SB3Policy
         from evaluation.rollout import rollout
         from evaluation.scoring import episode_metrics

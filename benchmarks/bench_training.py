@@ -3,8 +3,11 @@
 Both sides: stable-baselines3 PPO, MlpPolicy [64, 64], n_envs = 8, n_steps = 256,
 batch_size = 256, n_epochs = 4, CPU, one torch thread, the same number of timesteps.
 LeaderFollower-v0 runs through its native batched SB3 VecEnv (8 episodes, one kernel call per
-step); Pendulum-v1 through SB3's DummyVecEnv of 8 ``gymnasium.make`` envs.  Target: ratio
-(ours / Pendulum) >= 0.8.  Rounds alternate; the median is reported.
+step); Pendulum-v1 through SB3's DummyVecEnv of 8 ``gymnasium.make`` envs.  Ours is measured
+three ways: the raw interface, the shipped learned policies' interface (tracking observation,
+accelerations through the nominal model, log reward) on the same VecEnv, and that interface through
+``AgentVecEnv`` (what ``train.py`` trains on: 8 episodes × 2 robots as 16 learning slots of one shared
+policy).  Target: every ratio (ours / Pendulum) >= 0.8.  Rounds alternate; the median is reported.
 
 Usage: ``python benchmarks/bench_training.py [--timesteps 20480] [--rounds 3] [--out FILE]``.
 """
@@ -23,7 +26,11 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 
+from agents.vec_env import AgentVecEnv
+from envs.scenarios import paper_scenario
 from envs.vector_env import LeaderFollowerSB3VecEnv
+
+SHIPPED = {"observation": "tracking", "action": "accel", "reward": "log"}
 
 SETTINGS: dict[str, Any] = {"n_steps": 256, "batch_size": 256, "n_epochs": 4, "policy_kwargs": {"net_arch": [64, 64]}}
 N_ENVS = 8
@@ -43,20 +50,27 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    ours_env = LeaderFollowerSB3VecEnv(N_ENVS, "paper")
-    pend_env = make_vec_env(lambda: gym.make("Pendulum-v1"), n_envs=N_ENVS, seed=0)
-    steps_per_second(ours_env, 2048), steps_per_second(pend_env, 2048)  # warm up, compile the kernel
-    ours, pend = [], []
+    envs = {"raw": LeaderFollowerSB3VecEnv(N_ENVS, "paper"),
+            "tracking": LeaderFollowerSB3VecEnv(N_ENVS, "paper", interface=SHIPPED),
+            "training_slots": AgentVecEnv(N_ENVS, paper_scenario(), "shared", interface=SHIPPED),
+            "pendulum": make_vec_env(lambda: gym.make("Pendulum-v1"), n_envs=N_ENVS, seed=0)}
+    for env in envs.values():
+        steps_per_second(env, 2048)  # warm up, compile the kernel
+    rates: dict[str, list[float]] = {k: [] for k in envs}
     for _ in range(args.rounds):
-        ours.append(steps_per_second(ours_env, args.timesteps))
-        pend.append(steps_per_second(pend_env, args.timesteps))
-    o, p = statistics.median(ours), statistics.median(pend)
-    print(f"PPO on LeaderFollower-v0 {o:.0f} steps/s, on Pendulum-v1 {p:.0f} steps/s -> ratio {o / p:.2f} "
-          f"(target >= 0.8)")
+        for k, env in envs.items():
+            rates[k].append(steps_per_second(env, args.timesteps))
+    med = {k: statistics.median(v) for k, v in rates.items()}
+    p = med["pendulum"]
+    ratios = {k: med[k] / p for k in ("raw", "tracking", "training_slots")}
+    for k, r in ratios.items():
+        print(f"PPO on LeaderFollower-v0 ({k}) {med[k]:.0f} steps/s, on Pendulum-v1 {p:.0f} steps/s -> ratio "
+              f"{r:.2f} (target >= 0.8)")
     if args.out:
-        args.out.write_text(json.dumps({"leaderfollower_steps_per_s": o, "pendulum_steps_per_s": p, "ratio": o / p,
-                                        "settings": SETTINGS, "n_envs": N_ENVS, "timesteps": args.timesteps,
-                                        "date": time.strftime("%Y-%m-%d")}, indent=2))
+        args.out.write_text(json.dumps({"leaderfollower_steps_per_s": med["raw"], "pendulum_steps_per_s": p,
+                                        "ratio": ratios["raw"], "ratios": ratios, "steps_per_s": med,
+                                        "interface": SHIPPED, "settings": SETTINGS, "n_envs": N_ENVS,
+                                        "timesteps": args.timesteps, "date": time.strftime("%Y-%m-%d")}, indent=2))
 
 
 if __name__ == "__main__":
