@@ -47,6 +47,34 @@ def _integer(lo: int) -> Any:
     return check
 
 
+def _schedule(v: Any, key: str) -> str | None:
+    """A positive number, or ``lin_<number>`` (rl-baselines3-zoo: decays linearly to 0 over training)."""
+    if isinstance(v, str) and v.startswith("lin_"):
+        try:
+            v = float(v[4:])
+        except ValueError:
+            return "a positive number or lin_<positive number>"
+    return _number(0.0, math.inf, lo_open=True)(v)
+
+
+def schedule(value: Any) -> Any:
+    """The SB3 value of a checked learning rate: a float, or for ``lin_X`` the schedule p ↦ p·X (p: 1 → 0)."""
+    if isinstance(value, str) and value.startswith("lin_"):
+        start = float(value[4:])
+        return _Linear(start)
+    return value
+
+
+class _Linear:
+    """Linear schedule p ↦ p·start (SB3 calls it with the remaining progress p, 1 at the start, 0 at the end)."""
+
+    def __init__(self, start: float) -> None:
+        self.start = start
+
+    def __call__(self, progress_remaining: float) -> float:
+        return progress_remaining * self.start
+
+
 def _ent_coef(v: Any) -> str | None:
     if isinstance(v, str) and (v == "auto" or v.startswith("auto_")):
         return None
@@ -74,7 +102,7 @@ def _interface(v: Any) -> str | None:
 
 
 _CHECKS: dict[str, Any] = {
-    "learning_rate": _number(0.0, math.inf, lo_open=True), "gamma": _number(0.0, 1.0, lo_open=True),
+    "learning_rate": lambda v: _schedule(v, "learning_rate"), "gamma": _number(0.0, 1.0, lo_open=True),
     "gae_lambda": _number(0.0, 1.0), "tau": _number(0.0, 1.0, lo_open=True), "clip_range": _number(0.0, 1.0, True),
     "max_grad_norm": _number(0.0, math.inf, lo_open=True), "vf_coef": _number(0.0, math.inf),
     "action_noise_std": _number(0.0, math.inf), "ent_coef": _ent_coef, "normalize": _normalize,

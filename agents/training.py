@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from agents.algorithms import ALGORITHMS, DEFAULT_POLICY, algo_class
-from agents.hyperparameters import load_hyperparams
+from agents.hyperparameters import load_hyperparams, schedule
 from agents.initialization import zero_output
 from agents.runs import (
     OFF_POLICY,
@@ -241,6 +241,8 @@ def _new_model(plan: _Plan, run: Path) -> tuple[Any, Any]:
     if plan.normalize is not None:
         env = VecNormalize(env, gamma=float(plan.algo_kwargs.get("gamma", 0.98)), **plan.normalize)
     kwargs = dict(plan.algo_kwargs)
+    if "learning_rate" in kwargs:
+        kwargs["learning_rate"] = schedule(kwargs["learning_rate"])
     if plan.noise_std:
         kwargs["action_noise"] = NormalActionNoise(np.zeros(2), float(plan.noise_std) * np.ones(2))
     model = algo_class(config.algo)(plan.policy, env, seed=config.seed, device="cpu", verbose=0,

@@ -42,7 +42,9 @@ def _cell(v: Any) -> str:
 def sample_params(trial: Any, algo: str) -> dict[str, Any]:
     """Hyperparameter overrides for ``algo`` drawn by ``trial`` (zoo search spaces, see the module docstring)."""
     gamma = trial.suggest_categorical("gamma", [0.95, 0.98, 0.99, 0.995])
-    lr = trial.suggest_float("learning_rate", 1e-5, 3e-3, log=True)
+    lr: Any = trial.suggest_float("learning_rate", 1e-5, 3e-3, log=True)
+    if trial.suggest_categorical("lr_schedule", ["constant", "linear"]) == "linear":
+        lr = f"lin_{lr:.6g}"
     width = trial.suggest_categorical("net_width", [64, 128, 256])
     if algo in ("ppo", "recurrentppo"):
         n_steps = trial.suggest_categorical("n_steps", [64, 128, 256, 512])
@@ -117,7 +119,7 @@ def tune(config: TrainConfig, n_trials: int, study_name: str | None = None) -> P
     study.optimize(objective, n_trials=n_trials)
     done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     if done:
-        best = min(done, key=lambda t: t.value)
+        best = min(done, key=lambda t: math.inf if t.value is None else t.value)
         import yaml
 
         params = sample_params(optuna.trial.FixedTrial(best.params), config.algo)

@@ -82,6 +82,7 @@ def test_a_failed_start_leaves_no_run_folder(tmp_path):
     (["--interface", "sigma=-1"], "sigma must be a positive number"),
     (["--hyperparams", "interface={action: force}"], "action must be one of torque, accel"),
     (["--tune", "0"], "--tune: must be an integer >= 1"),
+    (["--hyperparams", "learning_rate=lin_x"], "learning_rate must be a positive number or lin_"),
     (["--tune", "2", "--eval-freq", "0"], "--eval-freq must be > 0"),
 ])
 def test_bad_training_flags_are_one_line_errors(tmp_path, flags, message):

@@ -1,0 +1,20 @@
+# The learned policies shipped in agents/pretrained/, each trained with seeds 0, 1 and 2 by
+# `python scripts/train_shipped.py` (keys: agents.training.TrainConfig fields).  The interface is the one
+# the ablation in docs/results/interface_ablation.md chose (tracking observation, accelerations through
+# the nominal An⁻¹, log reward); residuals start at their base (zeroed output layer, see agents/initialization.py).
+ppo:
+  algo: ppo
+  timesteps: 3000000
+  interface: {observation: tracking, action: accel, reward: log}
+neurorobust-lp+ppo:
+  algo: ppo
+  residual: neurorobust-lp
+  timesteps: 1500000
+  eval_episodes: 16
+  interface: {observation: tracking, action: accel, reward: log}
+pid+ppo:
+  algo: ppo
+  residual: pid
+  timesteps: 1500000
+  eval_episodes: 16
+  interface: {observation: tracking, action: accel, reward: log}
