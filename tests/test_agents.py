@@ -166,7 +166,8 @@ def test_evaluate_takes_a_run_folder(tmp_path, capsys):
 @pytest.mark.parametrize("name", sorted(shipped()))
 def test_shipped_models_load_verified_and_run(name):
     meta = shipped()[name]
-    assert set(meta["sha256"]) >= {"model.zip"} and meta["command"].startswith("python train.py")
+    assert set(meta["sha256"]) >= {"model.zip"} and meta["command"].startswith(("python train.py",
+                                                                                "python scripts/train_shipped.py"))
     import controllers
 
     assert name in controllers.available()
@@ -236,3 +237,17 @@ def test_a_new_residual_model_scores_exactly_as_its_base(tmp_path, algo, base):
     theirs = rollout(controllers.make(base, ControlContext.from_scenario(scenario)), [scenario])
     np.testing.assert_array_equal(ours.tau, theirs.tau)
     np.testing.assert_array_equal(ours.omega, theirs.omega)
+
+
+def test_a_shipped_seed_group_is_one_policy_of_several_models():
+    import controllers
+    from agents.catalog import groups
+    from controllers import registry
+
+    several = {name: members for name, members in groups().items() if len(members) > 1}
+    assert several  # the shipped learned policies are trained with several seeds
+    rows = controllers.available(aliases=False)  # what `--policy all` runs: one row per policy
+    for name, members in several.items():
+        assert registry.members(name) == members and name in rows and not set(members) & set(rows)
+        assert "seeds ×" in registry.training_budget(name)
+        assert shipped()[members[0]]["interface"]["observation"] == "tracking"  # this round's design, recorded

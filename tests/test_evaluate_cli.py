@@ -117,7 +117,7 @@ def test_resume_refuses_a_results_file_of_another_shape(tmp_path):
 
 def test_a_tampered_model_is_a_one_line_error(tmp_path):
     folder = tmp_path / "ppo"
-    shutil.copytree(PRETRAINED / "ppo", folder)
+    shutil.copytree(PRETRAINED / "ppo" / "seed0", folder)
     with open(folder / "model.zip", "ab") as f:
         f.write(b"tampered")
     _one_line_error(_evaluate("--policy", f"ppo:{folder}", "--scenario", str(_scenario(tmp_path))),

@@ -64,6 +64,6 @@ def test_a_class_that_is_not_a_controller_is_a_one_line_error(tmp_path):
 
 def test_the_shipped_models_are_registered_whatever_is_imported_first():
     code = ("import sys, controllers; names = controllers.available(); "
-            "print('ppo' in names, 'neurorobust+sac' in names, 'torch' in sys.modules)")
+            "print('ppo' in names, 'ppo@seed1' in names, 'torch' in sys.modules)")
     proc = _run([sys.executable, "-c", code], cwd=ROOT)
     assert proc.stdout.split() == ["True", "True", "False"], proc.stderr  # listed without importing torch
