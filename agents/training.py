@@ -218,7 +218,8 @@ def _plan(config: TrainConfig) -> _Plan:
         normalize = {}
     interface = Interface.from_mapping({**(hp.pop("interface", None) or {}), **config.interface})
     zero_init = bool(hp.pop("zero_init", config.residual is not None))
-    init_log_std = hp.pop("init_log_std", None)
+    # a residual starts exploring small: log σ = −2 (σ ≈ 0.14 of β) unless the file says otherwise
+    init_log_std = hp.pop("init_log_std", -2.0 if config.residual is not None else None)
     return _Plan(dataclasses.replace(config, timesteps=timesteps, n_envs=n_envs), hyperparams, hp, n_envs, timesteps,
                  normalize if normalize is not False else None, hp.pop("action_noise_std", None),
                  hp.pop("policy", DEFAULT_POLICY.get(config.algo, "MlpPolicy")), interface, zero_init,
