@@ -1,8 +1,12 @@
-"""Copy the committed leaderboards (docs/results/<suite>/leaderboard.md) into the README's table markers.
+"""Copy the committed result tables into the README's table markers.
+
+The leaderboards (docs/results/<suite>/leaderboard.md), the learned policies' ablations
+(docs/results/{interface,learners}_ablation.md), the hyperparameter search
+(docs/results/tuning/ppo_trials.md) and the table of shipped models (made here from their meta.json).
 
 Usage: ``python scripts/update_readme.py`` after regenerating the results with the commands the
 README shows beside each table; ``--check`` changes nothing and exits 1 if the README's tables
-differ from the committed leaderboards (the tests run it).
+differ from the committed files (the tests run it).
 """
 
 from __future__ import annotations
@@ -14,16 +18,39 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SUITES = ("paper", "robustness", "heldout")
+FILES = {**{s: f"docs/results/{s}/leaderboard.md" for s in SUITES},
+         "interface_ablation": "docs/results/interface_ablation.md",
+         "learners_ablation": "docs/results/learners_ablation.md", "tuning": "docs/results/tuning/ppo_trials.md"}
+
+
+def shipped_table() -> str:
+    """The shipped learned policies: configuration, seeds, budget and kept checkpoints, from their meta.json."""
+    from agents.catalog import group_budget, groups, shipped
+
+    metas = shipped()
+    lines = ["| policy | algorithm | interface | residual base, β | seeds | training budget | checkpoint kept "
+             "(validation score per seed) |", "|---|---|---|---|---|---|---|"]
+    for name, members in groups().items():
+        ms = [metas[m] for m in members]
+        it = ms[0].get("interface") or {}
+        iface = ", ".join(str(it.get(k)) for k in ("observation", "action", "reward")) if it else "raw, torque"
+        base = f"{ms[0]['residual']}, {ms[0]['residual_scale']:g}" if ms[0].get("residual") else "–"
+        kept = "; ".join(f"{v['timesteps']:,} ({v['score']:.4f})" for v in
+                         (min(m.get("validation") or [{"timesteps": 0, "score": float("nan")}],
+                              key=lambda r: (r["failure_rate"] if "failure_rate" in r else 0, r["score"]))
+                          for m in ms))
+        lines.append(f"| `{name}` | {ms[0]['algo'].upper()} | {iface} | {base} | {len(ms)} | {group_budget(ms)} | "
+                     f"{kept} |")
+    return "\n".join(lines)
 
 
 def updated(text: str, root: Path = ROOT) -> str:
-    """``text`` with every ``<!-- table:SUITE -->…<!-- /table:SUITE -->`` block replaced by the leaderboard."""
-    for suite in SUITES:
-        board = root / "docs" / "results" / suite / "leaderboard.md"
-        if not board.is_file():
-            continue
-        pattern = re.compile(rf"<!-- table:{suite} -->.*?<!-- /table:{suite} -->", re.S)
-        block = f"<!-- table:{suite} -->\n{board.read_text().strip()}\n<!-- /table:{suite} -->"
+    """``text`` with every ``<!-- table:NAME -->…<!-- /table:NAME -->`` block replaced by its file's table."""
+    blocks = {name: (root / rel).read_text().strip() for name, rel in FILES.items() if (root / rel).is_file()}
+    blocks["shipped"] = shipped_table()
+    for name, body in blocks.items():
+        pattern = re.compile(rf"<!-- table:{name} -->.*?<!-- /table:{name} -->", re.S)
+        block = f"<!-- table:{name} -->\n{body}\n<!-- /table:{name} -->"
         text = pattern.sub(block.replace("\\", "\\\\"), text)  # the block literally (escape backslashes)
     return text
 
