@@ -107,6 +107,9 @@ class TrainConfig:
 DEFINING = ("algo", "agent", "residual", "residual_scale", "driver", "scenario", "suite", "timesteps", "seed",
             "n_envs", "hyperparams", "interface", "eval_freq", "eval_episodes", "checkpoint_freq")
 
+#: A residual's kept model must beat the one it replaces (first: its base) by this fraction on validation.
+RESIDUAL_MARGIN = 0.02
+
 #: Seconds between the updates of a running run's wall time and step count in meta.json.
 HEARTBEAT_S = 10.0
 
@@ -306,7 +309,8 @@ def _callbacks(plan: _Plan, run: Path, meta: dict[str, Any], clock: Any, slots: 
         from agents.validation import ValidationCallback
 
         callbacks.append(ValidationCallback(config, run, meta, validation_scenarios(config.eval_episodes),
-                                            max(1, config.eval_freq // slots), clock, report))
+                                            max(1, config.eval_freq // slots), clock, report,
+                                            RESIDUAL_MARGIN if config.residual is not None else 0.0))
     return callbacks
 
 

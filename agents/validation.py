@@ -30,14 +30,18 @@ class ValidationCallback(BaseCallback):
     """Every ``every`` calls: score the policy on ``scenarios``; save ``best_model.zip`` when it improves.
 
     The history (steps, wall time, score, failure rate) goes to ``validation.json``: the run's
-    learning curve.  ``report`` returning False stops training (a pruned search trial).
+    learning curve.  With ``margin`` m > 0 a model replaces the kept one only if it fails less, or
+    as often with a score lower by more than the fraction m (residuals: m = 0.02, so a residual
+    keeps its base, scored at step 0, unless training beats it by more than 2 % on validation;
+    smaller gains on 16 scenarios did not carry over to the suites).  ``report`` returning False
+    stops training (a pruned search trial).
     """
 
     def __init__(self, config: Any, run: Path, meta: dict[str, Any], scenarios: list[Scenario], every: int,
-                 clock: Any = None, report: Report | None = None) -> None:
+                 clock: Any = None, report: Report | None = None, margin: float = 0.0) -> None:
         super().__init__(verbose=0)
         self.config, self.run, self.meta, self.scenarios, self.every = config, run, meta, scenarios, every
-        self.clock, self.report = clock, report
+        self.clock, self.report, self.margin = clock, report, margin
         best = meta.get("best")
         self.best: tuple[float, float] | None = (best["failure_rate"], best["score"]) if best else None
         path = run / "validation.json"
@@ -78,8 +82,10 @@ class ValidationCallback(BaseCallback):
         self.history.append({"timesteps": int(self.num_timesteps), "score": score, "failure_rate": failed,
                              **({"wall_time_s": self.clock.total()} if self.clock is not None else {})})
         atomic_write_text(self.run / "validation.json", json.dumps(self.history, indent=1))
-        key = (failed, score)  # fewer failures first, then the score; the first validation always saves
-        if self.best is None or key < self.best:
+        # fewer failures first, then a score lower by more than the margin; the first validation always saves
+        if self.best is None or failed < self.best[0] or (failed == self.best[0]
+                                                          and score < self.best[1] * (1.0 - self.margin)):
+            key = (failed, score)
             self.best = key
             self.model.save(str(self.run / "best_model.zip"))
             files = ["best_model.zip"]

@@ -301,10 +301,11 @@ def learning_curves(curves: dict[str, list[list[dict[str, Any]]]], path: Path,
                 ax.plot(x, np.nanmean(score, axis=0), color=color, label=f"{label} ({len(runs)} seeds)")
                 if len(runs) > 1:
                     ax.fill_between(x, np.nanmin(score, axis=0), np.nanmax(score, axis=0), color=color, alpha=0.2)
-    for name, value in (references or {}).items():
+    for j, (name, value) in enumerate(sorted((references or {}).items(), key=lambda kv: kv[1])):
         for ax in axes:
             ax.axhline(value, color="k", linestyle="--", linewidth=0.8)
-            ax.text(ax.get_xlim()[0], value, f" {name}", va="bottom", fontsize=7)
+            lo, hi = ax.get_xlim()
+            ax.text(lo + (hi - lo) * 0.3 * (j % 3), value, f" {name}", va="bottom" if j % 2 else "top", fontsize=7)
     for ax, xlabel in zip(axes, ("environment steps", "wall time [min]"), strict=True):
         ax.set_xlabel(xlabel)
         ax.set_ylabel("validation score [rad/s]")

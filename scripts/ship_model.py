@@ -38,8 +38,9 @@ def ship(run: Path, name: str, dest: Path = PRETRAINED) -> Path:
     for file, data in files.items():
         atomic_write_bytes(folder / file, data)
     shipped = {k: v for k, v in meta.items() if k not in ("sha256", "policy_file", "best")}
-    shipped.update(shipped_from=run.name, checkpoint="best validation score" if model_rel == "best_model.zip"
-                   else "final", validation=validation, sha256={f: sha256_bytes(d) for f, d in files.items()})
+    shipped.update(shipped_from=run.name, kept=meta.get("best"),
+                   checkpoint="best validation score" if model_rel == "best_model.zip" else "final",
+                   validation=validation, sha256={f: sha256_bytes(d) for f, d in files.items()})
     write_meta(folder, shipped)
     return folder
 

@@ -35,10 +35,8 @@ def shipped_table() -> str:
         it = ms[0].get("interface") or {}
         iface = ", ".join(str(it.get(k)) for k in ("observation", "action", "reward")) if it else "raw, torque"
         base = f"{ms[0]['residual']}, {ms[0]['residual_scale']:g}" if ms[0].get("residual") else "–"
-        kept = "; ".join(f"{v['timesteps']:,} ({v['score']:.4f})" for v in
-                         (min(m.get("validation") or [{"timesteps": 0, "score": float("nan")}],
-                              key=lambda r: (r["failure_rate"] if "failure_rate" in r else 0, r["score"]))
-                          for m in ms))
+        kept = "; ".join(f"{v['timesteps']:,} ({v['score']:.4f})" if v else "final" for v in
+                         (m.get("kept") for m in ms))
         lines.append(f"| `{name}` | {ms[0]['algo'].upper()} | {iface} | {base} | {len(ms)} | {group_budget(ms)} | "
                      f"{kept} |")
     return "\n".join(lines)
