@@ -4,7 +4,8 @@
 # the nominal An⁻¹, log reward); residuals start at their base (zeroed output layer, see agents/initialization.py).
 ppo:
   algo: ppo
-  timesteps: 3000000
+  timesteps: 1500000
+  hyperparams: {learning_rate: lin_3e-4}   # annealed to 0: the 0.03 rad/s floor of a constant rate drops (see README)
   interface: {observation: tracking, action: accel, reward: log}
 neurorobust-lp+ppo:
   algo: ppo

@@ -251,3 +251,20 @@ def test_a_shipped_seed_group_is_one_policy_of_several_models():
         assert registry.members(name) == members and name in rows and not set(members) & set(rows)
         assert "seeds ×" in registry.training_budget(name)
         assert shipped()[members[0]]["interface"]["observation"] == "tracking"  # this round's design, recorded
+        assert all(shipped()[m]["kept"] for m in members)  # which checkpoint ships, and its validation score
+
+
+def test_a_residual_that_does_not_beat_its_base_on_validation_ships_its_base(tmp_path):
+    """Step-0 validation scores the zeroed residual (= its base); a short run cannot beat it by 2 %."""
+    import controllers
+    from controllers.base import ControlContext
+
+    run = train(_config(tmp_path, "ppo", "keep", residual="pid", eval_freq=400, eval_episodes=2,
+                        interface={"observation": "tracking", "action": "accel"}))
+    meta = json.loads((run / "meta.json").read_text())
+    history = json.loads((run / "validation.json").read_text())
+    assert history[0]["timesteps"] == 0 and meta["best"]["timesteps"] == 0 and meta["policy_file"] == "best_model.zip"
+    scenario = paper_scenario().truncate(0.5)
+    ours = rollout(load_policy("pid+ppo", run, context=ControlContext.from_scenario(scenario)), [scenario])
+    base = rollout(controllers.make("pid", ControlContext.from_scenario(scenario)), [scenario])
+    np.testing.assert_array_equal(ours.tau, base.tau)
