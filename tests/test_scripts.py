@@ -76,3 +76,35 @@ def test_margins_measures_what_the_analysis_predicts(tmp_path):
         measured, analysis = (float(x) for x in cell.replace("(", "").replace(")", "").split())
         assert 0.8 * analysis <= measured <= 1.02 * analysis, cell
     assert "| 2 | 39 |" in out.read_text()  # 39 heldout scenarios with two steps of delay
+
+
+def test_train_shipped_trains_resumes_and_refuses_unknown_keys(tmp_path, monkeypatch):
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        import train_shipped
+    finally:
+        sys.path.remove(str(ROOT / "scripts"))
+    configs = train_shipped.load_configs()
+    assert {"ppo", "pid+ppo", "neurorobust-lp+ppo"} <= set(configs)  # the shipped set is data
+    assert all(c["interface"]["observation"] == "tracking" for c in configs.values())
+    monkeypatch.setattr(train_shipped, "RUNS", tmp_path)
+    tiny = {"algo": "ppo", "timesteps": 128, "n_envs": 2, "eval_freq": 64, "eval_episodes": 1,
+            "hyperparams": {"n_steps": 64, "batch_size": 64, "n_epochs": 1}, "interface": {"observation": "tracking"}}
+    run = train_shipped.train_one("tiny", tiny, 5)
+    meta = read_meta(run)
+    assert meta["status"] == "done" and meta["seed"] == 5 and meta["interface"]["observation"] == "tracking"
+    assert train_shipped.train_one("tiny", tiny, 5) == run and read_meta(run)["wall_time_s"] == meta["wall_time_s"]
+    bad = tmp_path / "shipped.yml"
+    bad.write_text("ppo: {algo: ppo, timestep: 5}\n")
+    monkeypatch.setattr(train_shipped, "CONFIGS", bad)
+    with pytest.raises(ValueError, match=r"unknown key\(s\) \['timestep'\]"):
+        train_shipped.load_configs()
+
+
+def test_learning_curve_figures_are_written(tmp_path):
+    from evaluation.figures import learning_curves
+
+    runs = [[{"timesteps": k * 100, "score": 1.0 / (k + 1) + s, "wall_time_s": 2.0 * k} for k in range(5)]
+            for s in (0.0, 0.1)]
+    path = learning_curves({"ppo": runs, "sac": runs[:1]}, tmp_path / "lc.png", {"pid": 0.3})
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
