@@ -39,15 +39,16 @@ def register_all() -> None:
     model is registered as ``ppo@seed0`` …, and ``ppo`` names the group (evaluation runs every
     member on every episode; building ``ppo`` alone gives its first seed).
     """
-    for name, group in groups().items():
-        metas = [shipped()[m] for m in group]
+    every = shipped()  # read each meta.json once: this runs when the registry is first used
+    for name, group in groups(every).items():
+        metas = [every[m] for m in group]
         kind = "RL (residual)" if metas[0].get("residual") else "RL"
         if Interface.from_mapping(metas[0].get("interface")).uses_model:
             kind += " + nominal model"
         for member in group:
             if member != name:
                 registry.register(member, _factory(member, _folder(member)), kind=kind,
-                                  training=budget(shipped()[member]), member_of=name)
+                                  training=budget(every[member]), member_of=name)
         registry.register(name, _factory(name, _folder(group[0])), kind=kind, training=group_budget(metas),
                           members=group if group != [name] else ())
 
@@ -79,10 +80,13 @@ def shipped() -> dict[str, dict[str, Any]]:
     return out
 
 
-def groups() -> dict[str, list[str]]:
-    """Shipped policies and the models each is evaluated with (its seeds, or itself)."""
+def groups(metas: dict[str, dict[str, Any]] | None = None) -> dict[str, list[str]]:
+    """Shipped policies and the models each is evaluated with (its seeds, or itself).
+
+    ``metas`` is :func:`shipped`'s answer when the caller already has it.
+    """
     out: dict[str, list[str]] = {}
-    for name in shipped():
+    for name in shipped() if metas is None else metas:
         out.setdefault(name.split("@")[0], []).append(name)
     return {k: sorted(v) for k, v in sorted(out.items())}
 

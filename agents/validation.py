@@ -22,6 +22,21 @@ from envs.interface import Interface
 from envs.scenarios import Scenario
 from evaluation.io import atomic_write_text
 
+
+def validation_score(policy: Any, scenarios: list[Scenario]) -> tuple[float, float]:
+    """(mean primary score of the episodes that did not fail [rad/s] (inf if all did), failure rate).
+
+    One episode per scenario from reset seed 0, the leaderboard's rollout and score.
+    """
+    from evaluation.rollout import rollout
+    from evaluation.scoring import episode_metrics
+
+    traj = rollout(policy, scenarios, [0] * len(scenarios))
+    recs = [episode_metrics(traj, b) for b in range(len(scenarios))]
+    scores = [r["score"] for r in recs if not r["failed"]]
+    return (float(np.mean(scores)) if scores else float("inf"), float(np.mean([r["failed"] for r in recs])))
+
+
 #: ``report(steps, score, failure_rate) -> keep_going``: told each validation (hyperparameter search prunes with it).
 Report = Callable[[int, float, float], bool]
 
@@ -63,8 +78,6 @@ class ValidationCallback(BaseCallback):
 
     def _validate(self) -> bool:
         from agents.policy import SB3Policy
-        from evaluation.rollout import rollout
-        from evaluation.scoring import episode_metrics
 
         vn = self.model.get_vec_normalize_env()
         interface = Interface.from_mapping(self.meta.get("interface"))
@@ -72,11 +85,7 @@ class ValidationCallback(BaseCallback):
                            self.config.agent, self.config.driver if self.config.agent != "shared" else None,
                            self.config.residual, self.config.residual_scale,
                            ControlContext.from_scenario(self.scenarios[0]), interface)
-        traj = rollout(policy, self.scenarios, [0] * len(self.scenarios))
-        recs = [episode_metrics(traj, b) for b in range(len(self.scenarios))]
-        failed = float(np.mean([r["failed"] for r in recs]))
-        scores = [r["score"] for r in recs if not r["failed"]]
-        score = float(np.mean(scores)) if scores else float("inf")
+        score, failed = validation_score(policy, self.scenarios)
         self.logger.record("validation/score", score)
         self.logger.record("validation/failure_rate", failed)
         self.history.append({"timesteps": int(self.num_timesteps), "score": score, "failure_rate": failed,

@@ -14,8 +14,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
-
 RESULTS = Path("docs/results")
 
 
@@ -23,19 +21,12 @@ def controller_scores(names: list[str], episodes: int) -> dict[str, float]:
     """Validation score of model-based controllers on the first ``episodes`` validation scenarios."""
     import controllers
     from agents.training import validation_scenarios
+    from agents.validation import validation_score
     from controllers.base import ControlContext
-    from evaluation.rollout import rollout
-    from evaluation.scoring import episode_metrics
 
     scenarios = validation_scenarios(episodes)
-    out = {}
-    for name in names:
-        traj = rollout(controllers.make(name, ControlContext.from_scenario(scenarios[0])), scenarios,
-                       [0] * len(scenarios))
-        recs = [episode_metrics(traj, b) for b in range(len(scenarios))]
-        scores = [r["score"] for r in recs if not r["failed"]]
-        out[name] = float(np.mean(scores)) if scores else float("inf")
-    return out
+    context = ControlContext.from_scenario(scenarios[0])
+    return {name: validation_score(controllers.make(name, context), scenarios)[0] for name in names}
 
 
 def main() -> None:
@@ -47,17 +38,19 @@ def main() -> None:
     plain: dict[str, list[list[dict]]] = {}
     residual: dict[str, list[list[dict]]] = {}
     episodes: dict[str, int] = {}
-    for name, members in groups().items():
+    bases: set[str] = set()
+    for name, members in groups(metas).items():
+        first = metas[members[0]]
         histories = [metas[m].get("validation") or [] for m in members]
-        target = residual if metas[members[0]].get("residual") else plain
-        target[name] = histories
-        episodes[name] = int((metas[members[0]].get("config") or {}).get("eval_episodes") or 8)
+        (residual if first.get("residual") else plain)[name] = histories
+        episodes[name] = int((first.get("config") or {}).get("eval_episodes") or 8)
+        if first.get("residual"):
+            bases.add(first["residual"])
     if plain:
         refs = controller_scores(["nominal-fl", "pid", "neurorobust-lp"], max(episodes[n] for n in plain))
         learning_curves(plain, RESULTS / "learning_curves_plain.png", refs)
     if residual:
-        bases = sorted({metas[groups()[n][0]]["residual"] for n in residual})
-        refs = controller_scores(bases, max(episodes[n] for n in residual))
+        refs = controller_scores(sorted(bases), max(episodes[n] for n in residual))
         learning_curves(residual, RESULTS / "learning_curves_residual.png", {f"{k} alone": v for k, v in refs.items()})
     path = RESULTS / "learners_ablation.json"
     if path.is_file():

@@ -30,7 +30,7 @@ def shipped_table() -> str:
     metas = shipped()
     lines = ["| policy | algorithm | interface | residual base, β | seeds | training budget | checkpoint kept "
              "(validation score per seed) |", "|---|---|---|---|---|---|---|"]
-    for name, members in groups().items():
+    for name, members in groups(metas).items():
         ms = [metas[m] for m in members]
         it = ms[0].get("interface") or {}
         iface = ", ".join(str(it.get(k)) for k in ("observation", "action", "reward")) if it else "raw, torque"
