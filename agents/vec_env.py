@@ -104,7 +104,6 @@ class AgentVecEnv(VecEnv):
         self.divergence_penalty = float(divergence_penalty)
         self.episodes = num_episodes
         self.interface = Interface.from_mapping(interface)
-        self.effort_weight = float(effort_weight)
         self.io = AgentInterface(self.interface, num_episodes, self.core.num_robots, first.control_dt,
                                  first.torque_limit)
         dim = self.interface.obs_dim() + (2 if residual is not None else 0)
@@ -131,8 +130,8 @@ class AgentVecEnv(VecEnv):
             if c is not None:
                 c.reset(episodes)
 
-    def _observe(self, restart: np.ndarray | None) -> np.ndarray:
-        features = self.io.observe(self.core.obs, restart)
+    def _observe(self, features: np.ndarray) -> np.ndarray:
+        """Slot observations of the interface ``features`` (B, N, F), the controllers acting on this observation."""
         self._controllers_act()
         return slot_observation(features, self.robots, self._base)
 
@@ -148,7 +147,7 @@ class AgentVecEnv(VecEnv):
         self._reset_controllers(None)
         self._reset_seeds()
         self._reset_options()
-        return self._observe(np.arange(self.episodes))
+        return self._observe(self.io.observe(self.core.obs, np.arange(self.episodes)))
 
     def step_async(self, actions: np.ndarray) -> None:
         """Store the slots' actions ``(B·k, 2)``."""
@@ -167,28 +166,29 @@ class AgentVecEnv(VecEnv):
             full[:, self.robots] = mapped
         self.core.step(full)
         terminated, truncated = self.core.terminated.copy(), self.core.truncated.copy()
-        rewards = interface_reward(self.interface, self.core.reward, self.core.truth, full, self.effort_weight)
+        rewards = interface_reward(self.interface, self.core.reward, self.core.truth, full, self.core.effort_weight)
         per_robot = rewards[:, self.robots] - self.divergence_penalty * terminated[:, None]
         reward = per_robot.reshape(-1).astype(np.float32)
         done_ep = terminated | truncated
         dones = np.repeat(done_ep, k)
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        features = self.io.observe(self.core.obs)  # every episode's state advances once, the ended ones' too
         if done_ep.any():
             # The base action at the terminal observation, from a copy of the base: the real one must
             # not step twice (it acts once below, on the running episodes and the restarted ones).
             base_last = self._act(copy.deepcopy(self.base)) if self.base is not None else None
-            last = slot_observation(copy.deepcopy(self.io).observe(self.core.obs), self.robots, base_last)
-            for b in np.flatnonzero(done_ep):
+            last = slot_observation(features, self.robots, base_last)
+            idx = np.flatnonzero(done_ep)
+            for b in idx:
                 for j in range(k):
                     slot = b * k + j
                     infos[slot]["terminal_observation"] = last[slot].copy()
                     infos[slot]["TimeLimit.truncated"] = bool(truncated[b])
-        idx = np.flatnonzero(done_ep)
-        if len(idx):
             self.core.reset(indices=idx)
             self._reset_controllers(idx)
-        obs = self._observe(idx)
-        return obs, reward, dones, infos
+            self.io.restart(idx, self.core.obs)  # the ended episodes start over at their new first observation
+            features = self.io.features(self.core.obs)
+        return self._observe(features), reward, dones, infos
 
     def close(self) -> None:
         """Nothing to release."""

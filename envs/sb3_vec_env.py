@@ -56,10 +56,7 @@ class SB3VecEnv(VecEnv):
                 if terminated[b]:
                     infos[b]["diverged"] = self.core.divergence_reason(int(b))
             self.core.reset(indices=idx)
-            if self.venv._io is None:
-                obs[idx] = self.core.obs.reshape(self.num_envs, -1)[idx]
-            else:  # the restarted episodes' first features (the others' state already advanced this step)
-                obs[idx] = self.venv._io.restart(idx).reshape(self.num_envs, -1)[idx]
+            obs[idx] = self.venv.restarted(idx)[idx]
         return obs, reward, dones, infos
 
     def close(self) -> None:

@@ -90,6 +90,16 @@ class LeaderFollowerVectorEnv(gym.vector.VectorEnv):
         feats = self._io.start(restart) if restart is not None else self._io.observe()
         return feats.reshape(self.num_envs, -1).copy()
 
+    def restarted(self, rows: np.ndarray) -> np.ndarray:
+        """Observations ``(B, F N)`` once episodes ``rows`` were reset after this step's :meth:`features`.
+
+        Same-step autoreset: the other episodes' interface state was already advanced this step and
+        is left as it is; the restarted ones start over.
+        """
+        if self._io is None:
+            return self.core.obs.reshape(self.num_envs, -1).copy()
+        return self._io.restart(rows).reshape(self.num_envs, -1).copy()
+
     def apply(self, acts: np.ndarray) -> None:
         """Write the checked outputs ``(B, 2 N)`` into the core, mapped by the interface."""
         u = acts.reshape(self.num_envs, self.core.num_robots, 2)
@@ -125,7 +135,7 @@ class LeaderFollowerVectorEnv(gym.vector.VectorEnv):
             reward[idx] = 0.0
             terminated[idx] = False
             truncated[idx] = False
-        obs = self.features(idx) if len(idx) else self.features(None)
+        obs = self.features(idx)
         self._needs_reset = terminated | truncated
         return obs, reward, terminated, truncated, self._info(rewards)
 
