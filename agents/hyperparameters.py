@@ -47,22 +47,24 @@ def _integer(lo: int) -> Any:
     return check
 
 
-def _schedule(v: Any, key: str) -> str | None:
+def _linear_start(v: Any) -> Any:
+    """X of ``lin_X`` (float, ValueError if X is not a number); ``v`` itself when it is not such a string."""
+    return float(v[4:]) if isinstance(v, str) and v.startswith("lin_") else v
+
+
+def _schedule(v: Any) -> str | None:
     """A positive number, or ``lin_<number>`` (rl-baselines3-zoo: decays linearly to 0 over training)."""
-    if isinstance(v, str) and v.startswith("lin_"):
-        try:
-            v = float(v[4:])
-        except ValueError:
-            return "a positive number or lin_<positive number>"
+    try:
+        v = _linear_start(v)
+    except ValueError:
+        return "a positive number or lin_<positive number>"
     return _number(0.0, math.inf, lo_open=True)(v)
 
 
 def schedule(value: Any) -> Any:
     """The SB3 value of a checked learning rate: a float, or for ``lin_X`` the schedule p ↦ p·X (p: 1 → 0)."""
-    if isinstance(value, str) and value.startswith("lin_"):
-        start = float(value[4:])
-        return _Linear(start)
-    return value
+    start = _linear_start(value)
+    return _Linear(start) if start is not value else value
 
 
 class _Linear:
@@ -102,7 +104,7 @@ def _interface(v: Any) -> str | None:
 
 
 _CHECKS: dict[str, Any] = {
-    "learning_rate": lambda v: _schedule(v, "learning_rate"), "gamma": _number(0.0, 1.0, lo_open=True),
+    "learning_rate": _schedule, "gamma": _number(0.0, 1.0, lo_open=True),
     "gae_lambda": _number(0.0, 1.0), "tau": _number(0.0, 1.0, lo_open=True), "clip_range": _number(0.0, 1.0, True),
     "max_grad_norm": _number(0.0, math.inf, lo_open=True), "vf_coef": _number(0.0, math.inf),
     "action_noise_std": _number(0.0, math.inf), "ent_coef": _ent_coef, "normalize": _normalize,

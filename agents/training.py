@@ -185,9 +185,14 @@ def validation_scenarios(n: int) -> list[Scenario]:
     return [sample_scenario(s, training_spec()) for s in VALIDATION_SEEDS[:n]]
 
 
+def policy_kind(algo: str, residual: str | None) -> str:
+    """The policy's name stem: ``ppo``, or ``pid+ppo`` for a residual on ``pid``."""
+    return f"{residual}+{algo}" if residual else algo
+
+
 def _run_name(config: TrainConfig) -> str:
     scen = config.suite or Path(config.scenario).stem
-    kind = f"{config.residual}+{config.algo}" if config.residual else config.algo
+    kind = policy_kind(config.algo, config.residual)
     return f"{kind}_{config.agent}_{scen}_s{config.seed}_{time.strftime('%Y%m%d-%H%M%S')}"
 
 
@@ -376,7 +381,7 @@ def train(config: TrainConfig, report: Any = None) -> Path:
 
 def _run_label(meta: dict[str, Any]) -> str:
     """A run's label in learning-curve figures: algorithm, residual base and interface."""
-    kind = f"{meta['residual']}+{meta['algo']}" if meta.get("residual") else meta["algo"]
+    kind = policy_kind(meta["algo"], meta.get("residual"))
     it = Interface.from_mapping(meta.get("interface"))
     extra = [] if it.is_default else [it.observation, it.action, it.reward, *(["incremental"] * it.incremental)]
     return kind + (f" ({', '.join(extra)})" if extra else "")

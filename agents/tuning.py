@@ -22,7 +22,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from agents.training import TrainConfig, train
+from agents.training import TrainConfig, policy_kind, train
 from evaluation.io import atomic_write_text
 
 #: The objective's price of validation failures [rad/s per unit failure rate].
@@ -89,7 +89,7 @@ def tune(config: TrainConfig, n_trials: int, study_name: str | None = None) -> P
         raise ValueError(f"--tune needs at least 1 trial, got {n_trials}")
     if not config.eval_freq:
         raise ValueError("--tune scores trials on validation: --eval-freq must be > 0")
-    name = study_name or f"tune_{config.residual + '+' if config.residual else ''}{config.algo}_{config.agent}"
+    name = study_name or f"tune_{policy_kind(config.algo, config.residual)}_{config.agent}"
     folder = Path(config.out) / name
     folder.mkdir(parents=True, exist_ok=True)
     storage = JournalStorage(JournalFileBackend(str(folder / "journal.log")))
