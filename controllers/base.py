@@ -32,21 +32,27 @@ class ControlContext:
     """Torque that action 1.0 commands [N·m]."""
     nominal: PlantParams = dataclasses.field(default_factory=PlantParams.paper_nominal)
     """The only plant parameters a controller may know (Table 1, nominal column)."""
+    formation_offset: float = 0.1
+    """Formation task: d [m], where a follower's reference point is ahead of its axle (its sensor's point)."""
 
     def __post_init__(self) -> None:
         if not self.control_dt > 0:
             raise ValueError(f"control_dt must be positive, got {self.control_dt}")
         if not self.torque_limit > 0:
             raise ValueError(f"torque_limit must be positive, got {self.torque_limit}")
+        if not self.formation_offset > 0:
+            raise ValueError(f"formation_offset must be positive, got {self.formation_offset}")
 
     @classmethod
     def from_scenario(cls, scenario: Any, nominal: PlantParams | None = None) -> ControlContext:
-        """The context of a controller for ``scenario``: its control period and torque limit.
+        """The context of a controller for ``scenario``: its control period, torque limit and formation offset.
 
         The nominal plant is Table 1's unless given: a controller never sees the true parameters.
         """
+        formation = getattr(scenario, "formation", None)
         return cls(scenario.control_dt, scenario.torque_limit,
-                   nominal if nominal is not None else PlantParams.paper_nominal())
+                   nominal if nominal is not None else PlantParams.paper_nominal(),
+                   formation.offset if formation is not None else 0.1)
 
 
 @runtime_checkable
@@ -56,7 +62,9 @@ class Controller(Protocol):
     ``uses_ground_truth`` is True only for the oracle, which reads ``truth``
     (``(B, n, 20)``, named in :data:`envs.fields.TRUTH`); every other policy ignores it.
     ``estimate`` is the lumped uncertainty ω̇ − An·τ [rad/s²] the controller assumed for its last
-    action, ``(B, n, 2)``, or None when it forms no such estimate.
+    action, ``(B, n, 2)``, or None when it forms no such estimate.  A policy with a true attribute
+    ``observes_formation`` is given the formation task's whole observation ``(B, n, 17)``
+    (:attr:`envs.core.LeaderFollowerCore.observation`); every other policy the 8 wheel fields.
     """
 
     name: str

@@ -43,11 +43,13 @@ class Oracle(ControllerBase):
     Robots are taken as a chain in observation order (leader first): a follower tracks the true
     speed of the robot ahead with that robot's true acceleration b + Aτ + d as feed-forward
     (the env's filtered estimate lags), so the oracle is the upper bound for followers too.
+    With ``chain=0`` every robot tracks its observed reference instead (a follower's reference is
+    then a command, as under the formation law, not a measurement of the robot ahead).
     """
 
     name = "oracle"
     uses_ground_truth = True
-    defaults: dict[str, Any] = {"k": 20.0}
+    defaults: dict[str, Any] = {"k": 20.0, "chain": 1.0}
 
     def _control(self, omega: np.ndarray, ref: np.ndarray, ref_dot: np.ndarray, last_tau: np.ndarray,
                  truth: np.ndarray | None) -> np.ndarray:
@@ -62,7 +64,9 @@ class Oracle(ControllerBase):
         tau = np.empty_like(omega)
         r, r_dot = ref[:, 0], ref_dot[:, 0]
         for i in range(omega.shape[1]):
-            if i > 0:
+            if i > 0 and not self.opt("chain"):
+                r, r_dot = ref[:, i], ref_dot[:, i]
+            elif i > 0:
                 r = w[:, i - 1]
                 r_dot = b[:, i - 1] + d[:, i - 1] + np.einsum("bij,bj->bi", A[:, i - 1], tau[:, i - 1])
             accel = r_dot - b[:, i] - d[:, i] - k[:, i] * (w[:, i] - r)

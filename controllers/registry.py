@@ -8,8 +8,10 @@ Where names come from (all of them present whatever was imported first):
 * providers loaded on first use: this project's shipped RL models (:mod:`agents.catalog`) and
   every entry point of the group :data:`ENTRY_POINT_GROUP` that an installed package declares
   (``name = "pkg.module:ClassOrFactory"``, imported only when that policy is built);
-* specs resolved on demand (:func:`resolve`): ``ALGO:PATH`` (a trained model) and
-  ``package.module:Name`` (a controller class or factory in the user's own module).
+* specs resolved on demand (:func:`resolve`): ``ALGO:PATH`` (a trained model),
+  ``package.module:Name`` (a controller class or factory in the user's own module) and
+  ``formation:NAME`` (the l–ψ formation law of :mod:`controllers.formation` over the wheel controller
+  NAME, itself any of the above; one member per member of NAME).
 
 A factory is called as ``factory(context, **options)``; a class is a factory.  What it returns
 must satisfy :class:`controllers.base.Controller`.
@@ -171,6 +173,9 @@ def resolve(spec: str) -> str:
     from agents.algorithms import ALGORITHMS
 
     prefix, sep, rest = spec.partition(":")
+    if sep and prefix == FORMATION_PREFIX:
+        _register_formation(spec, rest)
+        return spec
     if sep and prefix in ALGORITHMS:
         from agents.catalog import register_path
 
@@ -182,6 +187,33 @@ def resolve(spec: str) -> str:
         raise ValueError(f"policy {spec!r}: expected ALGO:PATH (ALGO one of {', '.join(ALGORITHMS)}) or "
                          f"package.module:ClassName")
     raise ValueError(f"unknown policy {spec!r}; available: {', '.join(available())}")
+
+
+#: ``formation:NAME`` composes the l–ψ formation law with wheel controller NAME.
+FORMATION_PREFIX = "formation"
+
+
+def _register_formation(spec: str, wheel: str) -> None:
+    from controllers.formation import FormationController
+
+    if wheel.startswith(FORMATION_PREFIX + ":"):
+        raise ValueError(f"policy {spec!r}: the formation law goes over a wheel controller, not another formation law")
+    wheel = canonical(resolve(wheel))
+
+    def factory(name: str, inner: str) -> Callable[..., Controller]:
+        def build(context: ControlContext | None = None, **options: Any) -> Controller:
+            # The oracle's followers otherwise track the robot ahead's true speeds, not the law's command.
+            inner_options = {"chain": 0.0} if inner == "oracle" else {}
+            return FormationController(name, make(inner, context, **inner_options), context, **options)
+        return build
+
+    label = f"{kind(wheel)} under the l–ψ law"
+    parts = members(wheel)
+    names = [f"{FORMATION_PREFIX}:{m}" for m in parts] if parts != [wheel] else []
+    for name, part in zip(names, parts, strict=False):
+        if name not in _FACTORIES:
+            register(name, factory(name, part), kind=label, training=training_budget(wheel), member_of=spec)
+    register(spec, factory(spec, wheel), kind=label, training=training_budget(wheel), members=names)
 
 
 def _register_module_spec(spec: str) -> None:

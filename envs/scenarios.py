@@ -20,6 +20,18 @@ sensor noise and delay.  The schema (every key optional but ``name``; see ``data
     seed: 0                   # seed used when an env is reset without one
     spacing: 0.3              # m between consecutive robots at the start (extension)
     omega_max: 100.0          # rad/s; a wheel beyond it ends the episode as diverged (extension)
+    task: wheel_speed         # wheel_speed (the paper's: followers track the robot ahead's wheel speeds)
+                              # or formation (followers keep slots in the plane, see below)
+
+Formation task (``task: formation``): a ``formation`` section (schema in :mod:`envs.formation`;
+default ``{shape: wedge, spacing: 0.6}``) gives each follower a separation–bearing slot to a robot
+ahead of it and places it off that slot at the start; an event may carry ``formation: {shape, spacing}``
+or ``{slots}``, the formation of the agents it names during its window (a formation change)::
+
+    task: formation
+    formation: {shape: wedge, spacing: 0.6}
+    events:
+      - {start: 25.0, end: 45.0, agents: all, formation: {shape: column, spacing: 0.6}}
 
 Reference kinds: ``lissajous`` (amplitude, frequency, phase, center), ``circle`` (radius,
 angular_rate, phase, center), ``line`` (speed, heading, start) and ``constant`` (wheel_speeds
@@ -39,6 +51,7 @@ from typing import Any
 
 import numpy as np
 
+from envs.formation import Formation, FormationTask, formation_from_mapping, task_from_mapping
 from envs.params import PARAM_NAMES, PlantParams
 from envs.reference import min_speed
 from envs.reference_kinds import Lissajous, Reference, as_number, as_pair, reference_from_mapping
@@ -52,6 +65,9 @@ MIN_REFERENCE_SPEED = 0.02
 #: Most control steps one episode may have (about 28 h at 100 Hz): beyond it the reference check and an
 #: evaluation's logs no longer fit this project's memory budget.
 MAX_STEPS = 10_000_000
+
+#: What the followers do: track the robot ahead's wheel speeds (the paper's task) or keep formation slots.
+TASKS = ("wheel_speed", "formation")
 
 #: Agent groups an event may name instead of a list of agent names.
 AGENT_GROUPS = ("all", "leader", "followers")
@@ -89,6 +105,7 @@ class Event:
     ``params`` replace the true plant's primary parameters (absolute values, units of
     :class:`~envs.params.PlantParams`); ``disturbance`` adds wheel accelerations (right, left)
     [rad/s²].  ``agents`` is ``"all"``, ``"leader"``, ``"followers"`` or a tuple of agent names.
+    ``formation`` (formation task only) replaces the slots of the followers it acts on.
     """
 
     start: float
@@ -96,6 +113,7 @@ class Event:
     agents: str | tuple[str, ...] = "all"
     params: tuple[tuple[str, float], ...] = ()
     disturbance: tuple[float, float] = (0.0, 0.0)
+    formation: Formation | None = None
 
     def __post_init__(self) -> None:
         start, end = as_number("start", self.start), as_number("end", self.end)
@@ -123,12 +141,15 @@ class Event:
             params.append((name, value))
         object.__setattr__(self, "params", tuple(params))
         object.__setattr__(self, "disturbance", as_pair("disturbance (right, left) [rad/s²]", self.disturbance))
+        if self.formation is not None and not isinstance(self.formation, Formation):
+            raise ValueError(f"formation must be a Formation or None, got {self.formation!r}")
 
     @classmethod
-    def from_mapping(cls, spec: Any, where: str = "event") -> Event:
-        """Validate one event mapping of the schema."""
+    def from_mapping(cls, spec: Any, where: str = "event", followers: int = 0,
+                     agents: Sequence[str] = ()) -> Event:
+        """Validate one event mapping of the schema (``followers``/``agents``: the chain, for a formation)."""
         spec = _mapping(where, spec)
-        _refuse_unknown(where, spec, ["start", "end", "agents", "params", "disturbance"])
+        _refuse_unknown(where, spec, ["start", "end", "agents", "params", "disturbance", "formation"])
         for key in ("start", "end"):
             if key not in spec:
                 raise ValueError(f"{where} needs {key!r}")
@@ -136,21 +157,25 @@ class Event:
         _refuse_unknown(f"{where}.params", params, PARAM_NAMES)
         dist = _mapping(f"{where}.disturbance", spec.get("disturbance"))
         _refuse_unknown(f"{where}.disturbance", dist, ["right", "left"])
+        formation = (formation_from_mapping(spec["formation"], followers, agents, f"{where}.formation")
+                     if spec.get("formation") is not None else None)
         try:
             return cls(spec["start"], spec["end"], spec.get("agents", "all"), tuple(params.items()),
                        (as_number("disturbance.right", dist.get("right", 0.0)),
-                        as_number("disturbance.left", dist.get("left", 0.0))))
+                        as_number("disturbance.left", dist.get("left", 0.0))), formation)
         except ValueError as err:
             raise ValueError(f"{where}: {err}") from None
 
-    def as_dict(self) -> dict[str, Any]:
-        """The schema form."""
+    def as_dict(self, agents: Sequence[str] = ()) -> dict[str, Any]:
+        """The schema form (``agents``: the chain's names, for a formation's leaders)."""
         out: dict[str, Any] = {"start": self.start, "end": self.end,
                                "agents": self.agents if isinstance(self.agents, str) else list(self.agents)}
         if self.params:
             out["params"] = dict(self.params)
         if self.disturbance != (0.0, 0.0):
             out["disturbance"] = {"right": self.disturbance[0], "left": self.disturbance[1]}
+        if self.formation is not None:
+            out["formation"] = self.formation.as_dict(agents)
         return out
 
     def mask(self, agent_names: Sequence[str]) -> np.ndarray:
@@ -173,7 +198,8 @@ def agent_names(followers: int) -> list[str]:
 
 
 _SCENARIO_KEYS = ["name", "duration", "control_dt", "physics_dt", "torque_limit", "followers", "reference",
-                  "params", "events", "sensor_noise", "measurement_delay", "seed", "spacing", "omega_max"]
+                  "params", "events", "sensor_noise", "measurement_delay", "seed", "spacing", "omega_max", "task",
+                  "formation"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -194,6 +220,8 @@ class Scenario:
     seed: int = 0
     spacing: float = 0.3
     omega_max: float = 100.0
+    task: str = "wheel_speed"
+    formation: FormationTask | None = None
 
     def __post_init__(self) -> None:
         where = f"scenario {self.name!r}"
@@ -225,8 +253,31 @@ class Scenario:
             raise ValueError(f"{where}: sensor_noise must be >= 0, got {self.sensor_noise}")
         if not isinstance(self.params, PlantParams):
             raise ValueError(f"{where}: params must be PlantParams, got {type(self.params).__name__}")
+        self._check_task(where)
         self._check_events(where)
         self._check_reference(where)
+
+    def _check_task(self, where: str) -> None:
+        if self.task not in TASKS:
+            raise ValueError(f"{where}: task must be one of {', '.join(TASKS)}, got {self.task!r}")
+        if self.task == "wheel_speed":
+            if self.formation is not None or any(e.formation is not None for e in self.events):
+                raise ValueError(f"{where}: a formation section or formation event needs task: formation")
+            return
+        if self.followers < 1:
+            raise ValueError(f"{where}: task formation needs at least one follower")
+        formation = self.formation
+        if formation is None:
+            formation = task_from_mapping(None, self.followers, self.agents)
+        if not isinstance(formation, FormationTask):
+            raise ValueError(f"{where}: formation must be a FormationTask, got {formation!r}")
+        try:
+            object.__setattr__(self, "formation", formation.resized(self.followers))
+            events = tuple(dataclasses.replace(e, formation=e.formation.resized(self.followers))
+                           if isinstance(e, Event) and e.formation is not None else e for e in self.events)
+        except ValueError as err:
+            raise ValueError(f"{where}: {err}") from None
+        object.__setattr__(self, "events", events)
 
     def _check_events(self, where: str) -> None:
         if not isinstance(self.events, tuple):
@@ -271,7 +322,7 @@ class Scenario:
         if not isinstance(spec, Mapping):
             raise ValueError(f"a scenario must be a mapping, got {type(spec).__name__}")
         _refuse_unknown("scenario", spec, _SCENARIO_KEYS)
-        kw: dict[str, Any] = {k: v for k, v in spec.items() if k not in ("reference", "params", "events")}
+        kw: dict[str, Any] = {k: v for k, v in spec.items() if k not in ("reference", "params", "events", "formation")}
         name = kw.get("name", "unnamed")
         if not isinstance(name, str) or not name:
             raise ValueError(f"scenario name must be a non-empty string, got {name!r}")
@@ -292,7 +343,16 @@ class Scenario:
         events = spec.get("events") or []
         if not isinstance(events, Sequence) or isinstance(events, str):
             raise ValueError(f"{where}: events must be a list of mappings, got {events!r}")
-        kw["events"] = tuple(Event.from_mapping(e, f"{where}: events[{i}]") for i, e in enumerate(events))
+        followers = kw.get("followers", 1)
+        agents = agent_names(followers) if isinstance(followers, int) and followers >= 0 else []
+        kw["events"] = tuple(Event.from_mapping(e, f"{where}: events[{i}]", followers, agents)
+                             for i, e in enumerate(events))
+        if "task" in kw and not isinstance(kw["task"], str):
+            raise ValueError(f"{where}: task must be one of {', '.join(TASKS)}, got {kw['task']!r}")
+        if spec.get("formation") is not None:
+            if kw.get("task") != "formation":
+                raise ValueError(f"{where}: a formation section needs task: formation")
+            kw["formation"] = task_from_mapping(spec["formation"], followers, agents, f"{where}: formation")
         return cls(**kw)
 
     def as_dict(self) -> dict[str, Any]:
@@ -301,9 +361,12 @@ class Scenario:
             "name": self.name, "duration": self.duration, "control_dt": self.control_dt,
             "physics_dt": self.physics_dt, "torque_limit": self.torque_limit, "followers": self.followers,
             "reference": self.reference.as_dict(), "params": self.params.as_dict(),
-            "events": [e.as_dict() for e in self.events], "sensor_noise": self.sensor_noise,
+            "events": [e.as_dict(self.agents) for e in self.events], "sensor_noise": self.sensor_noise,
             "measurement_delay": self.measurement_delay, "seed": self.seed, "spacing": self.spacing,
             "omega_max": self.omega_max,
+            # The wheel-speed task writes no task keys: its schema form (and so its hash) is the first round's.
+            **({"task": self.task, "formation": self.formation.as_dict(self.agents)}
+               if self.formation is not None else {}),
         }
 
     def replace(self, **changes: Any) -> Scenario:

@@ -15,6 +15,8 @@ scenarios of different durations, each logged up to its own end.  Logged arrays 
 ``lumped``   the true mean lumped uncertainty over that step [rad/s²]
 ``pose``     (x, y, θ) ``(T + 1, B, N, 3)``
 ``identifier`` the policy's identifier state at each entry (the RHONN's x̂ ≈ ω) [rad/s], NaN if none
+``formation`` (formation task only, else None) ``(T + 1, B, N, 4)``: the true separation error l − l_d [m],
+             bearing error ψ − ψ_d wrapped [rad] and slot error q_i − s_i (x, y) [m] (zeros for the leader)
 
 ``failed`` (B,) marks episodes that diverged (or whose policy raised), with ``reason`` (B,)
 and ``valid_steps`` (B,): entries past an episode's end or failure are NaN.
@@ -31,11 +33,14 @@ import numpy as np
 from controllers.base import Controller
 from envs.core import LeaderFollowerCore
 from envs.fields import CONFIG, OBS, TRUTH
+from envs.formation import wrap
 from envs.scenarios import Scenario
 
 _PAIRS = ("omega", "target", "ref", "curve", "tau", "estimate", "lumped", "identifier")
 #: float32 values logged per robot and control step: the (R, L) pairs above and the pose (x, y, θ).
 LOGGED_FLOATS_PER_ROBOT = 2 * len(_PAIRS) + 3
+#: More float32 values per robot and step for the formation task (``formation``).
+FORMATION_FLOATS_PER_ROBOT = 4
 
 
 @dataclasses.dataclass
@@ -58,6 +63,7 @@ class Trajectory:
     failed: np.ndarray
     reason: list[str]
     valid_steps: np.ndarray
+    formation: np.ndarray | None = None
 
 
 class _Log:
@@ -68,6 +74,7 @@ class _Log:
         T, B, N = int(core.num_steps.max()), core.num_envs, core.num_robots
         self.arrays = {k: np.full((T + 1, B, N, 2), np.nan, np.float32) for k in _PAIRS}
         self.pose = np.full((T + 1, B, N, 3), np.nan, np.float32)
+        self.formation = np.full((T + 1, B, N, 4), np.nan, np.float32) if core.formation else None
         self.failed = np.zeros(B, dtype=bool)
         self.reason = [""] * B
         self.valid = np.zeros(B, dtype=np.int64)
@@ -81,6 +88,10 @@ class _Log:
         log["curve"][k, live] = truth[:, :1, TRUTH.curve]  # the chain's reference, as the leader tracks it
         log["ref"][k, live] = self.core.obs[live][..., OBS.ref]
         self.pose[k, live] = truth[..., TRUTH.pose]
+        if self.formation is not None:
+            f = self.core.formation_truth[live]
+            self.formation[k, live] = np.stack([f[..., 0] - f[..., 3], wrap(f[..., 1] - f[..., 4]), f[..., 5],
+                                                f[..., 6]], axis=-1)
         if k > 0:
             log["lumped"][k, live] = truth[..., TRUTH.lumped]
 
@@ -103,7 +114,8 @@ class _Log:
         log, T = self.arrays, self.pose.shape[0] - 1
         return Trajectory(scenarios, seeds, list(self.core.agents), np.arange(T + 1) * self.core.control_dt,
                           log["omega"], log["target"], log["ref"], log["curve"], log["tau"], log["estimate"],
-                          log["lumped"], self.pose, log["identifier"], self.failed, self.reason, self.valid)
+                          log["lumped"], self.pose, log["identifier"], self.failed, self.reason, self.valid,
+                          self.formation)
 
 
 def _act(policy: Controller, core: LeaderFollowerCore, log: _Log, k: int, live: np.ndarray) -> np.ndarray | None:
@@ -111,7 +123,8 @@ def _act(policy: Controller, core: LeaderFollowerCore, log: _Log, k: int, live: 
     t = k * core.control_dt
     try:
         with np.errstate(all="ignore"):  # a policy blowing up is caught below as a failure, not a warning
-            action = np.asarray(policy.act(core.obs, core.truth if policy.uses_ground_truth else None), dtype=float)
+            obs = core.observation if getattr(policy, "observes_formation", False) else core.obs
+            action = np.asarray(policy.act(obs, core.truth if policy.uses_ground_truth else None), dtype=float)
     except Exception as err:  # noqa: BLE001 - a policy's crash is scored as its failure
         log.fail(live, f"policy raised at t = {t:.2f} s: {type(err).__name__}: {err}")
         return None

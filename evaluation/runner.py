@@ -109,9 +109,10 @@ def fingerprint(policy: Any) -> str:
 
 def trajectory_bytes(scenario: Any) -> int:
     """Bytes :func:`evaluation.rollout.rollout` logs for one episode of ``scenario``."""
-    from evaluation.rollout import LOGGED_FLOATS_PER_ROBOT
+    from evaluation.rollout import FORMATION_FLOATS_PER_ROBOT, LOGGED_FLOATS_PER_ROBOT
 
-    return (scenario.num_steps + 1) * (scenario.followers + 1) * LOGGED_FLOATS_PER_ROBOT * 4
+    floats = LOGGED_FLOATS_PER_ROBOT + (FORMATION_FLOATS_PER_ROBOT if scenario.task == "formation" else 0)
+    return (scenario.num_steps + 1) * (scenario.followers + 1) * floats * 4
 
 
 def load_records(path: Path) -> list[dict[str, Any]]:
@@ -175,12 +176,14 @@ def _cells(suite: Suite, seeds: int) -> list[_Cell]:
 def _batches(cells: list[_Cell], chunk: int) -> list[list[_Cell]]:
     """Cells in batches of at most ``chunk`` episodes whose logs fit :data:`MEMORY_BUDGET`.
 
-    Grouped first by what a controller is built for: control period, torque limit, chain length.
+    Grouped first by what a controller is built for: control period, torque limit, chain length, task
+    and formation offset.
     """
-    groups: dict[tuple[float, float, int], list[_Cell]] = {}
+    groups: dict[tuple[Any, ...], list[_Cell]] = {}
     for c in cells:
         s = c.entry.scenario
-        groups.setdefault((s.control_dt, s.torque_limit, s.followers), []).append(c)
+        offset = s.formation.offset if s.formation is not None else None
+        groups.setdefault((s.control_dt, s.torque_limit, s.followers, s.task, offset), []).append(c)
     out: list[list[_Cell]] = []
     for group in groups.values():
         batch: list[_Cell] = []

@@ -13,12 +13,16 @@ from typing import Any
 
 import numpy as np
 
+from evaluation import formation_metrics as fm
 from evaluation import metrics as m
 from evaluation.rollout import Trajectory
 
 PRIMARY_SCORE = "score"
 PRIMARY_SCORE_TEXT = ("mean tracking RMSE [rad/s] over all robots and both wheels, each robot against its target "
                       "(reference for the leader, robot ahead for followers); lower is better")
+#: The primary score of a formation-task episode (``task: formation``).
+FORMATION_SCORE_TEXT = ("mean slot position error [m] over the followers (RMS of ‖q_i − s_i‖ after the first 5 s, "
+                        "less the 5 s after each formation change); lower is better")
 
 #: After an event ends, recovery is measured over this long [s] (or until the next event or the end).
 RELEASE_WINDOW = 5.0
@@ -78,11 +82,56 @@ def episode_metrics(traj: Trajectory, b: int) -> dict[str, Any]:
                 else [float("nan")] * 2,
             }
         events.append({"index": j, "start": ev.start, "end": ev.end, "agents": per_agent})
+    score = float("nan") if failed else float(np.mean(rmse_all))
+    stability = _pair(m.string_stability(norms))
+    if traj.formation is not None:
+        score, stability = _formation(traj, b, agents, events)
+        score = float("nan") if failed else score
     return {
         "failed": failed,
         "reason": traj.reason[b],
-        PRIMARY_SCORE: float("nan") if failed else float(np.mean(rmse_all)),
-        "string_stability": _pair(m.string_stability(norms)),
+        PRIMARY_SCORE: score,
+        "string_stability": stability,
         "agents": agents,
         "events": events,
     }
+
+
+def _formation(traj: Trajectory, b: int, agents: dict[str, Any], events: list[dict[str, Any]]) -> tuple[float, list[float]]:
+    """Add the formation metrics (:mod:`evaluation.formation_metrics`) to ``agents`` and ``events``.
+
+    Returns the episode's score (mean ``formation_rmse`` over the followers [m]) and the
+    string-stability ratios of the followers' slot-error norms along the chain.
+    """
+    assert traj.formation is not None
+    scenario = traj.scenarios[b]
+    time, end = traj.time, scenario.duration + 0.5 * scenario.control_dt
+    err = traj.formation[:, b].astype(float)
+    changes = [t for e in scenario.events if e.formation is not None for t in (e.start, e.end)]
+    scored = fm.scored_mask(time, end, changes)
+    slot = fm.slot_distance(err)
+    pairs = fm.pair_distances(traj.pose[:, b])
+    n = len(traj.agents)
+    first, second = np.triu_indices(n, k=1)
+    radius = float(scenario.params.L)
+    for i, name in enumerate(traj.agents):
+        mine = (first == i) | (second == i)
+        rec = agents[name]
+        rec["min_distance"] = float(np.nanmin(pairs[:, mine])) if np.isfinite(pairs[:, mine]).any() else float("nan")
+        rec["collisions"] = fm.collisions(pairs[:, mine], radius)
+        if i == 0:
+            continue
+        rec["formation_rmse"] = float(m.rmse(slot[:, i], scored))
+        rec["separation_rmse"] = float(m.rmse(err[:, i, 0], scored))
+        rec["bearing_rmse"] = float(m.rmse(err[:, i, 1], scored))
+        rec["peak_slot_error"] = float(m.peak_error(slot[:, i], scored))
+    for ev, event in zip(events, scenario.events, strict=True):
+        nxt = min([e.start for e in scenario.events if e.start >= event.end] + [event.end + RELEASE_WINDOW, end])
+        start = fm.settling_time(err, time, event.start, min(event.end, end))
+        release = fm.settling_time(err, time, event.end, nxt) if event.end < end else np.full(n, np.nan)
+        for i, name in enumerate(traj.agents[1:], start=1):
+            ev["agents"][name]["formation_settling_time"] = float(start[i])
+            ev["agents"][name]["formation_release_settling_time"] = float(release[i])
+    per_follower = np.array([agents[a]["formation_rmse"] for a in traj.agents[1:]])
+    norms = np.sqrt(np.nansum(slot[scored, 1:] ** 2, axis=0))
+    return float(np.mean(per_follower)), _pair(m.string_stability(norms))
