@@ -30,8 +30,12 @@ needs it anyway) and the Lissajous' |ω_j| ≤ 1.5 rad/s.
 
 Gains.  k_l = k_ψ = 1 s⁻¹: a decade below the wheel loops it commands (20–50 s⁻¹), so the cascade
 separates, and 50 times slower than the 2-step measurement delay the scenarios use.  Wheel
-references are clipped to ±``max_wheel_speed`` (20 rad/s, twice the Lissajous' fastest wheel) so a
-large start or formation-change error cannot command the 100 rad/s bound.
+references are scaled down together (the curvature kept) so that neither exceeds ``max_wheel_speed``
+(20 rad/s, twice the Lissajous' fastest wheel): a large start or formation-change error cannot
+command the 100 rad/s bound.  Where the slot itself moves faster than that allows (a follower far
+out on a formation turning with a tight-turning leader, or the tail of a long column, whose leader
+frames swing more with every robot: the whip of nearest-neighbour l–ψ chains) the follower falls
+behind; the formation suite measures where.
 """
 
 from __future__ import annotations
@@ -128,8 +132,10 @@ class FormationController:
         nominal = self.context.nominal
         v, w = separation_bearing_law(obs[:, 1:, OBS.size:], self.context.formation_offset,
                                       self.options["k_separation"], self.options["k_bearing"])
-        limit = self.options["max_wheel_speed"]
-        return np.clip(wheel_speeds(v, w, float(nominal.R), float(nominal.L)), -limit, limit)
+        wheels = wheel_speeds(v, w, float(nominal.R), float(nominal.L))
+        # Both wheels scaled by one factor: the commanded path curvature is kept, only the speed drops.
+        peak = np.max(np.abs(wheels), axis=-1, keepdims=True)
+        return wheels * np.minimum(1.0, self.options["max_wheel_speed"] / np.maximum(peak, 1e-12))
 
     def act(self, obs: np.ndarray, truth: np.ndarray | None = None) -> np.ndarray:
         """Normalized actions ``(B, n, 2)`` of the wheel controller tracking the law's references."""

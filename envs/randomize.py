@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 
+from envs.formation import SHAPES, Formation, FormationTask
 from envs.params import PlantParams
 from envs.reference import wheel_reference
 from envs.reference_kinds import Reference, reference_from_mapping
@@ -56,6 +58,14 @@ class RandomScenarioSpec:
     """References whose wheel speeds exceed this [rad/s] are redrawn."""
     measurement_delay: tuple[int, int] = (0, 0)
     """Measurement delay [control steps], inclusive range."""
+    formation: bool = False
+    """Draw formation-task scenarios (the shape, spacing, sensor noise and a formation change below)."""
+    spacing: tuple[float, float] = (0.4, 0.8)
+    """Formation separation [m]."""
+    formation_change: float = 0.5
+    """Probability of one formation change (another shape on a window of ``window``)."""
+    relative_noise: tuple[float, float] = (0.0, 0.01)
+    """Std of the measured separation [m]; the bearing's is this × 100 in degrees (0–1°)."""
 
 
 def _reference(rng: np.random.Generator) -> Reference:
@@ -120,17 +130,44 @@ def sample_scenario(seed: int, spec: RandomScenarioSpec | None = None) -> Scenar
         wheel = rng.choice(["right", "left", "both"])
         dist = (amp if wheel != "left" else 0.0, amp if wheel != "right" else 0.0)
         events.append(Event(start, end, who(), (), dist))
-    events.sort(key=lambda e: e.start)
     noise = float(rng.uniform(*spec.sensor_noise))
     delay = int(rng.integers(spec.measurement_delay[0], spec.measurement_delay[1] + 1))
+    formation = {}
+    if spec.formation:
+        formation, change = _formation(rng, spec, base)
+        events += change
+    events.sort(key=lambda e: e.start)
     return base.replace(name=f"random-{seed}", reference=ref, params=params, events=tuple(events),
-                        sensor_noise=noise, measurement_delay=delay, seed=int(seed))
+                        sensor_noise=noise, measurement_delay=delay, seed=int(seed), **formation)
+
+
+def _formation(rng: np.random.Generator, spec: RandomScenarioSpec, base: Scenario) -> tuple[dict[str, Any], list[Event]]:
+    """The formation-task fields of a randomized scenario and its formation change (if any)."""
+    shape = str(rng.choice(SHAPES))
+    spacing = round(float(rng.uniform(*spec.spacing)), 3)
+    std = float(rng.uniform(*spec.relative_noise))
+    task = FormationTask(Formation.shape(shape, spacing, base.followers), noise=(std, 100.0 * std))
+    events = []
+    if rng.uniform() < spec.formation_change:
+        other = str(rng.choice([s for s in SHAPES if s != shape]))
+        length = rng.uniform(*spec.window)
+        start = round(float(rng.uniform(5.0, max(5.0, base.duration - length))), 2)
+        events.append(Event(start, round(min(base.duration, start + length), 2), "all",
+                            formation=Formation.shape(other, spacing, base.followers)))
+    return {"task": "formation", "formation": task}, events
 
 
 #: The family of several-perturbations-at-once scenarios: the heldout suite draws it from
 #: HELDOUT_SEEDS, training (domain randomization) and validation from their own seeds.
 PERTURBATION_FAMILY = RandomScenarioSpec(param_events=(1, 2), disturbance_events=(1, 2), sensor_noise=(0.0, 0.05),
                                          measurement_delay=(0, 2))
+
+
+#: The formation task's family: two followers, the perturbations of PERTURBATION_FAMILY, a random shape,
+#: spacing, relative-measurement noise and (half the time) a formation change.
+FORMATION_FAMILY = RandomScenarioSpec(base=paper_scenario().replace(events=(), followers=2), param_events=(0, 2),
+                                      disturbance_events=(0, 2), sensor_noise=(0.0, 0.05), measurement_delay=(0, 2),
+                                      formation=True)
 
 
 class RandomScenarios:

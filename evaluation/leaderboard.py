@@ -10,11 +10,14 @@ from typing import Any
 import numpy as np
 
 from evaluation.aggregate import rank, summarize
-from evaluation.scoring import PRIMARY_SCORE_TEXT
+from evaluation.scoring import FORMATION_SCORE_TEXT, PRIMARY_SCORE_TEXT
 
 COLUMNS = ("rank", "policy", "kind", "iqm", "iqm_ci", "seed_iqm", "mean", "mean_ci", "failure_rate", "episodes",
-           "leader_rmse",
-           "follower_rmse", "peak_error", "control_energy", "torque_variation", "estimate_rmse", "training")
+           "leader_rmse", "follower_rmse", "separation_rmse", "bearing_rmse", "min_distance", "collisions",
+           "peak_error", "control_energy", "torque_variation", "estimate_rmse", "training")
+
+#: Columns of the formation task only (mean over followers and episodes; min_distance the least, collisions the sum).
+FORMATION_COLUMNS = ("separation_rmse", "bearing_rmse", "min_distance", "collisions")
 
 
 def _nanmean(values: list[float]) -> float:
@@ -29,15 +32,20 @@ def table(records: list[dict[str, Any]], suite: str, kinds: dict[str, str] | Non
     kinds, training = kinds or {}, training or {}
     episodes: dict[str, dict[tuple[str, int, str], dict[str, Any]]] = defaultdict(dict)
     per_agent: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+    formation = False
     for r in records:
         if r["suite"] != suite:
             continue
         episodes[r["policy"]][(r["scenario_hash"], r["seed"], r.get("member", r["policy"]))] = r
+        formation |= r.get("task") == "formation"
         if r["failed"]:
             continue
         acc = per_agent[r["policy"]]
         role = "leader" if r["agent"] == "leader" else "follower"
         acc[f"{role}_rmse"].append(r["metrics"]["rmse_mean"])
+        for key in FORMATION_COLUMNS:
+            if key in r["metrics"]:
+                acc[key].append(r["metrics"][key])
         acc["peak_error"].append(max(r["metrics"]["peak_error"]))
         acc["control_energy"].append(r["metrics"]["control_energy"])
         acc["torque_variation"].append(sum(r["metrics"]["torque_variation"]))
@@ -55,8 +63,19 @@ def table(records: list[dict[str, Any]], suite: str, kinds: dict[str, str] | Non
                      "failure_rate": s["failure_rate"], "episodes": s["episodes"],
                      **{k: _nanmean(acc[k]) for k in ("leader_rmse", "follower_rmse", "peak_error", "control_energy",
                                                       "torque_variation", "estimate_rmse")},
+                     **_formation_columns(acc, formation), "task": "formation" if formation else "wheel_speed",
                      "training": training.get(policy, "")})
     return rows
+
+
+def _formation_columns(acc: dict[str, list[float]], formation: bool) -> dict[str, Any]:
+    """The formation columns of a row ('' outside the formation task; follower wheel RMSE blanked inside it)."""
+    if not formation:
+        return dict.fromkeys(FORMATION_COLUMNS, "")
+    distances = [d for d in acc["min_distance"] if np.isfinite(d)]
+    return {"follower_rmse": "", "separation_rmse": _nanmean(acc["separation_rmse"]),
+            "bearing_rmse": _nanmean(acc["bearing_rmse"]), "min_distance": min(distances, default=float("nan")),
+            "collisions": int(sum(acc["collisions"]) / 2)}
 
 
 def _spread(summary: dict[str, Any]) -> str:
@@ -90,12 +109,27 @@ HEADERS = {"rank": "#", "policy": "policy", "kind": "kind", "iqm": "score IQM", 
            "mean": "score mean", "mean_ci": "95 % CI", "failure_rate": "failed", "episodes": "episodes",
            "leader_rmse": "leader RMSE", "follower_rmse": "follower RMSE", "peak_error": "peak |e|",
            "control_energy": "∫τᵀτ dt", "torque_variation": "TV(τ)", "estimate_rmse": "b̂ RMSE",
-           "training": "training budget"}
+           "separation_rmse": "l RMSE", "bearing_rmse": "ψ RMSE", "min_distance": "min distance",
+           "collisions": "collisions", "training": "training budget"}
 UNITS = ("Scores and RMSE in rad/s, peak |e| in rad/s (after the first second), ∫τᵀτ dt in N²·m²·s, "
          "TV(τ) (total variation of the torque, chattering) in N·m, b̂ RMSE (estimate of the lumped "
          "uncertainty against the truth) in rad/s².  * the oracle reads ground truth: a bound, not a competitor.  "
          "A learned policy trained with several seeds is scored over seeds × episodes; its CIs resample the "
          "seeds, then the episodes (two-level bootstrap).")
+FORMATION_UNITS = ("Scores, l RMSE (separation error) and min distance (closest two robots' axle centres) in m, "
+                   "ψ RMSE (bearing error) in rad, over the followers and the scored samples of formation_rmse; "
+                   "collisions: entries into contact (centres closer than ℓ = 2L) summed over the pairs of robots "
+                   "and the episodes; leader RMSE in rad/s; "
+                   "the other columns as in the wheel-speed tables.  * the oracle reads ground truth.")
+
+
+def score_text(rows: list[dict[str, Any]]) -> str:
+    """The primary score of a table's rows: slot error for the formation task, wheel tracking RMSE otherwise."""
+    return FORMATION_SCORE_TEXT if rows and rows[0].get("task") == "formation" else PRIMARY_SCORE_TEXT
+
+
+def _units(rows: list[dict[str, Any]]) -> str:
+    return FORMATION_UNITS if rows and rows[0].get("task") == "formation" else UNITS
 
 
 def _columns(rows: list[dict[str, Any]]) -> list[str]:
@@ -108,19 +142,19 @@ def _columns(rows: list[dict[str, Any]]) -> list[str]:
 def markdown(rows: list[dict[str, Any]], suite: str, provenance: str = "") -> str:
     """The table as Markdown with the primary score stated in its header (and where it came from)."""
     cols = _columns(rows)
-    lines = [f"**{suite}** — primary score: {PRIMARY_SCORE_TEXT}." + (f" {provenance}" if provenance else ""), "",
+    lines = [f"**{suite}** — primary score: {score_text(rows)}." + (f" {provenance}" if provenance else ""), "",
              "| " + " | ".join(HEADERS[c].replace("|", "\\|") for c in cols) + " |", "|" + "---|" * len(cols)]
     for r in rows:
         name = r["policy"] + ("*" if r["policy"] == "oracle" else "")
         lines.append("| " + " | ".join(name if c == "policy" else _fmt(r[c], c) for c in cols) + " |")
-    lines += ["", UNITS, ""]
+    lines += ["", _units(rows), ""]
     return "\n".join(lines)
 
 
 def csv_text(rows: list[dict[str, Any]], suite: str) -> str:
     """The table as CSV, one row per policy, CIs split into low/high columns."""
     buf = io.StringIO()
-    fields = ["suite"] + [c for c in COLUMNS if not c.endswith("_ci")] + ["iqm_ci_low", "iqm_ci_high",
+    fields = ["suite", "task"] + [c for c in COLUMNS if not c.endswith("_ci")] + ["iqm_ci_low", "iqm_ci_high",
                                                                           "mean_ci_low", "mean_ci_high"]
     writer = csv.DictWriter(buf, fieldnames=fields)
     writer.writeheader()
@@ -138,7 +172,7 @@ def rich_table(rows: list[dict[str, Any]], suite: str) -> Any:
     from rich.table import Table
 
     cols = _columns(rows)
-    t = Table(title=escape(f"{suite}: primary score = {PRIMARY_SCORE_TEXT}"), caption=escape(UNITS),
+    t = Table(title=escape(f"{suite}: primary score = {score_text(rows)}"), caption=escape(_units(rows)),
               title_justify="left")
     for c in cols:
         t.add_column(HEADERS[c], justify="left" if c in ("policy", "kind", "training") else "right")

@@ -138,7 +138,7 @@ def _records_for(traj: Any, b: int, policy: str, member: str, version: str, suit
     for name, agent in ep["agents"].items():
         out.append({
             "policy": policy, "member": member, "kind": kind(policy), "suite": suite.name,
-            "suite_version": suite.version,
+            "suite_version": suite.version, "task": entry.scenario.task,
             "scenario": entry.scenario.name, "scenario_hash": digest, "dimension": entry.dimension,
             "value": entry.value, "seed": seed, "agent": name, "code_version": CODE_VERSION,
             "policy_fingerprint": version, "failed": ep["failed"], "reason": ep["reason"],

@@ -9,6 +9,14 @@
                     (:data:`envs.randomize.HELDOUT_SEEDS`), each with one or two parameter events
                     and one or two disturbance events at once, noise, delay up to 2 steps, and
                     Lissajous or circle references other than the paper's.
+``formation``   v1  the formation task (``task: formation``) on a grid: 3 shapes (column, wedge, line;
+                    0.6 m) × 2 references (the paper's Lissajous, a 1 m circle at 0.2 m/s) × 3 event sets
+                    (none; the paper's mass and disturbance events; a formation change on [25, 45) s,
+                    to a column, or to a wedge from a column) × 1, 2 and 4 followers: 54 scenarios.
+``formation-heldout`` v1  40 randomized formation scenarios (:data:`envs.randomize.FORMATION_FAMILY`)
+                    from held-out seeds: two followers, random shape and spacing, parameter and
+                    disturbance events, wheel and relative-measurement noise, delay up to 2 steps,
+                    half of them with a formation change.
 """
 
 from __future__ import annotations
@@ -16,7 +24,9 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 
-from envs.randomize import HELDOUT_SEEDS, PERTURBATION_FAMILY, sample_scenario
+from envs.formation import SHAPES, Formation, FormationTask
+from envs.randomize import FORMATION_FAMILY, HELDOUT_SEEDS, PERTURBATION_FAMILY, sample_scenario
+from envs.reference_kinds import reference_from_mapping
 from envs.scenarios import Event, Scenario, load_scenario
 
 
@@ -100,7 +110,45 @@ def _heldout() -> Suite:
                                "at once", entries)
 
 
-_SUITES: dict[str, Callable[[], Suite]] = {"paper": _paper, "robustness": _robustness, "heldout": _heldout}
+FORMATION_SPACING = 0.6
+FORMATION_FOLLOWERS = (1, 2, 4)
+FORMATION_HELDOUT_SIZE = 40
+
+
+def _formation_events(kind: str, shape: str, followers: int) -> tuple[Event, ...]:
+    if kind == "none":
+        return ()
+    if kind == "paper":
+        return load_scenario("paper").events
+    other = "wedge" if shape == "column" else "column"
+    return (Event(25.0, 45.0, "all", formation=Formation.shape(other, FORMATION_SPACING, followers)),)
+
+
+def _formation() -> Suite:
+    paper = load_scenario("formation")
+    references = {"lissajous": paper.reference,
+                  "circle": reference_from_mapping({"kind": "circle", "radius": 1.0, "angular_rate": 0.2})}
+    entries = []
+    for followers in FORMATION_FOLLOWERS:
+        for shape in SHAPES:
+            task = FormationTask(Formation.shape(shape, FORMATION_SPACING, followers))
+            for ref_name, ref in references.items():
+                for events in ("none", "paper", "change"):
+                    name = f"formation/{shape}-{ref_name}-{events}-{followers}f"
+                    entries.append(SuiteEntry(paper.replace(name=name, followers=followers, reference=ref,
+                                                            formation=task, events=_formation_events(events, shape, followers))))
+    return Suite("formation", 1, "the formation task: shapes × references × events × 1, 2, 4 followers", tuple(entries))
+
+
+def _formation_heldout() -> Suite:
+    entries = tuple(SuiteEntry(sample_scenario(s, FORMATION_FAMILY).replace(name=f"formation-heldout-{s}"))
+                    for s in HELDOUT_SEEDS[:FORMATION_HELDOUT_SIZE])
+    return Suite("formation-heldout", 1, f"{FORMATION_HELDOUT_SIZE} randomized formation scenarios from held-out seeds",
+                 entries)
+
+
+_SUITES: dict[str, Callable[[], Suite]] = {"paper": _paper, "robustness": _robustness, "heldout": _heldout,
+                                           "formation": _formation, "formation-heldout": _formation_heldout}
 
 
 def available_suites() -> list[str]:
