@@ -18,7 +18,7 @@ import numpy as np
 import controllers
 from agents.residual import residual_action
 from agents.vec_env import controlled_robots
-from controllers.base import ControlContext, Controller
+from controllers.base import ControlContext, Controller, observation_for
 from envs.interface import AgentInterface, Interface
 
 
@@ -34,6 +34,8 @@ class SB3Policy:
         driver: controller of the other robots; residual: base controller (or None);
         residual_scale: β of the residual; context: control period and torque limit.
         interface: the observation and action options the model was trained with.
+        task: ``wheel_speed`` or ``formation``, the task it was trained for (a formation model is given
+            the formation task's whole observation, and passes its drivers what each observes).
     """
 
     uses_ground_truth = False
@@ -42,8 +44,11 @@ class SB3Policy:
 
     def __init__(self, name: str, model: Any, normalizer: Any, agent: str, driver: str | None, residual: str | None,
                  residual_scale: float,
-                 context: ControlContext | None = None, interface: Interface | None = None) -> None:
+                 context: ControlContext | None = None, interface: Interface | None = None,
+                 task: str = "wheel_speed") -> None:
         self.name = name
+        self.task = task
+        self.observes_formation = task == "formation"
         self.model = model
         self.normalizer = normalizer
         self.agent = agent
@@ -94,12 +99,12 @@ class SB3Policy:
         robots = controlled_robots(self.agent, n)
         full = np.zeros((B, n, 2))
         if self.driver is not None and len(robots) < n:
-            full = np.asarray(self.driver.act(obs), dtype=float).copy()
+            full = np.asarray(self.driver.act(observation_for(self.driver, obs)), dtype=float).copy()
         features, starts = self._features(obs, robots)
         rows = features[:, robots]
         base = None
         if self.base is not None:
-            base = np.asarray(self.base.act(obs), dtype=float)
+            base = np.asarray(self.base.act(observation_for(self.base, obs)), dtype=float)
             rows = np.concatenate([rows, base[:, robots].astype(np.float32)], axis=-1)
             self.estimate = getattr(self.base, "estimate", None)
         flat = self.normalize(rows.reshape(B * len(robots), -1))

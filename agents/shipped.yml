@@ -19,3 +19,25 @@ pid+ppo:
   timesteps: 1500000
   eval_episodes: 16
   interface: {observation: tracking, action: accel, reward: log}
+# The formation task (scenarios with task: formation, the formation-heldout family's training seeds): the
+# followers learn, the leader is driven by PID.  A residual on the l–ψ law over PID, and a policy that
+# learns formation keeping from the formation observation to wheel accelerations (its horizon is the
+# formation's, not the wheels': γ = 0.995, 2 s).
+formation-pid+ppo:
+  algo: ppo
+  task: formation
+  agent: follower
+  driver: pid
+  residual: formation:pid
+  timesteps: 1500000
+  eval_episodes: 16
+  interface: {observation: tracking, action: accel, reward: log}
+formation-ppo:
+  algo: ppo
+  task: formation
+  agent: follower
+  driver: pid
+  timesteps: 1500000
+  eval_episodes: 16
+  hyperparams: {learning_rate: lin_3e-4, gamma: 0.995}
+  interface: {observation: tracking, action: accel, reward: log}

@@ -28,7 +28,7 @@ from evaluation.cli_args import OneLineParser, nonnegative_int, positive_float, 
 
 #: Flags whose value, when given, becomes a TrainConfig field of the same name.
 _FIELDS = ("algo", "agent", "residual", "residual_scale", "driver", "scenario", "suite", "timesteps", "seed",
-           "n_envs", "out", "name", "eval_freq", "eval_episodes", "checkpoint_freq")
+           "n_envs", "out", "name", "eval_freq", "eval_episodes", "checkpoint_freq", "task")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -41,6 +41,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--residual-scale", type=positive_float, help="largest correction, normalized units (0.05)")
     p.add_argument("--driver", help="controller of the robots that do not learn (neurorobust)")
     p.add_argument("--scenario", help="'random' (default), a built-in name or a file")
+    p.add_argument("--task", choices=["wheel_speed", "formation"],
+                   help="wheel_speed (default) or formation: the randomized family and validation scenarios")
     p.add_argument("--suite", help="train on a suite (not heldout)")
     p.add_argument("--timesteps", type=positive_int)
     p.add_argument("--seed", type=nonnegative_int, help="default 0")

@@ -47,10 +47,12 @@ from agents.runs import (
 )
 from agents.vec_env import AGENT_MODES, AgentVecEnv
 from envs.interface import Interface
-from envs.randomize import PERTURBATION_FAMILY, VALIDATION_SEEDS, RandomScenarios, RandomScenarioSpec, sample_scenario
-from envs.scenarios import Scenario, load_scenario, paper_scenario
+from envs.randomize import (FORMATION_FAMILY, PERTURBATION_FAMILY, VALIDATION_SEEDS, RandomScenarios,
+                            RandomScenarioSpec, sample_scenario)
+from envs.scenarios import TASKS, Scenario, load_scenario, paper_scenario
 from evaluation.io import provenance
 
+FORMATION_TRAIN_DURATION = 30.0  # s: formation-task training episodes (25 s scored after the 5 s start)
 TRAIN_DURATION = 20.0  # s: randomized training episodes (events inside), shorter than the paper's 60 s, so
 # that a batch of episodes sees many scenarios; the reference, plant and perturbation ranges are the heldout family's
 
@@ -101,11 +103,13 @@ class TrainConfig:
     """Write TensorBoard logs."""
     command: str = ""
     """The command line that started the run (recorded)."""
+    task: str = "wheel_speed"
+    """``wheel_speed`` (the paper's) or ``formation``: the randomized family and validation scenarios of that task."""
 
 
 #: The fields that define a run: recorded in meta.json, taken from it on resume, never changed by it.
 DEFINING = ("algo", "agent", "residual", "residual_scale", "driver", "scenario", "suite", "timesteps", "seed",
-            "n_envs", "hyperparams", "interface", "eval_freq", "eval_episodes", "checkpoint_freq")
+            "n_envs", "hyperparams", "interface", "eval_freq", "eval_episodes", "checkpoint_freq", "task")
 
 #: A residual's kept model must beat the one it replaces (first: its base) by this fraction on validation.
 RESIDUAL_MARGIN = 0.02
@@ -130,6 +134,8 @@ def check_config(config: TrainConfig) -> None:
             raise ValueError(f"--{key.replace('_', '-')} must be an integer >= 0, got {value!r}")
     if not (config.residual_scale > 0 and np.isfinite(config.residual_scale)):
         raise ValueError(f"--residual-scale must be a positive number, got {config.residual_scale!r}")
+    if config.task not in TASKS:
+        raise ValueError(f"--task must be one of {', '.join(TASKS)}, got {config.task!r}")
     if not isinstance(config.interface, dict):
         raise ValueError(f"--interface must be KEY=VALUE options, got {config.interface!r}")
     Interface.from_mapping(config.interface)  # unknown options and bad values, by name
@@ -171,18 +177,28 @@ def training_scenarios(config: TrainConfig) -> Any:
 
         return load_suite(config.suite).scenarios
     if config.scenario == "random":
-        return RandomScenarios(training_spec())
-    return [load_scenario(config.scenario)]
+        return RandomScenarios(training_spec(config.task))
+    scenarios = [load_scenario(config.scenario)]
+    if scenarios[0].task != config.task:
+        raise ValueError(f"--scenario {config.scenario} is a {scenarios[0].task} scenario; pass --task {scenarios[0].task}")
+    return scenarios
 
 
-def training_spec() -> RandomScenarioSpec:
-    """Domain randomization: the heldout suite's family of perturbations (other seeds), 20 s episodes."""
+def training_spec(task: str = "wheel_speed") -> RandomScenarioSpec:
+    """Domain randomization: the heldout suite's family of perturbations (other seeds), 20 s episodes.
+
+    For the formation task: the formation-heldout suite's family (other seeds), 30 s episodes (the
+    score skips the first 5 s and 5 s after each formation change).
+    """
+    if task == "formation":
+        base = FORMATION_FAMILY.base.replace(duration=FORMATION_TRAIN_DURATION)
+        return dataclasses.replace(FORMATION_FAMILY, base=base, window=(2.0, 10.0))
     return dataclasses.replace(PERTURBATION_FAMILY, base=paper_scenario().replace(events=(), duration=TRAIN_DURATION))
 
 
-def validation_scenarios(n: int) -> list[Scenario]:
-    """Validation scenarios: the training family, from seeds neither training nor the heldout suite use."""
-    return [sample_scenario(s, training_spec()) for s in VALIDATION_SEEDS[:n]]
+def validation_scenarios(n: int, task: str = "wheel_speed") -> list[Scenario]:
+    """Validation scenarios: the training family, from seeds neither training nor the heldout suites use."""
+    return [sample_scenario(s, training_spec(task)) for s in VALIDATION_SEEDS[:n]]
 
 
 def policy_kind(algo: str, residual: str | None) -> str:
@@ -191,7 +207,8 @@ def policy_kind(algo: str, residual: str | None) -> str:
 
 
 def _run_name(config: TrainConfig) -> str:
-    scen = config.suite or Path(config.scenario).stem
+    scen = config.suite or ("formation" if config.task == "formation" and config.scenario == "random"
+                            else Path(config.scenario).stem)
     kind = policy_kind(config.algo, config.residual)
     return f"{kind}_{config.agent}_{scen}_s{config.seed}_{time.strftime('%Y%m%d-%H%M%S')}"
 
@@ -287,7 +304,7 @@ def _meta(plan: _Plan, slots: int, previous: dict[str, Any], resumed_at: int | N
     defining = {k: getattr(config, k) for k in DEFINING}
     return {
         **previous,
-        "algo": config.algo, "agent": config.agent, "residual": config.residual,
+        "algo": config.algo, "agent": config.agent, "residual": config.residual, "task": config.task,
         "residual_scale": config.residual_scale, "driver": config.driver if config.agent != "shared" else None,
         "scenario": config.suite or config.scenario, "seed": config.seed, "n_envs": plan.n_envs, "slots": slots,
         "timesteps": plan.timesteps, "hyperparams": plan.hyperparams, "config": defining,
@@ -313,7 +330,7 @@ def _callbacks(plan: _Plan, run: Path, meta: dict[str, Any], clock: Any, slots: 
     if config.eval_freq:
         from agents.validation import ValidationCallback
 
-        callbacks.append(ValidationCallback(config, run, meta, validation_scenarios(config.eval_episodes),
+        callbacks.append(ValidationCallback(config, run, meta, validation_scenarios(config.eval_episodes, config.task),
                                             max(1, config.eval_freq // slots), clock, report,
                                             RESIDUAL_MARGIN if config.residual is not None else 0.0))
     return callbacks

@@ -84,7 +84,8 @@ class ValidationCallback(BaseCallback):
         policy = SB3Policy("validation", self.model, vn,
                            self.config.agent, self.config.driver if self.config.agent != "shared" else None,
                            self.config.residual, self.config.residual_scale,
-                           ControlContext.from_scenario(self.scenarios[0]), interface)
+                           ControlContext.from_scenario(self.scenarios[0]), interface,
+                           self.meta.get("task", "wheel_speed"))
         score, failed = validation_score(policy, self.scenarios)
         self.logger.record("validation/score", score)
         self.logger.record("validation/failure_rate", failed)

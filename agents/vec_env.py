@@ -35,7 +35,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
 from agents.residual import residual_action
-from controllers.base import ControlContext, Controller
+from controllers.base import ControlContext, Controller, observation_for
 from envs.core import LeaderFollowerCore, ScenarioSampler
 from envs.interface import AgentInterface, Interface
 from envs.interface import reward as interface_reward
@@ -106,7 +106,7 @@ class AgentVecEnv(VecEnv):
         self.interface = Interface.from_mapping(interface)
         self.io = AgentInterface(self.interface, num_episodes, self.core.num_robots, first.control_dt,
                                  first.torque_limit)
-        dim = self.interface.obs_dim() + (2 if residual is not None else 0)
+        dim = self.interface.obs_dim(self.core.task) + (2 if residual is not None else 0)
         obs_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (dim,), np.float32)
         act_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         self.render_mode = None
@@ -118,7 +118,7 @@ class AgentVecEnv(VecEnv):
 
     def _act(self, policy: Controller) -> np.ndarray:
         truth = self.core.truth if policy.uses_ground_truth else None
-        return np.asarray(policy.act(self.core.obs, truth), dtype=float)
+        return np.asarray(policy.act(observation_for(policy, self.core.observation), truth), dtype=float)
 
     def _controllers_act(self) -> None:
         self._driven = (self._act(self.driver) if self.driver is not None
@@ -147,7 +147,7 @@ class AgentVecEnv(VecEnv):
         self._reset_controllers(None)
         self._reset_seeds()
         self._reset_options()
-        return self._observe(self.io.observe(self.core.obs, np.arange(self.episodes)))
+        return self._observe(self.io.observe(self.core.observation, np.arange(self.episodes)))
 
     def step_async(self, actions: np.ndarray) -> None:
         """Store the slots' actions ``(B·k, 2)``."""
@@ -166,13 +166,14 @@ class AgentVecEnv(VecEnv):
             full[:, self.robots] = mapped
         self.core.step(full)
         terminated, truncated = self.core.terminated.copy(), self.core.truncated.copy()
-        rewards = interface_reward(self.interface, self.core.reward, self.core.truth, full, self.core.effort_weight)
+        rewards = interface_reward(self.interface, self.core.reward, self.core.truth, full, self.core.effort_weight,
+                                   self.core.formation_truth if self.core.formation else None)
         per_robot = rewards[:, self.robots] - self.divergence_penalty * terminated[:, None]
         reward = per_robot.reshape(-1).astype(np.float32)
         done_ep = terminated | truncated
         dones = np.repeat(done_ep, k)
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
-        features = self.io.observe(self.core.obs)  # every episode's state advances once, the ended ones' too
+        features = self.io.observe(self.core.observation)  # every episode's state advances once, the ended ones' too
         if done_ep.any():
             # The base action at the terminal observation, from a copy of the base: the real one must
             # not step twice (it acts once below, on the running episodes and the restarted ones).
@@ -187,7 +188,7 @@ class AgentVecEnv(VecEnv):
             self.core.reset(indices=idx)
             self._reset_controllers(idx)
             self.io.restart(idx, self.core.obs)  # the ended episodes start over at their new first observation
-            features = self.io.features(self.core.obs)
+            features = self.io.features(self.core.observation)
         return self._observe(features), reward, dones, infos
 
     def close(self) -> None:

@@ -80,6 +80,13 @@ class Controller(Protocol):
         ...
 
 
+def observation_for(policy: Any, observation: np.ndarray) -> np.ndarray:
+    """What ``policy`` is given of the core's observation: all of it if it observes the formation, else the 8 wheel fields."""
+    if getattr(policy, "observes_formation", False) or observation.shape[-1] == OBS.size:
+        return observation
+    return observation[..., :OBS.size]
+
+
 class NominalModel:
     """The nominal plant of MODEL.md §1 as a controller sees it (Table 1 nominal column).
 

@@ -231,9 +231,11 @@ def _register_module_spec(spec: str) -> None:
 
 
 def make(name: str, context: ControlContext | None = None, **options: Any) -> Controller:
-    """Build policy ``name``; unknown names and unknown options raise ``ValueError``."""
+    """Build policy ``name`` (a spec of :func:`resolve` is registered first); unknown names and options raise ``ValueError``."""
     _load_providers()
     name = canonical(name)
+    if name not in _CLASSES and name not in _FACTORIES and ":" in name:
+        name = resolve(name)
     if name in _CLASSES:
         cls = _CLASSES[name]
         fixed = getattr(cls, "fixed", {})

@@ -44,7 +44,11 @@ import numpy as np
 
 from envs.dynamics import input_matrix
 from envs.fields import CONFIG, OBS, TRUTH
+from envs.formation_sensor import FORMATION_OBS_FIELDS
 from envs.params import PlantParams
+
+#: σ of the log reward of the formation task [m]: the slot error where it is steepest.
+FORMATION_SIGMA = 0.02
 
 OBSERVATIONS = ("raw", "tracking")
 ACTIONS = ("torque", "accel")
@@ -119,9 +123,10 @@ class Interface:
         """True when actions go through the nominal model (label: "RL + nominal model")."""
         return self.action == "accel"
 
-    def obs_dim(self) -> int:
-        """Observation fields per robot."""
-        return OBS.size if self.observation == "raw" else OBS.size + 6 + 2 * self.history
+    def obs_dim(self, task: str = "wheel_speed") -> int:
+        """Observation fields per robot (the formation task appends its 9 fields)."""
+        extra = len(FORMATION_OBS_FIELDS) if task == "formation" else 0
+        return extra + (OBS.size if self.observation == "raw" else OBS.size + 6 + 2 * self.history)
 
 
 class AgentInterface:
@@ -155,12 +160,16 @@ class AgentInterface:
         self.decay = 1.0 - self.dt / interface.integral_time
 
     def features(self, obs: np.ndarray) -> np.ndarray:
-        """The agent's observation ``(B, N, obs_dim)`` float32 of the core's ``obs`` (B, N, 8), state as is."""
+        """The agent's observation ``(B, N, obs_dim)`` float32 of the core's observation, state as is.
+
+        ``obs`` is the core's :attr:`~envs.core.LeaderFollowerCore.observation`: the 8 wheel fields, and
+        for the formation task its 9 formation fields after them, which come last in the features too.
+        """
         if self.interface.observation == "raw":
             return np.asarray(obs, dtype=np.float32)
         B, N = obs.shape[:2]
-        parts = [np.asarray(obs, dtype=float), self.errors[:, :, 0], self.integral,
-                 self.errors[:, :, 1:].reshape(B, N, -1), self.previous]
+        parts = [np.asarray(obs[..., :OBS.size], dtype=float), self.errors[:, :, 0], self.integral,
+                 self.errors[:, :, 1:].reshape(B, N, -1), self.previous, np.asarray(obs[..., OBS.size:], dtype=float)]
         return np.concatenate(parts, axis=-1).astype(np.float32)
 
     def observe(self, obs: np.ndarray, restart: np.ndarray | None = None) -> np.ndarray:
@@ -231,13 +240,13 @@ class CoreInterface:
         """Features (B, N, F) once episodes ``rows`` (None: all) were reset."""
         rows = np.arange(self.core.num_envs) if rows is None else np.asarray(rows)
         self.io.limit[rows] = self.core.config[rows, CONFIG.torque_limit]
-        return self.io.observe(self.core.obs, rows)
+        return self.io.observe(self.core.observation, rows)
 
     def restart(self, rows: np.ndarray) -> np.ndarray:
         """Features (B, N, F) once episodes ``rows`` were reset, the others' state not advanced (same-step reset)."""
         self.io.limit[rows] = self.core.config[rows, CONFIG.torque_limit]
         self.io.restart(rows, self.core.obs)
-        return self.io.features(self.core.obs)
+        return self.io.features(self.core.observation)
 
     def apply(self, u: np.ndarray) -> None:
         """Write the normalized torques of outputs ``u`` (B, N, 2) (finite, checked by the caller) into the core."""
@@ -245,16 +254,17 @@ class CoreInterface:
 
     def observe(self) -> np.ndarray:
         """Features (B, N, F) after a step."""
-        return self.io.observe(self.core.obs)
+        return self.io.observe(self.core.observation)
 
     def reward(self) -> np.ndarray:
         """The step's reward (B, N) (:func:`reward`)."""
-        return reward(self.interface, self.core.reward, self.core.truth, self.core.action, self.core.effort_weight)
+        return reward(self.interface, self.core.reward, self.core.truth, self.core.action, self.core.effort_weight,
+                      self.core.formation_truth if self.core.formation else None)
 
 
 def reward(interface: Interface, core_reward: np.ndarray, truth: np.ndarray, action: np.ndarray,
-           effort_weight: float) -> np.ndarray:
-    """Per-robot reward ``(B, N)``: the kernel's quadratic one, or the log shape on the true error.
+           effort_weight: float, formation_truth: np.ndarray | None = None) -> np.ndarray:
+    """Per-robot reward ``(B, N)``: the core's quadratic one, or the log shape on the true error.
 
     Args:
         interface: the options (``reward`` and ``sigma`` are read).
@@ -262,9 +272,16 @@ def reward(interface: Interface, core_reward: np.ndarray, truth: np.ndarray, act
         truth: the core's ground truth (B, N, 20) after the step (true speeds and targets).
         action: the applied normalized action (B, N, 2), clipped to [−1, 1] here as in the kernel.
         effort_weight: c_u.
+        formation_truth: the core's formation truth (B, N, 8) for the formation task: the followers'
+            log reward is then on their slot error [m], −log(1 + ‖q_i − s_i‖²/σ_f²), σ_f = :data:`FORMATION_SIGMA`
+            (their quadratic one, the core's, is already the formation reward).
     """
     if interface.reward == "quadratic":
         return core_reward
     e = truth[..., TRUTH.omega] - truth[..., TRUTH.target]
+    scaled = np.sum(e * e, axis=-1) / interface.sigma**2
+    if formation_truth is not None:
+        slot = formation_truth[:, 1:, 5:7]
+        scaled[:, 1:] = np.sum(slot * slot, axis=-1) / FORMATION_SIGMA**2
     a = np.clip(action, -1.0, 1.0)
-    return -np.log1p(np.sum(e * e, axis=-1) / interface.sigma**2) - effort_weight * np.sum(a * a, axis=-1)
+    return -np.log1p(scaled) - effort_weight * np.sum(a * a, axis=-1)

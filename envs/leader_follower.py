@@ -79,9 +79,9 @@ RENDER_MODES = ("human", "rgb_array")
 
 
 def core_interface(interface: Interface | dict[str, Any] | None, core: LeaderFollowerCore) -> CoreInterface | None:
-    """The views' interface helper, or None for the default interface (the views' fast path)."""
+    """The views' interface helper, or None for the default interface on the wheel-speed task (the views' fast path)."""
     options = Interface.from_mapping(interface)
-    return None if options.is_default else CoreInterface(options, core)
+    return None if options.is_default and not core.formation else CoreInterface(options, core)
 
 
 def single_episode_core(scenario: Scenario | str | ScenarioSampler, followers: int | None, render_mode: str | None,
@@ -131,7 +131,7 @@ class LeaderFollowerParallelEnv(ParallelEnv):
     def observation_space(self, agent: str) -> spaces.Box:
         """``Box(-1e6, 1e6, (F,), float32)``, F = 8 by default; see the module docstring for the fields."""
         self._check_agent(agent)
-        return spaces.Box(-OBS_BOUND, OBS_BOUND, (self.interface.obs_dim(),), np.float32)
+        return spaces.Box(-OBS_BOUND, OBS_BOUND, (self.interface.obs_dim(self.core.task),), np.float32)
 
     @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Box:

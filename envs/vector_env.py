@@ -68,7 +68,7 @@ class LeaderFollowerVectorEnv(gym.vector.VectorEnv):
         n = self.core.num_robots
         self.num_envs = num_envs
         self.render_mode = None
-        self.single_observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (self.interface.obs_dim() * n,),
+        self.single_observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (self.interface.obs_dim(self.core.task) * n,),
                                                    np.float32)
         self.single_action_space = spaces.Box(-1.0, 1.0, (2 * n,), np.float32)
         self.observation_space = batch_space(self.single_observation_space, num_envs)

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from controllers.base import Controller
+from controllers.base import Controller, observation_for
 from envs.core import LeaderFollowerCore
 from envs.fields import CONFIG, OBS, TRUTH
 from envs.formation import wrap
@@ -123,7 +123,7 @@ def _act(policy: Controller, core: LeaderFollowerCore, log: _Log, k: int, live: 
     t = k * core.control_dt
     try:
         with np.errstate(all="ignore"):  # a policy blowing up is caught below as a failure, not a warning
-            obs = core.observation if getattr(policy, "observes_formation", False) else core.obs
+            obs = observation_for(policy, core.observation)
             action = np.asarray(policy.act(obs, core.truth if policy.uses_ground_truth else None), dtype=float)
     except Exception as err:  # noqa: BLE001 - a policy's crash is scored as its failure
         log.fail(live, f"policy raised at t = {t:.2f} s: {type(err).__name__}: {err}")
