@@ -347,7 +347,7 @@ class Scenario:
         agents = agent_names(followers) if isinstance(followers, int) and followers >= 0 else []
         kw["events"] = tuple(Event.from_mapping(e, f"{where}: events[{i}]", followers, agents)
                              for i, e in enumerate(events))
-        if "task" in kw and not isinstance(kw["task"], str):
+        if "task" in kw and kw["task"] not in TASKS:
             raise ValueError(f"{where}: task must be one of {', '.join(TASKS)}, got {kw['task']!r}")
         if spec.get("formation") is not None:
             if kw.get("task") != "formation":

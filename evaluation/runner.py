@@ -296,7 +296,13 @@ class Runner:
         if policy in self.config.figures_for and self.config.out is not None:
             first = suite.entries[0].scenario
             traj = rollout(self._controller(policy, first), [first], [0])
-            figures.paper_figures(traj, 0, self.config.out / "figures" / suite.name / policy, policy)
+            folder = self.config.out / "figures" / suite.name / policy.replace(":", "_")
+            if first.task == "formation":
+                from evaluation.formation_figures import formation_figures
+
+                formation_figures(traj, 0, folder, policy)
+            else:
+                figures.paper_figures(traj, 0, folder, policy)
 
     def leaderboards(self) -> dict[str, list[dict[str, Any]]]:
         """Leaderboard rows per suite of this run."""
