@@ -45,12 +45,15 @@ def register_all() -> None:
         kind = "RL (residual)" if metas[0].get("residual") else "RL"
         if Interface.from_mapping(metas[0].get("interface")).uses_model:
             kind += " + nominal model"
+        task = metas[0].get("task", "wheel_speed")
+        if task == "formation":
+            kind += ", trained for formation"
         for member in group:
             if member != name:
                 registry.register(member, _factory(member, _folder(member)), kind=kind,
-                                  training=budget(every[member]), member_of=name)
+                                  training=budget(every[member]), member_of=name, task=task)
         registry.register(name, _factory(name, _folder(group[0])), kind=kind, training=group_budget(metas),
-                          members=group if group != [name] else ())
+                          members=group if group != [name] else (), task=task)
 
 
 def _folder(member: str) -> Path:

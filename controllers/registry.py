@@ -107,17 +107,34 @@ def construct(name: str, obj: Any, context: ControlContext | None, **options: An
 
 
 def register(name: str, factory: Callable[..., Controller], kind: str = "RL", training: str = "",
-             members: Sequence[str] = (), member_of: str | None = None) -> None:
+             members: Sequence[str] = (), member_of: str | None = None, task: str = "wheel_speed") -> None:
     """Add a policy factory ``factory(context, **options)``, with its kind and training budget.
 
     A learned policy trained with several seeds is one row of the tables: it is registered with
     ``members`` (the names of its per-seed models, each registered with ``member_of`` this name),
-    and evaluation runs every member on every episode (:func:`members`).
+    and evaluation runs every member on every episode (:func:`members`).  ``task`` is what it
+    was made for: ``wheel_speed`` (a wheel controller, which ``formation:NAME`` can put under the
+    formation law) or ``formation`` (it observes the formation itself).
     """
     if name in _CLASSES or name in _FACTORIES or name in ALIASES:
         raise ValueError(f"policy {name!r} is already registered")
     _FACTORIES[name] = factory
-    _INFO[name] = {"kind": kind, "training": training, "members": list(members), "member_of": member_of}
+    _INFO[name] = {"kind": kind, "training": training, "members": list(members), "member_of": member_of,
+                   "task": task}
+
+
+def task(name: str) -> str:
+    """What policy ``name`` was made for: ``wheel_speed`` (every controller class, wheel-task models) or ``formation``."""
+    _load_providers()
+    return str(_INFO.get(canonical(name), {}).get("task", "wheel_speed"))
+
+
+def formation_policies() -> list[str]:
+    """The rows of ``formation:all``: the formation law over every wheel controller, then the formation-trained models."""
+    _load_providers()
+    names = available(aliases=False)
+    wheel = [n for n in names if task(n) == "wheel_speed" and not n.startswith(FORMATION_PREFIX + ":")]
+    return [resolve(f"{FORMATION_PREFIX}:{n}") for n in wheel] + [n for n in names if task(n) == "formation"]
 
 
 def members(name: str) -> list[str]:
@@ -199,6 +216,8 @@ def _register_formation(spec: str, wheel: str) -> None:
     if wheel.startswith(FORMATION_PREFIX + ":"):
         raise ValueError(f"policy {spec!r}: the formation law goes over a wheel controller, not another formation law")
     wheel = canonical(resolve(wheel))
+    if task(wheel) == "formation":
+        raise ValueError(f"policy {spec!r}: {wheel} was trained for the formation task; it is not a wheel controller")
 
     def factory(name: str, inner: str) -> Callable[..., Controller]:
         def build(context: ControlContext | None = None, **options: Any) -> Controller:
@@ -212,8 +231,9 @@ def _register_formation(spec: str, wheel: str) -> None:
     names = [f"{FORMATION_PREFIX}:{m}" for m in parts] if parts != [wheel] else []
     for name, part in zip(names, parts, strict=False):
         if name not in _FACTORIES:
-            register(name, factory(name, part), kind=label, training=training_budget(wheel), member_of=spec)
-    register(spec, factory(spec, wheel), kind=label, training=training_budget(wheel), members=names)
+            register(name, factory(name, part), kind=label, training=training_budget(wheel), member_of=spec,
+                     task="formation")
+    register(spec, factory(spec, wheel), kind=label, training=training_budget(wheel), members=names, task="formation")
 
 
 def _register_module_spec(spec: str) -> None:

@@ -7,6 +7,8 @@ Examples::
     lf-evaluate --policy pid,adrc --scenario my_scenario.yaml --seeds 5 --out results/mine --resume
     lf-evaluate --policy sac:runs/my_run --suite heldout                # a trained model (ALGO:PATH)
     lf-evaluate --policy my_pkg.my_module:MyController --scenario paper   # your own controller class
+    lf-evaluate --policy formation:neurorobust,neurorobust --scenario formation   # formation keeping vs wheel replay
+    lf-evaluate --policy formation:all,neurorobust --suite formation --out results/formation
 
 The primary score (lower is better) is the mean tracking RMSE over all robots and wheels,
 each robot against its own target; see ``evaluation/scoring.py``.  A user mistake (an unknown
@@ -31,8 +33,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     """The command line."""
     p = OneLineParser(prog=PROG, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policy", required=True,
-                   help="a registered name, ALGO:PATH (a trained model), module:Class (your controller), a "
-                        "comma-separated list, or 'all' (every registered policy)")
+                   help="a registered name, ALGO:PATH (a trained model), module:Class (your controller), "
+                        "formation:NAME (the l–ψ formation law over wheel controller NAME), a comma-separated list, "
+                        "'all' (every registered policy) or 'formation:all' (the law over every wheel controller, and "
+                        "the models trained for the formation task)")
     p.add_argument("--scenario", action="append", default=[],
                    help="built-in scenario name or a .yaml/.json file (repeatable)")
     p.add_argument("--suite", action="append", default=[], choices=available_suites(),
@@ -62,11 +66,16 @@ def resolve_policies(spec: str) -> list[str]:
     from controllers import registry
 
     if spec == "all":
-        return registry.available(aliases=False)
+        return [n for n in registry.available(aliases=False) if registry.task(n) == "wheel_speed"]
     names = [s.strip() for s in spec.split(",") if s.strip()]
     if not names:
         raise ValueError(f"--policy {spec!r} names no policy")
-    return [registry.resolve(n) for n in names]
+    out: list[str] = []
+    for n in names:
+        for name in registry.formation_policies() if n == f"{registry.FORMATION_PREFIX}:all" else [registry.resolve(n)]:
+            if name not in out:
+                out.append(name)
+    return out
 
 
 def figure_policies(spec: str, policies: list[str]) -> list[str]:

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from evaluation.io import atomic_write_bytes
+from evaluation.leaderboard import reads_truth
 from evaluation.rollout import Trajectory
 
 _WHEELS = ("right", "left")
@@ -260,10 +261,10 @@ def leaderboard_bars(rows: list[dict[str, Any]], suite: str, path: Path) -> Path
     iqm = np.array([r["iqm"] for r in rows])
     lo = np.array([r["iqm_ci"][0] for r in rows])
     hi = np.array([r["iqm_ci"][1] for r in rows])
-    ax.barh(y, iqm, color=["tab:gray" if r["policy"] == "oracle" else "tab:blue" for r in rows])
+    ax.barh(y, iqm, color=["tab:gray" if reads_truth(r["policy"]) else "tab:blue" for r in rows])
     xerr = np.vstack([np.maximum(iqm - lo, 0), np.maximum(hi - iqm, 0)])
     ax.errorbar(iqm, y, xerr=xerr, fmt="none", ecolor="k", capsize=3)
-    ax.set_yticks(y, [r["policy"] + ("*" if r["policy"] == "oracle" else "") +
+    ax.set_yticks(y, [r["policy"] + ("*" if reads_truth(r["policy"]) else "") +
                       (f" ({100 * r['failure_rate']:.0f} % failed)" if r["failure_rate"] else "") for r in rows],
                   fontsize=7)
     ax.set_xscale("log")

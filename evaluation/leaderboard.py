@@ -20,6 +20,11 @@ COLUMNS = ("rank", "policy", "kind", "iqm", "iqm_ci", "seed_iqm", "mean", "mean_
 FORMATION_COLUMNS = ("separation_rmse", "bearing_rmse", "min_distance", "collisions")
 
 
+def reads_truth(policy: str) -> bool:
+    """True for the oracle, alone or under the formation law: a bound, starred in every table."""
+    return policy == "oracle" or policy.endswith(":oracle")
+
+
 def _nanmean(values: list[float]) -> float:
     arr = np.asarray(values, dtype=float)
     arr = arr[np.isfinite(arr)]
@@ -145,7 +150,7 @@ def markdown(rows: list[dict[str, Any]], suite: str, provenance: str = "") -> st
     lines = [f"**{suite}** — primary score: {score_text(rows)}." + (f" {provenance}" if provenance else ""), "",
              "| " + " | ".join(HEADERS[c].replace("|", "\\|") for c in cols) + " |", "|" + "---|" * len(cols)]
     for r in rows:
-        name = r["policy"] + ("*" if r["policy"] == "oracle" else "")
+        name = r["policy"] + ("*" if reads_truth(r["policy"]) else "")
         lines.append("| " + " | ".join(name if c == "policy" else _fmt(r[c], c) for c in cols) + " |")
     lines += ["", _units(rows), ""]
     return "\n".join(lines)
@@ -177,6 +182,6 @@ def rich_table(rows: list[dict[str, Any]], suite: str) -> Any:
     for c in cols:
         t.add_column(HEADERS[c], justify="left" if c in ("policy", "kind", "training") else "right")
     for r in rows:
-        name = r["policy"] + ("*" if r["policy"] == "oracle" else "")
+        name = r["policy"] + ("*" if reads_truth(r["policy"]) else "")
         t.add_row(*(escape(name) if c == "policy" else escape(_fmt(r[c], c)) for c in cols))
     return t

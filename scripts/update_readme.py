@@ -17,8 +17,9 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-SUITES = ("paper", "robustness", "heldout")
+SUITES = ("paper", "robustness", "heldout", "formation", "formation-heldout")
 FILES = {**{s: f"docs/results/{s}/leaderboard.md" for s in SUITES},
+         "formation_paper": "docs/results/formation-paper/leaderboard.md",
          "interface_ablation": "docs/results/interface_ablation.md",
          "learners_ablation": "docs/results/learners_ablation.md", "tuning": "docs/results/tuning/ppo_trials.md"}
 
@@ -28,8 +29,8 @@ def shipped_table() -> str:
     from agents.catalog import group_budget, groups, shipped
 
     metas = shipped()
-    lines = ["| policy | algorithm | interface | residual base, β | seeds | training budget | checkpoint kept "
-             "(validation score per seed) |", "|---|---|---|---|---|---|---|"]
+    lines = ["| policy | algorithm | task | interface | residual base, β | seeds | training budget | checkpoint kept "
+             "(validation score per seed) |", "|---|---|---|---|---|---|---|---|"]
     for name, members in groups(metas).items():
         ms = [metas[m] for m in members]
         it = ms[0].get("interface") or {}
@@ -37,8 +38,9 @@ def shipped_table() -> str:
         base = f"{ms[0]['residual']}, {ms[0]['residual_scale']:g}" if ms[0].get("residual") else "–"
         kept = "; ".join(f"{v['timesteps']:,} ({v['score']:.4f})" if v else "final" for v in
                          (m.get("kept") for m in ms))
-        lines.append(f"| `{name}` | {ms[0]['algo'].upper()} | {iface} | {base} | {len(ms)} | {group_budget(ms)} | "
-                     f"{kept} |")
+        task = ms[0].get("task", "wheel_speed")
+        lines.append(f"| `{name}` | {ms[0]['algo'].upper()} | {task} | {iface} | {base} | {len(ms)} | "
+                     f"{group_budget(ms)} | {kept} |")
     return "\n".join(lines)
 
 
