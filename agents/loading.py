@@ -97,6 +97,7 @@ def load_policy(name: str, path: Path, algo: str | None = None, context: Control
     model = algo_class(algo).load(io.BytesIO(model_bytes), device="cpu")
     policy = SB3Policy(name, model, normalizer, meta.get("agent", "shared"), meta.get("driver"),
                        meta.get("residual"), float(meta.get("residual_scale", 0.0)), context,
-                       Interface.from_mapping(meta.get("interface")), meta.get("task", "wheel_speed"))
+                       Interface.from_mapping(meta.get("interface")), meta.get("task", "wheel_speed"),
+                       meta.get("residual_level", "torque"))
     policy.fingerprint = sha256_bytes(model_bytes + norm_bytes)[:16]
     return policy

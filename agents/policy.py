@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 
 import controllers
-from agents.residual import residual_action
-from agents.vec_env import controlled_robots
+from agents.residual import residual_action, set_command
+from agents.vec_env import check_residual_level, controlled_robots
 from controllers.base import ControlContext, Controller, observation_for
 from envs.interface import AgentInterface, Interface
 
@@ -36,6 +36,7 @@ class SB3Policy:
         interface: the observation and action options the model was trained with.
         task: ``wheel_speed`` or ``formation``, the task it was trained for (a formation model is given
             the formation task's whole observation, and passes its drivers what each observes).
+        residual_level: ``torque`` or ``command`` (:mod:`agents.residual`).
     """
 
     uses_ground_truth = False
@@ -45,7 +46,7 @@ class SB3Policy:
     def __init__(self, name: str, model: Any, normalizer: Any, agent: str, driver: str | None, residual: str | None,
                  residual_scale: float,
                  context: ControlContext | None = None, interface: Interface | None = None,
-                 task: str = "wheel_speed") -> None:
+                 task: str = "wheel_speed", residual_level: str = "torque") -> None:
         self.name = name
         self.task = task
         self.observes_formation = task == "formation"
@@ -56,6 +57,7 @@ class SB3Policy:
         self.driver: Controller | None = controllers.make(driver, context) if driver else None
         self.base: Controller | None = controllers.make(residual, context) if residual else None
         self.residual_scale = residual_scale
+        self.residual_level = residual_level
         self.context = context
         self.interface = interface if interface is not None else Interface()
         self.io: AgentInterface | None = None
@@ -103,7 +105,8 @@ class SB3Policy:
         features, starts = self._features(obs, robots)
         rows = features[:, robots]
         base = None
-        if self.base is not None:
+        command = check_residual_level(self.residual_level, self.base, robots)
+        if self.base is not None and not command:
             base = np.asarray(self.base.act(observation_for(self.base, obs)), dtype=float)
             rows = np.concatenate([rows, base[:, robots].astype(np.float32)], axis=-1)
             self.estimate = getattr(self.base, "estimate", None)
@@ -117,7 +120,12 @@ class SB3Policy:
             action, _ = self.model.predict(flat, deterministic=True)
         assert self.io is not None
         action = self.io.command(np.asarray(action, dtype=float).reshape(B, len(robots), 2), robots)
-        if base is not None:
+        if command:
+            assert self.base is not None
+            set_command(self.base, robots, n, action, self.residual_scale)
+            full[:, robots] = np.asarray(self.base.act(observation_for(self.base, obs)), dtype=float)[:, robots]
+            self.estimate = getattr(self.base, "estimate", None)
+        elif base is not None:
             full[:, robots] = residual_action(base[:, robots], action, self.residual_scale)
         else:
             full[:, robots] = action

@@ -6,6 +6,11 @@ with a_base the base controller's normalized action, a_rl the policy's output an
 ``residual_scale`` (the largest correction, in normalized action units).  Training
 (:mod:`agents.vec_env`) and evaluation (:mod:`agents.policy`) both call :func:`residual_action`,
 so a residual policy is scored exactly as it was trained.
+
+A *command-level* residual (``residual_level="command"``, the formation task) corrects the formation
+layer's follower command instead: its base is ``formation:NAME`` or ``velocity:NAME``
+(:class:`controllers.formation.FormationController`) and :func:`command_correction` gives the
+(v [m/s], ω [rad/s]) added to the law's, β·clip(a_rl, −1, 1)·:data:`~controllers.formation.COMMAND_SCALE`.
 """
 
 from __future__ import annotations
@@ -17,3 +22,21 @@ def residual_action(base: np.ndarray, correction: np.ndarray, scale: float) -> n
     """``clip(base + scale · clip(correction, −1, 1), −1, 1)``, elementwise on arrays ``(..., 2)``."""
     return np.clip(np.asarray(base, dtype=float) + scale * np.clip(np.asarray(correction, dtype=float), -1.0, 1.0),
                    -1.0, 1.0)
+
+
+RESIDUAL_LEVELS = ("torque", "command")
+
+
+def command_correction(correction: np.ndarray, scale: float) -> np.ndarray:
+    """``scale · clip(correction, −1, 1) · COMMAND_SCALE``: the (v [m/s], ω [rad/s]) a command-level residual adds."""
+    from controllers.formation import COMMAND_SCALE
+
+    return scale * np.clip(np.asarray(correction, dtype=float), -1.0, 1.0) * np.asarray(COMMAND_SCALE)
+
+
+def set_command(base: object, robots: list[int], n: int, correction: np.ndarray, scale: float) -> None:
+    """Give the formation layer ``base`` the correction of the learning ``robots`` (followers, indices ≥ 1) of ``n``."""
+    values = command_correction(correction, scale)
+    out = np.zeros(values.shape[:1] + (n - 1, 2))
+    out[:, [r - 1 for r in robots]] = values
+    base.correction = out  # type: ignore[attr-defined]

@@ -28,7 +28,7 @@ from evaluation.cli_args import OneLineParser, nonnegative_int, positive_float, 
 
 #: Flags whose value, when given, becomes a TrainConfig field of the same name.
 _FIELDS = ("algo", "agent", "residual", "residual_scale", "driver", "scenario", "suite", "timesteps", "seed",
-           "n_envs", "out", "name", "eval_freq", "eval_episodes", "checkpoint_freq", "task")
+           "n_envs", "out", "name", "eval_freq", "eval_episodes", "checkpoint_freq", "task", "residual_level")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -39,6 +39,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--agent", choices=["leader", "follower", "shared"], help="default shared")
     p.add_argument("--residual", help="base controller of a residual policy (e.g. neurorobust)")
     p.add_argument("--residual-scale", type=positive_float, help="largest correction, normalized units (0.05)")
+    p.add_argument("--residual-level", choices=["torque", "command"],
+                   help="torque (default): correct the base's torques; command: correct the follower velocity of "
+                        "a formation layer base (formation:NAME, or velocity:NAME for a learned formation layer)")
     p.add_argument("--driver", help="controller of the robots that do not learn (neurorobust)")
     p.add_argument("--scenario", help="'random' (default), a built-in name or a file")
     p.add_argument("--task", choices=["wheel_speed", "formation"],

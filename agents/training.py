@@ -47,6 +47,7 @@ from agents.runs import (
 )
 from agents.vec_env import AGENT_MODES, AgentVecEnv
 from envs.interface import Interface
+from agents.residual import RESIDUAL_LEVELS
 from envs.randomize import (FORMATION_FAMILY, PERTURBATION_FAMILY, VALIDATION_SEEDS, RandomScenarios,
                             RandomScenarioSpec, sample_scenario)
 from envs.scenarios import TASKS, Scenario, load_scenario, paper_scenario
@@ -105,11 +106,14 @@ class TrainConfig:
     """The command line that started the run (recorded)."""
     task: str = "wheel_speed"
     """``wheel_speed`` (the paper's) or ``formation``: the randomized family and validation scenarios of that task."""
+    residual_level: str = "torque"
+    """``torque`` or ``command`` (a formation layer's follower velocity; :mod:`agents.residual`)."""
 
 
 #: The fields that define a run: recorded in meta.json, taken from it on resume, never changed by it.
 DEFINING = ("algo", "agent", "residual", "residual_scale", "driver", "scenario", "suite", "timesteps", "seed",
-            "n_envs", "hyperparams", "interface", "eval_freq", "eval_episodes", "checkpoint_freq", "task")
+            "n_envs", "hyperparams", "interface", "eval_freq", "eval_episodes", "checkpoint_freq", "task",
+            "residual_level")
 
 #: A residual's kept model must beat the one it replaces (first: its base) by this fraction on validation.
 RESIDUAL_MARGIN = 0.02
@@ -134,6 +138,8 @@ def check_config(config: TrainConfig) -> None:
             raise ValueError(f"--{key.replace('_', '-')} must be an integer >= 0, got {value!r}")
     if not (config.residual_scale > 0 and np.isfinite(config.residual_scale)):
         raise ValueError(f"--residual-scale must be a positive number, got {config.residual_scale!r}")
+    if config.residual_level not in RESIDUAL_LEVELS:
+        raise ValueError(f"--residual-level must be one of {', '.join(RESIDUAL_LEVELS)}, got {config.residual_level!r}")
     if config.task not in TASKS:
         raise ValueError(f"--task must be one of {', '.join(TASKS)}, got {config.task!r}")
     if not isinstance(config.interface, dict):
@@ -242,6 +248,9 @@ def _plan(config: TrainConfig) -> _Plan:
     if normalize is True:
         normalize = {}
     interface = Interface.from_mapping({**(hp.pop("interface", None) or {}), **config.interface})
+    if config.residual_level == "command" and interface.action != "torque":
+        raise ValueError(f"a command-level residual outputs a velocity correction: it needs --interface action=torque "
+                         f"(the action is then the correction itself), not action={interface.action}")
     zero_init = bool(hp.pop("zero_init", config.residual is not None))
     # a residual starts exploring small: log σ = −2 (σ ≈ 0.14 of β) unless the file says otherwise
     init_log_std = hp.pop("init_log_std", -2.0 if config.residual is not None else None)
@@ -255,7 +264,8 @@ def make_env(config: TrainConfig, n_envs: int, seed: int, interface: Interface) 
     """The training VecEnv: learning slots over the batched core (normalization is added by the caller)."""
     return AgentVecEnv(n_envs, training_scenarios(config), config.agent,
                        driver=config.driver if config.agent != "shared" else None, residual=config.residual,
-                       residual_scale=config.residual_scale, seed=seed, interface=interface)
+                       residual_scale=config.residual_scale, seed=seed, interface=interface,
+                       residual_level=config.residual_level)
 
 
 def _new_model(plan: _Plan, run: Path) -> tuple[Any, Any]:
@@ -305,6 +315,7 @@ def _meta(plan: _Plan, slots: int, previous: dict[str, Any], resumed_at: int | N
     return {
         **previous,
         "algo": config.algo, "agent": config.agent, "residual": config.residual, "task": config.task,
+        "residual_level": config.residual_level,
         "residual_scale": config.residual_scale, "driver": config.driver if config.agent != "shared" else None,
         "scenario": config.suite or config.scenario, "seed": config.seed, "n_envs": plan.n_envs, "slots": slots,
         "timesteps": plan.timesteps, "hyperparams": plan.hyperparams, "config": defining,

@@ -85,7 +85,7 @@ class ValidationCallback(BaseCallback):
                            self.config.agent, self.config.driver if self.config.agent != "shared" else None,
                            self.config.residual, self.config.residual_scale,
                            ControlContext.from_scenario(self.scenarios[0]), interface,
-                           self.meta.get("task", "wheel_speed"))
+                           self.meta.get("task", "wheel_speed"), self.meta.get("residual_level", "torque"))
         score, failed = validation_score(policy, self.scenarios)
         self.logger.record("validation/score", score)
         self.logger.record("validation/failure_rate", failed)

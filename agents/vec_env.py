@@ -34,7 +34,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
-from agents.residual import residual_action
+from agents.residual import RESIDUAL_LEVELS, residual_action, set_command
 from controllers.base import ControlContext, Controller, observation_for
 from envs.core import LeaderFollowerCore, ScenarioSampler
 from envs.interface import AgentInterface, Interface
@@ -58,6 +58,20 @@ def controlled_robots(agent: str, num_robots: int) -> list[int]:
     raise ValueError(f"agent must be one of {AGENT_MODES}, got {agent!r}")
 
 
+def check_residual_level(level: str, base: Controller | None, robots: list[int]) -> bool:
+    """True for a command-level residual; ``ValueError`` if ``level`` is unknown or its base cannot take a command."""
+    if level not in RESIDUAL_LEVELS:
+        raise ValueError(f"residual level must be one of {', '.join(RESIDUAL_LEVELS)}, got {level!r}")
+    if level == "torque":
+        return False
+    if base is None or not hasattr(base, "correction"):
+        raise ValueError("a command-level residual needs a formation layer as its base (formation:NAME or "
+                         "velocity:NAME)")
+    if 0 in robots:
+        raise ValueError("a command-level residual drives followers only (agent='follower')")
+    return True
+
+
 def slot_observation(obs: np.ndarray, robots: list[int], base_action: np.ndarray | None) -> np.ndarray:
     """Per-slot observations ``(B·k, F (+2 with a base))`` float32 from the agent features ``(B, N, F)``."""
     rows = obs[:, robots]
@@ -78,13 +92,15 @@ class AgentVecEnv(VecEnv):
         residual_scale: β, the largest correction in normalized action units.
         seed: seeds episode b with ``seed + b`` at the first reset.
         interface: observation, action and reward options (:class:`envs.interface.Interface` or a dict).
+        residual_level: ``torque`` (the residual corrects the base's action) or ``command`` (the formation
+            task: it corrects the formation layer's follower velocity, :mod:`agents.residual`).
     """
 
     def __init__(self, num_episodes: int, scenario: Scenario | Sequence[Scenario] | ScenarioSampler,
                  agent: str = "shared", driver: str | None = None, residual: str | None = None,
                  residual_scale: float = 0.05, seed: int = 0, effort_weight: float = 1e-3,
                  divergence_penalty: float = 100.0,
-                 interface: Interface | dict[str, Any] | None = None) -> None:
+                 interface: Interface | dict[str, Any] | None = None, residual_level: str = "torque") -> None:
         import controllers
 
         self.core = LeaderFollowerCore(scenario, num_episodes, effort_weight=effort_weight)
@@ -100,13 +116,14 @@ class AgentVecEnv(VecEnv):
         self.driver: Controller | None = controllers.make(driver, context) if needs_driver and driver else None
         self.base: Controller | None = controllers.make(residual, context) if residual else None
         self.residual = residual
+        self.command_level = check_residual_level(residual_level, self.base, self.robots)
         self.residual_scale = float(residual_scale)
         self.divergence_penalty = float(divergence_penalty)
         self.episodes = num_episodes
         self.interface = Interface.from_mapping(interface)
         self.io = AgentInterface(self.interface, num_episodes, self.core.num_robots, first.control_dt,
                                  first.torque_limit)
-        dim = self.interface.obs_dim(self.core.task) + (2 if residual is not None else 0)
+        dim = self.interface.obs_dim(self.core.task) + (2 if residual is not None and not self.command_level else 0)
         obs_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (dim,), np.float32)
         act_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         self.render_mode = None
@@ -123,7 +140,8 @@ class AgentVecEnv(VecEnv):
     def _controllers_act(self) -> None:
         self._driven = (self._act(self.driver) if self.driver is not None
                         else np.zeros((self.episodes, self.core.num_robots, 2)))
-        self._base = self._act(self.base) if self.base is not None else None
+        # a command-level base acts once the policy's correction is known (step_wait)
+        self._base = self._act(self.base) if self.base is not None and not self.command_level else None
 
     def _reset_controllers(self, episodes: np.ndarray | None) -> None:
         for c in (self.driver, self.base):
@@ -160,7 +178,11 @@ class AgentVecEnv(VecEnv):
         rl = np.clip(self._actions.reshape(self.episodes, k, 2), -1.0, 1.0)
         full = self._driven.copy()
         mapped = self.io.command(rl, self.robots)
-        if self._base is not None:
+        if self.command_level:
+            assert self.base is not None
+            set_command(self.base, self.robots, self.core.num_robots, mapped, self.residual_scale)
+            full[:, self.robots] = self._act(self.base)[:, self.robots]
+        elif self._base is not None:
             full[:, self.robots] = residual_action(self._base[:, self.robots], mapped, self.residual_scale)
         else:
             full[:, self.robots] = mapped
@@ -177,7 +199,8 @@ class AgentVecEnv(VecEnv):
         if done_ep.any():
             # The base action at the terminal observation, from a copy of the base: the real one must
             # not step twice (it acts once below, on the running episodes and the restarted ones).
-            base_last = self._act(copy.deepcopy(self.base)) if self.base is not None else None
+            base_last = (self._act(copy.deepcopy(self.base)) if self.base is not None and not self.command_level
+                         else None)
             last = slot_observation(features, self.robots, base_last)
             idx = np.flatnonzero(done_ep)
             for b in idx:

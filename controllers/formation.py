@@ -28,11 +28,14 @@ Internal dynamics.  The outputs (l, ψ) leave the relative heading β free: on t
 stays bounded and the formation is stable.  The scenarios keep v_j ≥ 0.02 m/s (the wheel reference
 needs it anyway) and the Lissajous' |ω_j| ≤ 1.5 rad/s.
 
-Gains.  k_l = k_ψ = 1 s⁻¹: a decade below the wheel loops it commands (20–50 s⁻¹), so the cascade
-separates, and 50 times slower than the 2-step measurement delay the scenarios use.  Wheel
-references are scaled down together (the curvature kept) so that neither exceeds ``max_wheel_speed``
-(20 rad/s, twice the Lissajous' fastest wheel): a large start or formation-change error cannot
-command the 100 rad/s bound.  Where the slot itself moves faster than that allows (a follower far
+Gains.  k_l = k_ψ = 2 s⁻¹, chosen by ``scripts/tune_formation.py`` on validation scenarios of the
+formation family (docs/results/formation_gains.md: the lowest validation mean among the gains with no
+failed episode; 0.5 and 1 s⁻¹ were slower, 3 s⁻¹ no better): still a decade below the wheel loops it
+commands (20–50 s⁻¹), so the cascade separates, and 25 times slower than the 2-step measurement
+delay the scenarios use.  Wheel references are scaled down together (the curvature kept) so that
+neither exceeds ``max_wheel_speed`` (20 rad/s, twice the Lissajous' fastest wheel): a large start or
+formation-change error cannot command the 100 rad/s bound (caps of 40 and 60 rad/s failed 5–40 % of
+the validation episodes).  Where the slot itself moves faster than that allows (a follower far
 out on a formation turning with a tight-turning leader, or the tail of a long column, whose leader
 frames swing more with every robot: the whip of nearest-neighbour l–ψ chains) the follower falls
 behind; the formation suite measures where.
@@ -52,21 +55,29 @@ from envs.fields import OBS
 #: Fields of the formation block of an observation (after the 8 wheel fields): :mod:`envs.formation_sensor`.
 _L, _PSI, _EL, _EPSI, _BETA, _V, _W = range(7)
 
-DEFAULTS: dict[str, float] = {"k_separation": 1.0, "k_bearing": 1.0, "max_wheel_speed": 20.0,
-                              "derivative_filter": 0.05}
+DEFAULTS: dict[str, float] = {"k_separation": 2.0, "k_bearing": 2.0, "max_wheel_speed": 20.0,
+                              "derivative_filter": 0.05, "feedforward": 1.0, "law": 1.0}
+"""``feedforward`` 0 drops the leader-velocity terms (v_j cos ψ, v_j sin ψ, l ω_j) of ρ1, ρ2: the ablation
+of ``scripts/formation_ablation.py``; ``law`` 0 commands the follower's ``correction`` alone (a learned
+formation layer, ``velocity:NAME``); every other option is a positive number."""
+
+#: Full scale of a learned command (v [m/s], ω [rad/s]) per unit action: the 20 rad/s wheel cap's speed,
+#: and the turn rate of one wheel at +10 rad/s against the other at −10 rad/s, rounded.
+COMMAND_SCALE = (0.6, 3.0)
 
 
 def separation_bearing_law(formation_obs: np.ndarray, offset: float, k_separation: float = 1.0,
-                           k_bearing: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+                           k_bearing: float = 1.0, feedforward: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """The l–ψ law (module docstring): follower (v [m/s], ω [rad/s]) ``(...)`` from formation observations ``(..., 9)``.
 
-    ``offset`` is d [m]; the fields are :data:`envs.formation_sensor.FORMATION_OBS_FIELDS`.
+    ``offset`` is d [m]; the fields are :data:`envs.formation_sensor.FORMATION_OBS_FIELDS`;
+    ``feedforward`` scales the leader-velocity terms (1: the law; 0: feedback alone).
     """
     f = np.asarray(formation_obs, dtype=float)
     sep, psi, e_l, e_psi, beta, v_j, w_j = (f[..., i] for i in (_L, _PSI, _EL, _EPSI, _BETA, _V, _W))
     gamma = beta + psi
-    rho1 = -k_separation * e_l + v_j * np.cos(psi)
-    rho2 = -k_bearing * sep * e_psi - v_j * np.sin(psi) + sep * w_j
+    rho1 = -k_separation * e_l + feedforward * v_j * np.cos(psi)
+    rho2 = -k_bearing * sep * e_psi + feedforward * (-v_j * np.sin(psi) + sep * w_j)
     v = rho1 * np.cos(gamma) - rho2 * np.sin(gamma)
     w = (rho1 * np.sin(gamma) + rho2 * np.cos(gamma)) / offset
     return v, w
@@ -93,7 +104,9 @@ class FormationController:
             raise ValueError(f"{name}: unknown option(s) {unknown}; options are {sorted(DEFAULTS)}")
         self.options = {**DEFAULTS, **{k: float(v) for k, v in options.items()}}
         for key, value in self.options.items():
-            if not (np.isfinite(value) and value > 0):
+            if key in ("feedforward", "law") and value not in (0.0, 1.0):
+                raise ValueError(f"{name}: option {key} must be 0 or 1, got {value!r}")
+            if key not in ("feedforward", "law") and not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: option {key} must be a positive number, got {value!r}")
         self.name = name
         self.inner = inner
@@ -102,6 +115,9 @@ class FormationController:
         self._prev: np.ndarray | None = None
         self._rate: np.ndarray | None = None
         self._fresh: np.ndarray | None = None
+        self.correction: np.ndarray | None = None
+        """Added to the followers' (v [m/s], ω [rad/s]) ``(B, n − 1, 2)`` at the next ``act``, then cleared:
+        what a learned formation policy commands (a residual on the law, or the whole command with ``law=0``)."""
 
     @property
     def estimate(self) -> np.ndarray | None:
@@ -131,7 +147,12 @@ class FormationController:
         """The followers' wheel references ``(B, n − 1, 2)`` [rad/s] of formation observations ``(B, n, 17)``."""
         nominal = self.context.nominal
         v, w = separation_bearing_law(obs[:, 1:, OBS.size:], self.context.formation_offset,
-                                      self.options["k_separation"], self.options["k_bearing"])
+                                      self.options["k_separation"], self.options["k_bearing"],
+                                      self.options["feedforward"])
+        v, w = v * self.options["law"], w * self.options["law"]
+        if self.correction is not None:
+            v, w = v + self.correction[..., 0], w + self.correction[..., 1]
+            self.correction = None
         wheels = wheel_speeds(v, w, float(nominal.R), float(nominal.L))
         # Both wheels scaled by one factor: the commanded path curvature is kept, only the speed drops.
         peak = np.max(np.abs(wheels), axis=-1, keepdims=True)
@@ -160,8 +181,3 @@ class FormationController:
         wheel[:, 1:, OBS.ref_dot] = rate
         return np.asarray(self.inner.act(wheel, truth), dtype=float)
 
-
-def make_formation(name: str, inner: Controller, context: ControlContext | None = None,
-                   **options: Any) -> FormationController:
-    """``formation:NAME``: the l–ψ law over the wheel controller ``inner`` (its ground-truth oracle tracks the law too)."""
-    return FormationController(name, inner, context, **options)

@@ -133,8 +133,10 @@ def formation_policies() -> list[str]:
     """The rows of ``formation:all``: the formation law over every wheel controller, then the formation-trained models."""
     _load_providers()
     names = available(aliases=False)
-    wheel = [n for n in names if task(n) == "wheel_speed" and not n.startswith(FORMATION_PREFIX + ":")]
-    return [resolve(f"{FORMATION_PREFIX}:{n}") for n in wheel] + [n for n in names if task(n) == "formation"]
+    composed = (FORMATION_PREFIX + ":", VELOCITY_PREFIX + ":")
+    wheel = [n for n in names if task(n) == "wheel_speed"]
+    trained = [n for n in names if task(n) == "formation" and not n.startswith(composed)]
+    return [resolve(f"{FORMATION_PREFIX}:{n}") for n in wheel] + trained
 
 
 def members(name: str) -> list[str]:
@@ -190,8 +192,8 @@ def resolve(spec: str) -> str:
     from agents.algorithms import ALGORITHMS
 
     prefix, sep, rest = spec.partition(":")
-    if sep and prefix == FORMATION_PREFIX:
-        _register_formation(spec, rest)
+    if sep and prefix in (FORMATION_PREFIX, VELOCITY_PREFIX):
+        _register_formation(spec, rest, law=prefix == FORMATION_PREFIX)
         return spec
     if sep and prefix in ALGORITHMS:
         from agents.catalog import register_path
@@ -206,14 +208,16 @@ def resolve(spec: str) -> str:
     raise ValueError(f"unknown policy {spec!r}; available: {', '.join(available())}")
 
 
-#: ``formation:NAME`` composes the l–ψ formation law with wheel controller NAME.
+#: ``formation:NAME`` composes the l–ψ formation law with wheel controller NAME; ``velocity:NAME`` is NAME
+#: tracking a commanded follower velocity alone (the law off: what a learned formation layer drives).
 FORMATION_PREFIX = "formation"
+VELOCITY_PREFIX = "velocity"
 
 
-def _register_formation(spec: str, wheel: str) -> None:
+def _register_formation(spec: str, wheel: str, law: bool = True) -> None:
     from controllers.formation import FormationController
 
-    if wheel.startswith(FORMATION_PREFIX + ":"):
+    if wheel.startswith((FORMATION_PREFIX + ":", VELOCITY_PREFIX + ":")):
         raise ValueError(f"policy {spec!r}: the formation law goes over a wheel controller, not another formation law")
     wheel = canonical(resolve(wheel))
     if task(wheel) == "formation":
@@ -223,12 +227,15 @@ def _register_formation(spec: str, wheel: str) -> None:
         def build(context: ControlContext | None = None, **options: Any) -> Controller:
             # The oracle's followers otherwise track the robot ahead's true speeds, not the law's command.
             inner_options = {"chain": 0.0} if inner == "oracle" else {}
-            return FormationController(name, make(inner, context, **inner_options), context, **options)
+            law_options = {} if law else {"law": 0.0}
+            return FormationController(name, make(inner, context, **inner_options), context,
+                                       **{**law_options, **options})
         return build
 
-    label = f"{kind(wheel)} under the l–ψ law"
+    label = f"{kind(wheel)} under the l–ψ law" if law else f"{kind(wheel)} tracking a commanded velocity"
+    prefix = FORMATION_PREFIX if law else VELOCITY_PREFIX
     parts = members(wheel)
-    names = [f"{FORMATION_PREFIX}:{m}" for m in parts] if parts != [wheel] else []
+    names = [f"{prefix}:{m}" for m in parts] if parts != [wheel] else []
     for name, part in zip(names, parts, strict=False):
         if name not in _FACTORIES:
             register(name, factory(name, part), kind=label, training=training_budget(wheel), member_of=spec,

@@ -124,7 +124,8 @@ UNITS = ("Scores and RMSE in rad/s, peak |e| in rad/s (after the first second), 
 FORMATION_UNITS = ("Scores, l RMSE (separation error) and min distance (closest two robots' axle centres) in m, "
                    "ψ RMSE (bearing error) in rad, over the followers and the scored samples of formation_rmse; "
                    "collisions: entries into contact (centres closer than ℓ = 2L) summed over the pairs of robots "
-                   "and the episodes; leader RMSE in rad/s; "
+                   "and the episodes; peak |e|: the followers' peak slot error [m] over the scored samples; "
+                   "leader RMSE in rad/s; "
                    "the other columns as in the wheel-speed tables.  * the oracle reads ground truth.")
 
 

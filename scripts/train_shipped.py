@@ -23,7 +23,7 @@ CONFIGS = ROOT / "agents" / "shipped.yml"
 RUNS = ROOT / "runs" / "shipped"
 SEEDS = (0, 1, 2)
 _KEYS = {"algo", "residual", "residual_scale", "timesteps", "n_envs", "hyperparams", "interface", "eval_freq",
-         "eval_episodes", "agent", "driver", "task"}
+         "eval_episodes", "agent", "driver", "task", "residual_level"}
 
 
 def load_configs() -> dict[str, dict[str, Any]]:

@@ -328,3 +328,27 @@ def test_evaluate_writes_formation_records_and_leaderboard(tmp_path: object) -> 
     board = (out / "leaderboard.md").read_text()
     assert "mean slot position error [m]" in board and "collisions" in board
     assert data["leaderboards"]["scenarios"][0]["policy"] == "formation:pid"  # the law beats wheel replay
+
+
+def test_formation_figures_are_written(tmp_path: object) -> None:
+    from pathlib import Path
+
+    from evaluation.formation_figures import formation_figures
+
+    s = load_scenario("formation").truncate(3.0)
+    traj = rollout(controllers.make("formation:pid", ControlContext.from_scenario(s)), [s])
+    paths = formation_figures(traj, 0, Path(str(tmp_path)), "formation:pid")
+    assert [p.name for p in paths] == ["formation_paths.png", "formation_errors.png", "formation.gif"]
+    for p in paths:
+        assert p.stat().st_size > 1000
+    assert paths[2].read_bytes()[:6] == b"GIF89a"
+
+
+def test_formation_all_is_the_law_over_every_wheel_controller() -> None:
+    from controllers import registry
+    from evaluation.cli import resolve_policies
+
+    names = resolve_policies("formation:all,neurorobust")
+    assert "formation:neurorobust" in names and "formation:oracle" in names and names[-1] == "neurorobust"
+    assert all(registry.task(n) == "formation" for n in names[:-1])
+    assert not [n for n in resolve_policies("all") if n.startswith("formation")]
