@@ -19,25 +19,20 @@ pid+ppo:
   timesteps: 1500000
   eval_episodes: 16
   interface: {observation: tracking, action: accel, reward: log}
-# The formation task (scenarios with task: formation, the formation-heldout family's training seeds): the
-# followers learn, the leader is driven by PID.  A residual on the l–ψ law over PID, and a policy that
-# learns formation keeping from the formation observation to wheel accelerations (its horizon is the
-# formation's, not the wheels': γ = 0.995, 2 s).
+# The formation task (scenarios with task: formation, the formation-heldout family's training seeds, 30 s):
+# the followers learn, the leader is driven by PID.  A command-level residual: the policy corrects the
+# l–ψ law's follower velocity (±0.2 × (0.6 m/s, 3 rad/s)) over PID's wheel tracking, starting at the law
+# (zeroed output layer).  Learning the whole formation layer from scratch (velocity:pid, β = 1) did not
+# reach the law in 1.5 M steps (README, Formation keeping), so it is not shipped.
 formation-pid+ppo:
   algo: ppo
   task: formation
   agent: follower
   driver: pid
   residual: formation:pid
+  residual_level: command
+  residual_scale: 0.2
   timesteps: 1500000
   eval_episodes: 16
-  interface: {observation: tracking, action: accel, reward: log}
-formation-ppo:
-  algo: ppo
-  task: formation
-  agent: follower
-  driver: pid
-  timesteps: 1500000
-  eval_episodes: 16
-  hyperparams: {learning_rate: lin_3e-4, gamma: 0.995}
-  interface: {observation: tracking, action: accel, reward: log}
+  hyperparams: {gamma: 0.99}
+  interface: {observation: tracking, action: torque, reward: log}

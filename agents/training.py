@@ -36,6 +36,7 @@ import numpy as np
 from agents.algorithms import ALGORITHMS, DEFAULT_POLICY, algo_class
 from agents.hyperparameters import load_hyperparams, schedule
 from agents.initialization import zero_output
+from agents.residual import RESIDUAL_LEVELS
 from agents.runs import (
     OFF_POLICY,
     checkpoint_files,
@@ -47,9 +48,14 @@ from agents.runs import (
 )
 from agents.vec_env import AGENT_MODES, AgentVecEnv
 from envs.interface import Interface
-from agents.residual import RESIDUAL_LEVELS
-from envs.randomize import (FORMATION_FAMILY, PERTURBATION_FAMILY, VALIDATION_SEEDS, RandomScenarios,
-                            RandomScenarioSpec, sample_scenario)
+from envs.randomize import (
+    FORMATION_FAMILY,
+    PERTURBATION_FAMILY,
+    VALIDATION_SEEDS,
+    RandomScenarios,
+    RandomScenarioSpec,
+    sample_scenario,
+)
 from envs.scenarios import TASKS, Scenario, load_scenario, paper_scenario
 from evaluation.io import provenance
 
@@ -186,7 +192,8 @@ def training_scenarios(config: TrainConfig) -> Any:
         return RandomScenarios(training_spec(config.task))
     scenarios = [load_scenario(config.scenario)]
     if scenarios[0].task != config.task:
-        raise ValueError(f"--scenario {config.scenario} is a {scenarios[0].task} scenario; pass --task {scenarios[0].task}")
+        task = scenarios[0].task
+        raise ValueError(f"--scenario {config.scenario} is a {task} scenario; pass --task {task}")
     return scenarios
 
 

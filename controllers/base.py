@@ -81,7 +81,7 @@ class Controller(Protocol):
 
 
 def observation_for(policy: Any, observation: np.ndarray) -> np.ndarray:
-    """What ``policy`` is given of the core's observation: all of it if it observes the formation, else the 8 wheel fields."""
+    """What ``policy`` is given of the core's observation: all of it if it observes the formation, else the 8 fields."""
     if getattr(policy, "observes_formation", False) or observation.shape[-1] == OBS.size:
         return observation
     return observation[..., :OBS.size]

@@ -84,7 +84,7 @@ def separation_bearing_law(formation_obs: np.ndarray, offset: float, k_separatio
 
 
 def wheel_speeds(v: np.ndarray, w: np.ndarray, R: float, L: float) -> np.ndarray:
-    """Wheel speeds (ωR, ωL) ``(..., 2)`` [rad/s] of a unicycle command (v [m/s], ω [rad/s]), radius R, half axle L [m]."""
+    """Wheel speeds (ωR, ωL) ``(..., 2)`` [rad/s] of a command (v [m/s], ω [rad/s]); radius R, half axle L [m]."""
     return np.stack([(v + w * L) / R, (v - w * L) / R], axis=-1)
 
 
@@ -112,17 +112,14 @@ class FormationController:
         self.inner = inner
         self.context = context if context is not None else ControlContext()
         self.uses_ground_truth = bool(inner.uses_ground_truth)
+        self.estimate: np.ndarray | None = None
+        """The wheel controller's lumped-uncertainty estimate of its last action."""
         self._prev: np.ndarray | None = None
         self._rate: np.ndarray | None = None
         self._fresh: np.ndarray | None = None
         self.correction: np.ndarray | None = None
         """Added to the followers' (v [m/s], ω [rad/s]) ``(B, n − 1, 2)`` at the next ``act``, then cleared:
         what a learned formation policy commands (a residual on the law, or the whole command with ``law=0``)."""
-
-    @property
-    def estimate(self) -> np.ndarray | None:
-        """The wheel controller's lumped-uncertainty estimate."""
-        return self.inner.estimate
 
     @property
     def identifier_state(self) -> Any:
@@ -138,6 +135,7 @@ class FormationController:
     def reset(self, indices: Sequence[int] | np.ndarray | None = None) -> None:
         """Clear the state of episodes ``indices`` (all if None), the wheel controller's too."""
         self.inner.reset(indices)
+        self.estimate = None
         if indices is None or self._fresh is None:
             self._prev = self._rate = self._fresh = None
         else:
@@ -179,5 +177,7 @@ class FormationController:
         wheel = obs[..., :OBS.size].copy()
         wheel[:, 1:, OBS.ref] = ref
         wheel[:, 1:, OBS.ref_dot] = rate
-        return np.asarray(self.inner.act(wheel, truth), dtype=float)
+        action = np.asarray(self.inner.act(wheel, truth), dtype=float)
+        self.estimate = self.inner.estimate
+        return action
 

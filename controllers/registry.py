@@ -124,13 +124,13 @@ def register(name: str, factory: Callable[..., Controller], kind: str = "RL", tr
 
 
 def task(name: str) -> str:
-    """What policy ``name`` was made for: ``wheel_speed`` (every controller class, wheel-task models) or ``formation``."""
+    """What policy ``name`` was made for: ``wheel_speed`` (controller classes, wheel-task models) or ``formation``."""
     _load_providers()
     return str(_INFO.get(canonical(name), {}).get("task", "wheel_speed"))
 
 
 def formation_policies() -> list[str]:
-    """The rows of ``formation:all``: the formation law over every wheel controller, then the formation-trained models."""
+    """The rows of ``formation:all``: the law over every wheel controller, then the formation-trained models."""
     _load_providers()
     names = available(aliases=False)
     composed = (FORMATION_PREFIX + ":", VELOCITY_PREFIX + ":")
@@ -258,7 +258,7 @@ def _register_module_spec(spec: str) -> None:
 
 
 def make(name: str, context: ControlContext | None = None, **options: Any) -> Controller:
-    """Build policy ``name`` (a spec of :func:`resolve` is registered first); unknown names and options raise ``ValueError``."""
+    """Build policy ``name`` (a :func:`resolve` spec is registered first); unknown names and options: ``ValueError``."""
     _load_providers()
     name = canonical(name)
     if name not in _CLASSES and name not in _FACTORIES and ":" in name:

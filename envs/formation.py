@@ -92,7 +92,8 @@ class Formation:
                 raise ValueError(f"formation slot {k}: separation must be a positive number of metres, "
                                  f"got {slot.separation!r}")
             if not math.isfinite(slot.bearing):
-                raise ValueError(f"formation slot {k}: bearing must be a finite number of degrees, got {slot.bearing!r}")
+                raise ValueError(f"formation slot {k}: bearing must be a finite number of degrees, "
+                                 f"got {slot.bearing!r}")
             if not 0 <= slot.leader < k:
                 raise ValueError(f"formation slot {k}: its leader must be a robot ahead of follower_{k} "
                                  f"(chain index 0 … {k - 1}), got {slot.leader}")
@@ -110,7 +111,7 @@ class Formation:
         return cls(tuple(slots), name, float(spacing))
 
     def resized(self, followers: int) -> Formation:
-        """This formation for a chain of ``followers`` followers (a named shape re-forms; explicit slots must fit)."""
+        """The formation for a chain of ``followers`` followers (a named shape re-forms; explicit slots must fit)."""
         if len(self.slots) == followers:
             return self
         if self.shape_name is None or self.spacing is None:
@@ -154,7 +155,7 @@ class FormationTask:
                              f"got {self.noise!r}")
 
     def resized(self, followers: int) -> FormationTask:
-        """This section for a chain of ``followers`` followers (:meth:`Formation.resized`)."""
+        """The section for a chain of ``followers`` followers (:meth:`Formation.resized`)."""
         return dataclasses.replace(self, formation=self.formation.resized(followers))
 
     def as_dict(self, agents: Sequence[str]) -> dict[str, Any]:
@@ -176,7 +177,8 @@ def formation_from_mapping(spec: Any, followers: int, agents: Sequence[str], whe
         raise ValueError(f"{where} must be a mapping ({{shape, spacing}} or {{slots}}), got {spec!r}")
     _refuse_unknown(where, spec, ("shape", "spacing", "slots"))
     if ("slots" in spec) == ("shape" in spec):
-        raise ValueError(f"{where}: give either shape (with spacing) or slots, not {'both' if 'slots' in spec else 'neither'}")
+        given = "both" if "slots" in spec else "neither"
+        raise ValueError(f"{where}: give either shape (with spacing) or slots, not {given}")
     if followers < 1:
         raise ValueError(f"{where}: a formation needs at least one follower")
     if "shape" in spec:
@@ -269,3 +271,20 @@ def place(leader_pose: np.ndarray, slot: Slot, offset: float, start: tuple[float
     th = thl + math.radians(heading)
     qx, qy = xl + (slot.separation + sep) * math.cos(phi), yl + (slot.separation + sep) * math.sin(phi)
     return np.array([qx - offset * math.cos(th), qy - offset * math.sin(th), th])
+
+
+def follower_frame(formation_obs: np.ndarray) -> np.ndarray:
+    """Slot error and slot velocity in the follower's frame ``(..., 4)`` [m, m, m/s, m/s] of formation fields (..., 9).
+
+    In the leader's frame the follower's reference point is l u(ψ) and its slot l_d u(ψ_d) (u(a) =
+    (cos a, sin a)); the slot moves with the leader, at (v_j, 0) + ω_j l_d u(ψ_d + π/2); both are
+    turned into the follower's frame by β = θ_j − θ_i.  A follower that commands its reference point's
+    velocity to be the slot's velocity less k times the error keeps its slot: these four numbers make
+    formation keeping linear, which is what a learned policy is given (:mod:`envs.interface`).
+    """
+    f = np.asarray(formation_obs, dtype=float)
+    sep, psi, beta, v_j, w_j, l_d, psi_d = (f[..., i] for i in (0, 1, 4, 5, 6, 7, 8))
+    ex, ey = sep * np.cos(psi) - l_d * np.cos(psi_d), sep * np.sin(psi) - l_d * np.sin(psi_d)
+    vx, vy = v_j - w_j * l_d * np.sin(psi_d), w_j * l_d * np.cos(psi_d)
+    c, s = np.cos(beta), np.sin(beta)
+    return np.stack([c * ex - s * ey, s * ex + c * ey, c * vx - s * vy, s * vx + c * vy], axis=-1)

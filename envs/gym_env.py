@@ -39,7 +39,8 @@ class LeaderFollowerEnv(gym.Env[np.ndarray, np.ndarray]):
         self._io = core_interface(self.interface, self.core)
         n = self.core.num_robots
         self.agents = list(self.core.agents)
-        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (self.interface.obs_dim(self.core.task) * n,), np.float32)
+        dim = self.interface.obs_dim(self.core.task) * n
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (dim,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (2 * n,), np.float32)
         self._done = True
 

@@ -14,7 +14,9 @@ Observation (``observation``):
   integral z ← clip(z·(1 − dt/T_z) + dt·e, ±z_max) [rad] (2), the errors of the ``history`` previous
   steps (2·history) and the policy's previous command c (2): 14 + 2·history fields.  The integral
   gives a memoryless policy what PID's I-term gives PID (steady bias is the plateau of plain RL);
-  the history gives it the error's rate without differentiating noise.
+  the history gives it the error's rate without differentiating noise.  In the formation task
+  ``tracking`` also gives each robot its slot error and its slot's velocity in its own frame
+  (:func:`envs.formation.follower_frame`, 4 fields, zeros for the leader), after the formation fields.
 
 Action (``action``, then ``incremental``):
 
@@ -44,6 +46,7 @@ import numpy as np
 
 from envs.dynamics import input_matrix
 from envs.fields import CONFIG, OBS, TRUTH
+from envs.formation import follower_frame
 from envs.formation_sensor import FORMATION_OBS_FIELDS
 from envs.params import PlantParams
 
@@ -125,7 +128,7 @@ class Interface:
 
     def obs_dim(self, task: str = "wheel_speed") -> int:
         """Observation fields per robot (the formation task appends its 9 fields)."""
-        extra = len(FORMATION_OBS_FIELDS) if task == "formation" else 0
+        extra = 0 if task != "formation" else len(FORMATION_OBS_FIELDS) + (4 if self.observation == "tracking" else 0)
         return extra + (OBS.size if self.observation == "raw" else OBS.size + 6 + 2 * self.history)
 
 
@@ -169,7 +172,10 @@ class AgentInterface:
             return np.asarray(obs, dtype=np.float32)
         B, N = obs.shape[:2]
         parts = [np.asarray(obs[..., :OBS.size], dtype=float), self.errors[:, :, 0], self.integral,
-                 self.errors[:, :, 1:].reshape(B, N, -1), self.previous, np.asarray(obs[..., OBS.size:], dtype=float)]
+                 self.errors[:, :, 1:].reshape(B, N, -1), self.previous]
+        if obs.shape[-1] > OBS.size:  # the formation task: its fields, then the follower-frame features
+            formation = np.asarray(obs[..., OBS.size:], dtype=float)
+            parts += [formation, follower_frame(formation)]
         return np.concatenate(parts, axis=-1).astype(np.float32)
 
     def observe(self, obs: np.ndarray, restart: np.ndarray | None = None) -> np.ndarray:

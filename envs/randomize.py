@@ -132,7 +132,7 @@ def sample_scenario(seed: int, spec: RandomScenarioSpec | None = None) -> Scenar
         events.append(Event(start, end, who(), (), dist))
     noise = float(rng.uniform(*spec.sensor_noise))
     delay = int(rng.integers(spec.measurement_delay[0], spec.measurement_delay[1] + 1))
-    formation = {}
+    formation: dict[str, Any] = {}
     if spec.formation:
         formation, change = _formation(rng, spec, base)
         events += change
@@ -141,7 +141,8 @@ def sample_scenario(seed: int, spec: RandomScenarioSpec | None = None) -> Scenar
                         sensor_noise=noise, measurement_delay=delay, seed=int(seed), **formation)
 
 
-def _formation(rng: np.random.Generator, spec: RandomScenarioSpec, base: Scenario) -> tuple[dict[str, Any], list[Event]]:
+def _formation(rng: np.random.Generator, spec: RandomScenarioSpec,
+               base: Scenario) -> tuple[dict[str, Any], list[Event]]:
     """The formation-task fields of a randomized scenario and its formation change (if any)."""
     shape = str(rng.choice(SHAPES))
     spacing = round(float(rng.uniform(*spec.spacing)), 3)

@@ -30,7 +30,7 @@ def _color(i: int) -> str:
 
 
 def slots(traj: Trajectory, b: int) -> np.ndarray:
-    """Slot positions s_i (x, y) ``(T + 1, N, 2)`` [m]: the reference point q_i less the slot error (NaN for the leader)."""
+    """Slot positions s_i (x, y) ``(T + 1, N, 2)`` [m]: the reference point q_i less the slot error (leader: NaN)."""
     assert traj.formation is not None
     task = traj.scenarios[b].formation
     assert task is not None

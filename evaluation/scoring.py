@@ -97,7 +97,8 @@ def episode_metrics(traj: Trajectory, b: int) -> dict[str, Any]:
     }
 
 
-def _formation(traj: Trajectory, b: int, agents: dict[str, Any], events: list[dict[str, Any]]) -> tuple[float, list[float]]:
+def _formation(traj: Trajectory, b: int, agents: dict[str, Any],
+               events: list[dict[str, Any]]) -> tuple[float, list[float]]:
     """Add the formation metrics (:mod:`evaluation.formation_metrics`) to ``agents`` and ``events``.
 
     Returns the episode's score (mean ``formation_rmse`` over the followers [m]) and the

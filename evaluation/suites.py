@@ -135,8 +135,9 @@ def _formation() -> Suite:
             for ref_name, ref in references.items():
                 for events in ("none", "paper", "change"):
                     name = f"formation/{shape}-{ref_name}-{events}-{followers}f"
-                    entries.append(SuiteEntry(paper.replace(name=name, followers=followers, reference=ref,
-                                                            formation=task, events=_formation_events(events, shape, followers))))
+                    scenario = paper.replace(name=name, followers=followers, reference=ref, formation=task,
+                                             events=_formation_events(events, shape, followers))
+                    entries.append(SuiteEntry(scenario))
     return Suite("formation", 1, "the formation task: shapes × references × events × 1, 2, 4 followers", tuple(entries))
 
 

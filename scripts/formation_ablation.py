@@ -48,7 +48,7 @@ def _policy(wheel: str, options: dict[str, float] | None, scenario: Any) -> Any:
 
 
 def scores(wheel: str, options: dict[str, float] | None, scenarios: list[Any]) -> dict[str, Any]:
-    """IQM and mean of the episode scores [m], failure rate and collisions over ``scenarios`` (batched by chain length)."""
+    """IQM and mean of the episode scores [m], failure rate and collisions over ``scenarios`` (batched by length)."""
     from evaluation.aggregate import iqm
     from evaluation.rollout import rollout
     from evaluation.scoring import episode_metrics
@@ -77,17 +77,17 @@ def main() -> None:
             "formation-heldout": load_suite("formation-heldout").scenarios}
     results = []
     for label, wheel, options in ROWS:
-        row = {"row": label, "wheel": wheel, "options": options, **{k: scores(wheel, options, v) for k, v in sets.items()}}
-        results.append(row)
-        print(label, {k: round(row[k]["iqm"], 5) for k in sets}, flush=True)
+        measured = {k: scores(wheel, options, v) for k, v in sets.items()}
+        results.append({"row": label, "wheel": wheel, "options": options, **measured})
+        print(label, {k: round(m["iqm"], 5) for k, m in measured.items()}, flush=True)
     out = ROOT / "docs" / "results"
     atomic_write_text(out / "formation_ablation.json", json.dumps(results, indent=1))
     lines = ["| design | paper wedge | formation IQM (mean) | failed, collisions | formation-heldout IQM (mean) | "
              "failed, collisions |", "|---|---|---|---|---|---|"]
     for r in results:
-        cells = [f"{r['paper wedge']['mean']:.2e}"]
+        cells = [f"{r['paper wedge']['mean']:.2e}"]  # type: ignore[index]
         for key in ("formation", "formation-heldout"):
-            s = r[key]
+            s: Any = r[key]
             cells += [f"{s['iqm']:.4f} ({s['mean']:.3f})", f"{100 * s['failure_rate']:.0f} %, {s['collisions']}"]
         lines.append(f"| {r['row']} | " + " | ".join(cells) + " |")
     lines += ["", "Primary score of the formation task [m] (slot error RMS after the first 5 s, less 5 s after each "

@@ -41,7 +41,8 @@ def main() -> None:
             rows.append((k, cap, v, p))
             print(k, cap, round(v["mean"], 5), round(v["iqm"], 5), v["failure_rate"], round(p["mean"], 6), flush=True)
     best = min(rows, key=lambda r: (r[2]["failure_rate"], r[2]["mean"]))
-    lines = ["| k [1/s] | cap [rad/s] | validation mean [m] | validation IQM [m] | failed | collisions | paper wedge [m] |",
+    lines = ["| k [1/s] | cap [rad/s] | validation mean [m] | validation IQM [m] | failed | collisions | "
+             "paper wedge [m] |",
              "|---|---|---|---|---|---|---|"]
     for k, cap, v, p in rows:
         mark = " **(chosen)**" if (k, cap) == best[:2] else ""

@@ -46,10 +46,11 @@ def test_scenario_schema_round_trips_and_resizes() -> None:
     again = Scenario.from_dict(json.loads(json.dumps(s.as_dict())))
     assert again == s
     four = s.replace(followers=4)
-    assert len(four.formation.formation.slots) == 4  # a named shape re-forms
+    assert four.formation is not None and len(four.formation.formation.slots) == 4  # a named shape re-forms
     explicit = formation_scenario(followers=2, formation={"slots": [{"separation": 0.5, "bearing": 135.0},
                                                                     {"separation": 0.7, "bearing": 225.0,
                                                                      "leader": "leader"}]})
+    assert explicit.formation is not None
     assert [s.leader for s in explicit.formation.formation.slots] == [0, 0]
     assert Scenario.from_dict(explicit.as_dict()) == explicit
     with pytest.raises(ValueError, match="explicit slot"):
@@ -153,9 +154,9 @@ def test_oracle_wheels_under_the_law_follow_the_analytic_decay_on_the_plant(refe
     """
     s = formation_scenario(reference=reference, formation={"shape": "wedge", "spacing": 0.6,
                                                            "start": {"separation": 0.1, "bearing": 10.0}})
-    policy = controllers.make("formation:oracle", ControlContext.from_scenario(s))
+    policy = controllers.make("formation:oracle", ControlContext.from_scenario(s), k_separation=1.0, k_bearing=1.0)
     traj = rollout(policy, [s])
-    assert not traj.failed[0]
+    assert not traj.failed[0] and traj.formation is not None
     e = traj.formation[:, 0, 1, :2].astype(float)
     t = traj.time
     for col, e0 in ((0, 0.1), (1, math.radians(10.0))):
@@ -228,8 +229,10 @@ def test_batched_formation_episodes_equal_their_single_runs_bit_for_bit() -> Non
     ]
     policy = controllers.make("formation:pid", ControlContext.from_scenario(base))
     batch = rollout(policy, scenarios, [5, 6, 7])
+    assert batch.formation is not None
     for b, s in enumerate(scenarios):
         alone = rollout(controllers.make("formation:pid", ControlContext.from_scenario(s)), [s], [5 + b])
+        assert alone.formation is not None
         assert np.array_equal(batch.formation[:, b], alone.formation[:, 0], equal_nan=True)
         assert np.array_equal(batch.pose[:, b], alone.pose[:, 0], equal_nan=True)
         assert np.array_equal(batch.tau[:, b], alone.tau[:, 0], equal_nan=True)
@@ -238,6 +241,7 @@ def test_batched_formation_episodes_equal_their_single_runs_bit_for_bit() -> Non
 def dataclass_replace_noise(s: Scenario) -> object:
     import dataclasses
 
+    assert s.formation is not None
     return dataclasses.replace(s.formation, noise=(0.005, 0.5))
 
 
@@ -247,11 +251,11 @@ def test_formation_change_moves_the_set_point_on_its_window() -> None:
                                     "formation": {"shape": "column", "spacing": 0.5}}])
     core = LeaderFollowerCore(s, 1)
     core.reset(seeds=[0])
-    refs = []
+    rows = []
     for _ in range(600):
         core.step(np.zeros((1, 3, 2)))
-        refs.append(core.formation_truth[0, 2, [3, 4, 7]].copy())
-    refs = np.array(refs)  # rows: t = 0.01 … 6.00 s
+        rows.append(core.formation_truth[0, 2, [3, 4, 7]].copy())
+    refs = np.array(rows)  # rows: t = 0.01 … 6.00 s
     assert np.allclose(refs[100], [0.6, math.radians(-150.0), 0])  # t = 1.01 s: the wedge
     assert np.allclose(refs[300], [0.5, math.pi, 1])  # t = 3.01 s: a column behind follower_1
     assert np.allclose(refs[500], [0.6, math.radians(-150.0), 0])
@@ -352,3 +356,64 @@ def test_formation_all_is_the_law_over_every_wheel_controller() -> None:
     assert "formation:neurorobust" in names and "formation:oracle" in names and names[-1] == "neurorobust"
     assert all(registry.task(n) == "formation" for n in names[:-1])
     assert not [n for n in resolve_policies("all") if n.startswith("formation")]
+
+
+def test_a_zero_command_residual_is_its_formation_base_exactly() -> None:
+    from agents.vec_env import AgentVecEnv
+
+    s = load_scenario("formation").truncate(2.0)
+    env = AgentVecEnv(2, s, "follower", driver="pid", residual="formation:pid", residual_level="command",
+                      residual_scale=0.2, interface={"observation": "tracking"})
+    obs = env.reset()
+    assert obs.shape == (4, env.interface.obs_dim("formation"))  # no base-action fields at the command level
+    for _ in range(50):
+        env.step(np.zeros((4, 2), dtype=np.float32))
+    alone = rollout(controllers.make("formation:pid", ControlContext.from_scenario(s)), [s, s], [0, 1])
+    np.testing.assert_array_equal(env.core.state[:, :, 2:5].astype(np.float32), alone.pose[50])
+
+
+def test_command_level_needs_a_formation_base_and_followers() -> None:
+    from agents.training import TrainConfig, _plan
+    from agents.vec_env import AgentVecEnv
+
+    s = load_scenario("formation").truncate(2.0)
+    with pytest.raises(ValueError, match="needs a formation layer"):
+        AgentVecEnv(1, s, "follower", driver="pid", residual="pid", residual_level="command")
+    with pytest.raises(ValueError, match="followers only"):
+        AgentVecEnv(1, s, "shared", residual="formation:pid", residual_level="command")
+    with pytest.raises(ValueError, match="residual level must be one of"):
+        AgentVecEnv(1, s, "follower", driver="pid", residual="formation:pid", residual_level="wheel")
+    with pytest.raises(ValueError, match="action=torque"):
+        _plan(TrainConfig(algo="ppo", residual="formation:pid", residual_level="command", task="formation",
+                          interface={"action": "accel"}))
+
+
+def test_velocity_layer_commands_what_it_is_given() -> None:
+    """``velocity:pid`` with the law off: the followers' wheel references are exactly the commanded (v, ω)."""
+    from controllers.formation import FormationController, wheel_speeds
+
+    s = load_scenario("formation")
+    policy = controllers.make("velocity:pid", ControlContext.from_scenario(s))
+    assert isinstance(policy, FormationController)
+    core = LeaderFollowerCore(s, 1)
+    core.reset(seeds=[0])
+    policy.correction = np.array([[[0.2, 0.5], [0.1, -0.5]]])
+    refs = policy.references(core.observation.astype(float))
+    np.testing.assert_allclose(refs[0], wheel_speeds(np.array([0.2, 0.1]), np.array([0.5, -0.5]), 0.03, 0.0975))
+    assert policy.correction is None  # used once
+
+
+def test_follower_frame_features_are_the_slot_error_and_velocity() -> None:
+    from envs.formation import follower_frame
+
+    s = formation_scenario(reference={"kind": "circle", "radius": 1.0, "angular_rate": 0.2},
+                           formation={"shape": "wedge", "spacing": 0.6, "start": {"heading": 20.0}})
+    core = LeaderFollowerCore(s, 1)
+    core.reset(seeds=[0])
+    core.step(np.full((1, 2, 2), 0.2))
+    f = follower_frame(core.formation_obs[0, 1].astype(float))
+    th = core.state[0, 1, 4]
+    ex, ey = core.formation_truth[0, 1, 5:7]  # world frame
+    np.testing.assert_allclose(f[:2], [np.cos(th) * ex + np.sin(th) * ey, -np.sin(th) * ex + np.cos(th) * ey],
+                               atol=1e-5)
+    np.testing.assert_allclose(follower_frame(np.zeros(9)), np.zeros(4))
