@@ -51,8 +51,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                        help="continue OUT: skip the cells already recorded there (stale ones are re-run)")
     group.add_argument("--overwrite", action="store_true", help="replace this project's result files in OUT")
     p.add_argument("--figures", default="first",
-                   help="policies whose paper Figures 3-7 are drawn on each suite's first scenario (comma list, "
-                        "'all', 'none'; default 'first': neurorobust if evaluated, else the first policy)")
+                   help="policies whose paper Figures 3-7 (formation scenarios: paths, errors, animation) are drawn "
+                        "on each suite's first scenario (comma list, 'all', 'none'; default 'first': "
+                        "formation:neurorobust or neurorobust if evaluated, else the first policy)")
     p.add_argument("--chunk", type=positive_int, default=256, help="most episodes per batch")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--allow-unverified-models", action="store_true",
@@ -81,7 +82,8 @@ def resolve_policies(spec: str) -> list[str]:
 def figure_policies(spec: str, policies: list[str]) -> list[str]:
     """The policies ``--figures`` asks for; a name not being evaluated is an error."""
     if spec == "first":
-        return ["neurorobust"] if "neurorobust" in policies else policies[:1]
+        preferred = [p for p in ("formation:neurorobust", "neurorobust") if p in policies]
+        return preferred[:1] or policies[:1]
     if spec == "all":
         return list(policies)
     if spec == "none":

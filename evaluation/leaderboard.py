@@ -51,7 +51,10 @@ def table(records: list[dict[str, Any]], suite: str, kinds: dict[str, str] | Non
         for key in FORMATION_COLUMNS:
             if key in r["metrics"]:
                 acc[key].append(r["metrics"][key])
-        acc["peak_error"].append(max(r["metrics"]["peak_error"]))
+        if r.get("task") != "formation":
+            acc["peak_error"].append(max(r["metrics"]["peak_error"]))
+        elif "peak_slot_error" in r["metrics"]:
+            acc["peak_error"].append(r["metrics"]["peak_slot_error"])
         acc["control_energy"].append(r["metrics"]["control_energy"])
         acc["torque_variation"].append(sum(r["metrics"]["torque_variation"]))
         if "estimate_rmse" in r["metrics"]:

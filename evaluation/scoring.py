@@ -126,6 +126,8 @@ def _formation(traj: Trajectory, b: int, agents: dict[str, Any],
         rec["separation_rmse"] = float(m.rmse(err[:, i, 0], scored))
         rec["bearing_rmse"] = float(m.rmse(err[:, i, 1], scored))
         rec["peak_slot_error"] = float(m.peak_error(slot[:, i], scored))
+        rec["peak_separation_error"] = float(m.peak_error(err[:, i, 0], scored))
+        rec["peak_bearing_error"] = float(m.peak_error(err[:, i, 1], scored))
     for ev, event in zip(events, scenario.events, strict=True):
         nxt = min([e.start for e in scenario.events if e.start >= event.end] + [event.end + RELEASE_WINDOW, end])
         start = fm.settling_time(err, time, event.start, min(event.end, end))

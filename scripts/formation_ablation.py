@@ -23,12 +23,13 @@ sys.path.insert(0, str(ROOT))
 
 #: (row label, wheel controller, law options; None: the wheel controller alone, no law).
 ROWS: list[tuple[str, str, dict[str, float] | None]] = [
-    ("l–ψ law over neurorobust (shipped: k = 1 s⁻¹, feed-forward, cap 20 rad/s)", "neurorobust", {}),
+    ("l–ψ law over neurorobust (shipped: k = 2 s⁻¹, feed-forward, cap 20 rad/s)", "neurorobust", {}),
     ("… without the leader-velocity feed-forward", "neurorobust", {"feedforward": 0.0}),
-    ("… k = 0.5 s⁻¹", "neurorobust", {"k_separation": 0.5, "k_bearing": 0.5}),
-    ("… k = 2 s⁻¹", "neurorobust", {"k_separation": 2.0, "k_bearing": 2.0}),
+    ("… k = 1 s⁻¹", "neurorobust", {"k_separation": 1.0, "k_bearing": 1.0}),
+    ("… k = 3 s⁻¹", "neurorobust", {"k_separation": 3.0, "k_bearing": 3.0}),
     ("… wheel-speed cap 40 rad/s", "neurorobust", {"max_wheel_speed": 40.0}),
     ("l–ψ law over pid", "pid", {}),
+    ("l–ψ law over neurorobust-lp", "neurorobust-lp", {}),
     ("l–ψ law over nominal-fl", "nominal-fl", {}),
     ("l–ψ law over the oracle (bound)", "oracle", {}),
     ("wheel replay: neurorobust alone (the wheel-speed task's followers)", "neurorobust", None),

@@ -17,7 +17,7 @@ from agents import settings
 from agents.loading import load_policy, sha256, shipped
 from agents.training import TrainConfig, resume_config, train
 from agents.vec_env import AgentVecEnv
-from envs.scenarios import paper_scenario
+from envs.scenarios import load_scenario, paper_scenario
 from evaluation.rollout import rollout
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -172,8 +172,10 @@ def test_shipped_models_load_verified_and_run(name):
 
     assert name in controllers.available()
     policy = controllers.make(name)
-    traj = rollout(policy, [paper_scenario().truncate(2.0)])
-    assert not traj.failed[0]
+    # a model runs on the task it was trained for (a formation model observes the formation fields)
+    scenario = load_scenario("formation") if meta.get("task") == "formation" else paper_scenario()
+    traj = rollout(policy, [scenario.truncate(2.0)])
+    assert not traj.failed[0], traj.reason[0]
     assert settings.ALLOW_UNVERIFIED is False
 
 

@@ -319,16 +319,18 @@ def test_evaluate_writes_formation_records_and_leaderboard(tmp_path: object) -> 
     from evaluation.cli import main
 
     out = Path(str(tmp_path)) / "out"
-    spec = load_scenario("formation").truncate(8.0).as_dict()
+    spec = load_scenario("formation").truncate(12.0).as_dict()  # the mass event starts at 10 s
     path = Path(str(tmp_path)) / "f.json"
     path.write_text(json.dumps(spec))
     assert main(["--policy", "formation:pid,pid", "--scenario", str(path), "--out", str(out), "--quiet",
                  "--figures", "none"]) == 0
     data = json.loads((out / "results.json").read_text())
     follower = [r for r in data["records"] if r["agent"] == "follower_1" and r["policy"] == "formation:pid"][0]
-    for key in ("formation_rmse", "separation_rmse", "bearing_rmse", "min_distance", "collisions"):
+    for key in ("formation_rmse", "separation_rmse", "bearing_rmse", "min_distance", "collisions", "peak_slot_error",
+                "peak_separation_error", "peak_bearing_error"):
         assert key in follower["metrics"]
     assert follower["task"] == "formation"
+    assert follower["events"] and all("formation_settling_time" in e for e in follower["events"])
     board = (out / "leaderboard.md").read_text()
     assert "mean slot position error [m]" in board and "collisions" in board
     assert data["leaderboards"]["scenarios"][0]["policy"] == "formation:pid"  # the law beats wheel replay
