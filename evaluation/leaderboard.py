@@ -71,19 +71,23 @@ def table(records: list[dict[str, Any]], suite: str, kinds: dict[str, str] | Non
                      "failure_rate": s["failure_rate"], "episodes": s["episodes"],
                      **{k: _nanmean(acc[k]) for k in ("leader_rmse", "follower_rmse", "peak_error", "control_energy",
                                                       "torque_variation", "estimate_rmse")},
-                     **_formation_columns(acc, formation), "task": "formation" if formation else "wheel_speed",
+                     **_formation_columns(acc, formation, len({k[2] for k in episodes[policy]})),
+                     "task": "formation" if formation else "wheel_speed",
                      "training": training.get(policy, "")})
     return rows
 
 
-def _formation_columns(acc: dict[str, list[float]], formation: bool) -> dict[str, Any]:
-    """The formation columns of a row ('' outside the formation task; follower wheel RMSE blanked inside it)."""
+def _formation_columns(acc: dict[str, list[float]], formation: bool, members: int) -> dict[str, Any]:
+    """The formation columns of a row ('' outside the formation task; follower wheel RMSE blanked inside it).
+
+    Collisions are counted per model: a policy trained with several seeds shows their mean.
+    """
     if not formation:
         return dict.fromkeys(FORMATION_COLUMNS, "")
     distances = [d for d in acc["min_distance"] if np.isfinite(d)]
     return {"follower_rmse": "", "separation_rmse": _nanmean(acc["separation_rmse"]),
             "bearing_rmse": _nanmean(acc["bearing_rmse"]), "min_distance": min(distances, default=float("nan")),
-            "collisions": int(sum(acc["collisions"]) / 2)}
+            "collisions": sum(acc["collisions"]) / 2 / max(1, members)}
 
 
 def _spread(summary: dict[str, Any]) -> str:
@@ -106,7 +110,7 @@ def _fmt(value: Any, key: str) -> str:
             return "–"
         if key == "failure_rate":
             return f"{100 * value:.0f} %"
-        if key == "control_energy":
+        if key in ("control_energy", "collisions"):
             return f"{value:.3g}"
         return f"{value:.4f}" if abs(value) >= 1e-3 or value == 0 else f"{value:.2e}"
     return str(value)
@@ -127,9 +131,10 @@ UNITS = ("Scores and RMSE in rad/s, peak |e| in rad/s (after the first second), 
 FORMATION_UNITS = ("Scores, l RMSE (separation error) and min distance (closest two robots' axle centres) in m, "
                    "ψ RMSE (bearing error) in rad, over the followers and the scored samples of formation_rmse; "
                    "collisions: entries into contact (centres closer than ℓ = 2L) summed over the pairs of robots "
-                   "and the episodes; peak |e|: the followers' peak slot error [m] over the scored samples; "
-                   "leader RMSE in rad/s; "
-                   "the other columns as in the wheel-speed tables.  * the oracle reads ground truth.")
+                   "and the episodes (per training seed for a learned policy); peak |e|: the followers' peak slot "
+                   "error [m] over the scored samples; leader RMSE in rad/s; the other columns as in the wheel-speed "
+                   "tables.  * the oracle reads ground truth.  A learned policy trained with several seeds is scored "
+                   "over seeds × episodes (its IQM trims the pooled values).")
 
 
 def score_text(rows: list[dict[str, Any]]) -> str:
