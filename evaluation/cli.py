@@ -23,7 +23,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from evaluation.cli_args import OneLineParser, nonnegative_int, positive_int
+from evaluation.cli_args import OneLineParser, nonnegative_int, positive_int, shard
 from evaluation.suites import available_suites
 
 PROG = "lf-evaluate"
@@ -55,6 +55,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         "on each suite's first scenario (comma list, 'all', 'none'; default 'first': "
                         "formation:neurorobust or neurorobust if evaluated, else the first policy)")
     p.add_argument("--chunk", type=positive_int, default=256, help="most episodes per batch")
+    p.add_argument("--shard", type=shard, default=None, metavar="I/N",
+                   help="run only the cells of shard I of N (their key's sha256 modulo N), e.g. one per job of a "
+                        "SLURM array into a shared --out; a last run with --resume and no --shard merges them")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--allow-unverified-models", action="store_true",
                    help="load RL models whose sha256 is not recorded or does not match (they are pickles: only for "
@@ -144,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
     policies = resolve_policies(args.policy)
     suites = build_suites(args)
     config = RunConfig(policies, suites, args.seeds, args.out, args.resume, args.chunk,
-                       figure_policies(args.figures, policies), overwrite=args.overwrite)
+                       figure_policies(args.figures, policies), overwrite=args.overwrite, shard=args.shard)
     runner = Runner(config)
     if args.quiet:
         runner.run()

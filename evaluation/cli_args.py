@@ -37,6 +37,18 @@ def positive_float(text: str) -> float:
     return value
 
 
+def shard(text: str) -> tuple[int, int]:
+    """``i/N`` with 0 <= i < N: shard i of N."""
+    i, sep, n = text.partition("/")
+    try:
+        index, count = int(i), int(n)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be i/N (e.g. 0/4), got {text!r}") from None
+    if not sep or count < 1 or not 0 <= index < count:
+        raise argparse.ArgumentTypeError(f"must be i/N with 0 <= i < N, got {text!r}")
+    return index, count
+
+
 class OneLineParser(argparse.ArgumentParser):
     """``ArgumentParser`` whose errors are one line (``prog: error: … (see --help)``), not a usage block."""
 

@@ -1,18 +1,22 @@
-"""Evaluate policies on suites: batched rollouts, per-episode records, atomic result files, resume.
+"""Evaluate policies on suites: batched rollouts, per-episode cell files, atomic result files, resume, shards.
 
 ``run(config)`` is what ``evaluate.py`` calls.  For every suite and policy it runs all the
 suite's episodes (scenarios × seeds) as batches through the batched core (one batch per
 control period, torque limit and chain length, since a controller is built for one of each;
-at most ``chunk`` episodes at a time), scores every episode, and after every batch rewrites
-``results.json``, ``leaderboard.md`` and ``leaderboard.csv`` atomically, so a run killed at
-any moment leaves complete files and ``resume`` skips the episodes already recorded.
+at most ``chunk`` episodes at a time), scores every episode, writes each episode's records as
+its own *cell file* (:mod:`evaluation.cells`), and after every batch rewrites ``results.json``,
+``leaderboard.md`` and ``leaderboard.csv`` atomically from the cell files, so a run killed at any
+moment leaves complete files and ``resume`` skips the cells already written.  ``shard = (i, N)``
+runs only the cells whose digest is i modulo N (batch schedulers); the serial, sharded and Ray
+(:mod:`evaluation.distributed`) paths write the same cell files, and a run with every cell present
+only merges.
 
 An output folder is never silently mixed: a non-empty folder is refused unless the run resumes
-it (``resume``) or replaces this project's files in it (``overwrite``).  A record is one *cell*,
-keyed by (policy, suite, scenario hash, seed) and stamped with the code version and the policy's
-fingerprint (its gains, or its model's sha256); on resume, a recorded cell of a policy and suite
-being run that is no longer in the plan, or was made by other code or another version of the
-policy, is dropped and run again, and :attr:`Runner.notices` says which.
+it (``resume``) or replaces this project's files in it (``overwrite``).  A cell is keyed by
+(policy, member, the policy's fingerprint (its gains, or its model's sha256), suite and its
+version, scenario hash, seed, code version); on resume, a cell of a policy and suite being run
+that is no longer in the plan, or was made by other code or another version of the policy, is
+deleted and run again, and :attr:`Runner.notices` says which.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ from controllers import registry
 from controllers.base import ControlContext, Controller
 from controllers.registry import kind, training_budget
 from envs.scenarios import Scenario
+from evaluation import cells as cellfiles
 from evaluation import figures
 from evaluation.io import atomic_write_text, dump_json, provenance, scenario_hash
 from evaluation.leaderboard import csv_text, markdown, table
@@ -45,7 +50,8 @@ RESULTS_VERSION = 2
 CODE_VERSION = "2"
 
 #: Files and folders this project writes into an output folder (what ``overwrite`` replaces).
-OUTPUTS = ("results.json", "leaderboard.md", "leaderboard.csv", "figures", "leaderboard_*.png", "robustness_*.png")
+OUTPUTS = ("results.json", "leaderboard.md", "leaderboard.csv", "figures", "leaderboard_*.png", "robustness_*.png",
+           cellfiles.CELLS_DIR)
 
 #: Memory one batch's logged trajectories may take [bytes] (the batch is split to fit; an episode that
 #: alone exceeds it is refused with its size).
@@ -72,6 +78,8 @@ class RunConfig:
     """Policies whose Figures 3–7 are drawn on each suite's first scenario."""
     overwrite: bool = False
     """Replace this project's files in a non-empty ``out`` (see :data:`OUTPUTS`)."""
+    shard: tuple[int, int] | None = None
+    """(i, N): run only the cells of shard i of N (their digest modulo N); None: every cell."""
 
 
 def prepare_out(out: Path, resume: bool, overwrite: bool) -> None:
@@ -218,12 +226,15 @@ class Runner:
             raise ValueError(f"--chunk must be at least 1, got {config.chunk}")
         self.config = config
         self.progress = progress
-        self.records: list[dict[str, Any]] = []
+        self.cells: dict[str, dict[str, Any]] = {}
+        """Every cell of the output folder (and of this run) by digest: {"key", "records"}."""
         self.notices: list[str] = []
         if config.out is not None:
             prepare_out(config.out, config.resume, config.overwrite)
             if config.resume:
-                self.records = load_records(config.out / "results.json")
+                self.cells = cellfiles.read_cells(config.out)
+                if not self.cells:  # a folder of the previous format: its records become cell files
+                    self._import(load_records(config.out / "results.json"))
         self.meta = {"results_version": RESULTS_VERSION, "code_version": CODE_VERSION,
                      "primary_score": PRIMARY_SCORE_TEXT, "provenance": provenance(),
                      "started": time.strftime("%Y-%m-%dT%H:%M:%S"),
@@ -247,32 +258,71 @@ class Runner:
         self.fingerprints.setdefault(policy, fingerprint(controller))
         return controller
 
-    def _todo(self, suite: Suite, policy: str, member: str, cells: list[_Cell], version: str) -> list[_Cell]:
-        """The cells of ``member`` not validly recorded yet; drops (with a notice) recorded cells that are stale."""
-        planned = {(c.digest, c.seed) for c in cells}
+    @property
+    def records(self) -> list[dict[str, Any]]:
+        """Every record of every cell, in the deterministic order of :func:`evaluation.cells.merged_records`."""
+        return cellfiles.merged_records(self.cells.values())
+
+    def _import(self, records: list[dict[str, Any]]) -> None:
+        """Cell files from the records of a results.json written before cells existed."""
+        grouped: dict[str, dict[str, Any]] = {}
+        for r in records:
+            key = cellfiles.cell_key(r["policy"], r.get("member", r["policy"]), r.get("policy_fingerprint", ""),
+                                     r["suite"], r.get("suite_version", 0), r["scenario_hash"], r["seed"],
+                                     str(r.get("code_version")))
+            grouped.setdefault(cellfiles.digest(key), {"key": key, "records": []})["records"].append(r)
+        for cell in grouped.values():
+            self._store(cell["key"], cell["records"])
+
+    def _store(self, key: dict[str, Any], records: list[dict[str, Any]]) -> None:
+        """Keep a finished cell, written to its file first when there is an output folder."""
+        d = cellfiles.digest(key)
+        if self.config.out is not None:
+            cellfiles.write_cell(self.config.out, key, records)
+        self.cells[d] = {"key": key, "records": records}
+
+    def _drop(self, d: str) -> None:
+        self.cells.pop(d, None)
+        if self.config.out is not None:
+            cellfiles.remove_cell(self.config.out, d)
+
+    def _key(self, suite: Suite, policy: str, member: str, version: str, c: _Cell) -> dict[str, Any]:
+        return cellfiles.cell_key(policy, member, version, suite.name, suite.version, c.digest, c.seed, CODE_VERSION)
+
+    def _todo(self, suite: Suite, policy: str, member: str, cells: list[_Cell],
+              version: str) -> list[tuple[dict[str, Any], _Cell]]:
+        """The cells of ``member`` not written yet (keys and cells); deletes (with a notice) the stale ones."""
+        planned = {cellfiles.digest(k): (k, c) for c in cells for k in [self._key(suite, policy, member, version, c)]}
+        pairs = {(c.digest, c.seed) for c in cells}
         members = registry.members(policy)
-        valid, stale = set(), []
-        kept = []
-        for r in self.records:
-            owner = r.get("member", r["policy"])
-            if r["policy"] != policy or r["suite"] != suite.name or (owner != member and owner in members):
-                kept.append(r)
-            elif owner != member:
-                stale.append(f"{r['scenario']} seed {r['seed']} (model {owner} is no longer one of {policy}'s)")
-            elif (r["scenario_hash"], int(r["seed"])) not in planned:
-                stale.append(f"{r['scenario']} seed {r['seed']} (scenario changed or no longer in the suite)")
-            elif r.get("code_version") != CODE_VERSION or r.get("policy_fingerprint", "") != version:
-                stale.append(f"{r['scenario']} seed {r['seed']} (recorded by code version {r.get('code_version')}, "
-                             f"policy version {r.get('policy_fingerprint', '')[:12] or '?'})")
+        done, stale = set(), []
+        for d, cell in list(self.cells.items()):
+            k = cell["key"]
+            if k["policy"] != policy or k["suite"] != suite.name:
+                continue
+            where = f"{cell['records'][0]['scenario'] if cell['records'] else k['scenario_hash'][:12]} seed {k['seed']}"
+            if k["member"] == member and d in planned:
+                done.add(d)
+                continue
+            if k["member"] == member and (k["scenario_hash"], k["seed"]) not in pairs:
+                stale.append(f"{where} (scenario changed or no longer in the suite)")
+            elif k["member"] == member:
+                stale.append(f"{where} (recorded by code version {k['code_version']}, policy version "
+                             f"{k['policy_fingerprint'][:12] or '?'})")
+            elif k["member"] not in members:
+                stale.append(f"{where} (model {k['member']} is no longer one of {policy}'s)")
             else:
-                kept.append(r)
-                valid.add((r["scenario_hash"], int(r["seed"])))
+                continue  # another member's cell
+            self._drop(d)
         if stale:
             unique = sorted(set(stale))
             self.notices.append(f"{member} on {suite.name}: re-running {len(unique)} stale cell(s): "
                                 f"{'; '.join(unique[:5])}{' …' if len(unique) > 5 else ''}")
-        self.records = kept
-        return [c for c in cells if (c.digest, c.seed) not in valid]
+        todo = [(k, c) for d, (k, c) in planned.items() if d not in done]
+        if self.config.shard is not None:
+            i, n = self.config.shard
+            todo = [(k, c) for k, c in todo if cellfiles.shard_of(cellfiles.digest(k), n) == i]
+        return todo
 
     def _run_policy(self, suite: Suite, policy: str) -> None:
         cells = _cells(suite, self.config.seeds)
@@ -281,16 +331,17 @@ class Runner:
         for member in registry.members(policy):  # a policy trained with several seeds: every seed's model
             self._controller(member, cells[0].entry.scenario)
             todo = self._todo(suite, policy, member, cells, self.fingerprints[member])
+            keys = {id(c): k for k, c in todo}
             finished = 0
-            for batch in _batches(todo, self.config.chunk):
+            for batch in _batches([c for _, c in todo], self.config.chunk):
                 controller = self._controller(member, batch[0].entry.scenario)
                 label = f"{member} on {suite.name} ({finished + len(batch)}/{len(todo)} episodes)"
                 report = self.progress
                 callback = (lambda k, T, label=label, report=report: report(label, k, T)) if report else None
                 traj = rollout(controller, [c.entry.scenario for c in batch], [c.seed for c in batch], callback)
                 for b, c in enumerate(batch):
-                    self.records.extend(_records_for(traj, b, policy, member, self.fingerprints[member], suite,
-                                                     c.entry, c.seed, c.spec, c.digest))
+                    self._store(keys[id(c)], _records_for(traj, b, policy, member, self.fingerprints[member], suite,
+                                                          c.entry, c.seed, c.spec, c.digest))
                 finished += len(batch)
                 self.write()
         if policy in self.config.figures_for and self.config.out is not None:
