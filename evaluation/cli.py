@@ -55,6 +55,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         "on each suite's first scenario (comma list, 'all', 'none'; default 'first': "
                         "formation:neurorobust or neurorobust if evaluated, else the first policy)")
     p.add_argument("--chunk", type=positive_int, default=256, help="most episodes per batch")
+    p.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                   help="run the cells as Ray tasks: a local Ray for the run (default 'local'), 'auto' (this "
+                        "machine's cluster) or ray://HOST:PORT; needs the ray extra")
     p.add_argument("--shard", type=shard, default=None, metavar="I/N",
                    help="run only the cells of shard I of N (their key's sha256 modulo N), e.g. one per job of a "
                         "SLURM array into a shared --out; a last run with --resume and no --shard merges them")
@@ -85,7 +88,7 @@ def resolve_policies(spec: str) -> list[str]:
 def figure_policies(spec: str, policies: list[str]) -> list[str]:
     """The policies ``--figures`` asks for; a name not being evaluated is an error."""
     if spec == "first":
-        preferred = [p for p in ("formation:neurorobust", "neurorobust") if p in policies]
+        preferred: list[str] = [p for p in ("formation:neurorobust", "neurorobust") if p in policies]
         return preferred[:1] or policies[:1]
     if spec == "all":
         return list(policies)
@@ -147,9 +150,10 @@ def run(args: argparse.Namespace) -> int:
     policies = resolve_policies(args.policy)
     suites = build_suites(args)
     config = RunConfig(policies, suites, args.seeds, args.out, args.resume, args.chunk,
-                       figure_policies(args.figures, policies), overwrite=args.overwrite, shard=args.shard)
+                       figure_policies(args.figures, policies), overwrite=args.overwrite, shard=args.shard,
+                       ray=args.ray)
     runner = Runner(config)
-    if args.quiet:
+    if args.quiet or args.ray is not None:
         runner.run()
     else:
         _run_with_progress(runner, console)

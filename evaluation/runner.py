@@ -80,6 +80,8 @@ class RunConfig:
     """Replace this project's files in a non-empty ``out`` (see :data:`OUTPUTS`)."""
     shard: tuple[int, int] | None = None
     """(i, N): run only the cells of shard i of N (their digest modulo N); None: every cell."""
+    ray: str | None = None
+    """Run the cells as Ray tasks on this cluster address (``local``, ``auto``, ``ray://…``); None: serially."""
 
 
 def prepare_out(out: Path, resume: bool, overwrite: bool) -> None:
@@ -213,6 +215,26 @@ def _batches(cells: list[_Cell], chunk: int) -> list[list[_Cell]]:
     return out
 
 
+@dataclasses.dataclass(frozen=True)
+class Job:
+    """One batch of cells of one policy member: what a worker runs (picklable: names, keys and scenarios)."""
+
+    suite: Suite
+    policy: str
+    member: str
+    fingerprint: str
+    keys: list[dict[str, Any]]
+    cells: list[_Cell]
+
+
+def run_job(job: Job, progress: Callable[[int, int], None] | None = None) -> list[tuple[dict[str, Any], list[Any]]]:
+    """Run one job: a fresh controller, one batched rollout, the records of every cell; a pure function of ``job``."""
+    controller = controllers.make(job.member, ControlContext.from_scenario(job.cells[0].entry.scenario))
+    traj = rollout(controller, [c.entry.scenario for c in job.cells], [c.seed for c in job.cells], progress)
+    return [(key, _records_for(traj, b, job.policy, job.member, job.fingerprint, job.suite, c.entry, c.seed, c.spec,
+                               c.digest)) for b, (key, c) in enumerate(zip(job.keys, job.cells, strict=True))]
+
+
 class Runner:
     """Holds the records of one evaluation and writes them (see the module docstring)."""
 
@@ -244,12 +266,19 @@ class Runner:
         self.fingerprints: dict[str, str] = {}
 
     def run(self) -> list[dict[str, Any]]:
-        """Run everything not yet recorded; returns all records."""
-        for suite in self.config.suites:
-            for policy in self.config.policies:
-                t0 = time.perf_counter()
-                self._run_policy(suite, policy)
-                self.timings[f"{policy}/{suite.name}"] = time.perf_counter() - t0
+        """Run everything not yet recorded (serially, or on Ray); returns all records."""
+        if self.config.ray is not None:
+            from evaluation.distributed import run_on_ray
+
+            t0 = time.perf_counter()
+            run_on_ray(self, self.config.ray)
+            self.timings["ray"] = time.perf_counter() - t0
+        else:
+            for suite in self.config.suites:
+                for policy in self.config.policies:
+                    t0 = time.perf_counter()
+                    self._run_policy(suite, policy)
+                    self.timings[f"{policy}/{suite.name}"] = time.perf_counter() - t0
         self.write(final=True)
         return self.records
 
@@ -272,10 +301,10 @@ class Runner:
                                      str(r.get("code_version")))
             grouped.setdefault(cellfiles.digest(key), {"key": key, "records": []})["records"].append(r)
         for cell in grouped.values():
-            self._store(cell["key"], cell["records"])
+            self.store(cell["key"], cell["records"])
 
-    def _store(self, key: dict[str, Any], records: list[dict[str, Any]]) -> None:
-        """Keep a finished cell, written to its file first when there is an output folder."""
+    def store(self, key: dict[str, Any], records: list[dict[str, Any]]) -> None:
+        """Keep a finished cell, written to its file first when there is an output folder (once per key)."""
         d = cellfiles.digest(key)
         if self.config.out is not None:
             cellfiles.write_cell(self.config.out, key, records)
@@ -324,26 +353,33 @@ class Runner:
             todo = [(k, c) for k, c in todo if cellfiles.shard_of(cellfiles.digest(k), n) == i]
         return todo
 
-    def _run_policy(self, suite: Suite, policy: str) -> None:
+    def jobs(self, suite: Suite, policy: str) -> list[Job]:
+        """The batches of cells of ``policy`` on ``suite`` still to run (every member's), stale cells deleted."""
         cells = _cells(suite, self.config.seeds)
-        if not cells:
-            return
-        for member in registry.members(policy):  # a policy trained with several seeds: every seed's model
+        out: list[Job] = []
+        for member in registry.members(policy) if cells else []:  # a policy trained with several seeds: every seed
             self._controller(member, cells[0].entry.scenario)
             todo = self._todo(suite, policy, member, cells, self.fingerprints[member])
             keys = {id(c): k for k, c in todo}
-            finished = 0
             for batch in _batches([c for _, c in todo], self.config.chunk):
-                controller = self._controller(member, batch[0].entry.scenario)
-                label = f"{member} on {suite.name} ({finished + len(batch)}/{len(todo)} episodes)"
-                report = self.progress
-                callback = (lambda k, T, label=label, report=report: report(label, k, T)) if report else None
-                traj = rollout(controller, [c.entry.scenario for c in batch], [c.seed for c in batch], callback)
-                for b, c in enumerate(batch):
-                    self._store(keys[id(c)], _records_for(traj, b, policy, member, self.fingerprints[member], suite,
-                                                          c.entry, c.seed, c.spec, c.digest))
-                finished += len(batch)
-                self.write()
+                out.append(Job(suite, policy, member, self.fingerprints[member], [keys[id(c)] for c in batch], batch))
+        return out
+
+    def _run_policy(self, suite: Suite, policy: str) -> None:
+        jobs = self.jobs(suite, policy)
+        total, finished = sum(len(j.cells) for j in jobs), 0
+        for job in jobs:
+            label = f"{job.member} on {suite.name} ({finished + len(job.cells)}/{total} episodes)"
+            report = self.progress
+            callback = (lambda k, T, label=label, report=report: report(label, k, T)) if report else None
+            for key, records in run_job(job, callback):
+                self.store(key, records)
+            finished += len(job.cells)
+            self.write()
+        self.figures(suite, policy)
+
+    def figures(self, suite: Suite, policy: str) -> None:
+        """Draw the figures ``--figures`` asks for of ``policy`` on ``suite``'s first scenario."""
         if policy in self.config.figures_for and self.config.out is not None:
             first = suite.entries[0].scenario
             traj = rollout(self._controller(policy, first), [first], [0])

@@ -21,7 +21,8 @@ ROOT = Path(__file__).resolve().parents[1]
 SUITES = ("paper", "robustness", "heldout", "formation", "formation-heldout")
 FILES = {**{s: f"docs/results/{s}/leaderboard.md" for s in SUITES},
          "formation_paper": "docs/results/formation-paper/leaderboard.md",
-         "formation_ablation": "docs/results/formation_ablation.md", "formation_gains": "docs/results/formation_gains.md",
+         "formation_ablation": "docs/results/formation_ablation.md",
+         "formation_gains": "docs/results/formation_gains.md",
          "interface_ablation": "docs/results/interface_ablation.md",
          "learners_ablation": "docs/results/learners_ablation.md", "tuning": "docs/results/tuning/ppo_trials.md"}
 

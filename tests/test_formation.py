@@ -422,17 +422,18 @@ def test_follower_frame_features_are_the_slot_error_and_velocity() -> None:
 
 
 def test_a_linear_policy_on_the_follower_frame_features_keeps_the_wedge() -> None:
-    """The learned-policy features suffice: v = ṡ_x − 2 e_x, d ω = ṡ_y − 2 e_y through the training env's command level."""
+    """The learned-policy features suffice: v = ṡ_x − 2 e_x, d ω = ṡ_y − 2 e_y, through the training env's commands."""
     from agents.vec_env import AgentVecEnv
     from controllers.formation import COMMAND_SCALE
 
     s = load_scenario("formation").truncate(8.0)
     env = AgentVecEnv(1, s, "follower", driver="pid", residual="velocity:pid", residual_level="command",
                       residual_scale=1.0, interface={"observation": "tracking"})
-    obs = env.reset()
+    obs = np.asarray(env.reset())
     frame = slice(obs.shape[1] - 4, obs.shape[1])
     for _ in range(700):
         f = obs[:, frame].astype(float)
         v, w = f[:, 2] - 2.0 * f[:, 0], (f[:, 3] - 2.0 * f[:, 1]) / 0.1
-        obs, *_ = env.step(np.stack([v / COMMAND_SCALE[0], w / COMMAND_SCALE[1]], axis=-1).astype(np.float32))
+        step = env.step(np.stack([v / COMMAND_SCALE[0], w / COMMAND_SCALE[1]], axis=-1).astype(np.float32))
+        obs = np.asarray(step[0])
     assert np.all(np.hypot(*env.core.formation_truth[0, 1:, 5:7].T) < 1e-3)

@@ -1,0 +1,81 @@
+"""Evaluation cells as Ray tasks: ``evaluate.py --ray [ADDRESS]`` (Ray is imported here only, when asked for).
+
+Every job of the run (one batch of cells of one policy member, :class:`evaluation.runner.Job`) becomes
+one Ray task running :func:`evaluation.runner.run_job`, the function the serial path runs; the
+driver writes each finished cell's file as its task returns (:mod:`evaluation.cells`) and rewrites
+``results.json`` and the leaderboards from them, so the files are those of a serial run and a run
+stopped at any point continues with ``--resume`` (serially, on Ray or by shards).  A task whose worker
+dies is retried up to :data:`MAX_RETRIES` times (Ray's ``max_retries``); a cell is stored once, when its
+task's result arrives, so a retried task neither loses nor duplicates a record.
+
+``ADDRESS`` is ``local`` (a Ray started for the run and stopped after it, no dashboard), ``auto`` (the
+cluster this machine is part of) or ``ray://HOST:PORT``; if Ray is already initialized in this process
+(a test, a notebook) that instance is used.  Every node must have this project installed (as for the
+driver) and, with Ray >= 2.59, the cluster's authentication token (``RAY_AUTH_TOKEN_PATH``).
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+#: Retries of a task whose worker process died (a node lost, a kill, an out-of-memory kill).
+MAX_RETRIES = 3
+
+#: Test hook: when this environment variable names a file that does not exist, the first task to see it
+#: creates the file and kills its own worker process (the retry then runs normally).
+KILL_ONCE_ENV = "LF_EVALUATE_KILL_ONCE"
+
+
+def _task(job: Any, allow_unverified: bool) -> list[tuple[dict[str, Any], list[Any]]]:
+    from agents import settings
+    from evaluation.runner import run_job
+
+    marker = os.environ.get(KILL_ONCE_ENV)
+    if marker and not os.path.exists(marker):
+        with open(marker, "w"):
+            pass
+        os._exit(1)  # the worker dies mid-run, as a killed process would
+    settings.ALLOW_UNVERIFIED = allow_unverified
+    return run_job(job)
+
+
+def run_on_ray(runner: Any, address: str) -> None:
+    """Run every job of ``runner`` (an :class:`evaluation.runner.Runner`) as Ray tasks; then its figures."""
+    try:
+        import ray
+    except ImportError:
+        raise ValueError("--ray needs Ray: pip install -c constraints.txt -e \".[ray]\"") from None
+    from agents import settings
+
+    started = not ray.is_initialized()
+    if started:
+        try:
+            ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        except (ConnectionError, RuntimeError, ValueError) as err:
+            raise ValueError(f"--ray {address}: cannot start or reach Ray ({err})") from None
+    remote = ray.remote(max_retries=MAX_RETRIES)(_task)
+    try:
+        pending: dict[Any, Any] = {}
+        plan = [(suite, policy) for suite in runner.config.suites for policy in runner.config.policies]
+        for suite, policy in plan:
+            for job in runner.jobs(suite, policy):
+                pending[remote.remote(job, settings.ALLOW_UNVERIFIED)] = job
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                job = pending.pop(ref)
+                try:
+                    results = ray.get(ref)
+                except ray.exceptions.RayError as err:
+                    raise ValueError(f"the Ray task of {job.member} on {job.suite.name} failed ({type(err).__name__}, "
+                                     f"after up to {MAX_RETRIES} retries); the cells finished so far are written: "
+                                     f"--resume continues") from None
+                for key, records in results:
+                    runner.store(key, records)
+                runner.write()
+        for suite, policy in plan:
+            runner.figures(suite, policy)
+    finally:
+        if started:
+            ray.shutdown()
