@@ -61,7 +61,12 @@ def _folder(member: str) -> Path:
 
 
 def register_path(spec: str) -> str:
-    """Register ``ALGO:PATH`` (a run folder or model zip) as a policy; returns its registry name."""
+    """Register ``ALGO:PATH`` as a policy; returns its registry name.
+
+    PATH is a run folder or a model zip, or a folder of ``seed<k>/`` run folders (one configuration
+    trained with several seeds, as a sweep writes them): then each seed is a member, as for the
+    shipped seed groups.
+    """
     from agents.algorithms import ALGORITHMS
 
     algo, _, path = spec.partition(":")
@@ -70,7 +75,17 @@ def register_path(spec: str) -> str:
     if spec not in registry.available():
         if not Path(path).exists():
             raise ValueError(f"policy {spec!r}: {path} does not exist")
-        registry.register(spec, _factory(spec, Path(path), algo), kind="RL", training="")
+        seeds = sorted(p.parent for p in Path(path).glob("seed*/meta.json")) if Path(path).is_dir() else []
+        if seeds and not (Path(path) / "meta.json").is_file():  # a configuration trained with several seeds
+            metas = [json.loads((s / "meta.json").read_text()) for s in seeds]
+            names = [f"{spec}@{s.name}" for s in seeds]
+            for name, folder, meta in zip(names, seeds, metas, strict=True):
+                registry.register(name, _factory(name, folder, algo), kind="RL", training=budget(meta), member_of=spec,
+                                  task=meta.get("task", "wheel_speed"))
+            registry.register(spec, _factory(spec, seeds[0], algo), kind="RL", training=group_budget(metas),
+                              members=names, task=metas[0].get("task", "wheel_speed"))
+        else:
+            registry.register(spec, _factory(spec, Path(path), algo), kind="RL", training="")
     return spec
 
 

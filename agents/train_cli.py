@@ -62,6 +62,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--tune", type=positive_int, default=None, metavar="N",
                    help="run N Optuna trials (validation seeds only) instead of one run; see agents/tuning.py")
     p.add_argument("--study", default=None, help="study name for --tune (default tune_<algo>_<agent>)")
+    p.add_argument("--sweep", type=Path, default=None, metavar="FILE",
+                   help="run the sweep of FILE on Ray Tune (agents/sweep.py); with --resume DIR, finish that sweep")
+    p.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                   help="the Ray cluster of --sweep: 'local' (default: started for the sweep), 'auto' or ray://HOST:PORT")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--no-tensorboard", action="store_true")
     return p
@@ -92,6 +96,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         from agents.training import train
 
+        if args.sweep is not None:
+            from agents.sweep import run_sweep
+
+            print(run_sweep(args.sweep, args.out or Path("runs"), args.ray, args.resume))
+            return 0
+        if args.ray is not None:
+            raise ValueError("--ray runs a --sweep; a single run trains in this process")
         config = config_from_args(args, argv)
         if args.tune is not None:
             if args.resume is not None:

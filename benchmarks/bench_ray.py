@@ -3,13 +3,13 @@
 Measured, for ``--policies`` (default ``pid,neurorobust``) on the robustness suite (40 episodes of 60 s each):
 
 * serial: the runner as ``evaluate.py`` runs it (one batch per policy and torque limit, cell files written);
-* Ray with 1 CPU and ``--chunk`` cells per task: the difference to serial, per episode, is what a cell costs on
-  Ray (task submission, pickling the job and its records, a fresh controller per task, smaller batches);
-* Ray with every CPU of this machine, same chunk: the speed-up;
+* Ray with 1 CPU and each of ``--chunks`` cells per task: the difference to serial, per episode, is what a cell
+  costs on Ray (task submission, pickling the job and its records, a fresh controller per task, smaller batches);
+* Ray with every CPU of this machine, same chunks: the speed-up;
 * the merge: a ``--resume`` run that finds every cell and only rebuilds results.json and the leaderboards.
 
 Ray's start (``ray.init``) is timed apart and not counted.  Usage:
-``python benchmarks/bench_ray.py [--chunk 4] [--out benchmarks/results/ray_speed.json]``.
+``python benchmarks/bench_ray.py [--chunks 4,16] [--out benchmarks/results/ray_speed.json]``.
 """
 
 from __future__ import annotations
@@ -38,13 +38,14 @@ def main() -> None:
     """Time the four runs and write the JSON."""
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--policies", default="pid,neurorobust")
-    p.add_argument("--chunk", type=int, default=4)
+    p.add_argument("--chunks", default="4,16", help="cells per Ray task, a comma list")
     p.add_argument("--out", type=Path, default=Path("benchmarks/results/ray_speed.json"))
     args = p.parse_args()
     policies = args.policies.split(",")
     suite = load_suite("robustness")
     cpus = os.cpu_count() or 1
-    result: dict[str, Any] = {"suite": "robustness", "policies": policies, "chunk": args.chunk, "cpus": cpus}
+    chunks = [int(c) for c in args.chunks.split(",")]
+    result: dict[str, Any] = {"suite": "robustness", "policies": policies, "cpus": cpus}
     with tempfile.TemporaryDirectory() as tmp:
         def config(name: str, **kw: Any) -> RunConfig:
             return RunConfig(policies, [suite], out=Path(tmp) / name, figures_for=[], **kw)
@@ -52,15 +53,19 @@ def main() -> None:
         result["serial_s"] = _timed(config("serial"))
         episodes = sum(len(cell["records"]) > 0 for cell in Runner(config("serial", resume=True)).cells.values())
         result["episodes"] = episodes
-        for n in (1, cpus):
-            t0 = time.perf_counter()
-            ray.init(num_cpus=n, include_dashboard=False, log_to_driver=False)
-            result[f"ray_init_{n}cpu_s"] = time.perf_counter() - t0
-            result[f"ray_{n}cpu_s"] = _timed(config(f"ray{n}", chunk=args.chunk, ray="local"))
-            ray.shutdown()
+        result["ray"] = []
+        for chunk in chunks:
+            row: dict[str, Any] = {"chunk": chunk}
+            for n in (1, cpus):
+                t0 = time.perf_counter()
+                ray.init(num_cpus=n, include_dashboard=False, log_to_driver=False)
+                row[f"init_{n}cpu_s"] = time.perf_counter() - t0
+                row[f"{n}cpu_s"] = _timed(config(f"ray{n}_{chunk}", chunk=chunk, ray="local"))
+                ray.shutdown()
+            row["cell_overhead_per_episode_s"] = (row["1cpu_s"] - result["serial_s"]) / episodes
+            row["speedup_vs_serial"] = result["serial_s"] / row[f"{cpus}cpu_s"]
+            result["ray"].append(row)
         result["merge_s"] = _timed(config("serial", resume=True))
-    result["cell_overhead_per_episode_s"] = (result["ray_1cpu_s"] - result["serial_s"]) / episodes
-    result["speedup_vs_serial"] = result["serial_s"] / result[f"ray_{cpus}cpu_s"]
     print(json.dumps(result, indent=1))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=1) + "\n")

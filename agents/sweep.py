@@ -1,0 +1,194 @@
+"""Training sweeps on Ray Tune: ``train.py --sweep FILE [--ray ADDRESS]`` and ``train.py --sweep FILE --resume DIR``.
+
+A sweep file (YAML; unknown keys refused by name)::
+
+    name: small                 # the sweep's folder under --out (default runs): runs/small/
+    algorithms: [ppo, sac]      # one Tune experiment per algorithm
+    seeds: [0, 1]               # every configuration is trained with each seed (a grid)
+    samples: 0                  # configurations Optuna draws per algorithm (0: the hyperparameter file's own)
+    timesteps: 4096             # per trial
+    chunk: 2048                 # steps between reports: each chunk validates, checkpoints and reports to Tune
+    config: {agent: shared, n_envs: 2, eval_episodes: 2}   # any other TrainConfig field, for every trial
+
+Each trial is a function trainable around this project's training (:func:`agents.training.train`):
+it trains ``timesteps`` steps in chunks of ``chunk``, and at every chunk its validation reports the
+score to Tune with a checkpoint naming its run folder, which keeps today's layout at
+``<out>/<name>/<algo>/<config>/seed<k>/`` (so ``evaluate.py --policy ppo:<out>/<name>/ppo/<config>`` scores
+the configuration's seeds as one row, with a confidence interval over them, and
+``scripts/ship_model.py`` ships a seed).  A trial that is killed continues from its last chunk: the
+restored trial resumes its run folder from the newest checkpoint (:func:`agents.training.resume_config`).
+``samples > 0`` searches with Optuna through Ray's ``OptunaSearch`` (the search spaces of
+:func:`agents.tuning.sample_params`, rl-baselines3-zoo's), each drawn configuration repeated over the
+seeds (``Repeater``); validation seeds only, never the heldout ones.  Ray is imported only here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from agents.algorithms import ALGORITHMS
+from envs.safe_yaml import load_yaml
+
+SWEEP_KEYS = ("name", "algorithms", "seeds", "samples", "timesteps", "chunk", "config")
+#: TrainConfig fields a sweep sets itself (not in its ``config`` block).
+_OWN = ("algo", "seed", "timesteps", "eval_freq", "checkpoint_freq", "out", "name", "resume", "progress_bar",
+        "tensorboard", "command")
+
+#: Test hook: when this environment variable names a file that does not exist, the first trial to report
+#: creates it and kills its own process (as a node lost mid-trial would); the restored sweep resumes it.
+KILL_ONCE_ENV = "LF_SWEEP_KILL_ONCE"
+
+
+@dataclasses.dataclass(frozen=True)
+class Sweep:
+    """A validated sweep file (module docstring)."""
+
+    name: str
+    algorithms: tuple[str, ...]
+    seeds: tuple[int, ...]
+    samples: int
+    timesteps: int
+    chunk: int
+    config: dict[str, Any]
+
+    @classmethod
+    def load(cls, path: Path) -> Sweep:
+        """Read and validate a sweep file; ``ValueError`` naming the problem."""
+        from agents.training import TrainConfig
+
+        data = load_yaml(Path(path).read_text(), str(path)) if Path(path).is_file() else None
+        if data is None:
+            raise ValueError(f"sweep file {path} does not exist or is empty")
+        if not isinstance(data, dict):
+            raise ValueError(f"{path}: a sweep is a mapping of {list(SWEEP_KEYS)}")
+        unknown = sorted(set(data) - set(SWEEP_KEYS))
+        if unknown:
+            raise ValueError(f"{path}: unknown key(s) {unknown}; allowed keys are {list(SWEEP_KEYS)}")
+        algos = tuple(data.get("algorithms") or ())
+        bad = [a for a in algos if a not in ALGORITHMS]
+        if not algos or bad:
+            raise ValueError(f"{path}: algorithms must be a list of {', '.join(ALGORITHMS)}, got {list(algos)}")
+        seeds = tuple(data.get("seeds") or (0,))
+        if not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds):
+            raise ValueError(f"{path}: seeds must be non-negative integers, got {list(seeds)}")
+        numbers = {}
+        for key, default, low in (("samples", 0, 0), ("timesteps", None, 1), ("chunk", None, 1)):
+            value = data.get(key, default)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"{path}: {key} must be an integer >= {low}, got {value!r}")
+            numbers[key] = value
+        config = dict(data.get("config") or {})
+        fields = {f.name for f in dataclasses.fields(TrainConfig)}
+        wrong = sorted(set(config) - (fields - set(_OWN)))
+        if wrong:
+            raise ValueError(f"{path}: config: unknown or sweep-owned key(s) {wrong}; the sweep sets {list(_OWN)}")
+        return cls(str(data.get("name") or Path(path).stem), algos, seeds, numbers["samples"], numbers["timesteps"],
+                   numbers["chunk"], config)
+
+
+def _tag(hyperparams: dict[str, Any]) -> str:
+    """The folder of one configuration: ``default`` or a short hash of its sampled hyperparameters."""
+    if not hyperparams:
+        return "default"
+    return "c" + hashlib.sha256(json.dumps(hyperparams, sort_keys=True).encode()).hexdigest()[:8]
+
+
+def _trainable(config: dict[str, Any]) -> None:
+    """One Tune trial: train (or resume) its run folder in chunks, reporting each chunk's validation."""
+    from ray import tune
+
+    from agents.training import TrainConfig, resume_config, train
+
+    sweep = config["sweep"]
+    seed = sweep["seeds"][config.get("__trial_index__", 0)] if "__trial_index__" in config else config["seed"]
+    hyperparams = {**sweep["config"].get("hyperparams", {}), **config.get("hyperparams", {})}
+    parent = Path(sweep["root"]) / config["algo"] / _tag(config.get("hyperparams", {}))
+    run = parent / f"seed{seed}"
+
+    def report(steps: int, score: float, failure_rate: float) -> bool:
+        with tempfile.TemporaryDirectory() as folder:
+            (Path(folder) / "run.json").write_text(json.dumps({"run": str(run), "steps": int(steps)}))
+            tune.report({"score": min(float(score), 1e6), "failure_rate": float(failure_rate), "steps": int(steps)},
+                        checkpoint=tune.Checkpoint.from_directory(folder))
+        marker = os.environ.get(KILL_ONCE_ENV)
+        if marker and steps > 0 and not os.path.exists(marker):
+            Path(marker).write_text(str(run))
+            os._exit(1)  # the trial's process dies after its first reported chunk
+        return True
+
+    if (run / "meta.json").is_file():
+        from agents.runs import read_meta
+
+        if read_meta(run).get("status") == "done":
+            return
+        train(resume_config(run, progress_bar=False, tensorboard=False), report=report)
+        return
+    own = {"algo": config["algo"], "seed": seed, "timesteps": sweep["timesteps"], "eval_freq": sweep["chunk"],
+           "checkpoint_freq": sweep["chunk"], "out": parent, "name": run.name, "progress_bar": False,
+           "tensorboard": False, "command": f"python train.py --sweep {sweep['file']}  # {config['algo']} seed {seed}"}
+    base = {k: v for k, v in sweep["config"].items() if k != "hyperparams"}
+    train(TrainConfig(**base, **own, hyperparams=hyperparams), report=report)
+
+
+def _space(sweep: Sweep, algo: str, root: Path, file: Path) -> dict[str, Any]:
+    from ray import tune
+
+    shared = {"algo": algo, "sweep": {"seeds": list(sweep.seeds), "config": sweep.config, "root": str(root),
+                                      "timesteps": sweep.timesteps, "chunk": sweep.chunk, "file": str(file)}}
+    return shared if sweep.samples else {**shared, "seed": tune.grid_search(list(sweep.seeds))}
+
+
+def _searcher(sweep: Sweep, algo: str) -> Any:
+    if not sweep.samples:
+        return None
+    from ray.tune.search import Repeater
+    from ray.tune.search.optuna import OptunaSearch
+
+    from agents.tuning import sample_params
+
+    def space(trial: Any) -> dict[str, Any]:
+        return {"hyperparams": sample_params(trial, algo)}
+
+    return Repeater(OptunaSearch(space=space, metric="score", mode="min", seed=0), repeat=len(sweep.seeds))
+
+
+def run_sweep(file: Path, out: Path = Path("runs"), address: str | None = None, resume: Path | None = None) -> Path:
+    """Run (or, with ``resume``, restore and finish) the sweep of ``file``; returns its folder."""
+    import ray
+    from ray import tune
+
+    sweep = Sweep.load(file)
+    root = Path(resume) if resume is not None else Path(out) / sweep.name
+    if resume is not None and not root.is_dir():
+        raise ValueError(f"--resume {root}: no such sweep folder")
+    if resume is None and root.exists() and any(root.iterdir()):
+        raise ValueError(f"{root} exists; pass --resume {root} to continue that sweep, or another name")
+    root = root.resolve()
+    started = not ray.is_initialized()
+    if started:
+        ray.init(address=address or "local", include_dashboard=False, log_to_driver=False)
+    try:
+        for algo in sweep.algorithms:
+            experiment = root / "tune" / algo
+            if resume is not None and tune.Tuner.can_restore(str(experiment)):
+                tuner = tune.Tuner.restore(str(experiment), _trainable, resume_errored=True,
+                                           param_space=_space(sweep, algo, root, file))
+            else:
+                tuner = tune.Tuner(
+                    _trainable, param_space=_space(sweep, algo, root, file),
+                    tune_config=tune.TuneConfig(search_alg=_searcher(sweep, algo),
+                                                num_samples=sweep.samples * len(sweep.seeds) if sweep.samples else 1,
+                                                metric="score", mode="min"),
+                    run_config=tune.RunConfig(name=algo, storage_path=str(root / "tune"), verbose=0,
+                                              failure_config=tune.FailureConfig(max_failures=0)))
+            tuner.fit()
+    finally:
+        if started:
+            ray.shutdown()
+    return root
