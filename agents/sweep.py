@@ -11,8 +11,10 @@ A sweep file (YAML; unknown keys refused by name)::
     config: {agent: shared, n_envs: 2, eval_episodes: 2}   # any other TrainConfig field, for every trial
 
 Each trial is a function trainable around this project's training (:func:`agents.training.train`):
-it trains ``timesteps`` steps in chunks of ``chunk``, and at every chunk its validation reports the
-score to Tune with a checkpoint naming its run folder, which keeps today's layout at
+it trains ``timesteps`` steps in chunks of ``chunk``, and at every chunk it checkpoints, validates
+and reports the score to Tune with a Tune checkpoint holding what resuming needs (meta.json, this
+chunk's model, normalizer and replay buffer, the best model), so a trial restored on a node that
+lacks its run folder rebuilds it from there.  The run folder keeps today's layout at
 ``<out>/<name>/<algo>/<config>/seed<k>/`` (so ``evaluate.py --policy ppo:<out>/<name>/ppo/<config>`` scores
 the configuration's seeds as one row, with a confidence interval over them, and
 ``scripts/ship_model.py`` ships a seed).  A trial that is killed continues from its last chunk: the
@@ -28,11 +30,13 @@ import dataclasses
 import hashlib
 import json
 import os
+import shutil
 import tempfile
 from pathlib import Path
 from typing import Any
 
 from agents.algorithms import ALGORITHMS
+from agents.runs import CHECKPOINTS
 from envs.safe_yaml import load_yaml
 
 SWEEP_KEYS = ("name", "algorithms", "seeds", "samples", "timesteps", "chunk", "config")
@@ -99,6 +103,16 @@ def _tag(hyperparams: dict[str, Any]) -> str:
     return "c" + hashlib.sha256(json.dumps(hyperparams, sort_keys=True).encode()).hexdigest()[:8]
 
 
+def _snapshot(run: Path, steps: int, into: Path) -> None:
+    """Copy what resuming ``run`` at ``steps`` needs into ``into``: meta, validation, best model, this chunk's files."""
+    (into / CHECKPOINTS).mkdir(parents=True)
+    for name in ("meta.json", "validation.json", "best_model.zip", "best_vecnormalize.pkl"):
+        if (run / name).is_file():
+            shutil.copy2(run / name, into / name)
+    for path in (run / CHECKPOINTS).glob(f"*_{steps}_steps.*"):
+        shutil.copy2(path, into / CHECKPOINTS / path.name)
+
+
 def _trainable(config: dict[str, Any]) -> None:
     """One Tune trial: train (or resume) its run folder in chunks, reporting each chunk's validation."""
     from ray import tune
@@ -111,9 +125,15 @@ def _trainable(config: dict[str, Any]) -> None:
     parent = Path(sweep["root"]) / config["algo"] / _tag(config.get("hyperparams", {}))
     run = parent / f"seed{seed}"
 
+    checkpoint = tune.get_checkpoint()
+    if checkpoint is not None and not (run / "meta.json").is_file():  # restored on a node without the run folder
+        with checkpoint.as_directory() as folder:
+            shutil.copytree(Path(folder) / "run", run, dirs_exist_ok=True)
+
     def report(steps: int, score: float, failure_rate: float) -> bool:
         with tempfile.TemporaryDirectory() as folder:
             (Path(folder) / "run.json").write_text(json.dumps({"run": str(run), "steps": int(steps)}))
+            _snapshot(run, int(steps), Path(folder) / "run")
             tune.report({"score": min(float(score), 1e6), "failure_rate": float(failure_rate), "steps": int(steps)},
                         checkpoint=tune.Checkpoint.from_directory(folder))
         marker = os.environ.get(KILL_ONCE_ENV)
@@ -186,7 +206,8 @@ def run_sweep(file: Path, out: Path = Path("runs"), address: str | None = None, 
                                                 num_samples=sweep.samples * len(sweep.seeds) if sweep.samples else 1,
                                                 metric="score", mode="min"),
                     run_config=tune.RunConfig(name=algo, storage_path=str(root / "tune"), verbose=0,
-                                              failure_config=tune.FailureConfig(max_failures=0)))
+                                              failure_config=tune.FailureConfig(max_failures=0),
+                                              checkpoint_config=tune.CheckpointConfig(num_to_keep=2)))
             tuner.fit()
     finally:
         if started:

@@ -10,7 +10,7 @@ import pytest
 ray = pytest.importorskip("ray")
 pytest.importorskip("ray.tune")
 
-from agents.sweep import KILL_ONCE_ENV, Sweep, run_sweep  # noqa: E402
+from agents.sweep import KILL_ONCE_ENV, Sweep  # noqa: E402
 
 SWEEP = """name: small
 algorithms: [ppo, sac]
@@ -23,6 +23,10 @@ config: {agent: shared, n_envs: 2, eval_episodes: 1, hyperparams: {n_steps: 256,
 
 def test_a_sweep_runs_a_killed_trial_resumes_and_its_models_score(tmp_path: Path,
                                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    """``train.py --sweep``: a trial killed after its first chunk, its run folder deleted (another node), resumed."""
+    import shutil
+
+    from agents.train_cli import main as train_main
     from evaluation.cli import main
 
     file = tmp_path / "small.yml"
@@ -31,11 +35,13 @@ def test_a_sweep_runs_a_killed_trial_resumes_and_its_models_score(tmp_path: Path
     monkeypatch.setenv(KILL_ONCE_ENV, str(marker))  # the trial actors inherit the driver's environment
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
-        root = run_sweep(file, tmp_path / "runs")
+        assert train_main(["--sweep", str(file), "--out", str(tmp_path / "runs")]) == 0
+        root = tmp_path / "runs" / "small"
         killed = Path(marker.read_text())  # the run whose trial died after its first chunk
         meta = json.loads((killed / "meta.json").read_text())
         assert meta["status"] != "done" and meta["steps_done"] < 2048
-        run_sweep(file, resume=root)
+        shutil.rmtree(killed)  # restored elsewhere: the run folder comes back from the Tune checkpoint
+        assert train_main(["--sweep", str(file), "--resume", str(root)]) == 0
     finally:
         ray.shutdown()
     runs = sorted(root.glob("*/default/seed*/meta.json"))
