@@ -8,20 +8,23 @@ A sweep file (YAML; unknown keys refused by name)::
     samples: 0                  # configurations Optuna draws per algorithm (0: the hyperparameter file's own)
     timesteps: 4096             # per trial
     chunk: 2048                 # steps between reports: each chunk validates, checkpoints and reports to Tune
-    config: {agent: shared, n_envs: 2, eval_episodes: 2}   # any other TrainConfig field, for every trial
+    grid: {agent: [shared, follower], task: [wheel_speed]}  # TrainConfig fields swept as a grid (optional)
+    config: {n_envs: 2, eval_episodes: 2}   # any other TrainConfig field, for every trial
 
 Each trial is a function trainable around this project's training (:func:`agents.training.train`):
 it trains ``timesteps`` steps in chunks of ``chunk``, and at every chunk it checkpoints, validates
 and reports the score to Tune with a Tune checkpoint holding what resuming needs (meta.json, this
 chunk's model, normalizer and replay buffer, the best model), so a trial restored on a node that
 lacks its run folder rebuilds it from there.  The run folder keeps today's layout at
-``<out>/<name>/<algo>/<config>/seed<k>/`` (so ``evaluate.py --policy ppo:<out>/<name>/ppo/<config>`` scores
+``<out>/<name>/<algo>/<grid>/<config>/seed<k>/`` (so ``evaluate.py --policy ppo:<out>/<name>/ppo/all/default`` scores
 the configuration's seeds as one row, with a confidence interval over them, and
 ``scripts/ship_model.py`` ships a seed).  A trial that is killed continues from its last chunk: the
 restored trial resumes its run folder from the newest checkpoint (:func:`agents.training.resume_config`).
 ``samples > 0`` searches with Optuna through Ray's ``OptunaSearch`` (the search spaces of
 :func:`agents.tuning.sample_params`, rl-baselines3-zoo's), each drawn configuration repeated over the
-seeds (``Repeater``); validation seeds only, never the heldout ones.  Ray is imported only here.
+seeds (``Repeater``); validation seeds only, never the heldout ones.  Each combination of ``grid``
+values (agent modes, tasks, scenario families, …) is its own experiment per algorithm, its runs under
+``<out>/<name>/<algo>/<field>=<value>+…/<config>/seed<k>/``.  Ray is imported only here.
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ from agents.algorithms import ALGORITHMS
 from agents.runs import CHECKPOINTS
 from envs.safe_yaml import load_yaml
 
-SWEEP_KEYS = ("name", "algorithms", "seeds", "samples", "timesteps", "chunk", "config")
+SWEEP_KEYS = ("name", "algorithms", "seeds", "samples", "timesteps", "chunk", "grid", "config")
 #: TrainConfig fields a sweep sets itself (not in its ``config`` block).
 _OWN = ("algo", "seed", "timesteps", "eval_freq", "checkpoint_freq", "out", "name", "resume", "progress_bar",
         "tensorboard", "command")
@@ -60,6 +63,14 @@ class Sweep:
     timesteps: int
     chunk: int
     config: dict[str, Any]
+    grid: dict[str, list[Any]] = dataclasses.field(default_factory=dict)
+
+    def combinations(self) -> list[dict[str, Any]]:
+        """Every combination of the grid's values (one empty combination without a grid)."""
+        import itertools
+
+        keys = sorted(self.grid)
+        return [dict(zip(keys, values, strict=True)) for values in itertools.product(*(self.grid[k] for k in keys))]
 
     @classmethod
     def load(cls, path: Path) -> Sweep:
@@ -92,8 +103,15 @@ class Sweep:
         wrong = sorted(set(config) - (fields - set(_OWN)))
         if wrong:
             raise ValueError(f"{path}: config: unknown or sweep-owned key(s) {wrong}; the sweep sets {list(_OWN)}")
+        grid = data.get("grid") or {}
+        if not isinstance(grid, dict) or not all(isinstance(v, list) and v for v in grid.values()):
+            raise ValueError(f"{path}: grid must map TrainConfig fields to non-empty lists of values, got {grid!r}")
+        wrong = sorted(set(grid) - (fields - set(_OWN) - {"hyperparams"}))
+        if wrong or set(grid) & set(config):
+            raise ValueError(f"{path}: grid: unknown, sweep-owned or also configured key(s) "
+                             f"{wrong or sorted(set(grid) & set(config))}")
         return cls(str(data.get("name") or Path(path).stem), algos, seeds, numbers["samples"], numbers["timesteps"],
-                   numbers["chunk"], config)
+                   numbers["chunk"], config, {k: list(v) for k, v in grid.items()})
 
 
 def _tag(hyperparams: dict[str, Any]) -> str:
@@ -122,7 +140,8 @@ def _trainable(config: dict[str, Any]) -> None:
     sweep = config["sweep"]
     seed = sweep["seeds"][config.get("__trial_index__", 0)] if "__trial_index__" in config else config["seed"]
     hyperparams = {**sweep["config"].get("hyperparams", {}), **config.get("hyperparams", {})}
-    parent = Path(sweep["root"]) / config["algo"] / _tag(config.get("hyperparams", {}))
+    cell = sweep["combination"]
+    parent = Path(sweep["root"]) / config["algo"] / _grid_tag(cell) / _tag(config.get("hyperparams", {}))
     run = parent / f"seed{seed}"
 
     checkpoint = tune.get_checkpoint()
@@ -152,15 +171,21 @@ def _trainable(config: dict[str, Any]) -> None:
     own = {"algo": config["algo"], "seed": seed, "timesteps": sweep["timesteps"], "eval_freq": sweep["chunk"],
            "checkpoint_freq": sweep["chunk"], "out": parent, "name": run.name, "progress_bar": False,
            "tensorboard": False, "command": f"python train.py --sweep {sweep['file']}  # {config['algo']} seed {seed}"}
-    base = {k: v for k, v in sweep["config"].items() if k != "hyperparams"}
+    base = {**{k: v for k, v in sweep["config"].items() if k != "hyperparams"}, **cell}
     train(TrainConfig(**base, **own, hyperparams=hyperparams), report=report)
 
 
-def _space(sweep: Sweep, algo: str, root: Path, file: Path) -> dict[str, Any]:
+def _grid_tag(combination: dict[str, Any]) -> str:
+    """The folder of one grid combination: ``all`` without a grid, else ``field=value+…`` (no commas: ``--policy`` lists)."""
+    return "+".join(f"{k}={v}" for k, v in sorted(combination.items())) or "all"
+
+
+def _space(sweep: Sweep, algo: str, root: Path, file: Path, combination: dict[str, Any]) -> dict[str, Any]:
     from ray import tune
 
     shared = {"algo": algo, "sweep": {"seeds": list(sweep.seeds), "config": sweep.config, "root": str(root),
-                                      "timesteps": sweep.timesteps, "chunk": sweep.chunk, "file": str(file)}}
+                                      "timesteps": sweep.timesteps, "chunk": sweep.chunk, "file": str(file),
+                                      "combination": combination}}
     return shared if sweep.samples else {**shared, "seed": tune.grid_search(list(sweep.seeds))}
 
 
@@ -170,12 +195,19 @@ def _searcher(sweep: Sweep, algo: str) -> Any:
     from ray.tune.search import Repeater
     from ray.tune.search.optuna import OptunaSearch
 
-    from agents.tuning import sample_params
+    return Repeater(OptunaSearch(space=_Space(algo), metric="score", mode="min", seed=0), repeat=len(sweep.seeds))
 
-    def space(trial: Any) -> dict[str, Any]:
-        return {"hyperparams": sample_params(trial, algo)}
 
-    return Repeater(OptunaSearch(space=space, metric="score", mode="min", seed=0), repeat=len(sweep.seeds))
+@dataclasses.dataclass(frozen=True)
+class _Space:
+    """Optuna's define-by-run space of ``algo`` (:func:`agents.tuning.sample_params`), picklable for Tune's state."""
+
+    algo: str
+
+    def __call__(self, trial: Any) -> dict[str, Any]:
+        from agents.tuning import sample_params
+
+        return {"hyperparams": sample_params(trial, self.algo)}
 
 
 def run_sweep(file: Path, out: Path = Path("runs"), address: str | None = None, resume: Path | None = None) -> Path:
@@ -194,18 +226,19 @@ def run_sweep(file: Path, out: Path = Path("runs"), address: str | None = None, 
     if started:
         ray.init(address=address or "local", include_dashboard=False, log_to_driver=False)
     try:
-        for algo in sweep.algorithms:
-            experiment = root / "tune" / algo
+        for algo, combination in [(a, c) for a in sweep.algorithms for c in sweep.combinations()]:
+            name = f"{algo}-{_grid_tag(combination)}" if combination else algo
+            experiment = root / "tune" / name
+            space = _space(sweep, algo, root, file, combination)
             if resume is not None and tune.Tuner.can_restore(str(experiment)):
-                tuner = tune.Tuner.restore(str(experiment), _trainable, resume_errored=True,
-                                           param_space=_space(sweep, algo, root, file))
+                tuner = tune.Tuner.restore(str(experiment), _trainable, resume_errored=True, param_space=space)
             else:
                 tuner = tune.Tuner(
-                    _trainable, param_space=_space(sweep, algo, root, file),
+                    _trainable, param_space=space,
                     tune_config=tune.TuneConfig(search_alg=_searcher(sweep, algo),
                                                 num_samples=sweep.samples * len(sweep.seeds) if sweep.samples else 1,
                                                 metric="score", mode="min"),
-                    run_config=tune.RunConfig(name=algo, storage_path=str(root / "tune"), verbose=0,
+                    run_config=tune.RunConfig(name=name, storage_path=str(root / "tune"), verbose=0,
                                               failure_config=tune.FailureConfig(max_failures=0),
                                               checkpoint_config=tune.CheckpointConfig(num_to_keep=2)))
             tuner.fit()

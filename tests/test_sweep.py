@@ -44,7 +44,7 @@ def test_a_sweep_runs_a_killed_trial_resumes_and_its_models_score(tmp_path: Path
         assert train_main(["--sweep", str(file), "--resume", str(root)]) == 0
     finally:
         ray.shutdown()
-    runs = sorted(root.glob("*/default/seed*/meta.json"))
+    runs = sorted(root.glob("*/all/default/seed*/meta.json"))
     assert len(runs) == 4
     for path in runs:
         meta = json.loads(path.read_text())
@@ -53,10 +53,32 @@ def test_a_sweep_runs_a_killed_trial_resumes_and_its_models_score(tmp_path: Path
     assert resumed["resumed_from"] and resumed["resumed_from"][0] >= 1024  # it continued from its last chunk
     # one configuration's seeds are one row of the leaderboard
     out = tmp_path / "board"
-    assert main(["--policy", f"ppo:{root / 'ppo' / 'default'}", "--scenario", "nominal", "--out", str(out), "--quiet",
+    assert main(["--policy", f"ppo:{root / 'ppo' / 'all' / 'default'}", "--scenario", "nominal", "--out", str(out), "--quiet",
                  "--figures", "none", "--allow-unverified-models"]) == 0
     records = json.loads((out / "results.json").read_text())["records"]
     assert {r["member"].rsplit("@", 1)[1] for r in records} == {"seed0", "seed1"}
+
+
+def test_an_optuna_search_over_a_grid_repeats_each_configuration_over_the_seeds(tmp_path: Path) -> None:
+    from agents.sweep import run_sweep
+
+    file = tmp_path / "search.yml"
+    file.write_text("name: search\nalgorithms: [ppo]\nseeds: [0, 1]\nsamples: 1\ntimesteps: 512\nchunk: 512\n"
+                    "grid: {agent: [shared, leader]}\n"
+                    "config: {n_envs: 2, eval_episodes: 1, hyperparams: {n_steps: 64, batch_size: 64}}\n")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        root = run_sweep(file, tmp_path / "runs")
+    finally:
+        ray.shutdown()
+    for agent in ("shared", "leader"):
+        configs = list((root / "ppo" / f"agent={agent}").iterdir())
+        assert len(configs) == 1 and configs[0].name.startswith("c")  # one sampled configuration …
+        seeds = sorted(p.name for p in configs[0].iterdir())
+        assert seeds == ["seed0", "seed1"]  # … trained with both seeds
+        meta = json.loads((configs[0] / "seed0" / "meta.json").read_text())
+        assert meta["agent"] == agent and meta["status"] == "done"
+        assert "gamma" in meta["config"]["hyperparams"]  # drawn from the search space
 
 
 @pytest.mark.parametrize(("text", "message"), [
@@ -64,6 +86,8 @@ def test_a_sweep_runs_a_killed_trial_resumes_and_its_models_score(tmp_path: Path
     ("algorithms: [dqn]\ntimesteps: 10\nchunk: 5\n", "algorithms must be a list of"),
     ("algorithms: [ppo]\ntimesteps: 0\nchunk: 5\n", "timesteps must be an integer >= 1"),
     ("algorithms: [ppo]\ntimesteps: 10\nchunk: 5\nconfig: {seed: 3}\n", r"sweep-owned key\(s\) \['seed'\]"),
+    ("algorithms: [ppo]\ntimesteps: 10\nchunk: 5\ngrid: {agent: []}\n", "grid must map TrainConfig fields"),
+    ("algorithms: [ppo]\ntimesteps: 10\nchunk: 5\ngrid: {colour: [1]}\n", r"grid: unknown"),
 ])
 def test_bad_sweep_files_are_refused_by_name(tmp_path: Path, text: str, message: str) -> None:
     file = tmp_path / "s.yml"
