@@ -53,7 +53,8 @@ def test_a_sweep_runs_a_killed_trial_resumes_and_its_models_score(tmp_path: Path
     assert resumed["resumed_from"] and resumed["resumed_from"][0] >= 1024  # it continued from its last chunk
     # one configuration's seeds are one row of the leaderboard
     out = tmp_path / "board"
-    assert main(["--policy", f"ppo:{root / 'ppo' / 'all' / 'default'}", "--scenario", "nominal", "--out", str(out), "--quiet",
+    group = root / "ppo" / "all" / "default"
+    assert main(["--policy", f"ppo:{group}", "--scenario", "nominal", "--out", str(out), "--quiet",
                  "--figures", "none", "--allow-unverified-models"]) == 0
     records = json.loads((out / "results.json").read_text())["records"]
     assert {r["member"].rsplit("@", 1)[1] for r in records} == {"seed0", "seed1"}
