@@ -176,7 +176,7 @@ def _trainable(config: dict[str, Any]) -> None:
 
 
 def _grid_tag(combination: dict[str, Any]) -> str:
-    """The folder of one grid combination: ``all`` without a grid, else ``field=value+…`` (no commas: --policy lists)."""
+    """The folder of one grid combination: ``all`` without a grid, else ``field=value+…`` (no commas: --policy)."""
     return "+".join(f"{k}={v}" for k, v in sorted(combination.items())) or "all"
 
 
