@@ -7,6 +7,10 @@ Examples::
     lf-train --algo sac --residual neurorobust               # the residual policy neurorobust+sac
     lf-train --resume runs/sac_shared_random_s0_20261213-150000
     lf-train --algo ppo --tune 20 --timesteps 300000         # Optuna search, validation seeds only
+    lf-train --algo ppo --agent follower --driver pid --task formation --residual formation:pid \
+             --residual-level command --interface action=torque   # a learned correction of the formation law
+    lf-train --sweep sweep.yml --ray auto                    # a sweep as Ray Tune trials (agents/sweep.py)
+    lf-train --sweep sweep.yml --resume runs/small           # finish a killed sweep
 
 Hyperparameters come from ``agents/hyperparams/<algo>.yml``; ``--hyperparams key=value``
 overrides them (unknown keys and bad values are refused).  ``--resume RUN`` continues a killed

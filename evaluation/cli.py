@@ -9,6 +9,8 @@ Examples::
     lf-evaluate --policy my_pkg.my_module:MyController --scenario paper   # your own controller class
     lf-evaluate --policy formation:neurorobust,neurorobust --scenario formation   # formation keeping vs wheel replay
     lf-evaluate --policy formation:all,neurorobust --suite formation --out results/formation
+    lf-evaluate --policy all --suite heldout --seeds 2 --out results/h --ray          # cells as Ray tasks
+    lf-evaluate --policy all --suite heldout --out results/h --resume --shard 3/8     # one job of a SLURM array
 
 The primary score (lower is better) is the mean tracking RMSE over all robots and wheels,
 each robot against its own target; see ``evaluation/scoring.py``.  A user mistake (an unknown
