@@ -212,10 +212,12 @@ class _Space:
 
 def run_sweep(file: Path, out: Path = Path("runs"), address: str | None = None, resume: Path | None = None) -> Path:
     """Run (or, with ``resume``, restore and finish) the sweep of ``file``; returns its folder."""
-    import ray
-    from ray import tune
-
     sweep = Sweep.load(file)
+    try:
+        import ray
+        from ray import tune
+    except ImportError:
+        raise ValueError("--sweep needs Ray Tune: pip install -c constraints.txt -e \".[ray]\"") from None
     root = Path(resume) if resume is not None else Path(out) / sweep.name
     if resume is not None and not root.is_dir():
         raise ValueError(f"--resume {root}: no such sweep folder")
