@@ -8,8 +8,14 @@ import numpy as np
 
 
 def agent_table(records: list[dict[str, Any]], suite: str) -> Any:
-    """Rich table: per policy × scenario × agent, RMSE per wheel, peak error, effort, chattering, b̂ error."""
+    """Rich table: per policy × scenario × agent, RMSE per wheel, peak error, effort, chattering, b̂ error.
+
+    For the formation task: slot, separation and bearing errors, the closest distance and collisions instead.
+    """
     from rich.table import Table
+
+    if any(r["suite"] == suite and r.get("task") == "formation" for r in records):
+        return _formation_table(records, suite)
 
     t = Table(title=f"{suite}: per agent (mean over seeds)", title_justify="left",
               caption="RMSE, peak |e| in rad/s; ∫τᵀτ dt in N²·m²·s; TV(τ) in N·m; b̂ RMSE in rad/s²; "
@@ -35,4 +41,30 @@ def agent_table(records: list[dict[str, Any]], suite: str) -> Any:
                   f"{mean(lambda m: np.mean(m['estimate_rmse']) if 'estimate_rmse' in m else None):.3f}",
                   f"{mean(lambda m: np.mean(m['rmse_vs_reference'])):.4f}" if agent != "leader" else "",
                   f"{len(rs) - len(ok)}/{len(rs)}")
+    return t
+
+
+def _formation_table(records: list[dict[str, Any]], suite: str) -> Any:
+    from rich.table import Table
+
+    t = Table(title=f"{suite}: per agent (mean over seeds)", title_justify="left",
+              caption="slot, l errors and distances in m, ψ in rad (after the first 5 s, less 5 s after each formation "
+                      "change); the leader's RMSE is its wheel tracking [rad/s]")
+    columns = (("slot RMSE", "formation_rmse"), ("l RMSE", "separation_rmse"), ("ψ RMSE", "bearing_rmse"),
+               ("peak slot", "peak_slot_error"), ("min distance", "min_distance"), ("collisions", "collisions"))
+    for col in ("policy", "scenario", "agent", "wheel RMSE", *(c for c, _ in columns), "failed"):
+        t.add_column(col, justify="left" if col in ("policy", "scenario", "agent") else "right")
+    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
+    for r in records:
+        if r["suite"] == suite:
+            groups.setdefault((r["policy"], r["scenario"], r["agent"]), []).append(r)
+    for (policy, scenario, agent), rs in groups.items():
+        ok = [r["metrics"] for r in rs if not r["failed"]]
+
+        def cell(key: str, ok: list[dict[str, Any]] = ok) -> str:
+            vals = [m[key] for m in ok if key in m]
+            return f"{np.mean(vals):.4g}" if vals else ""
+
+        wheel = cell("rmse_mean") if agent == "leader" else ""
+        t.add_row(policy, scenario, agent, wheel, *(cell(k) for _, k in columns), f"{len(rs) - len(ok)}/{len(rs)}")
     return t

@@ -313,7 +313,8 @@ def test_registry_composes_the_law_by_name() -> None:
         policy.act(np.zeros((1, 2, 8)))
 
 
-def test_evaluate_writes_formation_records_and_leaderboard(tmp_path: object) -> None:
+def test_evaluate_writes_formation_records_and_leaderboard(tmp_path: object,
+                                                        capsys: pytest.CaptureFixture[str]) -> None:
     from pathlib import Path
 
     from evaluation.cli import main
@@ -334,6 +335,7 @@ def test_evaluate_writes_formation_records_and_leaderboard(tmp_path: object) -> 
     board = (out / "leaderboard.md").read_text()
     assert "mean slot position error [m]" in board and "collisions" in board
     assert data["leaderboards"]["scenarios"][0]["policy"] == "formation:pid"  # the law beats wheel replay
+    assert "slot RMSE" in capsys.readouterr().out  # the per-agent table shows the formation metrics
 
 
 def test_formation_figures_are_written(tmp_path: object) -> None:
