@@ -12,22 +12,13 @@ def agent_table(records: list[dict[str, Any]], suite: str) -> Any:
 
     For the formation task: slot, separation and bearing errors, the closest distance and collisions instead.
     """
-    from rich.table import Table
-
     if any(r["suite"] == suite and r.get("task") == "formation" for r in records):
         return _formation_table(records, suite)
 
-    t = Table(title=f"{suite}: per agent (mean over seeds)", title_justify="left",
-              caption="RMSE, peak |e| in rad/s; ∫τᵀτ dt in N²·m²·s; TV(τ) in N·m; b̂ RMSE in rad/s²; "
-                      "follower 'vs ref' is its error against the chain's original reference")
-    for col in ("policy", "scenario", "agent", "RMSE R", "RMSE L", "peak |e|", "∫τᵀτ dt", "TV(τ)", "b̂ RMSE",
-                "vs ref", "failed"):
-        t.add_column(col, justify="left" if col in ("policy", "scenario", "agent") else "right")
-    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
-    for r in records:
-        if r["suite"] == suite:
-            groups.setdefault((r["policy"], r["scenario"], r["agent"]), []).append(r)
-    for (policy, scenario, agent), rs in groups.items():
+    t = _table(suite, "RMSE, peak |e| in rad/s; ∫τᵀτ dt in N²·m²·s; TV(τ) in N·m; b̂ RMSE in rad/s²; "
+                      "follower 'vs ref' is its error against the chain's original reference",
+               ("RMSE R", "RMSE L", "peak |e|", "∫τᵀτ dt", "TV(τ)", "b̂ RMSE", "vs ref", "failed"))
+    for (policy, scenario, agent), rs in _groups(records, suite).items():
         ok = [r for r in rs if not r["failed"]]
 
         def mean(f: Any, ok: list[dict[str, Any]] = ok) -> float:
@@ -45,20 +36,12 @@ def agent_table(records: list[dict[str, Any]], suite: str) -> Any:
 
 
 def _formation_table(records: list[dict[str, Any]], suite: str) -> Any:
-    from rich.table import Table
-
-    t = Table(title=f"{suite}: per agent (mean over seeds)", title_justify="left",
-              caption="slot, l errors and distances in m, ψ in rad (after the first 5 s, less 5 s after each formation "
-                      "change); the leader's RMSE is its wheel tracking [rad/s]")
     columns = (("slot RMSE", "formation_rmse"), ("l RMSE", "separation_rmse"), ("ψ RMSE", "bearing_rmse"),
                ("peak slot", "peak_slot_error"), ("min distance", "min_distance"), ("collisions", "collisions"))
-    for col in ("policy", "scenario", "agent", "wheel RMSE", *(c for c, _ in columns), "failed"):
-        t.add_column(col, justify="left" if col in ("policy", "scenario", "agent") else "right")
-    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
-    for r in records:
-        if r["suite"] == suite:
-            groups.setdefault((r["policy"], r["scenario"], r["agent"]), []).append(r)
-    for (policy, scenario, agent), rs in groups.items():
+    t = _table(suite, "slot, l errors and distances in m, ψ in rad (after the first 5 s, less 5 s after each formation "
+                      "change); the leader's RMSE is its wheel tracking [rad/s]",
+               ("wheel RMSE", *(c for c, _ in columns), "failed"))
+    for (policy, scenario, agent), rs in _groups(records, suite).items():
         ok = [r["metrics"] for r in rs if not r["failed"]]
 
         def cell(key: str, ok: list[dict[str, Any]] = ok) -> str:
@@ -68,3 +51,22 @@ def _formation_table(records: list[dict[str, Any]], suite: str) -> Any:
         wheel = cell("rmse_mean") if agent == "leader" else ""
         t.add_row(policy, scenario, agent, wheel, *(cell(k) for _, k in columns), f"{len(rs) - len(ok)}/{len(rs)}")
     return t
+
+
+def _table(suite: str, caption: str, columns: tuple[str, ...]) -> Any:
+    """An empty per-agent rich table: policy, scenario and agent, then ``columns`` (right-aligned)."""
+    from rich.table import Table
+
+    t = Table(title=f"{suite}: per agent (mean over seeds)", title_justify="left", caption=caption)
+    for col in ("policy", "scenario", "agent", *columns):
+        t.add_column(col, justify="left" if col in ("policy", "scenario", "agent") else "right")
+    return t
+
+
+def _groups(records: list[dict[str, Any]], suite: str) -> dict[tuple[str, str, str], list[dict[str, Any]]]:
+    """The records of ``suite`` by (policy, scenario, agent), in the order they first appear."""
+    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
+    for r in records:
+        if r["suite"] == suite:
+            groups.setdefault((r["policy"], r["scenario"], r["agent"]), []).append(r)
+    return groups
