@@ -347,11 +347,9 @@ class Runner:
             unique = sorted(set(stale))
             self.notices.append(f"{member} on {suite.name}: re-running {len(unique)} stale cell(s): "
                                 f"{'; '.join(unique[:5])}{' …' if len(unique) > 5 else ''}")
-        todo = [(k, c) for d, (k, c) in planned.items() if d not in done]
-        if self.config.shard is not None:
-            i, n = self.config.shard
-            todo = [(k, c) for k, c in todo if cellfiles.shard_of(cellfiles.digest(k), n) == i]
-        return todo
+        shard = self.config.shard
+        return [(k, c) for d, (k, c) in planned.items()
+                if d not in done and (shard is None or cellfiles.shard_of(d, shard[1]) == shard[0])]
 
     def jobs(self, suite: Suite, policy: str) -> list[Job]:
         """The batches of cells of ``policy`` on ``suite`` still to run (every member's), stale cells deleted."""
@@ -391,21 +389,23 @@ class Runner:
             else:
                 figures.paper_figures(traj, 0, folder, policy)
 
-    def leaderboards(self) -> dict[str, list[dict[str, Any]]]:
-        """Leaderboard rows per suite of this run."""
+    def leaderboards(self, records: list[dict[str, Any]] | None = None) -> dict[str, list[dict[str, Any]]]:
+        """Leaderboard rows per suite of this run (of ``records``: the merged cells unless given)."""
+        records = self.records if records is None else records
         kinds = {p: kind(p) for p in self.config.policies}
         budgets = {p: training_budget(p) for p in self.config.policies}
-        return {s.name: table(self.records, s.name, kinds, budgets) for s in self.config.suites}
+        return {s.name: table(records, s.name, kinds, budgets) for s in self.config.suites}
 
     def write(self, final: bool = False) -> None:
         """Rewrite the result files atomically (no-op without ``out``)."""
         out = self.config.out
         if out is None:
             return
-        boards = self.leaderboards()
+        records = self.records  # the merge of the cells, once per write
+        boards = self.leaderboards(records)
         updated = time.strftime("%Y-%m-%dT%H:%M:%S")
         meta = {**self.meta, "updated": updated, "complete": final, "timings_s": self.timings}
-        dump_json(out / "results.json", {**meta, "leaderboards": boards, "records": self.records})
+        dump_json(out / "results.json", {**meta, "leaderboards": boards, "records": records})
         prov: dict[str, Any] = self.meta["provenance"]  # type: ignore[assignment]
         source = f"(commit {prov['git_commit'][:12]}, {updated[:10]}, seeds per noisy scenario: " \
                  f"{self.config.seeds})"
@@ -419,4 +419,4 @@ class Runner:
                 if rows and any(np.isfinite(r["iqm"]) for r in rows):
                     figures.leaderboard_bars(rows, suite, out / f"leaderboard_{suite}.png")
             if any(s.name == "robustness" for s in self.config.suites):
-                figures.robustness_curves(self.records, out, {k: v[1] for k, v in ROBUSTNESS_GRID.items()})
+                figures.robustness_curves(records, out, {k: v[1] for k, v in ROBUSTNESS_GRID.items()})
