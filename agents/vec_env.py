@@ -37,8 +37,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 from agents.residual import RESIDUAL_LEVELS, residual_action, set_command
 from controllers.base import ControlContext, Controller, observation_for
 from envs.core import LeaderFollowerCore, ScenarioSampler
-from envs.interface import AgentInterface, Interface
-from envs.interface import reward as interface_reward
+from envs.interface import AgentInterface, Interface, core_reward
 from envs.kernel import OBS_BOUND
 from envs.scenarios import Scenario
 
@@ -188,8 +187,7 @@ class AgentVecEnv(VecEnv):
             full[:, self.robots] = mapped
         self.core.step(full)
         terminated, truncated = self.core.terminated.copy(), self.core.truncated.copy()
-        rewards = interface_reward(self.interface, self.core.reward, self.core.truth, full, self.core.effort_weight,
-                                   self.core.formation_truth if self.core.formation else None)
+        rewards = core_reward(self.interface, self.core)  # with the action the core applied: ``full``
         per_robot = rewards[:, self.robots] - self.divergence_penalty * terminated[:, None]
         reward = per_robot.reshape(-1).astype(np.float32)
         done_ep = terminated | truncated

@@ -50,10 +50,7 @@ from typing import Any
 import numpy as np
 
 from controllers.base import ControlContext, Controller
-from envs.fields import OBS
-
-#: Fields of the formation block of an observation (after the 8 wheel fields): :mod:`envs.formation_sensor`.
-_L, _PSI, _EL, _EPSI, _BETA, _V, _W = range(7)
+from envs.fields import FORMATION_OBS, OBS
 
 DEFAULTS: dict[str, float] = {"k_separation": 2.0, "k_bearing": 2.0, "max_wheel_speed": 20.0,
                               "derivative_filter": 0.05, "feedforward": 1.0, "law": 1.0}
@@ -74,7 +71,9 @@ def separation_bearing_law(formation_obs: np.ndarray, offset: float, k_separatio
     ``feedforward`` scales the leader-velocity terms (1: the law; 0: feedback alone).
     """
     f = np.asarray(formation_obs, dtype=float)
-    sep, psi, e_l, e_psi, beta, v_j, w_j = (f[..., i] for i in (_L, _PSI, _EL, _EPSI, _BETA, _V, _W))
+    F = FORMATION_OBS
+    sep, psi, e_l, e_psi = f[..., F.separation], f[..., F.bearing], f[..., F.separation_error], f[..., F.bearing_error]
+    beta, v_j, w_j = f[..., F.relative_heading], f[..., F.leader_speed], f[..., F.leader_turn_rate]
     gamma = beta + psi
     rho1 = -k_separation * e_l + feedforward * v_j * np.cos(psi)
     rho2 = -k_bearing * sep * e_psi + feedforward * (-v_j * np.sin(psi) + sep * w_j)
@@ -159,7 +158,7 @@ class FormationController:
     def act(self, obs: np.ndarray, truth: np.ndarray | None = None) -> np.ndarray:
         """Normalized actions ``(B, n, 2)`` of the wheel controller tracking the law's references."""
         obs = np.asarray(obs, dtype=np.float64)
-        if obs.ndim != 3 or obs.shape[-1] <= OBS.size + _W:
+        if obs.ndim != 3 or obs.shape[-1] < OBS.size + FORMATION_OBS.size:
             raise ValueError(f"{self.name}: needs the formation task's observations (B, n, {OBS.size} + 9), got "
                              f"{obs.shape}; run it on a scenario with task: formation")
         ref = self.references(obs)

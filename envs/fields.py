@@ -4,6 +4,9 @@ The layouts are :data:`envs.kernel.OBS_FIELDS`, :data:`envs.kernel.TRUTH_FIELDS`
 :data:`envs.kernel.CONFIG_FIELDS`; every slice here is derived from those names, so a change of
 layout changes these too (and a test checks the kernel writes what the names say).
 
+The formation task's arrays are named the same way from :data:`envs.formation_sensor.FORMATION_OBS_FIELDS`
+and :data:`~envs.formation_sensor.FORMATION_TRUTH_FIELDS` (``FORMATION_OBS``, ``FORMATION_TRUTH``).
+
 ``obs[..., OBS.omega]`` is a robot's measured (ωR, ωL) [rad/s]; ``truth[..., TRUTH.lumped]`` the
 mean lumped uncertainty of the last step [rad/s²]; ``config[:, CONFIG.torque_limit]`` the torque
 limit [N·m]; and so on (units in :mod:`envs.kernel`).
@@ -11,6 +14,7 @@ limit [N·m]; and so on (units in :mod:`envs.kernel`).
 
 from __future__ import annotations
 
+from envs.formation_sensor import FORMATION_OBS_FIELDS, FORMATION_TRUTH_FIELDS
 from envs.kernel import CONFIG_FIELDS, OBS_FIELDS, TRUTH_FIELDS
 
 
@@ -65,6 +69,52 @@ class ConfigFields:
     size = len(CONFIG_FIELDS)
 
 
+class FormationObsFields:
+    """Columns of one robot's formation observation ``(..., 9)`` (zeros for the leader)."""
+
+    separation = FORMATION_OBS_FIELDS.index("separation")
+    """Measured separation l [m]."""
+    bearing = FORMATION_OBS_FIELDS.index("bearing")
+    """Measured bearing ψ [rad]."""
+    separation_error = FORMATION_OBS_FIELDS.index("separation_error")
+    """l − l_d [m]."""
+    bearing_error = FORMATION_OBS_FIELDS.index("bearing_error")
+    """ψ − ψ_d wrapped [rad]."""
+    relative_heading = FORMATION_OBS_FIELDS.index("relative_heading")
+    """β = θ_leader − θ [rad]."""
+    leader_speed = FORMATION_OBS_FIELDS.index("leader_speed")
+    """v̂ of the formation leader [m/s]."""
+    leader_turn_rate = FORMATION_OBS_FIELDS.index("leader_turn_rate")
+    """ω̂ of the formation leader [rad/s]."""
+    separation_ref = FORMATION_OBS_FIELDS.index("separation_ref")
+    """l_d [m]."""
+    bearing_ref = FORMATION_OBS_FIELDS.index("bearing_ref")
+    """ψ_d [rad]."""
+    size = len(FORMATION_OBS_FIELDS)
+
+
+class FormationTruthFields:
+    """Columns of one robot's formation ground truth ``(..., 8)`` (leader −1 and zeros for the leader)."""
+
+    separation = FORMATION_TRUTH_FIELDS.index("separation")
+    """True l [m]."""
+    bearing = FORMATION_TRUTH_FIELDS.index("bearing")
+    """True ψ [rad]."""
+    relative_heading = FORMATION_TRUTH_FIELDS.index("relative_heading")
+    """True β [rad]."""
+    separation_ref = FORMATION_TRUTH_FIELDS.index("separation_ref")
+    """l_d [m]."""
+    bearing_ref = FORMATION_TRUTH_FIELDS.index("bearing_ref")
+    """ψ_d [rad]."""
+    slot_error = _span(FORMATION_TRUTH_FIELDS, "slot_error_x", "slot_error_y")
+    """q_i − s_i (x, y) [m]."""
+    leader = FORMATION_TRUTH_FIELDS.index("leader")
+    """Chain index of the formation leader."""
+    size = len(FORMATION_TRUTH_FIELDS)
+
+
 OBS = ObsFields()
 TRUTH = TruthFields()
 CONFIG = ConfigFields()
+FORMATION_OBS = FormationObsFields()
+FORMATION_TRUTH = FormationTruthFields()

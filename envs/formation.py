@@ -272,19 +272,3 @@ def place(leader_pose: np.ndarray, slot: Slot, offset: float, start: tuple[float
     qx, qy = xl + (slot.separation + sep) * math.cos(phi), yl + (slot.separation + sep) * math.sin(phi)
     return np.array([qx - offset * math.cos(th), qy - offset * math.sin(th), th])
 
-
-def follower_frame(formation_obs: np.ndarray) -> np.ndarray:
-    """Slot error and slot velocity in the follower's frame ``(..., 4)`` [m, m, m/s, m/s] of formation fields (..., 9).
-
-    In the leader's frame the follower's reference point is l u(ψ) and its slot l_d u(ψ_d) (u(a) =
-    (cos a, sin a)); the slot moves with the leader, at (v_j, 0) + ω_j l_d u(ψ_d + π/2); both are
-    turned into the follower's frame by β = θ_j − θ_i.  A follower that commands its reference point's
-    velocity to be the slot's velocity less k times the error keeps its slot: these four numbers make
-    formation keeping linear, which is what a learned policy is given (:mod:`envs.interface`).
-    """
-    f = np.asarray(formation_obs, dtype=float)
-    sep, psi, beta, v_j, w_j, l_d, psi_d = (f[..., i] for i in (0, 1, 4, 5, 6, 7, 8))
-    ex, ey = sep * np.cos(psi) - l_d * np.cos(psi_d), sep * np.sin(psi) - l_d * np.sin(psi_d)
-    vx, vy = v_j - w_j * l_d * np.sin(psi_d), w_j * l_d * np.cos(psi_d)
-    c, s = np.cos(beta), np.sin(beta)
-    return np.stack([c * ex - s * ey, s * ex + c * ey, c * vx - s * vy, s * vx + c * vy], axis=-1)

@@ -16,7 +16,7 @@ Observation (``observation``):
   gives a memoryless policy what PID's I-term gives PID (steady bias is the plateau of plain RL);
   the history gives it the error's rate without differentiating noise.  In the formation task
   ``tracking`` also gives each robot its slot error and its slot's velocity in its own frame
-  (:func:`envs.formation.follower_frame`, 4 fields, zeros for the leader), after the formation fields.
+  (:func:`follower_frame`, 4 fields, zeros for the leader), after the formation fields.
 
 Action (``action``, then ``incremental``):
 
@@ -45,9 +45,7 @@ from typing import Any
 import numpy as np
 
 from envs.dynamics import input_matrix
-from envs.fields import CONFIG, OBS, TRUTH
-from envs.formation import follower_frame
-from envs.formation_sensor import FORMATION_OBS_FIELDS
+from envs.fields import CONFIG, FORMATION_OBS, FORMATION_TRUTH, OBS, TRUTH
 from envs.params import PlantParams
 
 #: σ of the log reward of the formation task [m]: the slot error where it is steepest.
@@ -128,7 +126,7 @@ class Interface:
 
     def obs_dim(self, task: str = "wheel_speed") -> int:
         """Observation fields per robot (the formation task appends its 9 fields)."""
-        extra = 0 if task != "formation" else len(FORMATION_OBS_FIELDS) + (4 if self.observation == "tracking" else 0)
+        extra = 0 if task != "formation" else FORMATION_OBS.size + (4 if self.observation == "tracking" else 0)
         return extra + (OBS.size if self.observation == "raw" else OBS.size + 6 + 2 * self.history)
 
 
@@ -263,9 +261,14 @@ class CoreInterface:
         return self.io.observe(self.core.observation)
 
     def reward(self) -> np.ndarray:
-        """The step's reward (B, N) (:func:`reward`)."""
-        return reward(self.interface, self.core.reward, self.core.truth, self.core.action, self.core.effort_weight,
-                      self.core.formation_truth if self.core.formation else None)
+        """The step's reward (B, N) (:func:`core_reward`)."""
+        return core_reward(self.interface, self.core)
+
+
+def core_reward(interface: Interface, core: Any) -> np.ndarray:
+    """:func:`reward` of the step a :class:`~envs.core.LeaderFollowerCore` just took, with the action it applied."""
+    return reward(interface, core.reward, core.truth, core.action, core.effort_weight,
+                  core.formation_truth if core.formation else None)
 
 
 def reward(interface: Interface, core_reward: np.ndarray, truth: np.ndarray, action: np.ndarray,
@@ -287,7 +290,27 @@ def reward(interface: Interface, core_reward: np.ndarray, truth: np.ndarray, act
     e = truth[..., TRUTH.omega] - truth[..., TRUTH.target]
     scaled = np.sum(e * e, axis=-1) / interface.sigma**2
     if formation_truth is not None:
-        slot = formation_truth[:, 1:, 5:7]
+        slot = formation_truth[:, 1:, FORMATION_TRUTH.slot_error]
         scaled[:, 1:] = np.sum(slot * slot, axis=-1) / FORMATION_SIGMA**2
     a = np.clip(action, -1.0, 1.0)
     return -np.log1p(scaled) - effort_weight * np.sum(a * a, axis=-1)
+
+
+def follower_frame(formation_obs: np.ndarray) -> np.ndarray:
+    """Slot error and slot velocity in the follower's frame ``(..., 4)`` [m, m, m/s, m/s] of formation fields (..., 9).
+
+    In the leader's frame the follower's reference point is l u(ψ) and its slot l_d u(ψ_d) (u(a) =
+    (cos a, sin a)); the slot moves with the leader, at (v_j, 0) + ω_j l_d u(ψ_d + π/2); both are
+    turned into the follower's frame by β = θ_j − θ_i.  A follower that commands its reference point's
+    velocity to be the slot's velocity less k times the error keeps its slot: these four numbers make
+    formation keeping linear, which is what a learned policy is given (``tracking``, above).
+    """
+    f = np.asarray(formation_obs, dtype=float)
+    F = FORMATION_OBS
+    sep, psi, beta = f[..., F.separation], f[..., F.bearing], f[..., F.relative_heading]
+    v_j, w_j = f[..., F.leader_speed], f[..., F.leader_turn_rate]
+    l_d, psi_d = f[..., F.separation_ref], f[..., F.bearing_ref]
+    ex, ey = sep * np.cos(psi) - l_d * np.cos(psi_d), sep * np.sin(psi) - l_d * np.sin(psi_d)
+    vx, vy = v_j - w_j * l_d * np.sin(psi_d), w_j * l_d * np.cos(psi_d)
+    c, s = np.cos(beta), np.sin(beta)
+    return np.stack([c * ex - s * ey, s * ex + c * ey, c * vx - s * vy, s * vx + c * vy], axis=-1)

@@ -32,7 +32,7 @@ import numpy as np
 
 from controllers.base import Controller, observation_for
 from envs.core import LeaderFollowerCore
-from envs.fields import CONFIG, OBS, TRUTH
+from envs.fields import CONFIG, FORMATION_TRUTH, OBS, TRUTH
 from envs.formation import wrap
 from envs.scenarios import Scenario
 
@@ -89,9 +89,10 @@ class _Log:
         log["ref"][k, live] = self.core.obs[live][..., OBS.ref]
         self.pose[k, live] = truth[..., TRUTH.pose]
         if self.formation is not None:
-            f = self.core.formation_truth[live]
-            self.formation[k, live] = np.stack([f[..., 0] - f[..., 3], wrap(f[..., 1] - f[..., 4]), f[..., 5],
-                                                f[..., 6]], axis=-1)
+            f, F = self.core.formation_truth[live], FORMATION_TRUTH
+            self.formation[k, live, ..., 0] = f[..., F.separation] - f[..., F.separation_ref]
+            self.formation[k, live, ..., 1] = wrap(f[..., F.bearing] - f[..., F.bearing_ref])
+            self.formation[k, live, ..., 2:4] = f[..., F.slot_error]
         if k > 0:
             log["lumped"][k, live] = truth[..., TRUTH.lumped]
 

@@ -408,7 +408,7 @@ def test_velocity_layer_commands_what_it_is_given() -> None:
 
 
 def test_follower_frame_features_are_the_slot_error_and_velocity() -> None:
-    from envs.formation import follower_frame
+    from envs.interface import follower_frame
 
     s = formation_scenario(reference={"kind": "circle", "radius": 1.0, "angular_rate": 0.2},
                            formation={"shape": "wedge", "spacing": 0.6, "start": {"heading": 20.0}})
