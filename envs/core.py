@@ -142,6 +142,7 @@ class LeaderFollowerCore:
             self.poses = np.zeros((B, D + 1, N, 3))
             self.formation_obs = np.zeros((B, N, len(formation_sensor.FORMATION_OBS_FIELDS)), dtype=np.float32)
             self.formation_truth = np.zeros((B, N, len(formation_sensor.FORMATION_TRUTH_FIELDS)))
+            self._observation = np.zeros((B, N, self.obs.shape[2] + self.formation_obs.shape[2]), dtype=np.float32)
             self._before = np.zeros(B, dtype=np.int64)
 
     def _check_compatible(self, scenarios: Sequence[Scenario]) -> None:
@@ -157,9 +158,7 @@ class LeaderFollowerCore:
     @property
     def observation(self) -> np.ndarray:
         """What the robots observe (B, N, F) float32: ``obs``, and for the formation task ``formation_obs`` after it."""
-        if not self.formation:
-            return self.obs
-        return np.concatenate([self.obs, self.formation_obs], axis=-1)
+        return self._observation if self.formation else self.obs
 
     @property
     def terminated(self) -> np.ndarray:
@@ -238,6 +237,7 @@ class LeaderFollowerCore:
             first_all = np.arange(self.num_envs, dtype=np.int64)
             formation_sensor.observe(first_all, True, *self._sensor_args)
         formation_sensor.observe(rows, first, *self._sensor_args)
+        np.concatenate([self.obs, self.formation_obs], axis=-1, out=self._observation)  # once per step, for every view
 
     @property
     def _sensor_args(self) -> tuple[Any, ...]:
