@@ -37,15 +37,14 @@ ROWS: list[tuple[str, str, dict[str, float] | None]] = [
 
 
 def _policy(wheel: str, options: dict[str, float] | None, scenario: Any) -> Any:
+    """The wheel controller alone (``options`` None) or ``formation:WHEEL`` with the law's ``options``."""
     import controllers
     from controllers.base import ControlContext
-    from controllers.formation import FormationController
 
     context = ControlContext.from_scenario(scenario)
     if options is None:
         return controllers.make(wheel, context)
-    inner = controllers.make(wheel, context, **({"chain": 0.0} if wheel == "oracle" else {}))
-    return FormationController(f"formation:{wheel}", inner, context, **options)
+    return controllers.make(f"formation:{wheel}", context, **options)
 
 
 def scores(wheel: str, options: dict[str, float] | None, scenarios: list[Any]) -> dict[str, Any]:
