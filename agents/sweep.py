@@ -212,22 +212,18 @@ class _Space:
 
 def run_sweep(file: Path, out: Path = Path("runs"), address: str | None = None, resume: Path | None = None) -> Path:
     """Run (or, with ``resume``, restore and finish) the sweep of ``file``; returns its folder."""
+    from evaluation.distributed import ray_session
+
     sweep = Sweep.load(file)
-    try:
-        import ray
-        from ray import tune
-    except ImportError:
-        raise ValueError("--sweep needs Ray Tune: pip install -c constraints.txt -e \".[ray]\"") from None
     root = Path(resume) if resume is not None else Path(out) / sweep.name
     if resume is not None and not root.is_dir():
         raise ValueError(f"--resume {root}: no such sweep folder")
     if resume is None and root.exists() and any(root.iterdir()):
         raise ValueError(f"{root} exists; pass --resume {root} to continue that sweep, or another name")
     root = root.resolve()
-    started = not ray.is_initialized()
-    if started:
-        ray.init(address=address or "local", include_dashboard=False, log_to_driver=False)
-    try:
+    with ray_session(address or "local", "--sweep"):
+        from ray import tune
+
         for algo, combination in [(a, c) for a in sweep.algorithms for c in sweep.combinations()]:
             name = f"{algo}-{_grid_tag(combination)}" if combination else algo
             experiment = root / "tune" / name
@@ -244,7 +240,4 @@ def run_sweep(file: Path, out: Path = Path("runs"), address: str | None = None, 
                                               failure_config=tune.FailureConfig(max_failures=0),
                                               checkpoint_config=tune.CheckpointConfig(num_to_keep=2)))
             tuner.fit()
-    finally:
-        if started:
-            ray.shutdown()
     return root

@@ -16,7 +16,9 @@ driver) and, with Ray >= 2.59, the cluster's authentication token (``RAY_AUTH_TO
 
 from __future__ import annotations
 
+import contextlib
 import os
+from collections.abc import Iterator
 from typing import Any
 
 #: Retries of a task whose worker process died (a node lost, a kill, an out-of-memory kill).
@@ -40,42 +42,57 @@ def _task(job: Any, allow_unverified: bool) -> list[tuple[dict[str, Any], list[A
     return run_job(job)
 
 
-def run_on_ray(runner: Any, address: str) -> None:
-    """Run every job of ``runner`` (an :class:`evaluation.runner.Runner`) as Ray tasks; then its figures."""
+@contextlib.contextmanager
+def ray_session(address: str, flag: str = "--ray") -> Iterator[Any]:
+    """The ``ray`` module, initialized at ``address`` for the block (and shut down after it) unless it already was.
+
+    A missing Ray or an unreachable cluster is a one-line ``ValueError`` naming ``flag``.
+    """
     try:
         import ray
     except ImportError:
-        raise ValueError("--ray needs Ray: pip install -c constraints.txt -e \".[ray]\"") from None
-    from agents import settings
-
+        raise ValueError(f"{flag} needs Ray: pip install -c constraints.txt -e \".[ray]\"") from None
     started = not ray.is_initialized()
     if started:
         try:
             ray.init(address=address, include_dashboard=False, log_to_driver=False)
         except (ConnectionError, RuntimeError, ValueError) as err:
-            raise ValueError(f"--ray {address}: cannot start or reach Ray ({err})") from None
-    remote = ray.remote(max_retries=MAX_RETRIES)(_task)
+            raise ValueError(f"{flag} {address}: cannot start or reach Ray ({err})") from None
     try:
-        pending: dict[Any, Any] = {}
-        plan = [(suite, policy) for suite in runner.config.suites for policy in runner.config.policies]
-        for suite, policy in plan:
-            for job in runner.jobs(suite, policy):
-                pending[remote.remote(job, settings.ALLOW_UNVERIFIED)] = job
-        while pending:
-            done, _ = ray.wait(list(pending), num_returns=1)
-            for ref in done:
-                job = pending.pop(ref)
-                try:
-                    results = ray.get(ref)
-                except ray.exceptions.RayError as err:
-                    raise ValueError(f"the Ray task of {job.member} on {job.suite.name} failed ({type(err).__name__}, "
-                                     f"after up to {MAX_RETRIES} retries); the cells finished so far are written: "
-                                     f"--resume continues") from None
-                for key, records in results:
-                    runner.store(key, records)
-                runner.write()
-        for suite, policy in plan:
-            runner.figures(suite, policy)
+        yield ray
     finally:
         if started:
             ray.shutdown()
+
+
+def run_on_ray(runner: Any, address: str) -> None:
+    """Run every job of ``runner`` (an :class:`evaluation.runner.Runner`) as Ray tasks; then its figures."""
+    from agents import settings
+
+    with ray_session(address) as ray:
+        _run(ray, runner, settings.ALLOW_UNVERIFIED)
+
+
+def _run(ray: Any, runner: Any, allow_unverified: bool) -> None:
+    """Submit every job, store each cell as its task returns, rewrite the results after each; then the figures."""
+    remote = ray.remote(max_retries=MAX_RETRIES)(_task)
+    pending: dict[Any, Any] = {}
+    plan = [(suite, policy) for suite in runner.config.suites for policy in runner.config.policies]
+    for suite, policy in plan:
+        for job in runner.jobs(suite, policy):
+            pending[remote.remote(job, allow_unverified)] = job
+    while pending:
+        done, _ = ray.wait(list(pending), num_returns=1)
+        for ref in done:
+            job = pending.pop(ref)
+            try:
+                results = ray.get(ref)
+            except ray.exceptions.RayError as err:
+                raise ValueError(f"the Ray task of {job.member} on {job.suite.name} failed ({type(err).__name__}, "
+                                 f"after up to {MAX_RETRIES} retries); the cells finished so far are written: "
+                                 f"--resume continues") from None
+            for key, records in results:
+                runner.store(key, records)
+            runner.write()
+    for suite, policy in plan:
+        runner.figures(suite, policy)
