@@ -137,13 +137,17 @@ FORMATION_UNITS = ("Scores, l RMSE (separation error) and min distance (closest 
                    "over seeds × episodes (its IQM trims the pooled values).")
 
 
+def _formation_rows(rows: list[dict[str, Any]]) -> bool:
+    return bool(rows) and rows[0].get("task") == "formation"
+
+
 def score_text(rows: list[dict[str, Any]]) -> str:
     """The primary score of a table's rows: slot error for the formation task, wheel tracking RMSE otherwise."""
-    return FORMATION_SCORE_TEXT if rows and rows[0].get("task") == "formation" else PRIMARY_SCORE_TEXT
+    return FORMATION_SCORE_TEXT if _formation_rows(rows) else PRIMARY_SCORE_TEXT
 
 
 def _units(rows: list[dict[str, Any]]) -> str:
-    return FORMATION_UNITS if rows and rows[0].get("task") == "formation" else UNITS
+    return FORMATION_UNITS if _formation_rows(rows) else UNITS
 
 
 def _columns(rows: list[dict[str, Any]]) -> list[str]:
