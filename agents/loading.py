@@ -99,5 +99,9 @@ def load_policy(name: str, path: Path, algo: str | None = None, context: Control
                        meta.get("residual"), float(meta.get("residual_scale", 0.0)), context,
                        Interface.from_mapping(meta.get("interface")), meta.get("task", "wheel_speed"),
                        meta.get("residual_level", "torque"))
-    policy.fingerprint = sha256_bytes(model_bytes + norm_bytes)[:16]
+    # The model's bytes, and the controllers it acts with (a residual's base, the other robots' driver): a
+    # result made over another version of the base is not this policy's.
+    partners = "".join(f"{role}={getattr(c, 'fingerprint', '')};" for role, c in (("base", policy.base),
+                                                                                 ("driver", policy.driver)) if c)
+    policy.fingerprint = sha256_bytes(model_bytes + norm_bytes + partners.encode())[:16]
     return policy

@@ -270,3 +270,15 @@ def test_a_residual_that_does_not_beat_its_base_on_validation_ships_its_base(tmp
     ours = rollout(load_policy("pid+ppo", run, context=ControlContext.from_scenario(scenario)), [scenario])
     base = rollout(controllers.make("pid", ControlContext.from_scenario(scenario)), [scenario])
     np.testing.assert_array_equal(ours.tau, base.tau)
+
+
+def test_a_residual_policy_fingerprint_names_its_base(monkeypatch):
+    """A result cell made over another version of the base controller is not this policy's (cache key)."""
+    from controllers import registry
+
+    folder = Path(__file__).resolve().parents[1] / "agents" / "pretrained" / "pid+ppo" / "seed0"
+    before = load_policy("pid+ppo", folder).fingerprint
+    gains = {**registry.tuned_gains(), "pid": {**registry.tuned_gains()["pid"], "kp": 1.0}}
+    monkeypatch.setattr(registry, "tuned_gains", lambda: gains)
+    after = load_policy("pid+ppo", folder)
+    assert after.base.options["kp"] == 1.0 and after.fingerprint != before
