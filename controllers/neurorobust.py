@@ -21,12 +21,13 @@ from typing import Any
 import numpy as np
 
 from controllers.base import ControllerBase
+from controllers.input_gain import InputGainIdentifier, scale_modes
 from controllers.rhonn import RHONN
 
 
 class _NeuroRobustBase(ControllerBase):
     form = "paper"
-    _state_objects = ("net",)
+    _state_objects: tuple[str, ...] = ("net",)
 
     def _reset_state(self, shape: tuple[int, ...]) -> None:
         self.net = RHONN(self.form, self.model, self.context.control_dt, self.opt("lam"), self.opt("gamma"),
@@ -43,16 +44,34 @@ class _NeuroRobustBase(ControllerBase):
             self.net.learn(omega)
         assert self.net.x_hat is not None
         self.identifier_state = self.net.x_hat.copy()  # x̂_k, the identifier's ω (the paper's Figure 6)
-        b_hat = self._filtered(self.net.estimate(omega, last_tau))
-        tau = self.model.torque(ref_dot - b_hat - self.opt("k") * (omega - ref))
+        b_hat = self._filtered(self.net.estimate(omega, self._seen(last_tau)))
+        self._measured(omega)
+        tau = self._to_plant(self.model.torque(ref_dot - b_hat - self.opt("k") * (omega - ref)))
         limit = self.context.torque_limit
         # The identifier advances with this controller's own saturated command, so that as the base
         # of a residual policy it stays a black box that knows only what it commanded (the usual
         # residual-RL setting); alone, that command is exactly the torque applied.
         applied = np.clip(tau, -limit, limit)
-        self.net.update(omega, applied)
-        self.estimate = b_hat
+        seen = self._seen(applied)
+        self.net.update(omega, seen)
+        self._commanded(applied)
+        # ω̇ − An τ as the law assumes it: b̂ plus what the torque adds beyond An τ (nothing without a gain estimate).
+        self.estimate = b_hat if seen is applied else b_hat + self.model.accel(seen - applied)
         return tau
+
+    def _seen(self, tau: np.ndarray) -> np.ndarray:
+        """The torque as the identifier's nominal model sees it (``neurorobust-lp``: scaled by the gain estimate)."""
+        return tau
+
+    def _to_plant(self, tau: np.ndarray) -> np.ndarray:
+        """The torque sent for the law's nominal torque (``neurorobust-lp``: divided by the gain estimate)."""
+        return tau
+
+    def _measured(self, omega: np.ndarray) -> None:
+        """Hook: a new measurement, after the estimate was formed (``neurorobust-lp``'s gain identifier)."""
+
+    def _commanded(self, applied: np.ndarray) -> None:
+        """Hook: the saturated torque of this step."""
 
 
     def _filtered(self, b_hat: np.ndarray) -> np.ndarray:
@@ -81,6 +100,15 @@ class NeuroRobust(_NeuroRobustBase):
                                 "normalized": False, "w_max": float("inf"), "sigma": 0.0}
 
 
+def _refuse_fixed(name: str, fixed: dict[str, Any], options: dict[str, Any]) -> dict[str, Any]:
+    """An ablation's options with its fixed ones: a different value for a fixed option is refused by name."""
+    for key, value in fixed.items():
+        if key in options and not np.all(np.asarray(options[key], dtype=float) == value):
+            base = name.rsplit("-", 1)[0]
+            raise ValueError(f"{name}: {key} is fixed at {value} (the ablation); use {base} to vary it")
+    return {**options, **fixed}
+
+
 class NeuroRobustNoLearn(NeuroRobust):
     """Ablation of :class:`NeuroRobust`: the same structure and tuned gains with the learning rate γ = 0.
 
@@ -91,12 +119,11 @@ class NeuroRobustNoLearn(NeuroRobust):
 
     name = "neurorobust-nolearn"
     gains_from = "neurorobust"
+    ablation = "γ = 0"
     fixed: dict[str, Any] = {"gamma": 0.0}
 
     def __init__(self, context: Any = None, **options: Any) -> None:
-        if "gamma" in options and float(np.max(np.abs(options["gamma"]))) != 0.0:
-            raise ValueError(f"{self.name}: gamma is fixed at 0 (the ablation); use neurorobust to learn")
-        super().__init__(context, **{**options, **self.fixed})
+        super().__init__(context, **_refuse_fixed(self.name, self.fixed, options))
 
 
 class NeuroRobustSP(_NeuroRobustBase):
@@ -117,28 +144,38 @@ class NeuroRobustSP(_NeuroRobustBase):
 class NeuroRobustLP(NeuroRobust):
     """The paper's law made robust to delay and input-gain mismatch (design: :mod:`controllers.stability`).
 
-    τ = An⁻¹(ṙ − b̂_f − k(ω − r)) with b̂_f the RHONN's estimate through a first-order low-pass,
-    b̂_f,k = p b̂_f,k−1 + (1 − p) b̂_k, and the weight law projected onto ‖W − W₀‖ ≤ w_max and
-    σ-modified.  Options as :class:`NeuroRobust`, plus p (the filter pole, 0 ≤ p < 1) and order
-    (1 or 2 such stages in cascade).
+    τ = Θ̂⁻¹ An⁻¹(ṙ − b̂_f − k(ω − r)) with b̂_f the RHONN's estimate through a first-order low-pass,
+    b̂_f,k = p b̂_f,k−1 + (1 − p) b̂_k, the weight law projected onto ‖W − W₀‖ ≤ w_max and
+    σ-modified, and Θ̂ the identified input-gain ratio of each mode (:mod:`controllers.input_gain`),
+    with which the RHONN's nominal model becomes An Θ̂ (it is fed Θ̂ τ).  Options as
+    :class:`NeuroRobust`, plus p (the filter pole, 0 ≤ p < 1), order (1 or 2 such stages in
+    cascade), gain_rate μ (0: Θ̂ = I, the fixed-gain design), gain_eps ε [(rad/s²)²], and
+    gain_min, gain_max (the fit's projection).
 
     Design (:mod:`controllers.stability`).  With frozen weights the paper's RHONN is a first-order
     observer of the lumped uncertainty with pole p₀ = 1 − λΔ; one that pairs a delayed measurement
     with the latest torque, which is why delay destabilizes it: the tuned ``neurorobust`` (p₀ = 0.5,
     k = 14) is stable only for input-gain ratios r < 3.3, 1.5 and 0.87 at D = 0, 1 and 2 steps of
     delay (unstable at nominal gain with two steps).  The filter pole p multiplies that margin: with
-    the tuned gains of ``gains.yaml`` (λ = 50 s⁻¹ so p₀ = 0.5, p = 0.8, k = 8 s⁻¹, γ = 500) the linear
-    region is r < 13.5, 4.2, 2.3 at D = 0, 1, 2, which the real plant reproduces within 3 % with
-    frozen weights (test); with learning on, the measured limits are about 12.5, 3.8 and 2.0.  The
-    price is a slower estimate: on the paper scenario 0.019/0.022 rad/s (leader/follower) against
-    the paper form's 0.004/0.006.  σ = 1e-4 keeps ‖W − W₀‖ in a band of 5–17 (about 8 at each minute)
-    over a 10-minute noisy run where the plain law drifts past 50; the ball w_max = 100 is the hard bound.
+    the tuned gains of ``gains.yaml`` (λ = 75 s⁻¹ so p₀ = 0.25, p = 0.8, k = 10 s⁻¹, γ = 500) the
+    linear region of the fixed-gain loop is r < 9.1, 3.5, 2.0 at D = 0, 1, 2, which the real plant
+    reproduces within 3 % with frozen weights (test).  Fed Θ̂ τ and sending Θ̂⁻¹ τ, the RHONN and the
+    law see a plant of gain ratio r/θ̂ per mode, so the region holds for r/θ̂: the gain identifier,
+    which only raises θ̂ above 1 and does so when the loop starts to oscillate, carries the loop back
+    into it when delay meets a gain ratio beyond the region (measured limits:
+    ``docs/results/margins.md``; ablation: ``neurorobust-lp-fixedgain``).  On the paper scenario the
+    identifier stays at 1 (0.0161/0.0183 rad/s, leader/follower, with or without it).
+    σ = 1e-4 keeps ‖W − W₀‖ in a band of 5–17 (about 8 at each minute) over a 10-minute noisy run where
+    the plain law drifts past 50; the ball w_max = 100 is the hard bound.
     """
 
     name = "neurorobust-lp"
-    defaults: dict[str, Any] = {**NeuroRobust.defaults, "p": 0.8, "order": 1, "sigma": 1e-4, "w_max": 100.0}
+    defaults: dict[str, Any] = {**NeuroRobust.defaults, "p": 0.8, "order": 1, "sigma": 1e-4, "w_max": 100.0,
+                                "gain_rate": 0.1, "gain_eps": 25.0, "gain_max": 10.0, "gain_min": 0.25}
+    _state_objects: tuple[str, ...] = ("net", "gains")
     _filter_started: bool
     stages: np.ndarray
+    gains: InputGainIdentifier
 
     def _filtered(self, b_hat: np.ndarray) -> np.ndarray:
         p = self.opt("p")
@@ -156,3 +193,33 @@ class NeuroRobustLP(NeuroRobust):
         super()._reset_state(shape)
         self._filter_started = False
         self.stages = np.zeros(shape + (2, int(self.options["order"])))  # (B, n, wheel, stage): batch first
+        self.gains = InputGainIdentifier(shape, self.context.control_dt, self.opt("gain_rate"), self.opt("gain_eps"),
+                                         self.opt("gain_max"), self.opt("gain_min"))
+
+    def _seen(self, tau: np.ndarray) -> np.ndarray:
+        return scale_modes(tau, self.gains.theta)
+
+    def _to_plant(self, tau: np.ndarray) -> np.ndarray:
+        return scale_modes(tau, 1.0 / self.gains.theta)
+
+    def _measured(self, omega: np.ndarray) -> None:
+        self.gains.measure(omega)
+
+    def _commanded(self, applied: np.ndarray) -> None:
+        self.gains.command(self.model.accel(applied))
+
+
+class NeuroRobustLPFixedGain(NeuroRobustLP):
+    """Ablation of :class:`NeuroRobustLP`: its tuned gains with the input-gain identifier off (Θ̂ = I).
+
+    The loop the sampled-loop analysis models; beside ``neurorobust-lp`` in every table, it shows what
+    the identifier adds.  ``gain_rate`` is not an option here.
+    """
+
+    name = "neurorobust-lp-fixedgain"
+    gains_from = "neurorobust-lp"
+    ablation = "input gain fixed at An"
+    fixed: dict[str, Any] = {"gain_rate": 0.0}
+
+    def __init__(self, context: Any = None, **options: Any) -> None:
+        super().__init__(context, **_refuse_fixed(self.name, self.fixed, options))

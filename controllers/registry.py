@@ -31,7 +31,13 @@ from controllers.adrc import ADRC
 from controllers.base import ControlContext, Controller, ControllerBase
 from controllers.dob import DOB
 from controllers.feedback_linearization import NominalFL, Oracle
-from controllers.neurorobust import NeuroRobust, NeuroRobustLP, NeuroRobustNoLearn, NeuroRobustSP
+from controllers.neurorobust import (
+    NeuroRobust,
+    NeuroRobustLP,
+    NeuroRobustLPFixedGain,
+    NeuroRobustNoLearn,
+    NeuroRobustSP,
+)
 from controllers.pid import PID
 from controllers.sliding_mode import SMC, SuperTwisting
 from envs.safe_yaml import load_yaml
@@ -40,8 +46,8 @@ GAINS_FILE = Path(__file__).with_name("gains.yaml")
 ENTRY_POINT_GROUP = "leader_follower.controllers"
 
 _CLASSES: dict[str, type[ControllerBase]] = {c.name: c for c in (
-    NeuroRobust, NeuroRobustLP, NeuroRobustNoLearn, NeuroRobustSP, NominalFL, Oracle, PID, ADRC, DOB, SMC,
-    SuperTwisting)}
+    NeuroRobust, NeuroRobustLP, NeuroRobustLPFixedGain, NeuroRobustNoLearn, NeuroRobustSP, NominalFL, Oracle, PID,
+    ADRC, DOB, SMC, SuperTwisting)}
 
 #: Other names of the same policy: ``neurorobust`` *is* the paper's form (see controllers/neurorobust.py).
 ALIASES: dict[str, str] = {"neurorobust-paper": "neurorobust"}
@@ -162,8 +168,9 @@ def kind(name: str) -> str:
     name = canonical(name)
     if name == "oracle":
         return "oracle (ground truth)"
-    if name == "neurorobust-nolearn":
-        return "neuro-robust (ablation: γ = 0)"
+    ablation = str(getattr(_CLASSES[name], "ablation", "")) if name in _CLASSES else ""
+    if ablation:
+        return f"neuro-robust (ablation: {ablation})"
     if name.startswith("neurorobust") and name in _CLASSES:
         return "neuro-robust"
     if name in _CLASSES:

@@ -40,8 +40,11 @@ def test_more_delay_never_helps_and_a_slower_filter_always_helps():
     assert spectral_radius(0.5, 0.0, 14.0, DT, 1.0, 2) > 1.0  # the frozen paper RHONN: two steps of delay fail
 
 
-def _late_error(r, delay, gamma):
-    """RMS wheel-speed error [rad/s] over the last 2 s of a 10 s arc, actuator gain × r, ``delay`` steps."""
+def _late_error(r, delay, gamma, gain_rate=0.0):
+    """RMS wheel-speed error [rad/s] over the last 2 s of a 10 s arc, actuator gain × r, ``delay`` steps.
+
+    ``gain_rate`` = 0 by default: the fixed-gain loop, the one the analysis models (None: the registry's).
+    """
     import dataclasses
 
     import controllers
@@ -55,7 +58,8 @@ def _late_error(r, delay, gamma):
     context = ControlContext.from_scenario(scenario)
     # The controller believes the torque limit is 1/r of the real one: every torque reaches the plant × r.
     context = dataclasses.replace(context, torque_limit=context.torque_limit / r)
-    traj = rollout(controllers.make("neurorobust-lp", context, gamma=gamma), [scenario])
+    options = {"gamma": gamma} if gain_rate is None else {"gamma": gamma, "gain_rate": gain_rate}
+    traj = rollout(controllers.make("neurorobust-lp", context, **options), [scenario])
     e = (traj.omega - traj.target)[:, 0, 0].astype(float)
     return float(np.sqrt(np.mean(e[-200:] ** 2)))
 
@@ -73,8 +77,20 @@ def test_the_bound_holds_on_the_real_plant(delay):
 
 
 def test_the_tuned_design_keeps_its_margins_with_learning_on():
-    """The learning law erodes the linear margins by 10-15 %; the design's (3 at one step, 2 at two) still hold."""
+    """The learning law erodes the linear margins by at most 15 % (the fixed-gain loop, identifier off)."""
     from controllers.registry import option_defaults
 
-    gamma = option_defaults("neurorobust-lp")["gamma"]
-    assert _late_error(3.0, 1, gamma) < 1e-2 and _late_error(1.9, 2, gamma) < 1e-2
+    g = option_defaults("neurorobust-lp")
+    for delay in (1, 2):
+        bound = gain_ratio_bound(1 - g["lam"] * DT, g["p"], g["k"], DT, delay)
+        assert _late_error(0.85 * bound, delay, g["gamma"]) < 1e-2, delay
+
+
+def test_the_gain_identifier_carries_the_loop_back_inside_the_region():
+    """Two steps of delay at twice the fixed-gain bound: with the identifier on it tracks, frozen it oscillates."""
+    from controllers.registry import option_defaults
+
+    g = option_defaults("neurorobust-lp")
+    bound = gain_ratio_bound(1 - g["lam"] * DT, g["p"], g["k"], DT, 2)
+    assert _late_error(2.0 * bound, 2, g["gamma"], gain_rate=None) < 2e-2
+    assert _late_error(2.0 * bound, 2, g["gamma"]) > 0.3
