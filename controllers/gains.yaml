@@ -4,8 +4,8 @@ procedure: 'scripts/tune_gains.py: grid then x{0.7,1,1.4} refinement on the pape
   of measurement delay nor with the actuator gain x2.0; best primary score wins. neurorobust-lp:
   grid pruned by the linear analysis (gain-ratio bound >= 3 at 1 step, >= 2 at 2 steps
   of delay), admissible if paper RMSE <= 0.25 x nominal-fl per robot and no failure
-  with 2 steps of delay nor actuator gain x3.0; fewest failures then lowest IQM on
-  24 validation-seed scenarios of the heldout family wins.'
+  with 2 steps of delay, actuator gain x3.0 nor both; fewest failures then lowest
+  IQM on 100 validation-seed scenarios of the heldout family wins.'
 reference_torque_variation: 0.135252
 gains:
   nominal-fl:
@@ -38,13 +38,17 @@ gains:
     k2: 100.0
     phi: 0.035
   neurorobust-lp:
-    k: 8.0
-    lam: 50.0
+    k: 10.0
+    lam: 75.0
     p: 0.8
     gamma: 500.0
+    gain_rate: 0.1
     sigma: 0.0001
     w_max: 100.0
     order: 1.0
+    gain_eps: 25.0
+    gain_max: 10.0
+    gain_min: 0.25
 scores:
   nominal-fl:
     score: 0.090336
@@ -71,7 +75,7 @@ scores:
     score: 0.008872
     torque_variation: 0.385764
   neurorobust-lp:
-    score: 0.020367
-    torque_variation: 0.145855
-    validation_iqm: 0.032414
+    score: 0.017214
+    torque_variation: 0.1463
+    validation_iqm: 0.031834
     validation_failure_rate: 0.0

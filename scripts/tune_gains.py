@@ -27,14 +27,17 @@ looking at the heldout seeds:
 1. The grid is pruned by the sampled-loop analysis (:mod:`controllers.stability`): a candidate
    is kept only if its linear gain-ratio bound is at least 3 with one step of delay and at least
    2 with two (``ROBUST_BOUNDS``).
+   The gain identifier's rate μ is in the grid, its ε and projection are fixed (``ROBUST_FIXED``,
+   reasons in :mod:`controllers.input_gain`); the analysis region is the fixed-gain loop's, which
+   must cover the common case by itself: the identifier is the net beyond it.
 2. Admissible if, on the paper scenario, it does not fail and every robot's RMSE is at most
    ``PAPER_FACTOR`` = 0.25 × nominal FL's (the bar the paper's controller meets), and the margins
-   hold on the real plant with two steps of measurement delay and with the actuator gain ×3
-   (each not failing and tracking at least as well as untuned nominal FL), chatter within
-   ``TV_FACTOR``.
+   hold on the real plant with two steps of measurement delay, with the actuator gain ×3, and with
+   both at once (each not failing and tracking at least as well as untuned nominal FL), chatter
+   within ``TV_FACTOR``.
 3. Among those, the fewest failures and then the lowest IQM of the primary score on
-   ``ROBUST_VALIDATION`` = 24 scenarios of the heldout family drawn from
-   :data:`envs.randomize.VALIDATION_SEEDS` wins.  No refinement step.
+   ``ROBUST_VALIDATION`` = 100 scenarios of the heldout family drawn from
+   :data:`envs.randomize.VALIDATION_SEEDS` (enough to see a 1 % failure rate) wins.  No refinement step.
 
 The oracle is not tuned (k = 20, MODEL.md §7; it is the bound, tracking to 5e-4 rad/s).
 Usage: ``python scripts/tune_gains.py [--only NAME ...]``.
@@ -82,12 +85,15 @@ GRIDS: dict[str, dict[str, list[float]]] = {
 #: neurorobust-lp: the grid of the robust procedure; σ and the projection radius are fixed (σ = 1e-4 holds
 #: ‖W − W₀‖ at about 8 over a 10-minute noisy run where the plain law drifts past 50; w_max = 100 ≫ that).
 ROBUST_GRIDS: dict[str, dict[str, list[float]]] = {
-    "neurorobust-lp": {"k": [8, 10, 12], "lam": [35, 50], "p": [0.7, 0.8, 0.85, 0.9], "gamma": [250, 500]},
+    "neurorobust-lp": {"k": [8, 10, 12], "lam": [50, 75], "p": [0.75, 0.8, 0.85], "gamma": [250, 500],
+                       "gain_rate": [0.02, 0.05, 0.1]},
 }
-ROBUST_FIXED: dict[str, dict[str, float]] = {"neurorobust-lp": {"sigma": 1e-4, "w_max": 100.0, "order": 1}}
+ROBUST_FIXED: dict[str, dict[str, float]] = {"neurorobust-lp": {"sigma": 1e-4, "w_max": 100.0, "order": 1,
+                                                                "gain_eps": 25.0, "gain_max": 10.0,
+                                                                "gain_min": 0.25}}
 ROBUST_BOUNDS = {1: 3.0, 2: 2.0}  # steps of delay -> least linear gain-ratio bound
 ROBUST_DELAY, ROBUST_GAIN = 2, 3.0
-ROBUST_VALIDATION = 24
+ROBUST_VALIDATION = 100
 PAPER_FACTOR = 0.25
 
 
@@ -185,13 +191,13 @@ def tune_robust(name: str, tv_ref: float) -> dict[str, Any]:
                                                   [paper]), 0))
     margins = [paper, paper.replace(measurement_delay=ROBUST_DELAY)]
     traj = _batched(name, candidates, margins, context, fixed)
-    gain = _batched(name, candidates, [paper], _gain_scaled(context, ROBUST_GAIN), fixed)
+    gain = _batched(name, candidates, margins, _gain_scaled(context, ROBUST_GAIN), fixed)  # gain ×3, and with delay
     val = [sample_scenario(s, PERTURBATION_FAMILY) for s in VALIDATION_SEEDS[:ROBUST_VALIDATION]]
     vtraj = _batched(name, candidates, val, context, fixed)
     out = []
     for i, c in enumerate(candidates):
         rec = episode_metrics(traj, 2 * i)
-        margin_ok = _tracks(traj, 2 * i + 1) and _tracks(gain, i)
+        margin_ok = _tracks(traj, 2 * i + 1) and _tracks(gain, 2 * i) and _tracks(gain, 2 * i + 1)
         tv = _tv(rec)
         ok = not rec["failed"] and margin_ok and tv <= TV_FACTOR * tv_ref and \
             bool(np.all(_agent_rmse(rec) <= PAPER_FACTOR * nominal))
@@ -236,8 +242,9 @@ def main(argv: list[str] | None = None) -> None:
                      f"measurement delay nor with the actuator gain x{MARGIN_GAIN}; best primary score wins. "
                      f"neurorobust-lp: grid pruned by the linear analysis (gain-ratio bound >= 3 at 1 step, >= 2 at "
                      f"2 steps of delay), admissible if paper RMSE <= {PAPER_FACTOR} x nominal-fl per robot and no "
-                     f"failure with {ROBUST_DELAY} steps of delay nor actuator gain x{ROBUST_GAIN}; fewest failures "
-                     f"then lowest IQM on {ROBUST_VALIDATION} validation-seed scenarios of the heldout family wins.",
+                     f"failure with {ROBUST_DELAY} steps of delay, actuator gain x{ROBUST_GAIN} nor both; fewest "
+                     f"failures then lowest IQM on {ROBUST_VALIDATION} validation-seed scenarios of the heldout "
+                     "family wins.",
         "reference_torque_variation": round(ref["tv"], 6),
         "gains": gains,
         "scores": scores,
