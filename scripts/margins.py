@@ -6,7 +6,9 @@ Usage: ``python scripts/margins.py [--out docs/results/margins.md]``.
    uniform input-gain ratio r (true/nominal, applied by telling the controller a torque limit
    r times too small) at which a 10 s constant-curvature run still tracks (RMS error of the last
    2 s below 0.05 rad/s), found by bisection on the real plant; beside it the linear bound of
-   :mod:`controllers.stability` for the designs it models (frozen-weight RHONN and its filter).
+   :mod:`controllers.stability` for the designs it models (frozen-weight RHONN and its filter, with
+   a fixed input gain: ``neurorobust-nolearn`` and ``neurorobust-lp-fixedgain``, the ablation of
+   ``neurorobust-lp`` without its input-gain identifier).
 2. The heldout suite's measurement delays and the gain ratios its plants reach: the common-mode
    (both wheels alike) and differential-mode ratios of the true input matrix A over An, taken
    over each scenario's base plant and every parameter event.
@@ -32,8 +34,11 @@ from evaluation.io import atomic_write_text
 from evaluation.rollout import rollout
 from evaluation.suites import load_suite
 
-POLICIES = ("neurorobust", "neurorobust-nolearn", "neurorobust-lp", "neurorobust-sp", "dob", "adrc", "pid")
+POLICIES = ("neurorobust", "neurorobust-nolearn", "neurorobust-lp", "neurorobust-lp-fixedgain", "neurorobust-sp", "dob",
+            "adrc", "pid")
 TRACKS = 0.05  # rad/s: RMS error of the last 2 s below which the loop still tracks
+#: The designs the linear analysis models (fixed input gain), with the gains they run.
+ANALYZED = ("neurorobust-nolearn", "neurorobust-lp-fixedgain")
 
 
 def tracks(name: str, r: float, delay: int) -> bool:
@@ -65,12 +70,12 @@ def limit(name: str, delay: int, hi: float = 16.0, steps: int = 12) -> float:
 
 
 def analysis(name: str, delay: int) -> str:
-    """The linear bound for the designs the analysis models, else '–'."""
-    if name not in ("neurorobust-nolearn", "neurorobust-lp"):
+    """The linear bound for the designs the analysis models (:data:`ANALYZED`), else '–'."""
+    if name not in ANALYZED:
         return "–"
     g = option_defaults(name)
     dt = 0.01
-    p = g.get("p", 0.0) if name == "neurorobust-lp" else 0.0
+    p = g.get("p", 0.0)
     return f"{gain_ratio_bound(1 - g['lam'] * dt, p, g['k'], dt, delay, int(g.get('order', 1))):.2f}"
 
 
@@ -110,11 +115,14 @@ def main(argv: list[str] | None = None) -> None:
              "Produced by `python scripts/margins.py`. Largest uniform input-gain ratio r = A/An at which a 10 s "
              f"arc still tracks (last 2 s RMS error < {TRACKS} rad/s), measured on the real plant by bisection; "
              "in parentheses the linear bound of `controllers/stability.py` where it models the design; "
-             "0 means it does not track even at the nominal gain r = 1.", "",
+             "0 means it does not track even at the nominal gain r = 1; ≥ 16 that it still tracks at the "
+             "search's end.", "",
              "| policy | D = 0 | D = 1 | D = 2 |", "|---|---|---|---|"]
     for name in args.policies:
-        cells = [f"{limit(name, d):.2f}" + (f" ({analysis(name, d)})" if analysis(name, d) != "–" else "")
-                 for d in (0, 1, 2)]
+        cells = []
+        for d in (0, 1, 2):
+            r, bound = limit(name, d), analysis(name, d)
+            cells.append(("≥ 16" if r >= 16.0 else f"{r:.2f}") + (f" ({bound})" if bound != "–" else ""))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
         print(lines[-1])
     lines += ["", "## What the heldout suite asks", "",

@@ -68,13 +68,22 @@ def test_benchmarks_parse_their_options(script):
 
 def test_margins_measures_what_the_analysis_predicts(tmp_path):
     out = tmp_path / "margins.md"
-    proc = _script(ROOT / "scripts" / "margins.py", "--policies", "neurorobust-lp", "--out", out)
+    proc = _script(ROOT / "scripts" / "margins.py", "--policies", "neurorobust-lp",
+                   "neurorobust-lp-fixedgain", "--out", out)
     assert proc.returncode == 0, proc.stderr
-    row = next(line for line in out.read_text().splitlines() if line.startswith("| neurorobust-lp |"))
-    cells = [c.strip() for c in row.strip("|").split("|")][1:]
-    for cell in cells:  # "measured (analysis)": learning erodes the linear bound by at most 20 %
+    lines = out.read_text().splitlines()
+
+    def cells(label):
+        row = next(line for line in lines if line.startswith(f"| {label} |"))
+        return [c.strip() for c in row.strip("|").split("|")][1:]
+
+    fixed = []
+    for cell in cells("neurorobust-lp-fixedgain"):  # "measured (analysis)"
         measured, analysis = (float(x) for x in cell.replace("(", "").replace(")", "").split())
-        assert 0.8 * analysis <= measured <= 1.02 * analysis, cell
+        assert 0.8 * analysis <= measured <= 1.02 * analysis, cell  # learning erodes the bound by at most 20 %
+        fixed.append(measured)
+    ours = [16.0 if c == "≥ 16" else float(c) for c in cells("neurorobust-lp")]
+    assert all(o >= f for o, f in zip(ours, fixed, strict=True)) and ours[2] >= 1.5 * fixed[2], (ours, fixed)
     assert "| 2 | 39 |" in out.read_text()  # 39 heldout scenarios with two steps of delay
 
 
