@@ -144,10 +144,21 @@ class ControllerBase:
     name = "base"
     uses_ground_truth = False
     defaults: dict[str, Any] = {}
+    fixed: dict[str, Any] = {}
+    """An ablation's options held at these values (a different value is refused by name)."""
+    gains_from = ""
+    """An ablation: the policy whose tuned gains it runs with (the registry reads it)."""
+    ablation = ""
+    """An ablation: what it removes, for the tables' kind column."""
     _state_objects: tuple[str, ...] = ()
     _not_state = ("context", "model", "options", "_shape", "_pending")
 
     def __init__(self, context: ControlContext | None = None, **options: Any) -> None:
+        for key, value in self.fixed.items():
+            if key in options and not np.all(np.asarray(options[key], dtype=float) == value):
+                raise ValueError(f"{self.name}: {key} is fixed at {value} (the ablation); use {self.gains_from} "
+                                 f"to vary it")
+        options = {**options, **self.fixed}
         unknown = sorted(set(options) - set(self.defaults))
         if unknown:
             raise ValueError(f"{self.name}: unknown option(s) {unknown}; options are {sorted(self.defaults)}")

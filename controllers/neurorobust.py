@@ -100,15 +100,6 @@ class NeuroRobust(_NeuroRobustBase):
                                 "normalized": False, "w_max": float("inf"), "sigma": 0.0}
 
 
-def _refuse_fixed(name: str, fixed: dict[str, Any], options: dict[str, Any]) -> dict[str, Any]:
-    """An ablation's options with its fixed ones: a different value for a fixed option is refused by name."""
-    for key, value in fixed.items():
-        if key in options and not np.all(np.asarray(options[key], dtype=float) == value):
-            base = name.rsplit("-", 1)[0]
-            raise ValueError(f"{name}: {key} is fixed at {value} (the ablation); use {base} to vary it")
-    return {**options, **fixed}
-
-
 class NeuroRobustNoLearn(NeuroRobust):
     """Ablation of :class:`NeuroRobust`: the same structure and tuned gains with the learning rate γ = 0.
 
@@ -121,9 +112,6 @@ class NeuroRobustNoLearn(NeuroRobust):
     gains_from = "neurorobust"
     ablation = "γ = 0"
     fixed: dict[str, Any] = {"gamma": 0.0}
-
-    def __init__(self, context: Any = None, **options: Any) -> None:
-        super().__init__(context, **_refuse_fixed(self.name, self.fixed, options))
 
 
 class NeuroRobustSP(_NeuroRobustBase):
@@ -220,6 +208,3 @@ class NeuroRobustLPFixedGain(NeuroRobustLP):
     gains_from = "neurorobust-lp"
     ablation = "input gain fixed at An"
     fixed: dict[str, Any] = {"gain_rate": 0.0}
-
-    def __init__(self, context: Any = None, **options: Any) -> None:
-        super().__init__(context, **_refuse_fixed(self.name, self.fixed, options))

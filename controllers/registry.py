@@ -168,9 +168,8 @@ def kind(name: str) -> str:
     name = canonical(name)
     if name == "oracle":
         return "oracle (ground truth)"
-    ablation = str(getattr(_CLASSES[name], "ablation", "")) if name in _CLASSES else ""
-    if ablation:
-        return f"neuro-robust (ablation: {ablation})"
+    if name in _CLASSES and _CLASSES[name].ablation:
+        return f"neuro-robust (ablation: {_CLASSES[name].ablation})"
     if name.startswith("neurorobust") and name in _CLASSES:
         return "neuro-robust"
     if name in _CLASSES:
@@ -272,8 +271,7 @@ def make(name: str, context: ControlContext | None = None, **options: Any) -> Co
         name = resolve(name)
     if name in _CLASSES:
         cls = _CLASSES[name]
-        fixed = getattr(cls, "fixed", {})
-        tuned = {k: v for k, v in tuned_gains().get(_gains_of(name), {}).items() if k not in fixed}
+        tuned = {k: v for k, v in tuned_gains().get(_gains_of(name), {}).items() if k not in cls.fixed}
         return cls(context, **{**tuned, **options})
     if name in _FACTORIES:
         return _FACTORIES[name](context, **options)
@@ -286,9 +284,9 @@ def option_defaults(name: str) -> dict[str, Any]:
     if name not in _CLASSES:
         raise ValueError(f"unknown controller {name!r}")
     cls = _CLASSES[name]
-    return {**cls.defaults, **tuned_gains().get(_gains_of(name), {}), **getattr(cls, "fixed", {})}
+    return {**cls.defaults, **tuned_gains().get(_gains_of(name), {}), **cls.fixed}
 
 
 def _gains_of(name: str) -> str:
     """Whose tuned gains a controller runs with: its own, or (an ablation) those of ``gains_from``."""
-    return str(getattr(_CLASSES[name], "gains_from", name))
+    return _CLASSES[name].gains_from or name
