@@ -153,8 +153,9 @@ class NeuroRobustLP(NeuroRobust):
     into it when delay meets a gain ratio beyond the region (measured limits:
     ``docs/results/margins.md``; ablation: ``neurorobust-lp-fixedgain``).  On the paper scenario the
     identifier stays at 1 (0.0161/0.0183 rad/s, leader/follower, with or without it).
-    σ = 1e-4 keeps ‖W − W₀‖ in a band of 5–17 (about 8 at each minute) over a 10-minute noisy run where
-    the plain law drifts past 50; the ball w_max = 100 is the hard bound.
+    σ = 1e-4 keeps ‖W − W₀‖ in a band of 9–27 (about 12 at each minute) over a 10-minute noisy run where
+    the plain law (``neurorobust``) drifts from 19.5 to 41 and is still growing; the ball w_max = 100 is
+    the hard bound.
     """
 
     name = "neurorobust-lp"

@@ -37,6 +37,7 @@ from evaluation.suites import load_suite
 POLICIES = ("neurorobust", "neurorobust-nolearn", "neurorobust-lp", "neurorobust-lp-fixedgain", "neurorobust-sp", "dob",
             "adrc", "pid")
 TRACKS = 0.05  # rad/s: RMS error of the last 2 s below which the loop still tracks
+SEARCH_END = 64.0  # the largest ratio tried
 #: The designs the linear analysis models (fixed input gain), with the gains they run.
 ANALYZED = ("neurorobust-nolearn", "neurorobust-lp-fixedgain")
 
@@ -53,7 +54,7 @@ def tracks(name: str, r: float, delay: int) -> bool:
     return not traj.failed[0] and float(np.sqrt(np.mean(e[-200:] ** 2))) < TRACKS
 
 
-def limit(name: str, delay: int, hi: float = 16.0, steps: int = 12) -> float:
+def limit(name: str, delay: int, hi: float = SEARCH_END, steps: int = 14) -> float:
     """Bisection from the nominal gain for the largest tracking r in [1, hi].
 
     Returns ``hi`` if it still tracks there, and 0 if it does not track at r = 1 (the nominal plant).
@@ -115,14 +116,15 @@ def main(argv: list[str] | None = None) -> None:
              "Produced by `python scripts/margins.py`. Largest uniform input-gain ratio r = A/An at which a 10 s "
              f"arc still tracks (last 2 s RMS error < {TRACKS} rad/s), measured on the real plant by bisection; "
              "in parentheses the linear bound of `controllers/stability.py` where it models the design; "
-             "0 means it does not track even at the nominal gain r = 1; ≥ 16 that it still tracks at the "
-             "search's end.", "",
+             f"0 means it does not track even at the nominal gain r = 1; ≥ {SEARCH_END:g} that it still tracks at "
+             "the search's end.", "",
              "| policy | D = 0 | D = 1 | D = 2 |", "|---|---|---|---|"]
     for name in args.policies:
         cells = []
         for d in (0, 1, 2):
             r, bound = limit(name, d), analysis(name, d)
-            cells.append(("≥ 16" if r >= 16.0 else f"{r:.2f}") + (f" ({bound})" if bound != "–" else ""))
+            measured = f"≥ {SEARCH_END:g}" if r >= SEARCH_END else f"{r:.2f}"
+            cells.append(measured + (f" ({bound})" if bound != "–" else ""))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
         print(lines[-1])
     lines += ["", "## What the heldout suite asks", "",

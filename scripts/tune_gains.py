@@ -83,7 +83,7 @@ GRIDS: dict[str, dict[str, list[float]]] = {
 
 
 #: neurorobust-lp: the grid of the robust procedure; σ and the projection radius are fixed (σ = 1e-4 holds
-#: ‖W − W₀‖ at about 8 over a 10-minute noisy run where the plain law drifts past 50; w_max = 100 ≫ that).
+#: ‖W − W₀‖ at about 12 over a 10-minute noisy run where the plain law keeps drifting; w_max = 100 ≫ that).
 ROBUST_GRIDS: dict[str, dict[str, list[float]]] = {
     "neurorobust-lp": {"k": [8, 10, 12], "lam": [50, 75], "p": [0.75, 0.8, 0.85], "gamma": [250, 500],
                        "gain_rate": [0.02, 0.05, 0.1]},

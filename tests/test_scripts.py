@@ -82,7 +82,7 @@ def test_margins_measures_what_the_analysis_predicts(tmp_path):
         measured, analysis = (float(x) for x in cell.replace("(", "").replace(")", "").split())
         assert 0.8 * analysis <= measured <= 1.02 * analysis, cell  # learning erodes the bound by at most 20 %
         fixed.append(measured)
-    ours = [16.0 if c == "≥ 16" else float(c) for c in cells("neurorobust-lp")]
+    ours = [float(c.lstrip("≥ ")) for c in cells("neurorobust-lp")]
     assert all(o >= f for o, f in zip(ours, fixed, strict=True)) and ours[2] >= 1.5 * fixed[2], (ours, fixed)
     assert "| 2 | 39 |" in out.read_text()  # 39 heldout scenarios with two steps of delay
 
