@@ -266,11 +266,11 @@ def test_the_nolearn_ablation_is_neurorobust_with_frozen_weights(paper_runs):
 
 
 def test_lp_weights_stay_bounded_where_the_plain_gradient_law_drifts():
-    """Five minutes of a persistent disturbance and sensor noise (σ-modification and projection)."""
+    """Ten minutes of a persistent disturbance and sensor noise (σ-modification and projection)."""
     from envs.scenarios import Event
 
-    scenario = paper_scenario().replace(name="drift", duration=300.0, sensor_noise=0.05, followers=0,
-                                        events=(Event(0.0, 300.0, disturbance=(5.0, -3.0)),))
+    scenario = paper_scenario().replace(name="drift", duration=600.0, sensor_noise=0.05, followers=0,
+                                        events=(Event(0.0, 600.0, disturbance=(5.0, -3.0)),))
     growth = {}
     for name in ("neurorobust", "neurorobust-lp"):
         core = LeaderFollowerCore(scenario, 1)
@@ -282,7 +282,7 @@ def test_lp_weights_stay_bounded_where_the_plain_gradient_law_drifts():
             if (k + 1) % 6000 == 0:
                 norms.append(float(np.sqrt(np.sum((policy.net.W - policy.net.W0) ** 2))))
         growth[name] = norms
-    assert growth["neurorobust"][-1] > 1.3 * growth["neurorobust"][0]  # the plain law drifts (~+40 % here)
+    assert growth["neurorobust"][-1] > 1.8 * growth["neurorobust"][0]  # the plain law drifts (19.5 → 41 in 10 min)
     lp = growth["neurorobust-lp"]
     assert max(lp[1:]) < 1.15 * lp[1] and max(lp) < option_defaults("neurorobust-lp")["w_max"], growth
 
