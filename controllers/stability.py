@@ -23,7 +23,9 @@ integrator, which any k > 0 moves inside), the condition (1 − p)·r < c*(D) wi
 c* = 2, 1, 0.618 for D = 0, 1, 2: one step of delay at r = 1 is marginal, two are unstable,
 and a filter pole p buys a factor 1/(1 − p) of gain-ratio margin.  The adaptive weights of the
 RHONN are not in this model; the robust variant keeps their law slow and σ-modified, so that
-they perturb it (see :mod:`controllers.neurorobust`).
+they only perturb it (see :mod:`controllers.neurorobust`).  Nor is its input-gain identifier
+(:mod:`controllers.input_gain`): it divides the command by θ̂, so the loop of this model holds with
+r replaced by r/θ̂.
 """
 
 from __future__ import annotations
