@@ -96,18 +96,21 @@ class SB3Policy:
 
     def act(self, obs: np.ndarray, truth: np.ndarray | None = None) -> np.ndarray:
         """Normalized actions ``(B, n, 2)`` for observations ``(B, n, 8)``."""
-        obs = np.asarray(obs, dtype=np.float32)
+        # The driver and the base see the observation as given (a base under the formation law gets the law's
+        # float64 references: a zero residual is then its base bit for bit); the network sees it as float32.
+        given = np.asarray(obs)
+        obs = given.astype(np.float32)
         B, n = obs.shape[:2]
         robots = controlled_robots(self.agent, n)
         full = np.zeros((B, n, 2))
         if self.driver is not None and len(robots) < n:
-            full = np.asarray(self.driver.act(observation_for(self.driver, obs)), dtype=float).copy()
+            full = np.asarray(self.driver.act(observation_for(self.driver, given)), dtype=float).copy()
         features, starts = self._features(obs, robots)
         rows = features[:, robots]
         base = None
         command = check_residual_level(self.residual_level, self.base, robots)
         if self.base is not None and not command:
-            base = np.asarray(self.base.act(observation_for(self.base, obs)), dtype=float)
+            base = np.asarray(self.base.act(observation_for(self.base, given)), dtype=float)
             rows = np.concatenate([rows, base[:, robots].astype(np.float32)], axis=-1)
             self.estimate = getattr(self.base, "estimate", None)
         flat = self.normalize(rows.reshape(B * len(robots), -1))
@@ -123,7 +126,7 @@ class SB3Policy:
         if command:
             assert self.base is not None
             set_command(self.base, robots, n, action, self.residual_scale)
-            full[:, robots] = np.asarray(self.base.act(observation_for(self.base, obs)), dtype=float)[:, robots]
+            full[:, robots] = np.asarray(self.base.act(observation_for(self.base, given)), dtype=float)[:, robots]
             self.estimate = getattr(self.base, "estimate", None)
         elif base is not None:
             full[:, robots] = residual_action(base[:, robots], action, self.residual_scale)

@@ -47,7 +47,7 @@ RESULTS_VERSION = 2
 
 #: Version of everything that changes a score (physics, scenarios' meaning, metrics); a recorded cell of
 #: another code version is re-run on resume.  Bump it with any change that alters a number in results.json.
-CODE_VERSION = "2"
+CODE_VERSION = "3"
 
 #: Files and folders this project writes into an output folder (what ``overwrite`` replaces).
 OUTPUTS = ("results.json", "leaderboard.md", "leaderboard.csv", "figures", "leaderboard_*.png", "robustness_*.png",

@@ -282,3 +282,16 @@ def test_a_residual_policy_fingerprint_names_its_base(monkeypatch):
     monkeypatch.setattr(registry, "tuned_gains", lambda: gains)
     after = load_policy("pid+ppo", folder)
     assert after.base.options["kp"] == 1.0 and after.fingerprint != before
+
+
+def test_a_zero_residual_under_the_formation_law_is_its_base_bit_for_bit():
+    """The law hands its wheel controller float64 references; the residual's base must see them unrounded."""
+    import controllers
+    from controllers.base import ControlContext
+    from controllers.registry import members
+
+    scenario = load_scenario("formation").truncate(3.0)
+    context = ControlContext.from_scenario(scenario)
+    base = rollout(controllers.make("formation:neurorobust-lp", context), [scenario])
+    ours = rollout(controllers.make(members("formation:neurorobust-lp+ppo")[0], context), [scenario])
+    np.testing.assert_array_equal(ours.tau, base.tau)
