@@ -46,7 +46,8 @@ def test_every_episode_is_a_cell_file_named_by_its_key(tmp_path: Path) -> None:
 
 
 def test_shards_merge_to_the_serial_run(tmp_path: Path) -> None:
-    files = _scenarios(tmp_path)
+    # 20 cells: both shards hold some whatever the digests (with 8, CODE_VERSION 3 put them all in one by chance)
+    files = _scenarios(tmp_path, 10)
     _run(tmp_path / "serial", files)
     sharded = tmp_path / "sharded"
     _run(sharded, files, "--shard", "0/2", "--resume")
