@@ -99,7 +99,7 @@ class SB3Policy:
         # The driver and the base see the observation as given (a base under the formation law gets the law's
         # float64 references: a zero residual is then its base bit for bit); the network sees it as float32.
         given = np.asarray(obs)
-        obs = given.astype(np.float32)
+        obs = np.asarray(given, dtype=np.float32)  # no copy when the core's float32 observation comes in
         B, n = obs.shape[:2]
         robots = controlled_robots(self.agent, n)
         full = np.zeros((B, n, 2))

@@ -92,7 +92,7 @@ class InputGainIdentifier:
     """
 
     def __init__(self, shape: tuple[int, ...], dt: float, rate: float | np.ndarray, eps: float | np.ndarray,
-                 theta_max: float | np.ndarray, floor: float | np.ndarray = 1.0) -> None:
+                 theta_max: float | np.ndarray, floor: float | np.ndarray) -> None:
         B, n = shape
         self.dt, self.rate, self.eps, self.theta_max, self.floor = dt, rate, eps, theta_max, floor
         self.fit = np.ones((B, n, 2, len(LAGS)))

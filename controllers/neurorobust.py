@@ -73,7 +73,6 @@ class _NeuroRobustBase(ControllerBase):
     def _commanded(self, applied: np.ndarray) -> None:
         """Hook: the saturated torque of this step."""
 
-
     def _filtered(self, b_hat: np.ndarray) -> np.ndarray:
         """The estimate the law uses: the RHONN's, unfiltered (``neurorobust-lp`` low-passes it)."""
         return b_hat

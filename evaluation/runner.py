@@ -305,9 +305,8 @@ class Runner:
 
     def store(self, key: dict[str, Any], records: list[dict[str, Any]]) -> None:
         """Keep a finished cell, written to its file first when there is an output folder (once per key)."""
-        d = cellfiles.digest(key)
-        if self.config.out is not None:
-            cellfiles.write_cell(self.config.out, key, records)
+        out = self.config.out
+        d = cellfiles.write_cell(out, key, records) if out is not None else cellfiles.digest(key)
         self.cells[d] = {"key": key, "records": records}
 
     def _drop(self, d: str) -> None:

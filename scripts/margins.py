@@ -70,10 +70,10 @@ def limit(name: str, delay: int, hi: float = SEARCH_END, steps: int = 14) -> flo
     return lo
 
 
-def analysis(name: str, delay: int) -> str:
-    """The linear bound for the designs the analysis models (:data:`ANALYZED`), else '–'."""
+def analysis(name: str, delay: int) -> str | None:
+    """The linear bound for the designs the analysis models (:data:`ANALYZED`), else None."""
     if name not in ANALYZED:
-        return "–"
+        return None
     g = option_defaults(name)
     dt = 0.01
     p = g.get("p", 0.0)
@@ -124,7 +124,7 @@ def main(argv: list[str] | None = None) -> None:
         for d in (0, 1, 2):
             r, bound = limit(name, d), analysis(name, d)
             measured = f"≥ {SEARCH_END:g}" if r >= SEARCH_END else f"{r:.2f}"
-            cells.append(measured + (f" ({bound})" if bound != "–" else ""))
+            cells.append(measured + (f" ({bound})" if bound is not None else ""))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
         print(lines[-1])
     lines += ["", "## What the heldout suite asks", "",

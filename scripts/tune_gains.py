@@ -240,8 +240,9 @@ def main(argv: list[str] | None = None) -> None:
                      f"if not failed, torque total variation <= {TV_FACTOR} x nominal-fl(k=20) and linear feedback "
                      f"bandwidth <= {BANDWIDTH_CEILING} rad/s, and margins: no failure with {MARGIN_DELAY} step of "
                      f"measurement delay nor with the actuator gain x{MARGIN_GAIN}; best primary score wins. "
-                     f"neurorobust-lp: grid pruned by the linear analysis (gain-ratio bound >= 3 at 1 step, >= 2 at "
-                     f"2 steps of delay), admissible if paper RMSE <= {PAPER_FACTOR} x nominal-fl per robot and no "
+                     f"neurorobust-lp: grid pruned by the linear analysis (gain-ratio bound >= {ROBUST_BOUNDS[1]:g} at "
+                     f"1 step, >= {ROBUST_BOUNDS[2]:g} at 2 steps of delay), admissible if paper RMSE <= "
+                     f"{PAPER_FACTOR} x nominal-fl per robot and no "
                      f"failure with {ROBUST_DELAY} steps of delay, actuator gain x{ROBUST_GAIN} nor both; fewest "
                      f"failures then lowest IQM on {ROBUST_VALIDATION} validation-seed scenarios of the heldout "
                      "family wins.",
