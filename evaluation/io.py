@@ -21,6 +21,30 @@ def _umask_mode() -> int:
     return 0o666 & ~mask
 
 
+PATH_COMPONENT_MAX = 100
+"""Longest user-supplied name (characters) that :func:`path_component` accepts as one folder or file name."""
+
+
+def path_component(text: str, what: str) -> str:
+    r"""Return ``text`` unchanged if it is safe as ONE path component, else raise ValueError naming ``what``.
+
+    A user string that becomes a folder or file name (a sweep name, a study, a policy's figure folder) must
+    stay inside the folder it is joined to: refused are the empty string, ``.``, ``..``, any ``/`` or ``\``,
+    NUL and other control characters, and names longer than :data:`PATH_COMPONENT_MAX` characters.
+    """
+    if not isinstance(text, str):
+        raise ValueError(f"{what} must be a string, got {type(text).__name__}")
+    if text in ("", ".", ".."):
+        raise ValueError(f"{what} {text!r} is not a usable name: it must be one folder name")
+    if len(text) > PATH_COMPONENT_MAX:
+        raise ValueError(f"{what} is {len(text)} characters long; at most {PATH_COMPONENT_MAX} are allowed")
+    bad = sorted({c for c in text if c in "/\\" or ord(c) < 32 or ord(c) == 127})
+    if bad:
+        shown = ", ".join(repr(c) for c in bad)
+        raise ValueError(f"{what} {text!r} contains {shown}: it must be one folder name, without path separators")
+    return text
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file in the same folder, fsync and a rename.
 
