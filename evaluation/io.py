@@ -35,13 +35,13 @@ def path_component(text: str, what: str) -> str:
     if not isinstance(text, str):
         raise ValueError(f"{what} must be a string, got {type(text).__name__}")
     if text in ("", ".", ".."):
-        raise ValueError(f"{what} {text!r} is not a usable name: it must be one folder name")
+        raise ValueError(f"{what} {text!r} must be a plain folder name (not empty, '.' or '..')")
     if len(text) > PATH_COMPONENT_MAX:
         raise ValueError(f"{what} is {len(text)} characters long; at most {PATH_COMPONENT_MAX} are allowed")
     bad = sorted({c for c in text if c in "/\\" or ord(c) < 32 or ord(c) == 127})
     if bad:
         shown = ", ".join(repr(c) for c in bad)
-        raise ValueError(f"{what} {text!r} contains {shown}: it must be one folder name, without path separators")
+        raise ValueError(f"{what} {text!r} must be a plain folder name, without {shown}")
     return text
 
 
