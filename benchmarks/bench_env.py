@@ -12,15 +12,13 @@ machines).  Usage: ``python benchmarks/bench_env.py [--rounds 7] [--out benchmar
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
 import statistics
 import time
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from machine import write_results
 
 from envs.leader_follower import parallel_env
 from envs.vector_env import LeaderFollowerVectorEnv
@@ -89,14 +87,9 @@ def main() -> None:
     print(f"batched     : {many['batched_episode_steps_per_s']:.3g} episode-steps/s (10 000 episodes), "
           f"SyncVectorEnv(64 Pendulum) {many['sync64_pendulum_steps_per_s']:.3g}  "
           f"-> ratio {many['ratio']:.1f} (target >= 30)")
-    if args.out:
-        record = {"single": one, "batched": many, "machine": platform.processor() or platform.machine(),
-                  "cpus": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__,
-                  "gymnasium": gym.__version__, "date": time.strftime("%Y-%m-%d")}
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = args.out.with_suffix(".tmp")
-        tmp.write_text(json.dumps(record, indent=2))
-        tmp.replace(args.out)
+    if args.out:  # the machine, the command and the commit are recorded beside the numbers (machine.py)
+        write_results(args.out, {"single": one, "batched": many, "numpy": np.__version__,
+                                 "gymnasium": gym.__version__})
 
 
 if __name__ == "__main__":

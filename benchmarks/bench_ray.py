@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import ray
+from machine import write_results
 
 from evaluation.runner import RunConfig, Runner
 from evaluation.suites import load_suite
@@ -66,9 +67,8 @@ def main() -> None:
             row["speedup_vs_serial"] = result["serial_s"] / row[f"{cpus}cpu_s"]
             result["ray"].append(row)
         result["merge_s"] = _timed(config("serial", resume=True))
-    print(json.dumps(result, indent=1))
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=1) + "\n")
+    record = write_results(args.out, result, indent=1)  # with the machine, the command and the commit
+    print(json.dumps(record, indent=1))
 
 
 if __name__ == "__main__":

@@ -15,7 +15,6 @@ Usage: ``python benchmarks/bench_training.py [--timesteps 20480] [--rounds 3] [-
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import time
 from pathlib import Path
@@ -23,6 +22,7 @@ from typing import Any
 
 import gymnasium as gym
 import torch
+from machine import write_results
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 
@@ -66,11 +66,11 @@ def main() -> None:
     for k, r in ratios.items():
         print(f"PPO on LeaderFollower-v0 ({k}) {med[k]:.0f} steps/s, on Pendulum-v1 {p:.0f} steps/s -> ratio "
               f"{r:.2f} (target >= 0.8)")
-    if args.out:
-        args.out.write_text(json.dumps({"leaderfollower_steps_per_s": med["raw"], "pendulum_steps_per_s": p,
-                                        "ratio": ratios["raw"], "ratios": ratios, "steps_per_s": med,
-                                        "interface": SHIPPED, "settings": SETTINGS, "n_envs": N_ENVS,
-                                        "timesteps": args.timesteps, "date": time.strftime("%Y-%m-%d")}, indent=2))
+    if args.out:  # the machine, the command and the commit are recorded beside the numbers (machine.py)
+        write_results(args.out, {"leaderfollower_steps_per_s": med["raw"], "pendulum_steps_per_s": p,
+                                 "ratio": ratios["raw"], "ratios": ratios, "steps_per_s": med,
+                                 "interface": SHIPPED, "settings": SETTINGS, "n_envs": N_ENVS,
+                                 "timesteps": args.timesteps})
 
 
 if __name__ == "__main__":
