@@ -88,7 +88,7 @@ def observation_for(policy: Any, observation: np.ndarray) -> np.ndarray:
 
 
 class NominalModel:
-    """The nominal plant of MODEL.md §1 as a controller sees it (Table 1 nominal column).
+    """The nominal plant of docs/model.md §1 as a controller sees it (Table 1 nominal column).
 
     ``An`` (2, 2) and its inverse, and ``drift(ω)`` = b_n(ω) [rad/s²] on arrays ``(..., 2)``.
     """

@@ -1,14 +1,14 @@
 """Feedback linearization with the nominal model (``nominal-fl``) and with the truth (``oracle``).
 
 Both apply the paper's control law, eqs. (25)–(26) written as one matrix equation
-(MODEL.md §6), with the drift b known instead of estimated:
+(docs/model.md §6), with the drift b known instead of estimated:
 
     τ = A⁻¹ ( ṙ − b − K (ω − r) ),   K = k I.
 
 ``nominal-fl`` uses A = An and b = b_n(ω) from the nominal parameters, no estimator: under a
-constant disturbance d its error settles at d / k (MODEL.md §7).  ``oracle`` uses the true
+constant disturbance d its error settles at d / k (docs/model.md §7).  ``oracle`` uses the true
 A, b(ω) and d from the env's ground truth: the upper bound of every table, and the only
-policy that reads ground truth.  k = 20 s⁻¹ is MODEL.md §7's gain (closed-loop time constant
+policy that reads ground truth.  k = 20 s⁻¹ is docs/model.md §7's gain (closed-loop time constant
 50 ms, five control periods: fast, and far from the kΔ = 2 limit of the sampled loop).
 """
 

@@ -1,6 +1,6 @@
 """Online identification of the input-gain ratio r = A/An per mode, for ``neurorobust-lp``.
 
-Why modes.  Every plant of MODEL.md §1 has an input matrix A = [[a, b], [b, a]] (symmetric, equal
+Why modes.  Every plant of docs/model.md §1 has an input matrix A = [[a, b], [b, a]] (symmetric, equal
 diagonal), and so does the nominal An: both have the eigenvectors (1, 1) (common mode, both wheels
 alike, set by M) and (1, −1) (differential mode, set by M d² + J).  The gain mismatch A An⁻¹ is
 therefore exactly two scalars per robot, r_c and r_d, and a commanded nominal acceleration

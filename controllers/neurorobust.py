@@ -1,6 +1,6 @@
 """The neuro-robust controller (Rodriguez-Castellanos et al. 2024): feedback linearization + RHONN.
 
-Control law (the paper's eqs. (25)–(26) as one matrix equation, MODEL.md §6):
+Control law (the paper's eqs. (25)–(26) as one matrix equation, docs/model.md §6):
 
     τ = An⁻¹ ( ṙ − b̂ − K (ω − r) ),   K = k I,
 

@@ -1,4 +1,4 @@
-"""Recurrent high-order neural network (RHONN) identifiers of the wheel dynamics (MODEL.md §6).
+"""Recurrent high-order neural network (RHONN) identifiers of the wheel dynamics (docs/model.md §6).
 
 One neuron per identified state (ωR, ωL) of each robot; both neurons share the high-order
 terms ζ.  Inputs pass through the sigmoid S(x) = tanh(x / s), scale s per signal, so every
@@ -13,7 +13,7 @@ Two forms, named apart (the paper's eqs. (11), (15), (27)–(29) and its series-
 
 and the gradient law ẇi = −γ ζ ei, ei = x̂i − zi (the paper's eq. (15) with Γi = γ I).
 
-Why these terms: b(ω) of MODEL.md §1 is a quadratic form in ω, so the second-order products of
+Why these terms: b(ω) of docs/model.md §1 is a quadratic form in ω, so the second-order products of
 S(z) represent it where S is near-linear; the constant term carries the disturbance and the
 (A − An)u mismatch, which change in steps; the paper form must also carry λz + An·u through
 the first-order terms, so its weights start at the values that represent them exactly in the

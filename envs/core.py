@@ -343,7 +343,7 @@ class LeaderFollowerCore:
         """Ground truth of episode b after its last step, one dict per robot (fresh arrays, safe to keep).
 
         Keys: ``time`` [s]; ``omega`` true wheel speeds (2,) [rad/s]; ``pose`` (x, y, θ) [m, m, rad];
-        ``b`` true drift b(ω) of MODEL.md §1 (2,) [rad/s²]; ``lumped`` the mean lumped uncertainty
+        ``b`` true drift b(ω) of docs/model.md §1 (2,) [rad/s²]; ``lumped`` the mean lumped uncertainty
         ω̇ − An·τ over the last control step (2,) [rad/s²] (at reset b(ω) + d: no torque applied
         yet); ``disturbance`` (2,) [rad/s²]; ``params`` the true (M, d, R, L, J) (5,) in
         :data:`~envs.params.PARAM_NAMES` order; ``target`` what the robot must track (2,) [rad/s]

@@ -1,4 +1,4 @@
-"""Wheel dynamics of the differential-drive robot: pure, batched functions (MODEL.md §1).
+"""Wheel dynamics of the differential-drive robot: pure, batched functions (docs/model.md §1).
 
 State   ω = (ωR, ωL), right and left wheel angular velocity [rad/s], arrays shaped ``(..., 2)``.
 Input   τ = (τR, τL), wheel torques [N·m], shaped ``(..., 2)``.
@@ -32,7 +32,7 @@ ParamsLike = PlantParams | np.ndarray
 def model_coefficients(M: Any, d: Any, R: Any, L: Any, J: Any) -> tuple[Any, Any, Any, Any, Any]:
     """Return ``(m1, m2, c, a11, a12)``: m1, m2 [kg·m], c = V / Δ [1/(kg·m)], a11, a12 [(rad/s²)/(N·m)].
 
-    Units: m1, m2, V are [kg·m] (MODEL.md §2), Δ = m1² − m2² [kg²·m²]; so b(ω) = c·(…) is in
+    Units: m1, m2, V are [kg·m] (docs/model.md §2), Δ = m1² − m2² [kg²·m²]; so b(ω) = c·(…) is in
     rad/s² (radians dimensionless) and a = m/(RΔ) in 1/(kg·m²) = (rad/s²)/(N·m).
     """
     m1, m2, V = lumped_params(M, d, R, L, J)
@@ -42,7 +42,7 @@ def model_coefficients(M: Any, d: Any, R: Any, L: Any, J: Any) -> tuple[Any, Any
 
 @register_jitable
 def coriolis(wR: Any, wL: Any, m1: Any, m2: Any, c: Any) -> tuple[Any, Any]:
-    """The drift b(ω) = (b1, b2) of MODEL.md §1 [rad/s²], with c = V / Δ."""
+    """The drift b(ω) = (b1, b2) of docs/model.md §1 [rad/s²], with c = V / Δ."""
     e = wL - wR
     return c * e * (m1 * wL + m2 * wR), -c * e * (m2 * wL + m1 * wR)
 
@@ -97,14 +97,14 @@ def input_matrix(params: ParamsLike) -> np.ndarray:
 
 
 def drift(omega: Any, params: ParamsLike) -> np.ndarray:
-    """b(ω) of MODEL.md §1, shaped like ``omega`` ``(..., 2)`` [rad/s²]."""
+    """b(ω) of docs/model.md §1, shaped like ``omega`` ``(..., 2)`` [rad/s²]."""
     omega = _pair(omega, "omega")
     m1, m2, c, _, _ = model_coefficients(*_unpack(params))
     return np.stack(coriolis(omega[..., 0], omega[..., 1], m1, m2, c), -1)
 
 
 def wheel_accel(omega: Any, tau: Any, params: ParamsLike, disturbance: Any = None) -> np.ndarray:
-    """ω̇ = b(ω) + A τ + d (MODEL.md §1; the paper's eq. (16)), shaped ``(..., 2)`` [rad/s²]."""
+    """ω̇ = b(ω) + A τ + d (docs/model.md §1; the paper's eq. (16)), shaped ``(..., 2)`` [rad/s²]."""
     omega, tau = _pair(omega, "omega"), _pair(tau, "tau")
     dist = np.zeros(2) if disturbance is None else _pair(disturbance, "disturbance")
     m1, m2, c, a11, a12 = model_coefficients(*_unpack(params))

@@ -44,7 +44,7 @@ class TruthFields:
     pose = _span(TRUTH_FIELDS, "x", "theta")
     """(x, y, θ) [m, m, rad]."""
     drift = _span(TRUTH_FIELDS, "b_R", "b_L")
-    """True drift b(ω) of MODEL.md §1 [rad/s²]."""
+    """True drift b(ω) of docs/model.md §1 [rad/s²]."""
     lumped = _span(TRUTH_FIELDS, "lumped_R", "lumped_L")
     """Mean lumped uncertainty ω̇ − An·τ over the last control step [rad/s²]."""
     disturbance = _span(TRUTH_FIELDS, "dist_R", "dist_L")

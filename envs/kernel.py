@@ -353,7 +353,7 @@ def _commit(b: int, b0: int, n_robots: int, lane: np.ndarray, state: np.ndarray,
         # Simpson's rule over the control step for ẋ = v cos θ, ẏ = v sin θ (4th order in dt).
         state[b, i, 2] += dt / 6.0 * (v0 * np.cos(th0) + 4.0 * vm * np.cos(th_m) + ve * np.cos(th_e))
         state[b, i, 3] += dt / 6.0 * (v0 * np.sin(th0) + 4.0 * vm * np.sin(th_m) + ve * np.sin(th_e))
-        # Mean lumped uncertainty over the step: what ω̇ − An τ was on average (MODEL.md §6).
+        # Mean lumped uncertainty over the step: what ω̇ − An τ was on average (docs/model.md §6).
         truth[b, i, 7] = (lane[_WR, q] - state[b, i, 0]) / dt - (an11 * lane[_TR, q] + an12 * lane[_TL, q])
         truth[b, i, 8] = (lane[_WL, q] - state[b, i, 1]) / dt - (an12 * lane[_TR, q] + an11 * lane[_TL, q])
         state[b, i, 0] = lane[_WR, q]

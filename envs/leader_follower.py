@@ -12,7 +12,7 @@ Observation (per agent), ``Box(-1e6, 1e6, (8,), float32)``
     0–1  measured wheel speeds (ωR, ωL) [rad/s]: true speeds plus Gaussian noise of std
          ``sensor_noise``, seen ``measurement_delay`` control steps late;
     2–3  reference wheel speeds [rad/s]: the leader's from the reference curve at the current
-         time (MODEL.md §3); a follower's is the robot ahead's measured (noisy, delayed) speeds;
+         time (docs/model.md §3); a follower's is the robot ahead's measured (noisy, delayed) speeds;
     4–5  reference derivative [rad/s²]: the leader's analytic; a follower's is estimated by a
          first-order filtered difference of its reference, T_f = ``derivative_filter`` (0.05 s):
          ``r̂̇_k = r̂̇_{k−1} + Δt/(T_f + Δt) · ((r_k − r_{k−1})/Δt − r̂̇_{k−1})``, starting at 0;

@@ -1,14 +1,14 @@
-"""Plant parameters of one differential-drive robot (MODEL.md §2, the paper's Table 1).
+"""Plant parameters of one differential-drive robot (docs/model.md §2, the paper's Table 1).
 
 Primary parameters
 ------------------
 M  mass [kg]; d  distance from the wheel axle to the centre of mass [m];
 R  wheel radius [m]; L  centre to wheel, half the axle [m]; J  inertia about the vertical axis [kg·m²].
 
-Lumped parameters (MODEL.md §2, with ℓ = 2L the distance between the wheels)
+Lumped parameters (docs/model.md §2, with ℓ = 2L the distance between the wheels)
 --------------------------------------------------------------------------
 X  = R (M d² + J) / (4 ℓ²),  m1 = M R / 4 + X,  m2 = M R / 4 − X,  V = M d R² / (4 ℓ²).
-Only ℓ = 2L reproduces the paper's Table 1 (MODEL.md §2).
+Only ℓ = 2L reproduces the paper's Table 1 (docs/model.md §2).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ PARAM_NAMES: tuple[str, ...] = ("M", "d", "R", "L", "J")
 
 @register_jitable
 def lumped_params(M: Any, d: Any, R: Any, L: Any, J: Any) -> tuple[Any, Any, Any]:
-    """Return ``(m1, m2, V)`` of MODEL.md §2 from the primary parameters.
+    """Return ``(m1, m2, V)`` of docs/model.md §2 from the primary parameters.
 
     Works elementwise on floats and numpy arrays, and inside numba kernels (the one place
     these equations are written).  Units: m1, m2 in kg·m, V in kg·m.

@@ -1,4 +1,4 @@
-"""Planar reference curves and the wheel-speed references they induce (MODEL.md §3).
+"""Planar reference curves and the wheel-speed references they induce (docs/model.md §3).
 
 Every reference of this project is a curve of the form, per axis a ∈ {x, y},
 

@@ -75,7 +75,7 @@ class _Kind:
 
 @dataclasses.dataclass(frozen=True)
 class Lissajous(_Kind):
-    """x = cx + Ax sin(fx t + φx), y = cy + Ay sin(fy t + φy) [m]; the paper's curve (MODEL.md §3)."""
+    """x = cx + Ax sin(fx t + φx), y = cy + Ay sin(fy t + φy) [m]; the paper's curve (docs/model.md §3)."""
 
     kind: ClassVar[str] = "lissajous"
     pairs: ClassVar[tuple[str, ...]] = ("amplitude", "frequency", "phase", "center")

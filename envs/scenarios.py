@@ -299,7 +299,7 @@ class Scenario:
         speed, when = min_speed(self.reference.curve(R, L), self.duration, self.control_dt)
         if not speed >= MIN_REFERENCE_SPEED:
             raise ValueError(f"{where}: the reference slows to {speed:.4g} m/s at t = {when:.3f} s; "
-                             f"the wheel reference (MODEL.md §3) needs vd >= {MIN_REFERENCE_SPEED} m/s throughout")
+                             f"the wheel reference (docs/model.md §3) needs vd >= {MIN_REFERENCE_SPEED} m/s throughout")
 
     @property
     def substeps(self) -> int:
@@ -420,5 +420,5 @@ def builtin_scenarios() -> list[str]:
 
 
 def paper_scenario() -> Scenario:
-    """The paper's scenario, MODEL.md §5 (from ``envs/data/paper.yaml``)."""
+    """The paper's scenario, docs/model.md §5 (from ``envs/data/paper.yaml``)."""
     return load_scenario("paper")

@@ -1,6 +1,6 @@
 """Named, versioned suites of scenarios (a suite's version changes whenever its scenarios do).
 
-``paper``       v1  the paper's scenario (MODEL.md §5).
+``paper``       v1  the paper's scenario (docs/model.md §5).
 ``robustness``  v1  one perturbation dimension at a time, each swept over a grid, from the
                     paper's reference and plant with no other perturbation (``nominal``): a curve
                     per dimension for every policy.  Parameter changes act for the whole episode;
@@ -89,7 +89,7 @@ def _perturb(base: Scenario, dimension: str, value: float) -> Scenario:
 
 
 def _paper() -> Suite:
-    return Suite("paper", 1, "the paper's scenario (MODEL.md §5)", (SuiteEntry(load_scenario("paper")),))
+    return Suite("paper", 1, "the paper's scenario (docs/model.md §5)", (SuiteEntry(load_scenario("paper")),))
 
 
 def _robustness() -> Suite:

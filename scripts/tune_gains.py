@@ -39,7 +39,7 @@ looking at the heldout seeds:
    ``ROBUST_VALIDATION`` = 100 scenarios of the heldout family drawn from
    :data:`envs.randomize.VALIDATION_SEEDS` (enough to see a 1 % failure rate) wins.  No refinement step.
 
-The oracle is not tuned (k = 20, MODEL.md §7; it is the bound, tracking to 5e-4 rad/s).
+The oracle is not tuned (k = 20, docs/model.md §7; it is the bound, tracking to 5e-4 rad/s).
 Usage: ``python scripts/tune_gains.py [--only NAME ...]``.
 """
 
@@ -68,7 +68,7 @@ TV_FACTOR = 3.0
 BANDWIDTH_CEILING = 30.0  # rad/s
 MARGIN_DELAY = 1  # control steps
 MARGIN_GAIN = 2.0  # 6 dB
-MARGIN_SCORE = 0.135  # rad/s: nominal FL with k = 20 on the paper scenario (MODEL.md §7 gain)
+MARGIN_SCORE = 0.135  # rad/s: nominal FL with k = 20 on the paper scenario (docs/model.md §7 gain)
 
 GRIDS: dict[str, dict[str, list[float]]] = {
     "nominal-fl": {"k": [5, 10, 15, 20, 25, 30]},

@@ -69,7 +69,7 @@ def test_nominal_fl_with_model_section_7_gain_reproduces_its_numbers():
     traj = rollout(controllers.make("nominal-fl", k=20.0), [PAPER])
     e = (traj.omega[1:, 0, 0] - traj.target[1:, 0, 0]).astype(float)
     rmse = np.sqrt(np.mean(e ** 2, axis=0))
-    np.testing.assert_allclose(rmse, [0.17, 0.10], rtol=0.1)  # MODEL.md §7
+    np.testing.assert_allclose(rmse, [0.17, 0.10], rtol=0.1)  # docs/model.md §7
     assert 0.005 < np.nanmax(np.abs(traj.tau)) < 0.007  # peak torques ≈ 6 mN·m
 
 

@@ -1,4 +1,4 @@
-"""Physics against known answers (MODEL.md §1 checks, integrator accuracy and order)."""
+"""Physics against known answers (docs/model.md §1 checks, integrator accuracy and order)."""
 
 import numpy as np
 import pytest
@@ -28,7 +28,7 @@ def test_drift_is_skew_energy_is_conserved_by_the_flow():
 
 
 def test_signs_right_row_gets_plus_omega_L_term():
-    # MODEL.md §1: the right wheel's equation gets +V(ωL − ωR)ωL (before the inertia inverse).
+    # docs/model.md §1: the right wheel's equation gets +V(ωL − ωR)ωL (before the inertia inverse).
     w = np.array([1.0, 3.0])
     inertia = np.array([[P.m1, P.m2], [P.m2, P.m1]])
     lhs = inertia @ wheel_accel(w, np.zeros(2), P)
@@ -36,7 +36,7 @@ def test_signs_right_row_gets_plus_omega_L_term():
 
 
 def test_zero_torque_energy_conserved_to_fourth_order():
-    w0 = np.array([-1.0, 3.0])  # MODEL.md's diverging example when the signs are wrong
+    w0 = np.array([-1.0, 3.0])  # docs/model.md's diverging example when the signs are wrong
     e0 = kinetic_energy(w0, P)
     errors = []
     for h in (0.2, 0.1, 0.05, 0.025, 0.001):

@@ -29,7 +29,7 @@ def test_input_matrix_is_inverse_inertia_over_R():
     A = input_matrix(p)
     inertia = np.array([[p.m1, p.m2], [p.m2, p.m1]])
     np.testing.assert_allclose(A, np.linalg.inv(inertia) / p.R, rtol=1e-12)
-    # MODEL.md §2: A ≈ [[12400, −11400], [−11400, 12400]]
+    # docs/model.md §2: A ≈ [[12400, −11400], [−11400, 12400]]
     np.testing.assert_allclose(A, [[12400, -11400], [-11400, 12400]], rtol=0.01)
 
 

@@ -1,5 +1,5 @@
 # The formation task on the paper's scenario: two followers keep a wedge behind the leader, which
-# tracks the paper's Lissajous under the paper's mass and disturbance events (MODEL.md §5).
+# tracks the paper's Lissajous under the paper's mass and disturbance events (docs/model.md §5).
 name: formation
 duration: 60.0            # s
 control_dt: 0.01          # s

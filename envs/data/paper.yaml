@@ -1,12 +1,12 @@
-# The paper's scenario (Rodriguez-Castellanos et al. 2024, Section 4; MODEL.md §5).
+# The paper's scenario (Rodriguez-Castellanos et al. 2024, Section 4; docs/model.md §5).
 name: paper
 duration: 60.0            # s
-control_dt: 0.01          # s; 100 Hz zero-order hold (MODEL.md §7)
+control_dt: 0.01          # s; 100 Hz zero-order hold (docs/model.md §7)
 physics_dt: 0.001         # s; RK4 sub-steps, 10 per control step
 torque_limit: 0.05        # N·m per wheel; the paper's peak torques are about 6 mN·m
 followers: 1
 reference:
-  kind: lissajous         # MODEL.md §3: keeps vd > 0 and wheel speeds in about 2.5–10 rad/s
+  kind: lissajous         # docs/model.md §3: keeps vd > 0 and wheel speeds in about 2.5–10 rad/s
   amplitude: [1.0, 0.5]   # m
   frequency: [0.20944, 0.41888]   # rad/s: periods of 30 s and 15 s
   phase: [0.0, 0.0]
