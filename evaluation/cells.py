@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -55,30 +56,86 @@ def write_cell(out: Path, key: dict[str, Any], records: list[dict[str, Any]]) ->
     return d
 
 
-def read_cells(out: Path) -> dict[str, dict[str, Any]]:
-    """Every cell file of ``out`` by digest; a file that is not a cell of its own name raises naming it."""
+#: The fields of a cell's key and their types (a crafted or edited cell file is refused by them).
+KEY_FIELDS: dict[str, type | tuple[type, ...]] = {
+    "policy": str, "member": str, "policy_fingerprint": str, "suite": str, "suite_version": int,
+    "scenario_hash": str, "seed": int, "code_version": str}
+
+#: Fields every record needs (the leaderboards read them); those shared with the key must equal the key's.
+RECORD_FIELDS = ("policy", "suite", "scenario_hash", "seed", "agent", "failed", "score", "metrics")
+
+#: Where cells set aside on resume go (made by other code or another version of the policy): kept, not merged.
+STALE_DIR = "stale"
+
+
+def problem_of(cell: Any) -> str | None:
+    """Why ``cell`` is not a cell file of this project (None if it is one)."""
+    if not (isinstance(cell, dict) and isinstance(cell.get("key"), dict) and isinstance(cell.get("records"), list)):
+        return "it needs a key and a list of records"
+    key = cell["key"]
+    if set(key) != set(KEY_FIELDS):
+        return f"its key must have exactly the fields {', '.join(KEY_FIELDS)}"
+    bad = [f for f, t in KEY_FIELDS.items() if not isinstance(key[f], t) or isinstance(key[f], bool)]
+    if bad:
+        return f"its key's {', '.join(bad)} {'is' if len(bad) == 1 else 'are'} of the wrong type"
+    for i, r in enumerate(cell["records"]):
+        if not isinstance(r, dict) or not set(RECORD_FIELDS) <= set(r) or not isinstance(r["metrics"], dict):
+            return f"record {i} lacks one of {', '.join(RECORD_FIELDS)}"
+        if any(r[f] != key[f] for f in ("policy", "suite", "scenario_hash", "seed")):
+            return f"record {i} is not of the cell its key names"
+    return None
+
+
+def read_cell(path: Path) -> dict[str, Any]:
+    """One cell file, checked (module docstring); a file that is not a cell of its own name raises naming it."""
+    try:
+        cell = json.loads(Path(path).read_text())
+    except (ValueError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path} is not valid JSON ({err}); remove it and --resume to run the cell again") from None
+    except OSError as err:
+        raise ValueError(f"{path} cannot be read ({err.strerror or err}); remove it and --resume to run the cell "
+                         f"again") from None
+    problem = problem_of(cell)
+    if problem:
+        raise ValueError(f"{path} is not a cell file of this project ({problem}); remove it and --resume to run "
+                         f"the cell again")
+    if digest(cell["key"]) != Path(path).stem:
+        raise ValueError(f"{path}: its key's sha256 is {digest(cell['key'])[:12]}…, not its name; it was renamed "
+                         f"or edited (remove it and --resume to run the cell again)")
+    return cell
+
+
+def _names(out: Path) -> list[str]:
+    """The digests of the cell files of ``out`` (names ``<digest>.json`` in its cells folder)."""
     folder = Path(out) / CELLS_DIR
-    cells: dict[str, dict[str, Any]] = {}
     if not folder.is_dir():
-        return cells
-    for path in sorted(folder.glob("*.json")):
-        try:
-            cell = json.loads(path.read_text())
-        except (ValueError, UnicodeDecodeError) as err:
-            raise ValueError(f"{path} is not valid JSON ({err}); remove it and --resume to run the cell again"
-                             ) from None
-        if not (isinstance(cell, dict) and isinstance(cell.get("key"), dict) and isinstance(cell.get("records"), list)):
-            raise ValueError(f"{path} is not a cell file of this project (it needs a key and a list of records)")
-        if digest(cell["key"]) != path.stem:
-            raise ValueError(f"{path}: its key's sha256 is {digest(cell['key'])[:12]}…, not its name; it was renamed "
-                             f"or edited (remove it and --resume to run the cell again)")
-        cells[path.stem] = cell
-    return cells
+        return []
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".json") and len(p.name) == 69)
 
 
-def remove_cell(out: Path, cell_digest: str) -> None:
-    """Delete a stale cell's file (nothing if it is gone already)."""
-    cell_path(out, cell_digest).unlink(missing_ok=True)
+def read_cells(out: Path) -> dict[str, dict[str, Any]]:
+    """Every cell file of ``out`` by digest (files of other names, e.g. a user's notes, are not cells)."""
+    return {d: read_cell(cell_path(out, d)) for d in _names(out)}
+
+
+def sync(out: Path, cells: dict[str, dict[str, Any]]) -> None:
+    """Bring ``cells`` up to the cell files on disk: read the files another writer added, drop those removed.
+
+    A cell's file never changes once written (its key decides its records), so only new names are read.
+    """
+    names = set(_names(out))
+    for d in [d for d in cells if d not in names]:
+        del cells[d]
+    for d in sorted(names - set(cells)):
+        cells[d] = read_cell(cell_path(out, d))
+
+
+def set_aside(out: Path, cell_digest: str) -> None:
+    """Move an invalid cell's file into ``cells/stale/`` (nothing if it is gone already): kept, no longer merged."""
+    path = cell_path(out, cell_digest)
+    if path.is_file():
+        (path.parent / STALE_DIR).mkdir(exist_ok=True)
+        os.replace(path, path.parent / STALE_DIR / path.name)
 
 
 def _order(cell: dict[str, Any]) -> tuple[Any, ...]:

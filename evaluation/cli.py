@@ -163,7 +163,7 @@ def run(args: argparse.Namespace) -> int:
         console.print(notice, markup=False)
     for suite, rows in runner.leaderboards().items():
         console.print(rich_table(rows, suite))
-        if suite == "scenarios" or len(runner.records) <= 4 * len(policies):
+        if " (episode set " not in suite and (suite == "scenarios" or len(runner.records) <= 4 * len(policies)):
             console.print(agent_table(runner.records, suite))
     if args.out is not None:
         console.print(f"results in {args.out}/ (results.json, leaderboard.md, leaderboard.csv, figures)", markup=False)
@@ -177,3 +177,6 @@ def main(argv: list[str] | None = None) -> int:
         return run(args)
     except ValueError as err:
         raise SystemExit(f"{PROG}: {err}") from None
+    except OSError as err:  # a file or folder the run cannot use, found after the checks (a full disk, a race)
+        where = f"{err.filename}: " if err.filename else ""
+        raise SystemExit(f"{PROG}: {where}{err.strerror or err}") from None

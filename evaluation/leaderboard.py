@@ -31,6 +31,26 @@ def _nanmean(values: list[float]) -> float:
     return float(arr.mean()) if arr.size else float("nan")
 
 
+def episode_sets(records: list[dict[str, Any]], suite: str, first: list[str] | None = None) -> list[list[str]]:
+    """The policies of ``suite``'s records grouped by the episodes they ran: a table ranks one group only.
+
+    Two policies are comparable when they ran the same (scenario spec, seed) pairs, every model of a policy
+    trained with several seeds the same ones.  Groups come largest first (ties: the group holding the
+    earliest of ``first``, then by name); a policy whose models ran different episodes is a group of its own.
+    """
+    runs: dict[str, dict[str, set[tuple[str, int]]]] = defaultdict(lambda: defaultdict(set))
+    for r in records:
+        if r["suite"] == suite:
+            runs[r["policy"]][r.get("member", r["policy"])].add((r["scenario_hash"], r["seed"]))
+    groups: dict[Any, list[str]] = defaultdict(list)
+    for policy in sorted(runs):
+        sets = list(runs[policy].values())
+        same = all(s == sets[0] for s in sets)
+        groups[frozenset(sets[0]) if same else ("models differ", policy)].append(policy)
+    order = {p: i for i, p in enumerate(first or [])}
+    return sorted(groups.values(), key=lambda g: (-len(g), min(order.get(p, len(order)) for p in g), g))
+
+
 def table(records: list[dict[str, Any]], suite: str, kinds: dict[str, str] | None = None,
           training: dict[str, str] | None = None) -> list[dict[str, Any]]:
     """Rows of the leaderboard of ``suite``, best first (ranking rule: :func:`evaluation.aggregate.rank`)."""

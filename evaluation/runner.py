@@ -11,12 +11,16 @@ runs only the cells whose digest is i modulo N (batch schedulers); the serial, s
 (:mod:`evaluation.distributed`) paths write the same cell files, and a run with every cell present
 only merges.
 
-An output folder is never silently mixed: a non-empty folder is refused unless the run resumes
-it (``resume``) or replaces this project's files in it (``overwrite``).  A cell is keyed by
-(policy, member, the policy's fingerprint (its gains, or its model's sha256), suite and its
-version, scenario hash, seed, code version); on resume, a cell of a policy and suite being run
-that is no longer in the plan, or was made by other code or another version of the policy, is
-deleted and run again, and :attr:`Runner.notices` says which.
+An output folder is never silently mixed (:mod:`evaluation.outfolder`): a non-empty folder is refused
+unless the run resumes it (``resume``) or replaces what evaluations wrote there (``overwrite``, by the
+folder's manifest: a user's files stay).  A cell is keyed by (policy, member, the policy's fingerprint
+(its gains, or its model's sha256), suite and its version, scenario hash, seed, code version).  On
+resume a valid cell is never removed because this run did not ask for it (another scenario, fewer
+seeds); an invalid one (other code, another version of the policy or the suite, an edited scenario
+file of the same name) is moved to ``cells/stale/`` and run again if planned, and
+:attr:`Runner.notices` says which and why.  Every write merges the cell files on disk under the
+folder's lock, so two processes writing one folder (or the shards of a batch array) lose nothing, and
+a table ranks only policies that ran the same episodes.
 """
 
 from __future__ import annotations
@@ -36,9 +40,9 @@ from controllers.base import ControlContext, Controller
 from controllers.registry import kind, training_budget
 from envs.scenarios import Scenario
 from evaluation import cells as cellfiles
-from evaluation import figures
+from evaluation import figures, outfolder
 from evaluation.io import atomic_write_text, dump_json, provenance, scenario_hash
-from evaluation.leaderboard import csv_text, markdown, table
+from evaluation.leaderboard import csv_text, episode_sets, markdown, table
 from evaluation.rollout import rollout
 from evaluation.scoring import PRIMARY_SCORE_TEXT, episode_metrics
 from evaluation.suites import ROBUSTNESS_GRID, Suite, SuiteEntry
@@ -48,10 +52,6 @@ RESULTS_VERSION = 2
 #: Version of everything that changes a score (physics, scenarios' meaning, metrics); a recorded cell of
 #: another code version is re-run on resume.  Bump it with any change that alters a number in results.json.
 CODE_VERSION = "3"
-
-#: Files and folders this project writes into an output folder (what ``overwrite`` replaces).
-OUTPUTS = ("results.json", "leaderboard.md", "leaderboard.csv", "figures", "leaderboard_*.png", "robustness_*.png",
-           cellfiles.CELLS_DIR)
 
 #: Memory one batch's logged trajectories may take [bytes] (the batch is split to fit; an episode that
 #: alone exceeds it is refused with its size).
@@ -77,39 +77,20 @@ class RunConfig:
     figures_for: list[str] = dataclasses.field(default_factory=list)
     """Policies whose Figures 3–7 are drawn on each suite's first scenario."""
     overwrite: bool = False
-    """Replace this project's files in a non-empty ``out`` (see :data:`OUTPUTS`)."""
+    """Replace what earlier evaluations wrote into a non-empty ``out`` (its manifest: :mod:`evaluation.outfolder`)."""
     shard: tuple[int, int] | None = None
     """(i, N): run only the cells of shard i of N (their digest modulo N); None: every cell."""
     ray: str | None = None
     """Run the cells as Ray tasks on this cluster address (``local``, ``auto``, ``ray://…``); None: serially."""
 
 
-def prepare_out(out: Path, resume: bool, overwrite: bool) -> None:
-    """Check ``out`` before anything is simulated.
+def prepare_out(out: Path, resume: bool, overwrite: bool) -> list[str]:
+    """Check ``out`` before anything is simulated (see :mod:`evaluation.outfolder`); returns notices.
 
-    A non-empty folder is refused unless resuming or overwriting; overwriting removes this
-    project's files (:data:`OUTPUTS`) and nothing else; the folder is proved writable.
+    A non-empty folder is refused unless resuming or overwriting; overwriting removes the files that
+    evaluations wrote there (its manifest) and nothing else; the folder is proved writable.
     """
-    out = Path(out)
-    if resume and overwrite:
-        raise ValueError("--resume and --overwrite exclude each other")
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out} exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()) and not (resume or overwrite):
-        raise ValueError(f"--out {out} is not empty; pass --resume to continue its results or --overwrite to "
-                         f"replace them")
-    if out.is_dir() and overwrite:
-        import shutil
-
-        for pattern in OUTPUTS:
-            for path in out.glob(pattern):
-                shutil.rmtree(path) if path.is_dir() else path.unlink()
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(out / ".write_test", "")
-        (out / ".write_test").unlink()
-    except OSError as err:
-        raise ValueError(f"--out {out} is not writable ({err.strerror or err})") from None
+    return outfolder.prepare(out, resume, overwrite)
 
 
 def fingerprint(policy: Any) -> str:
@@ -138,6 +119,12 @@ def load_records(path: Path) -> list[dict[str, Any]]:
                                                 <= set(r) for r in records):
         raise ValueError(f"{path} is not a results file of this project (it must be an object with a list of "
                          f"records); move it away or pass --overwrite")
+    for i, r in enumerate(records):
+        bad = [f for f, t in (("policy", str), ("suite", str), ("scenario_hash", str), ("seed", int))
+               if not isinstance(r[f], t) or isinstance(r[f], bool)]
+        if bad:
+            raise ValueError(f"{path}: record {i} has a {' and a '.join(bad)} of the wrong type "
+                             f"({', '.join(f'{f}={r[f]!r}' for f in bad)}); move the file away or pass --overwrite")
     return records
 
 
@@ -252,11 +239,12 @@ class Runner:
         """Every cell of the output folder (and of this run) by digest: {"key", "records"}."""
         self.notices: list[str] = []
         if config.out is not None:
-            prepare_out(config.out, config.resume, config.overwrite)
+            self.notices += prepare_out(config.out, config.resume, config.overwrite)
             if config.resume:
                 self.cells = cellfiles.read_cells(config.out)
                 if not self.cells:  # a folder of the previous format: its records become cell files
                     self._import(load_records(config.out / "results.json"))
+                self._set_aside_other_code()
         self.meta = {"results_version": RESULTS_VERSION, "code_version": CODE_VERSION,
                      "primary_score": PRIMARY_SCORE_TEXT, "provenance": provenance(),
                      "started": time.strftime("%Y-%m-%dT%H:%M:%S"),
@@ -301,6 +289,10 @@ class Runner:
                                      str(r.get("code_version")))
             grouped.setdefault(cellfiles.digest(key), {"key": key, "records": []})["records"].append(r)
         for cell in grouped.values():
+            problem = cellfiles.problem_of(cell)
+            if problem:
+                raise ValueError(f"{self.config.out}/results.json is not a results file of this project ({problem}); "
+                                 f"move it away or pass --overwrite")
             self.store(cell["key"], cell["records"])
 
     def store(self, key: dict[str, Any], records: list[dict[str, Any]]) -> None:
@@ -309,42 +301,71 @@ class Runner:
         d = cellfiles.write_cell(out, key, records) if out is not None else cellfiles.digest(key)
         self.cells[d] = {"key": key, "records": records}
 
-    def _drop(self, d: str) -> None:
+    def _set_aside(self, d: str) -> None:
+        """Stop merging an invalid cell; its file moves to ``cells/stale/`` (kept: nothing is deleted)."""
         self.cells.pop(d, None)
         if self.config.out is not None:
-            cellfiles.remove_cell(self.config.out, d)
+            cellfiles.set_aside(self.config.out, d)
+
+    def _set_aside_other_code(self) -> None:
+        """Set aside every cell recorded by another code version (its scores may differ from today's)."""
+        old = sorted((d for d, c in self.cells.items() if c["key"]["code_version"] != CODE_VERSION),
+                     key=lambda d: (self.cells[d]["key"]["policy"], d))
+        if old:
+            versions = sorted({self.cells[d]["key"]["code_version"] for d in old})
+            policies = sorted({self.cells[d]["key"]["policy"] for d in old})
+            for d in old:
+                self._set_aside(d)
+            self.notices.append(f"set aside {len(old)} cell(s) recorded by code version {', '.join(versions)} (this "
+                                f"is {CODE_VERSION}) in {cellfiles.CELLS_DIR}/{cellfiles.STALE_DIR}/: "
+                                f"{', '.join(policies)}; the cells of this run's plan among them are run again")
 
     def _key(self, suite: Suite, policy: str, member: str, version: str, c: _Cell) -> dict[str, Any]:
         return cellfiles.cell_key(policy, member, version, suite.name, suite.version, c.digest, c.seed, CODE_VERSION)
 
     def _todo(self, suite: Suite, policy: str, member: str, cells: list[_Cell],
               version: str) -> list[tuple[dict[str, Any], _Cell]]:
-        """The cells of ``member`` not written yet (keys and cells); deletes (with a notice) the stale ones."""
+        """The cells of ``member`` not written yet (keys and cells); sets aside (with a notice) the invalid ones.
+
+        A cell is invalid when its scenario (by name) is planned with another spec (the file was edited), when
+        this member's current version (fingerprint) or the suite's version differs from the one it was made
+        with, or when its model is no longer one of the policy's; a valid cell that this run does not plan
+        (another scenario, more seeds) is kept as it is.
+        """
         planned = {cellfiles.digest(k): (k, c) for c in cells for k in [self._key(suite, policy, member, version, c)]}
         pairs = {(c.digest, c.seed) for c in cells}
+        hashes = {c.entry.scenario.name: set() for c in cells}
+        for c in cells:
+            hashes[c.entry.scenario.name].add(c.digest)
         members = registry.members(policy)
-        done, stale = set(), []
+        done, invalid = set(), []
         for d, cell in list(self.cells.items()):
             k = cell["key"]
             if k["policy"] != policy or k["suite"] != suite.name:
                 continue
-            where = f"{cell['records'][0]['scenario'] if cell['records'] else k['scenario_hash'][:12]} seed {k['seed']}"
             if k["member"] == member and d in planned:
                 done.add(d)
                 continue
-            if k["member"] == member and (k["scenario_hash"], k["seed"]) not in pairs:
-                stale.append(f"{where} (scenario changed or no longer in the suite)")
-            elif k["member"] == member:
-                stale.append(f"{where} (recorded by code version {k['code_version']}, policy version "
-                             f"{k['policy_fingerprint'][:12] or '?'})")
+            scenario = cell["records"][0]["scenario"] if cell["records"] else k["scenario_hash"][:12]
+            if k["member"] == member and k["scenario_hash"] not in hashes.get(scenario, {k["scenario_hash"]}):
+                why = "its scenario file changed since"
+            elif k["member"] == member and k["policy_fingerprint"] != version:
+                why = f"made by another version of the policy ({k['policy_fingerprint'][:12] or '?'}, now " \
+                      f"{version[:12] or '?'})"
+            elif k["member"] == member and k["suite_version"] != suite.version:
+                why = f"made for version {k['suite_version']} of the suite (now {suite.version})"
             elif k["member"] not in members:
-                stale.append(f"{where} (model {k['member']} is no longer one of {policy}'s)")
+                why = f"model {k['member']} is no longer one of {policy}'s"
             else:
-                continue  # another member's cell
-            self._drop(d)
-        if stale:
-            unique = sorted(set(stale))
-            self.notices.append(f"{member} on {suite.name}: re-running {len(unique)} stale cell(s): "
+                continue  # a valid cell this run does not plan, or another member's
+            rerun = "run again" if (k["scenario_hash"], k["seed"]) in pairs else \
+                "its new spec is run" if why.startswith("its scenario") else "not in this run"
+            invalid.append(f"{scenario} seed {k['seed']} ({why}; {rerun})")
+            self._set_aside(d)
+        if invalid:
+            unique = sorted(set(invalid))
+            self.notices.append(f"{member} on {suite.name}: set aside {len(unique)} invalid cell(s) in "
+                                f"{cellfiles.CELLS_DIR}/{cellfiles.STALE_DIR}/: "
                                 f"{'; '.join(unique[:5])}{' …' if len(unique) > 5 else ''}")
         shard = self.config.shard
         return [(k, c) for d, (k, c) in planned.items()
@@ -380,42 +401,77 @@ class Runner:
         if policy in self.config.figures_for and self.config.out is not None:
             first = suite.entries[0].scenario
             traj = rollout(self._controller(policy, first), [first], [0])
-            folder = self.config.out / "figures" / suite.name / policy.replace(":", "_")
+            folder = self.config.out / "figures" / suite.name / registry.folder_name(policy)
             if first.task == "formation":
                 from evaluation.formation_figures import formation_figures
 
-                formation_figures(traj, 0, folder, policy)
+                self._wrote(formation_figures(traj, 0, folder, policy))
             else:
-                figures.paper_figures(traj, 0, folder, policy)
+                self._wrote(figures.paper_figures(traj, 0, folder, policy))
 
     def leaderboards(self, records: list[dict[str, Any]] | None = None) -> dict[str, list[dict[str, Any]]]:
-        """Leaderboard rows per suite of this run (of ``records``: the merged cells unless given)."""
+        """Leaderboard rows per suite and set of episodes (of ``records``: the merged cells unless given).
+
+        Every suite of the folder's records has a table, this run's suites first.  A table ranks only
+        policies that ran the same episodes (:func:`evaluation.leaderboard.episode_sets`): the policies of
+        a suite that ran other ones (another scenario file, other seeds) get a table of their own, titled
+        ``SUITE (episode set N)``.
+        """
         records = self.records if records is None else records
-        kinds = {p: kind(p) for p in self.config.policies}
-        budgets = {p: training_budget(p) for p in self.config.policies}
-        return {s.name: table(records, s.name, kinds, budgets) for s in self.config.suites}
+        kinds = {r["policy"]: r.get("kind", "") for r in records}
+        kinds.update({p: kind(p) for p in self.config.policies})
+        budgets = {p: training_budget(p) for p in kinds}
+        names = [s.name for s in self.config.suites]
+        names += sorted({r["suite"] for r in records} - set(names))
+        boards: dict[str, list[dict[str, Any]]] = {}
+        for suite in names:
+            groups = episode_sets(records, suite, self.config.policies) or [[]]
+            for i, group in enumerate(groups, start=1):
+                chosen = [r for r in records if r["suite"] == suite and r["policy"] in group]
+                boards[suite if i == 1 else f"{suite} (episode set {i})"] = table(chosen, suite, kinds, budgets)
+        return boards
 
     def write(self, final: bool = False) -> None:
-        """Rewrite the result files atomically (no-op without ``out``)."""
+        """Rewrite the result files atomically from every cell file of the folder (no-op without ``out``).
+
+        The merge holds the folder's lock and first reads the cells another writer added
+        (:func:`evaluation.cells.sync`), so two evaluations of one folder lose neither's records.
+        """
         out = self.config.out
         if out is None:
             return
+        with outfolder.locked(out):
+            cellfiles.sync(out, self.cells)
+            self._write(out, final)
+
+    def _wrote(self, paths: list[Path]) -> None:
+        """List files in the folder's manifest (what ``--overwrite`` may remove)."""
+        if self.config.out is not None:
+            outfolder.record(self.config.out, paths)
+
+    def _write(self, out: Path, final: bool) -> None:
         records = self.records  # the merge of the cells, once per write
         boards = self.leaderboards(records)
         updated = time.strftime("%Y-%m-%dT%H:%M:%S")
         meta = {**self.meta, "updated": updated, "complete": final, "timings_s": self.timings}
+        self._wrote([out / name for name in outfolder.RESULT_FILES])
         dump_json(out / "results.json", {**meta, "leaderboards": boards, "records": records})
         prov: dict[str, Any] = self.meta["provenance"]  # type: ignore[assignment]
         source = f"(commit {prov['git_commit'][:12]}, {updated[:10]}, seeds per noisy scenario: " \
                  f"{self.config.seeds})"
-        atomic_write_text(out / "leaderboard.md",
-                          "\n".join(markdown(rows, suite, source) for suite, rows in boards.items()))
+        atomic_write_text(out / "leaderboard.md", "\n".join(
+            markdown(rows, suite, source if " (episode set " not in suite else
+                     f"{source}; these policies ran other episodes than those of the table "
+                     f"**{suite.split(' (episode set ')[0]}**, so they are ranked only against each other")
+            for suite, rows in boards.items()))
         atomic_write_text(out / "leaderboard.csv", "".join(
             csv_text(rows, suite) if i == 0 else csv_text(rows, suite).split("\n", 1)[1]
             for i, (suite, rows) in enumerate(boards.items())))
         if final:
             for suite, rows in boards.items():
                 if rows and any(np.isfinite(r["iqm"]) for r in rows):
-                    figures.leaderboard_bars(rows, suite, out / f"leaderboard_{suite}.png")
+                    path = out / f"leaderboard_{suite.replace(' (episode set ', '_set').rstrip(')')}.png"
+                    self._wrote([path])
+                    figures.leaderboard_bars(rows, suite, path)
             if any(s.name == "robustness" for s in self.config.suites):
-                figures.robustness_curves(records, out, {k: v[1] for k, v in ROBUSTNESS_GRID.items()})
+                self._wrote(figures.robustness_curves(records, out, {k: v[1] for k, v in ROBUSTNESS_GRID.items()}))

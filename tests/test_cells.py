@@ -61,21 +61,22 @@ def test_shards_merge_to_the_serial_run(tmp_path: Path) -> None:
         (tmp_path / "serial" / "leaderboard.md").read_text().split("\n", 1)[1]
 
 
-def test_resume_deletes_stale_cells_and_refuses_broken_ones(tmp_path: Path) -> None:
+def test_resume_keeps_valid_cells_it_does_not_plan_and_refuses_broken_ones(tmp_path: Path) -> None:
     files = _scenarios(tmp_path, 2)
     out = tmp_path / "out"
     _run(out, files)
     before = set(cells.read_cells(out))
-    _run(out, files[:1], "--resume")  # the second scenario is no longer in the plan: its cells go
+    _run(out, files[:1], "--resume")  # the second scenario is not in this plan: its valid cells stay
     after = set(cells.read_cells(out))
-    assert after < before and len(after) == 2
-    victim = next(iter(after))
+    assert after == before and len(after) == 4
+    assert {r["scenario"] for r in _records(out)} == {"short-0", "short-1"}
+    victim = sorted(after)[0]
     cells.cell_path(out, victim).write_text("{not json")
     with pytest.raises(SystemExit, match="is not valid JSON"):
         _run(out, files[:1], "--resume")
     other = cells.cell_path(out, victim)
     other.write_text(json.dumps({"key": {"policy": "x"}, "records": []}))
-    with pytest.raises(SystemExit, match="renamed or edited"):
+    with pytest.raises(SystemExit, match="not a cell file of this project .its key must have exactly the fields"):
         _run(out, files[:1], "--resume")
 
 

@@ -90,7 +90,8 @@ def test_a_non_empty_out_is_refused_without_resume_or_overwrite(tmp_path):
                      "--figures", "none").returncode == 0
     records = json.loads((out / "results.json").read_text())["records"]
     assert {r["policy"] for r in records} == {"dob"}  # the earlier run's records are replaced, not mixed
-    assert not (out / "figures").exists() and mine.read_text() == "keep me"  # ours removed, the user's kept
+    assert mine.read_text() == "keep me" and (out / "figures" / "stale.png").read_bytes() == b"old"  # the user's
+    assert not (out / "figures" / "scenarios").exists()  # the figures of the earlier run are removed
 
 
 def test_resume_reruns_cells_whose_scenario_changed(tmp_path):
@@ -100,7 +101,8 @@ def test_resume_reruns_cells_whose_scenario_changed(tmp_path):
     first = json.loads((out / "results.json").read_text())["records"]
     _scenario(tmp_path, "edited", sensor_noise=0.0, measurement_delay=1)  # same name, other scenario
     proc = _evaluate("--policy", "pid", "--scenario", str(scen), "--out", str(out), "--resume")
-    assert proc.returncode == 0 and "re-running 1 stale cell(s): edited seed 0" in proc.stdout
+    assert proc.returncode == 0 and "set aside 1 invalid cell(s) in cells/stale/: edited seed 0 (its scenario " \
+        "file changed since; its new spec is run)" in proc.stdout
     records = json.loads((out / "results.json").read_text())["records"]
     assert len(records) == len(first) == 2  # leader and follower of the new scenario only
     assert {r["scenario_hash"] for r in records} != {r["scenario_hash"] for r in first}
