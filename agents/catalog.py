@@ -2,12 +2,14 @@
 
 :func:`register_all` is a provider of :mod:`controllers.registry` (called when the registry is
 first used): it reads only the shipped ``meta.json`` files, so listing policies imports neither
-torch nor stable-baselines3; a model is loaded (and its sha256 checked) when it is built.
+torch nor stable-baselines3; a model is loaded (and its sha256 checked) when it is built.  A shipped
+``meta.json`` that cannot be read (not JSON, not an object, a key of the wrong type) does not take
+the other policies down: that model (with its whole seed group) is registered as broken, and
+building it gives the one-line error naming the file.
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -40,7 +42,10 @@ def register_all() -> None:
     member on every episode; building ``ppo`` alone gives its first seed).
     """
     every = shipped()  # read each meta.json once: this runs when the registry is first used
-    for name, group in groups(every).items():
+    broken = {member.split("@")[0]: error for member, error in _BROKEN.items()}
+    for name in sorted({*broken, *(m for m in [*every, *_BROKEN] if m.split("@")[0] in broken)}):
+        registry.register(name, _refuse(broken[name.split("@")[0]]), kind="RL (unreadable meta.json)")
+    for name, group in groups({k: v for k, v in every.items() if k.split("@")[0] not in broken}).items():
         metas = [every[m] for m in group]
         kind = "RL (residual)" if metas[0].get("residual") else "RL"
         if Interface.from_mapping(metas[0].get("interface")).uses_model:
@@ -56,6 +61,17 @@ def register_all() -> None:
                           members=group if group != [name] else (), task=task)
 
 
+#: Shipped models whose meta.json could not be read: name -> the one-line error (filled by :func:`shipped`).
+_BROKEN: dict[str, str] = {}
+
+
+def _refuse(error: str) -> Any:
+    def make(context: Any = None, **options: Any) -> Any:
+        raise ValueError(error)
+
+    return make
+
+
 def _folder(member: str) -> Path:
     return PRETRAINED / member.replace("@", "/")
 
@@ -68,6 +84,7 @@ def register_path(spec: str) -> str:
     shipped seed groups.
     """
     from agents.algorithms import ALGORITHMS
+    from agents.runs import read_meta
 
     algo, _, path = spec.partition(":")
     if algo not in ALGORITHMS or not path:
@@ -77,7 +94,8 @@ def register_path(spec: str) -> str:
             raise ValueError(f"policy {spec!r}: {path} does not exist")
         seeds = sorted(p.parent for p in Path(path).glob("seed*/meta.json")) if Path(path).is_dir() else []
         if seeds and not (Path(path) / "meta.json").is_file():  # a configuration trained with several seeds
-            metas = [json.loads((s / "meta.json").read_text()) for s in seeds]
+            metas = [read_meta(s) for s in seeds]
+            _same_configuration(spec, seeds, metas)
             names = [f"{spec}@{s.name}" for s in seeds]
             for name, folder, meta in zip(names, seeds, metas, strict=True):
                 registry.register(name, _factory(name, folder, algo), kind="RL", training=budget(meta), member_of=spec,
@@ -89,12 +107,56 @@ def register_path(spec: str) -> str:
     return spec
 
 
+#: What a run's ``meta.json`` records of its configuration (``config`` less its seed): the runs of one
+#: policy trained with several seeds agree on all of it.
+CONFIGURATION_KEYS = ("algo", "agent", "residual", "residual_level", "residual_scale", "driver", "task", "scenario",
+                      "n_envs", "timesteps", "hyperparams", "interface", "config")
+
+
+def _same_configuration(spec: str, folders: list[Path], metas: list[dict[str, Any]]) -> None:
+    """``ValueError`` unless every run of ``folders`` is the first one's configuration, apart from the seed."""
+    def configuration(meta: dict[str, Any]) -> dict[str, Any]:
+        out = {k: meta.get(k) for k in CONFIGURATION_KEYS}
+        out["config"] = {k: v for k, v in (meta.get("config") or {}).items() if k != "seed"}
+        return out
+
+    first = configuration(metas[0])
+    for folder, meta in zip(folders[1:], metas[1:], strict=True):
+        this = configuration(meta)
+        diff = [k for k in CONFIGURATION_KEYS if this[k] != first[k]]
+        if diff:
+            key = diff[0]
+            if key == "config":
+                key = next(f"config.{k}" for k in sorted({*this["config"], *first["config"]})
+                           if this["config"].get(k) != first["config"].get(k))
+            a, b = (_value(c, key) for c in (first, this))
+            raise ValueError(f"policy {spec!r}: {folder.name} is another configuration, not another seed of "
+                             f"{folders[0].name} (meta.json {key}: {a} in {folders[0].name}, {b} in {folder.name}); "
+                             f"evaluate each as its own policy ({spec.partition(':')[0]}:{folder})")
+
+
+def _value(configuration: dict[str, Any], key: str) -> str:
+    outer, _, inner = key.partition(".")
+    value = configuration[outer].get(inner) if inner else configuration[outer]
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def shipped() -> dict[str, dict[str, Any]]:
-    """Metadata of every shipped model by registry name (``ppo`` or, in a seed group, ``ppo@seed0``)."""
+    """Metadata of every readable shipped model by registry name (``ppo`` or, in a seed group, ``ppo@seed0``).
+
+    An unreadable one is left out and its error kept for the registry (module docstring).
+    """
+    from agents.runs import read_meta
+
     out = {}
     for meta_path in sorted(PRETRAINED.glob("*/meta.json")) + sorted(PRETRAINED.glob("*/*/meta.json")):
         rel = meta_path.parent.relative_to(PRETRAINED)
-        out["@".join(rel.parts)] = json.loads(meta_path.read_text())
+        name = "@".join(rel.parts)
+        try:
+            out[name] = read_meta(meta_path.parent)
+        except ValueError as err:
+            _BROKEN[name] = str(err)
     return out
 
 

@@ -5,6 +5,12 @@ overrides a key, the value parsed as YAML.  Every key must be one the algorithm'
 takes or one of this project's (:data:`PROJECT_KEYS`), and every value of a known key must have
 the right type and range, so that a typo or a bad value is refused by name before a run folder
 exists, not hours into training.
+
+``policy_kwargs`` is checked the same way: its keys are those of the algorithm's policy class
+(less the ones that take a Python class, which a file cannot name, and those training sets),
+``net_arch`` is a list of layer widths (or a mapping of ``pi``/``vf``/``qf`` to such lists),
+``activation_fn`` is one of :data:`ACTIVATIONS` by name, and the networks it describes may hold at
+most :data:`MAX_PARAMETERS` weights each (counted before anything is allocated).
 """
 
 from __future__ import annotations
@@ -29,6 +35,19 @@ _SET_BY_TRAINING = ("self", "env", "policy", "kwargs", "seed", "device", "verbos
                     "_init_setup_model")
 
 _NORMALIZE_KEYS = ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "epsilon")
+
+#: ``policy_kwargs.activation_fn`` by name: the torch.nn module each name means.
+ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu", "gelu", "silu")
+_ACTIVATION_CLASSES = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU", "gelu": "GELU",
+                       "silu": "SiLU"}
+#: Most weights one network of ``net_arch`` may hold (20 M: 80 MB of float32, several copies with the
+#: optimizer's moments and target networks; the shipped models have ~10 k).
+MAX_PARAMETERS = 20_000_000
+#: Widest observation the weight count assumes for a network's first layer.
+_OBS_WIDTH = 64
+#: Policy-class arguments a file may not set: they take Python classes, or training sets them.
+_POLICY_CLASS_ARGS = ("self", "observation_space", "action_space", "lr_schedule", "features_extractor_class",
+                      "optimizer_class", "features_extractor_kwargs", "lstm_kwargs", "kwargs")
 
 
 def _number(lo: float, hi: float, lo_open: bool = False, hi_open: bool = False) -> Any:
@@ -112,7 +131,7 @@ _CHECKS: dict[str, Any] = {
     "n_epochs": _integer(1), "buffer_size": _integer(1), "learning_starts": _integer(0), "train_freq": _integer(1),
     "gradient_steps": _integer(1), "policy_delay": _integer(1),
     "policy": lambda v: None if isinstance(v, str) else "a policy name such as MlpPolicy",
-    "policy_kwargs": lambda v: None if isinstance(v, dict) else "a mapping",
+    "policy_kwargs": lambda v: None if isinstance(v, dict) else "a mapping",  # its keys: check_policy_kwargs
     "interface": _interface, "zero_init": lambda v: None if isinstance(v, bool) else "true or false",
     "init_log_std": _number(-20.0, 2.0),
 }
@@ -135,6 +154,74 @@ def check_hyperparams(algo: str, hp: dict[str, Any], where: str = "hyperparamete
         problem = check(value) if check is not None else None
         if problem:
             raise ValueError(f"{where}: {key} must be {problem}, got {value!r}")
+        if key == "policy_kwargs":
+            check_policy_kwargs(algo, value, hp.get("policy"), f"{where}: policy_kwargs")
+
+
+def _widths(v: Any) -> bool:
+    return isinstance(v, list) and all(isinstance(w, int) and not isinstance(w, bool) and w >= 1 for w in v)
+
+
+def network_parameters(widths: list[int], inputs: int = _OBS_WIDTH, outputs: int = 2) -> int:
+    """Weights and biases of an MLP ``inputs → widths… → outputs`` (a count, nothing allocated)."""
+    sizes = [inputs, *widths, outputs]
+    return sum((a + 1) * b for a, b in zip(sizes, sizes[1:], strict=False))
+
+
+def check_policy_kwargs(algo: str, kwargs: dict[str, Any], policy: Any = None, where: str = "policy_kwargs") -> None:
+    """``ValueError`` naming the first unknown key, bad ``net_arch`` / ``activation_fn`` or oversized network."""
+    from agents.algorithms import DEFAULT_POLICY
+
+    name = policy if isinstance(policy, str) else DEFAULT_POLICY.get(algo, "MlpPolicy")
+    cls = getattr(algo_class(algo), "policy_aliases", {}).get(name)
+    if cls is not None:
+        allowed = sorted(p for p in inspect.signature(cls.__init__).parameters if p not in _POLICY_CLASS_ARGS)
+        unknown = sorted(set(kwargs) - set(allowed))
+        if unknown:
+            raise ValueError(f"{where}: unknown or unsettable key(s) {unknown} for {algo} {name}; allowed keys are "
+                             f"{allowed}")
+    arch = kwargs.get("net_arch")
+    nets: list[list[int]] = []
+    if arch is not None:
+        if isinstance(arch, dict) and arch and set(arch) <= {"pi", "vf", "qf"} and all(map(_widths, arch.values())):
+            nets = list(arch.values())
+        elif _widths(arch):
+            nets = [arch]
+        else:
+            raise ValueError(f"{where}: net_arch must be a list of positive integer layer widths or a mapping of "
+                             f"pi/vf/qf to such lists, got {arch!r:.100}")
+    lstm = kwargs.get("lstm_hidden_size")
+    if lstm is not None:
+        if isinstance(lstm, bool) or not isinstance(lstm, int) or lstm < 1:
+            raise ValueError(f"{where}: lstm_hidden_size must be a positive integer, got {lstm!r:.60}")
+        nets.append([lstm] * 4)  # four gates of lstm_hidden_size² weights (an upper bound's order)
+    for widths in nets:
+        count = network_parameters(widths)
+        if count > MAX_PARAMETERS:
+            raise ValueError(f"{where}: net_arch {widths!r:.60} holds {count:,} weights per network, more than the "
+                             f"{MAX_PARAMETERS:,} allowed ({count * 4 / 2**30:.1f} GiB of float32 before the "
+                             f"optimizer's copies)")
+    act = kwargs.get("activation_fn")
+    if act is not None and act not in ACTIVATIONS:
+        raise ValueError(f"{where}: activation_fn must be one of {', '.join(ACTIVATIONS)}, got {act!r:.60}")
+    for key in ("log_std_init", "clip_mean"):
+        problem = _number(-math.inf, math.inf)(kwargs[key]) if key in kwargs else None
+        if problem:
+            raise ValueError(f"{where}: {key} must be {problem}, got {kwargs[key]!r:.60}")
+    if "n_critics" in kwargs:
+        problem = _integer(1)(kwargs["n_critics"]) or (None if kwargs["n_critics"] <= 10 else "at most 10")
+        if problem:
+            raise ValueError(f"{where}: n_critics must be {problem}, got {kwargs['n_critics']!r:.60}")
+
+
+def sb3_policy_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:
+    """A checked ``policy_kwargs`` as SB3 takes it: ``activation_fn`` named becomes its torch.nn class."""
+    out = dict(kwargs)
+    if isinstance(out.get("activation_fn"), str):
+        import torch.nn
+
+        out["activation_fn"] = getattr(torch.nn, _ACTIVATION_CLASSES[out["activation_fn"]])
+    return out
 
 
 def load_hyperparams(algo: str, overrides: dict[str, Any]) -> dict[str, Any]:

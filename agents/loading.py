@@ -67,6 +67,19 @@ def resolve_model(path: Path) -> tuple[Path, str, dict[str, Any]]:
     raise ValueError(f"{path} is neither a run folder nor a model .zip")
 
 
+def load_model(algo: str, data: bytes, path: Path, **kwargs: Any) -> Any:
+    """The SB3 model of algorithm ``algo`` from the (verified) zip bytes ``data`` of ``path``.
+
+    A zip of another algorithm, or one SB3 cannot read, is a one-line ``ValueError`` naming the file.
+    """
+    from agents.algorithms import algo_class
+
+    try:
+        return algo_class(algo).load(io.BytesIO(data), device="cpu", **kwargs)
+    except Exception as err:  # noqa: BLE001 - SB3's loader raises anything on a foreign zip; one line instead
+        raise ValueError(f"{path}: cannot load it as a {algo} model ({type(err).__name__}: {str(err)[:160]})") from None
+
+
 def load_policy(name: str, path: Path, algo: str | None = None, context: ControlContext | None = None,
                 allow_unverified: bool = False) -> SB3Policy:
     """An :class:`SB3Policy` from a run folder, a shipped folder or a model zip.
@@ -74,8 +87,6 @@ def load_policy(name: str, path: Path, algo: str | None = None, context: Control
     ``algo`` (the ``ALGO:`` of ``--policy ALGO:PATH``) must agree with the algorithm meta.json
     records; it is required when there is no meta.json.
     """
-    from agents.algorithms import algo_class
-
     folder, model_rel, meta = resolve_model(path)
     recorded = meta.get("algo")
     if algo is not None and recorded is not None and algo != recorded:
@@ -94,7 +105,7 @@ def load_policy(name: str, path: Path, algo: str | None = None, context: Control
                              f"{folder / norm_rel} is missing; refusing to score it without")
         norm_bytes = read_verified(folder, norm_rel, meta, allow_unverified)
         normalizer = pickle.loads(norm_bytes)  # noqa: S301 - the verified bytes
-    model = algo_class(algo).load(io.BytesIO(model_bytes), device="cpu")
+    model = load_model(algo, model_bytes, folder / model_rel)
     policy = SB3Policy(name, model, normalizer, meta.get("agent", "shared"), meta.get("driver"),
                        meta.get("residual"), float(meta.get("residual_scale", 0.0)), context,
                        Interface.from_mapping(meta.get("interface")), meta.get("task", "wheel_speed"),

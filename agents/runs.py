@@ -15,14 +15,24 @@ Layout of a run folder::
     best_model.zip, best_vecnormalize.pkl   best validation score so far
     checkpoints/ckpt_<N>_steps.zip, ckpt_vecnormalize_<N>_steps.pkl, ckpt_replay_buffer_<N>_steps.pkl
     validation.json, tb/
+
+Sizes are checked before anything is read whole: a pickle larger than :data:`MAX_FILE_BYTES`, a
+zip whose members add up to more than :data:`MAX_UNZIPPED_BYTES` uncompressed (what SB3's loader
+would inflate), and a ``meta.json`` larger than :data:`MAX_META_BYTES` are refused by name.
+Hashes are computed over chunks, never over a whole file in memory.  ``meta.json`` itself is
+checked on reading (:func:`check_meta`): known keys only, each of its type, and every file it
+names inside the run folder.
 """
 
 from __future__ import annotations
 
 import hashlib
+import io
 import json
+import os
 import re
-from pathlib import Path
+import zipfile
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 from evaluation.io import atomic_write_text
@@ -30,6 +40,26 @@ from evaluation.io import atomic_write_text
 META = "meta.json"
 CHECKPOINTS = "checkpoints"
 _CKPT = re.compile(r"ckpt_(\d+)_steps\.zip")
+_HEX64 = re.compile(r"[0-9a-f]{64}")
+
+#: Largest model zip or pickle read [bytes] (4 GiB: a replay buffer of 10^6 transitions is ~0.3 GB).
+MAX_FILE_BYTES = 4 * 2**30
+#: Largest total uncompressed size of a model zip's members [bytes] (SB3 inflates them in memory).
+MAX_UNZIPPED_BYTES = 4 * 2**30
+#: Largest meta.json read [bytes] (a run's is a few kB; its validation history at most a few MB).
+MAX_META_BYTES = 64 * 2**20
+_CHUNK = 2**20
+
+#: The keys a run's or a shipped model's meta.json may hold, with the JSON type each must have.
+META_TYPES: dict[str, tuple[type, ...]] = {
+    "algo": (str,), "agent": (str,), "residual": (str, type(None)), "task": (str,), "residual_level": (str,),
+    "residual_scale": (int, float), "driver": (str, type(None)), "scenario": (str, type(None)),
+    "seed": (int,), "n_envs": (int,), "slots": (int,), "timesteps": (int,), "hyperparams": (dict,),
+    "config": (dict,), "interface": (dict, type(None)), "command": (str,), "provenance": (dict,),
+    "resume_commands": (list,), "resumed_from": (list,), "status": (str,), "sha256": (dict,),
+    "best": (dict, type(None)), "policy_file": (str,), "wall_time_s": (int, float), "steps_done": (int,),
+    "checkpoint": (str,), "kept": (dict, type(None)), "shipped_from": (str,), "validation": (list,),
+}
 
 
 def sha256_bytes(data: bytes) -> str:
@@ -38,22 +68,78 @@ def sha256_bytes(data: bytes) -> str:
 
 
 def sha256(path: Path) -> str:
-    """Hex sha256 of a file."""
-    return sha256_bytes(Path(path).read_bytes())
+    """Hex sha256 of a file, read in chunks (never whole in memory)."""
+    with open(path, "rb") as f:
+        return hashlib.file_digest(f, "sha256").hexdigest()
+
+
+def _read_capped(path: Path, cap: int, what: str) -> bytes:
+    """The bytes of ``path``, refused (one line naming the size) when the open file is larger than ``cap``."""
+    with open(path, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        if size > cap:
+            raise ValueError(f"{path} is {size:,} bytes, more than the {cap:,} allowed for {what}; refusing to read it")
+        data = f.read(cap + 1)
+    if len(data) > cap:  # it grew while being read
+        raise ValueError(f"{path} is more than the {cap:,} bytes allowed for {what}; refusing to read it")
+    return data
+
+
+def check_meta(meta: Any, path: Path) -> dict[str, Any]:
+    """``meta`` (the JSON of ``path``) if every key is known and of its type; else ``ValueError`` naming the key."""
+    if not isinstance(meta, dict):
+        raise ValueError(f"{path} must hold a JSON object, got {type(meta).__name__}")
+    unknown = sorted(set(meta) - set(META_TYPES))
+    if unknown:
+        raise ValueError(f"{path}: unknown key(s) {unknown}; a run's meta.json holds {sorted(META_TYPES)}")
+    for key, value in meta.items():
+        types = META_TYPES[key]
+        if isinstance(value, bool) and bool not in types or not isinstance(value, types):
+            names = " or ".join("null" if t is type(None) else {dict: "an object", list: "a list", str: "a string",
+                                                                 int: "a number", float: "a number"}[t] for t in types)
+            raise ValueError(f"{path}: {key} must be {names}, got {type(value).__name__} {value!r:.60}")
+    for rel, digest in (meta.get("sha256") or {}).items():
+        contained(rel, path, "sha256")
+        if not isinstance(digest, str) or not _HEX64.fullmatch(digest):
+            raise ValueError(f"{path}: sha256[{rel!r}] must be 64 lowercase hex digits, got {digest!r:.80}")
+    if "policy_file" in meta:
+        contained(meta["policy_file"], path, "policy_file")
+    return meta
+
+
+def contained(rel: Any, meta_path: Path, key: str) -> str:
+    """``rel`` if it is a relative path that stays inside the run folder; ``ValueError`` naming ``key`` otherwise."""
+    parts = PurePosixPath(rel).parts if isinstance(rel, str) else ()
+    if not parts or rel.startswith("/") or "\\" in rel or "\0" in rel or any(p in ("..", ".") for p in parts):
+        raise ValueError(f"{meta_path}: {key} {rel!r} must be a path inside the run folder (relative, without '..')")
+    return rel
+
+
+def _unique(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """A JSON object's pairs as a dict; ``ValueError`` for a key given twice (json.loads keeps the last silently)."""
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise ValueError(f"duplicate key {key!r}")
+        out[key] = value
+    return out
 
 
 def read_meta(folder: Path) -> dict[str, Any]:
-    """``folder/meta.json`` as a dict; ``ValueError`` naming the file if it is missing or not a JSON object."""
+    """``folder/meta.json`` as a dict; ``ValueError`` naming the file if it is missing, too large or not valid.
+
+    Valid: a JSON object of known keys, each of its type (:func:`check_meta`).
+    """
     path = Path(folder) / META
     if not path.is_file():
         raise ValueError(f"{folder} is not a run folder (no {META})")
     try:
-        meta = json.loads(path.read_text())
-    except (ValueError, UnicodeDecodeError) as err:
-        raise ValueError(f"{path} is not valid JSON ({err})") from None
-    if not isinstance(meta, dict):
-        raise ValueError(f"{path} must hold a JSON object, got {type(meta).__name__}")
-    return meta
+        meta = json.loads(_read_capped(path, MAX_META_BYTES, "a meta.json"), object_pairs_hook=_unique)
+    except (ValueError, UnicodeDecodeError, RecursionError) as err:
+        if isinstance(err, ValueError) and str(err).startswith(str(path)):
+            raise
+        raise ValueError(f"{path} is not valid JSON ({type(err).__name__}: {str(err)[:120]})") from None
+    return check_meta(meta, path)
 
 
 def write_meta(folder: Path, meta: dict[str, Any]) -> None:
@@ -77,10 +163,11 @@ def read_verified(folder: Path, rel: str, meta: dict[str, Any], allow_unverified
     Raises ``ValueError`` (one line, naming the file) when the file is missing, when no hash is
     recorded for it, or when the hash differs; the last two only unless ``allow_unverified``.
     """
+    contained(rel, Path(folder) / META, "the file")
     path = Path(folder) / rel
     if not path.is_file():
         raise ValueError(f"{path} is missing")
-    data = path.read_bytes()
+    data = _read_capped(path, MAX_FILE_BYTES, "a model or pickle file")
     expected = (meta.get("sha256") or {}).get(rel)
     if expected is None:
         if not allow_unverified:
@@ -91,7 +178,25 @@ def read_verified(folder: Path, rel: str, meta: dict[str, Any], allow_unverified
         raise ValueError(f"{path}: sha256 {sha256_bytes(data)[:16]}… does not match {expected[:16]}… recorded in "
                          f"{Path(folder) / META}; refusing to unpickle it (pass --allow-unverified-models to load it "
                          f"anyway)")
+    if rel.endswith(".zip"):
+        check_unzipped_size(data, path)
     return data
+
+
+def check_unzipped_size(data: bytes, path: Path) -> None:
+    """``ValueError`` unless ``data`` is a zip whose members add up to at most :data:`MAX_UNZIPPED_BYTES`.
+
+    The sizes are those of the zip's directory, which Python's :mod:`zipfile` (SB3's reader) does
+    not read past, so a zip bomb is refused before anything is inflated.
+    """
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as archive:
+            total = sum(info.file_size for info in archive.infolist())
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as err:
+        raise ValueError(f"{path} is not a readable zip ({err})") from None
+    if total > MAX_UNZIPPED_BYTES:
+        raise ValueError(f"{path} inflates to {total:,} bytes, more than the {MAX_UNZIPPED_BYTES:,} allowed for a "
+                         f"model; refusing to load it")
 
 
 def checkpoint_files(step: int) -> dict[str, str]:

@@ -41,11 +41,15 @@ from typing import Any
 from agents.algorithms import ALGORITHMS
 from agents.runs import CHECKPOINTS
 from envs.safe_yaml import load_yaml
+from evaluation.io import path_component
 
 SWEEP_KEYS = ("name", "algorithms", "seeds", "samples", "timesteps", "chunk", "grid", "config")
 #: TrainConfig fields a sweep sets itself (not in its ``config`` block).
 _OWN = ("algo", "seed", "timesteps", "eval_freq", "checkpoint_freq", "out", "name", "resume", "progress_bar",
         "tensorboard", "command")
+
+#: Most grid combinations a sweep may have (each is one Tune experiment per algorithm).
+MAX_COMBINATIONS = 1000
 
 #: Test hook: when this environment variable names a file that does not exist, the first trial to report
 #: creates it and kills its own process (as a node lost mid-trial would); the restored sweep resumes it.
@@ -85,19 +89,23 @@ class Sweep:
         unknown = sorted(set(data) - set(SWEEP_KEYS))
         if unknown:
             raise ValueError(f"{path}: unknown key(s) {unknown}; allowed keys are {list(SWEEP_KEYS)}")
-        algos = tuple(data.get("algorithms") or ())
-        bad = [a for a in algos if a not in ALGORITHMS]
-        if not algos or bad:
-            raise ValueError(f"{path}: algorithms must be a list of {', '.join(ALGORITHMS)}, got {list(algos)}")
-        seeds = tuple(data.get("seeds") or (0,))
-        if not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds):
-            raise ValueError(f"{path}: seeds must be non-negative integers, got {list(seeds)}")
+        raw = data.get("algorithms")
+        algos = tuple(raw) if isinstance(raw, list) else ()
+        if not algos or any(not isinstance(a, str) or a not in ALGORITHMS for a in algos):
+            raise ValueError(f"{path}: algorithms must be a list of {', '.join(ALGORITHMS)}, got {raw!r:.100}")
+        raw = data.get("seeds", [0])
+        if not isinstance(raw, list) or not raw or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0
+                                                            for s in raw):
+            raise ValueError(f"{path}: seeds must be a non-empty list of non-negative integers, got {raw!r:.100}")
+        seeds = tuple(raw)
         numbers = {}
         for key, default, low in (("samples", 0, 0), ("timesteps", None, 1), ("chunk", None, 1)):
             value = data.get(key, default)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise ValueError(f"{path}: {key} must be an integer >= {low}, got {value!r}")
             numbers[key] = value
+        if not isinstance(data.get("config") or {}, dict):
+            raise ValueError(f"{path}: config must be a mapping of TrainConfig fields, got {data['config']!r:.100}")
         config = dict(data.get("config") or {})
         fields = {f.name for f in dataclasses.fields(TrainConfig)}
         wrong = sorted(set(config) - (fields - set(_OWN)))
@@ -110,8 +118,17 @@ class Sweep:
         if wrong or set(grid) & set(config):
             raise ValueError(f"{path}: grid: unknown, sweep-owned or also configured key(s) "
                              f"{wrong or sorted(set(grid) & set(config))}")
-        return cls(str(data.get("name") or Path(path).stem), algos, seeds, numbers["samples"], numbers["timesteps"],
-                   numbers["chunk"], config, {k: list(v) for k, v in grid.items()})
+        import math
+
+        count = math.prod(len(v) for v in grid.values())
+        if count > MAX_COMBINATIONS:
+            raise ValueError(f"{path}: grid has {count:,} combinations, more than the {MAX_COMBINATIONS:,} allowed")
+        name = path_component(Path(path).stem if data.get("name") is None else data["name"], f"{path}: name")
+        sweep = cls(name, algos, seeds, numbers["samples"], numbers["timesteps"], numbers["chunk"], config,
+                    {k: list(v) for k, v in grid.items()})
+        for combination in sweep.combinations():  # each becomes a folder name
+            path_component(_grid_tag(combination), f"{path}: grid combination {combination}")
+        return sweep
 
 
 def _tag(hyperparams: dict[str, Any]) -> str:

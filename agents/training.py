@@ -16,6 +16,11 @@ is never replaced by an older one.  The environments restart their episodes from
 from the checkpoint's step and the RNG streams of torch and SB3 restart from the seed, so a
 resumed run is not bit for bit the uninterrupted one (the README says so); it trains to the
 same number of steps.
+
+Sizes are counted before anything is built (:func:`check_sizes`): at most :data:`MAX_SLOTS`
+learning slots (SB3 keeps Python objects per slot and per step), and the rollout or replay buffer
+the hyperparameters ask for within :data:`BUFFER_BUDGET`; the network sizes are checked with the
+hyperparameters (:func:`agents.hyperparameters.check_policy_kwargs`).
 """
 
 from __future__ import annotations
@@ -34,8 +39,9 @@ from typing import Any
 import numpy as np
 
 from agents.algorithms import ALGORITHMS, DEFAULT_POLICY, algo_class
-from agents.hyperparameters import load_hyperparams, schedule
+from agents.hyperparameters import load_hyperparams, sb3_policy_kwargs, schedule
 from agents.initialization import zero_output
+from agents.loading import load_model
 from agents.residual import RESIDUAL_LEVELS
 from agents.runs import (
     OFF_POLICY,
@@ -57,7 +63,7 @@ from envs.randomize import (
     sample_scenario,
 )
 from envs.scenarios import TASKS, Scenario, load_scenario, paper_scenario
-from evaluation.io import provenance
+from evaluation.io import path_component, provenance
 
 FORMATION_TRAIN_DURATION = 30.0  # s: formation-task training episodes (25 s scored after the 5 s start)
 TRAIN_DURATION = 20.0  # s: randomized training episodes (events inside), shorter than the paper's 60 s, so
@@ -127,6 +133,14 @@ RESIDUAL_MARGIN = 0.02
 #: Seconds between the updates of a running run's wall time and step count in meta.json.
 HEARTBEAT_S = 10.0
 
+#: Most learning slots (episodes × learning robots) a run may have: SB3 builds a Python dict per slot per
+#: step, so 10^5 slots already make a step take about a second.
+MAX_SLOTS = 100_000
+#: Most memory [bytes] a run's rollout buffer (on-policy) or replay buffer (off-policy) may take.
+BUFFER_BUDGET = 8 * 1024**3
+#: Widest observation + action row the buffer estimate assumes [float32 values per transition].
+_ROW = 2 * 64 + 8
+
 
 def check_config(config: TrainConfig) -> None:
     """``ValueError`` naming the first bad option (before anything is built)."""
@@ -148,11 +162,38 @@ def check_config(config: TrainConfig) -> None:
         raise ValueError(f"--residual-level must be one of {', '.join(RESIDUAL_LEVELS)}, got {config.residual_level!r}")
     if config.task not in TASKS:
         raise ValueError(f"--task must be one of {', '.join(TASKS)}, got {config.task!r}")
+    if not isinstance(config.hyperparams, dict):
+        raise ValueError(f"--hyperparams must be KEY=VALUE overrides, got {config.hyperparams!r:.80}")
     if not isinstance(config.interface, dict):
         raise ValueError(f"--interface must be KEY=VALUE options, got {config.interface!r}")
     Interface.from_mapping(config.interface)  # unknown options and bad values, by name
-    if config.name is not None and (not config.name or Path(config.name).name != config.name):
-        raise ValueError(f"--name must be a plain folder name, got {config.name!r}")
+    if config.name is not None:
+        path_component(config.name, "--name")
+    if Path(config.out).exists() and not Path(config.out).is_dir():
+        raise ValueError(f"--out {config.out} is a file; it must be the folder the run folders go in")
+    if config.n_envs is not None and config.n_envs > MAX_SLOTS:
+        raise ValueError(f"--n-envs {config.n_envs:,} is more than the {MAX_SLOTS:,} learning slots a run may have")
+
+
+def check_sizes(algo: str, n_envs: int, slots_per_episode: int, algo_kwargs: dict[str, Any]) -> None:
+    """``ValueError`` naming the size when the slots or the buffer exceed :data:`MAX_SLOTS` / :data:`BUFFER_BUDGET`.
+
+    The buffer is counted as SB3 allocates it: on-policy ``n_steps`` × slots rows, off-policy
+    ``buffer_size`` rows (each at most :data:`_ROW` float32 values: observation, next observation, action).
+    """
+    slots = n_envs * slots_per_episode
+    if slots > MAX_SLOTS:
+        raise ValueError(f"{n_envs:,} episodes × {slots_per_episode} learning robots = {slots:,} learning slots, more "
+                         f"than the {MAX_SLOTS:,} a run may have; lower --n-envs")
+    if algo in OFF_POLICY:
+        rows, what = int(algo_kwargs.get("buffer_size", 1_000_000)), "buffer_size"
+    else:
+        rows, what = int(algo_kwargs.get("n_steps", 2048)) * slots, "n_steps × slots"
+    size = rows * _ROW * 4
+    if size > BUFFER_BUDGET:
+        raise ValueError(f"the {'replay' if algo in OFF_POLICY else 'rollout'} buffer ({what} = {rows:,} rows) would "
+                         f"take about {size / 1024**3:.1f} GiB, more than the {BUFFER_BUDGET / 1024**3:.0f} GiB "
+                         f"budget; lower {what.split(' ')[0]} or --n-envs")
 
 
 def resume_config(run: Path, **given: Any) -> TrainConfig:
@@ -163,6 +204,10 @@ def resume_config(run: Path, **given: Any) -> TrainConfig:
     """
     run = Path(run)
     recorded = _resumable(run, read_meta(run), given)
+    for key, value in (("name", run.name), ("out", run.parent)):
+        if given.get(key) is not None and Path(given[key]).resolve() != Path(value).resolve():
+            raise ValueError(f"--{key} {given[key]} conflicts with --resume {run} (a resumed run stays in its folder, "
+                             f"{key} {value})")
     extra = {k: v for k, v in given.items() if k not in DEFINING and k not in ("resume", "out", "name")}
     return TrainConfig(**{**recorded, **extra}, resume=run, out=run.parent, name=run.name)
 
@@ -173,6 +218,14 @@ def _resumable(run: Path, meta: dict[str, Any], given: dict[str, Any]) -> dict[s
         raise ValueError(f"{run} finished training ({meta.get('steps_done')} of {meta.get('timesteps')} steps); "
                          f"nothing to resume (start a new run to train longer)")
     recorded = dict(meta.get("config") or {k: meta[k] for k in DEFINING if meta.get(k) is not None})
+    unknown = sorted(set(recorded) - set(DEFINING))
+    if unknown:
+        raise ValueError(f"{run / 'meta.json'}: config: unknown key(s) {unknown}; a run's configuration holds "
+                         f"{list(DEFINING)}")
+    for key in ("algo", "agent", "residual", "task", "seed"):
+        if key in meta and key in recorded and meta[key] != recorded[key]:
+            raise ValueError(f"{run / 'meta.json'}: {key} {meta[key]!r} disagrees with its config's {recorded[key]!r}; "
+                             f"the file was edited, refusing to resume it")
     for key, value in given.items():
         if key in DEFINING and value is not None and value != recorded.get(key):
             raise ValueError(f"--{key.replace('_', '-')} {value!r} conflicts with the run's {recorded.get(key)!r} "
@@ -281,11 +334,14 @@ def _new_model(plan: _Plan, run: Path) -> tuple[Any, Any]:
 
     config = plan.config
     env: Any = make_env(config, plan.n_envs, config.seed, plan.interface)
+    check_sizes(config.algo, plan.n_envs, env.num_envs // plan.n_envs, plan.algo_kwargs)
     if plan.normalize is not None:
         env = VecNormalize(env, gamma=float(plan.algo_kwargs.get("gamma", 0.98)), **plan.normalize)
     kwargs = dict(plan.algo_kwargs)
     if "learning_rate" in kwargs:
         kwargs["learning_rate"] = schedule(kwargs["learning_rate"])
+    if "policy_kwargs" in kwargs:
+        kwargs["policy_kwargs"] = sb3_policy_kwargs(kwargs["policy_kwargs"])
     if plan.noise_std:
         kwargs["action_noise"] = NormalActionNoise(np.zeros(2), float(plan.noise_std) * np.ones(2))
     model = algo_class(config.algo)(plan.policy, env, seed=config.seed, device="cpu", verbose=0,
@@ -303,12 +359,12 @@ def _resume_model(plan: _Plan, run: Path, meta: dict[str, Any]) -> tuple[Any, An
     step = steps[0]
     files = checkpoint_files(step)
     env: Any = make_env(plan.config, plan.n_envs, plan.config.seed + 7919 * step, plan.interface)
+    check_sizes(plan.config.algo, plan.n_envs, env.num_envs // plan.n_envs, plan.algo_kwargs)
     if plan.normalize is not None:
         normalizer = pickle.loads(read_verified(run, files["vecnormalize"], meta))  # noqa: S301 - verified
         normalizer.set_venv(env)
         env = normalizer
-    model = algo_class(plan.config.algo).load(io.BytesIO(read_verified(run, files["model"], meta)), env=env,
-                                              device="cpu")
+    model = load_model(plan.config.algo, read_verified(run, files["model"], meta), run / files["model"], env=env)
     if plan.config.algo in OFF_POLICY:
         model.load_replay_buffer(io.BytesIO(read_verified(run, files["replay_buffer"], meta)))
     if plan.config.tensorboard:

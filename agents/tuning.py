@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.training import TrainConfig, policy_kind, train
-from evaluation.io import atomic_write_text
+from evaluation.io import atomic_write_text, path_component
 
 #: The objective's price of validation failures [rad/s per unit failure rate].
 FAILURE_PENALTY = 10.0
@@ -89,13 +89,22 @@ def tune(config: TrainConfig, n_trials: int, study_name: str | None = None) -> P
         raise ValueError(f"--tune needs at least 1 trial, got {n_trials}")
     if not config.eval_freq:
         raise ValueError("--tune scores trials on validation: --eval-freq must be > 0")
-    name = study_name or f"tune_{policy_kind(config.algo, config.residual)}_{config.agent}"
+    name = path_component(study_name, "--study") if study_name is not None else \
+        f"tune_{policy_kind(config.algo, config.residual)}_{config.agent}"
     folder = Path(config.out) / name
+    journal = folder / "journal.log"
+    if journal.exists() and not journal.is_file():
+        raise ValueError(f"{journal} is not a file; it must be the study's Optuna journal")
     folder.mkdir(parents=True, exist_ok=True)
-    storage = JournalStorage(JournalFileBackend(str(folder / "journal.log")))
-    study = optuna.create_study(study_name=name, storage=storage, direction="minimize", load_if_exists=True,
-                                sampler=optuna.samplers.TPESampler(seed=config.seed),
-                                pruner=optuna.pruners.MedianPruner(n_startup_trials=3, n_warmup_steps=1))
+    try:
+        storage = JournalStorage(JournalFileBackend(str(journal)))
+        study = optuna.create_study(study_name=name, storage=storage, direction="minimize", load_if_exists=True,
+                                    sampler=optuna.samplers.TPESampler(seed=config.seed),
+                                    pruner=optuna.pruners.MedianPruner(n_startup_trials=3, n_warmup_steps=1))
+        study.trials  # noqa: B018 - replays the whole journal now, not in the middle of a trial
+    except Exception as err:  # noqa: BLE001 - Optuna replays a journal's ops with whatever error they cause
+        raise ValueError(f"{journal} is not a readable Optuna journal ({type(err).__name__}: {str(err)[:160]}); "
+                         f"move it away to start the study afresh") from None
 
     def objective(trial: Any) -> float:
         params = sample_params(trial, config.algo)

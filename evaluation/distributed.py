@@ -11,13 +11,17 @@ task's result arrives, so a retried task neither loses nor duplicates a record.
 ``ADDRESS`` is ``local`` (a Ray started for the run and stopped after it, no dashboard), ``auto`` (the
 cluster this machine is part of) or ``ray://HOST:PORT``; if Ray is already initialized in this process
 (a test, a notebook) that instance is used.  Every node must have this project installed (as for the
-driver) and, with Ray >= 2.59, the cluster's authentication token (``RAY_AUTH_TOKEN_PATH``).
+driver) and, with Ray >= 2.59, the cluster's authentication token (``RAY_AUTH_TOKEN_PATH``).  A
+``HOST:PORT`` or ``ray://HOST:PORT`` address is first tried with a plain TCP connection of at most
+:data:`CONNECT_TIMEOUT_S` seconds, so an address where nothing listens fails at once with one line
+(Ray itself retries such an address for minutes).
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import socket
 from collections.abc import Iterator
 from typing import Any
 
@@ -27,6 +31,27 @@ MAX_RETRIES = 3
 #: Test hook: when this environment variable names a file that does not exist, the first task to see it
 #: creates the file and kills its own worker process (the retry then runs normally).
 KILL_ONCE_ENV = "LF_EVALUATE_KILL_ONCE"
+
+#: Seconds the reachability check of a ``HOST:PORT`` address waits for a TCP connection.
+CONNECT_TIMEOUT_S = 5.0
+
+
+def check_reachable(address: str, flag: str = "--ray", timeout: float = CONNECT_TIMEOUT_S) -> None:
+    """``ValueError`` (one line naming ``flag``) unless ``address``, if ``[ray://]HOST:PORT``, accepts a connection.
+
+    ``local`` and ``auto`` are left to Ray (nothing to connect to yet / found from this machine's session).
+    """
+    if address in ("local", "auto"):
+        return
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"{flag} {address}: expected local, auto, HOST:PORT or ray://HOST:PORT")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout):
+            pass
+    except OSError as err:
+        raise ValueError(f"{flag} {address}: no Ray cluster answers there within {timeout:g} s "
+                         f"({err.strerror or type(err).__name__})") from None
 
 
 def _task(job: Any, allow_unverified: bool) -> list[tuple[dict[str, Any], list[Any]]]:
@@ -54,6 +79,7 @@ def ray_session(address: str, flag: str = "--ray") -> Iterator[Any]:
         raise ValueError(f"{flag} needs Ray: pip install -c constraints.txt -e \".[ray]\"") from None
     started = not ray.is_initialized()
     if started:
+        check_reachable(address, flag)
         try:
             ray.init(address=address, include_dashboard=False, log_to_driver=False)
         except (ConnectionError, RuntimeError, ValueError) as err:
