@@ -20,7 +20,7 @@ from gymnasium import spaces
 from envs.core import ScenarioSampler, check_action
 from envs.interface import Interface
 from envs.kernel import OBS_BOUND
-from envs.leader_follower import RENDER_MODES, core_interface, single_episode_core
+from envs.leader_follower import RENDER_MODES, check_seed, core_interface, single_episode_core
 from envs.scenarios import Scenario
 
 
@@ -56,7 +56,11 @@ class LeaderFollowerEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
-        """Start an episode; ``seed`` reseeds (the first reset without one uses the scenario's seed)."""
+        """Start an episode; ``seed`` reseeds (the first reset without one uses the scenario's seed).
+
+        ``ValueError`` unless ``seed`` is None or a non-negative integer.
+        """
+        seed = check_seed(seed)
         super().reset(seed=seed)
         self.core.reset(seeds=[seed])
         self._done = False

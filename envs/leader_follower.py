@@ -48,6 +48,7 @@ Version history: v0, first release.
 from __future__ import annotations
 
 import functools
+import os
 from typing import Any
 
 import numpy as np
@@ -59,20 +60,50 @@ from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 from envs.core import LeaderFollowerCore, ScenarioSampler, check_action
 from envs.interface import CoreInterface, Interface
 from envs.kernel import OBS_BOUND
+from envs.reference_kinds import as_number, short_repr
 from envs.scenarios import Scenario, load_scenario
 
 OBS_DIM = 8
 
 
-def resolve_scenario(scenario: Scenario | str | ScenarioSampler, followers: int | None) -> Scenario | ScenarioSampler:
-    """A scenario object from a name, a file path or an object; ``followers`` overrides its chain length."""
-    if isinstance(scenario, str):
-        scenario = load_scenario(scenario)
+def resolve_scenario(scenario: Scenario | str | os.PathLike[str] | ScenarioSampler,
+                     followers: int | None) -> Scenario | ScenarioSampler:
+    """A scenario object from a name, a file path or an object; ``followers`` overrides its chain length.
+
+    ``ValueError`` for anything else (``scenario=5``) and for a ``followers`` that is not a whole number.
+    """
+    if isinstance(scenario, str | os.PathLike):
+        scenario = load_scenario(os.fspath(scenario))
+    elif not isinstance(scenario, Scenario) and not callable(scenario):
+        raise ValueError(f"scenario must be a Scenario, a built-in name, a .yaml/.json path or a sampler "
+                         f"(a callable of an RNG), got {short_repr(scenario)}")
     if followers is not None:
         if not isinstance(scenario, Scenario):
             raise ValueError("followers= can only override a fixed scenario, not a sampler")
+        if isinstance(followers, bool) or not isinstance(followers, int | np.integer):
+            raise ValueError(f"followers must be a non-negative integer or None, got {short_repr(followers)}")
         scenario = scenario.replace(followers=int(followers))
     return scenario
+
+
+def check_seed(seed: Any, who: str = "reset") -> int | None:
+    """``seed`` as an int (or None), the RNG seed of ``reset(seed=)``; ``ValueError`` unless a non-negative integer."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"{who}(seed=...) must be a non-negative integer or None, got {short_repr(seed)}")
+    return int(seed)
+
+
+def check_weights(effort_weight: Any, derivative_filter: Any) -> tuple[float, float]:
+    """The reward's effort weight c (>= 0) and the derivative filter's T_f [s] (> 0) as floats, or ``ValueError``."""
+    c = as_number("effort_weight", effort_weight)
+    tf = as_number("derivative_filter", derivative_filter)
+    if c < 0:
+        raise ValueError(f"effort_weight must be >= 0, got {c}")
+    if not tf > 0:
+        raise ValueError(f"derivative_filter must be > 0 s, got {tf}")
+    return c, tf
 
 
 RENDER_MODES = ("human", "rgb_array")
@@ -89,6 +120,7 @@ def single_episode_core(scenario: Scenario | str | ScenarioSampler, followers: i
     """The batch-of-one core of a single env and its render helper (None without a render mode)."""
     if render_mode is not None and render_mode not in RENDER_MODES:
         raise ValueError(f"render_mode {render_mode!r} is not one of {list(RENDER_MODES)}")
+    effort_weight, derivative_filter = check_weights(effort_weight, derivative_filter)
     core = LeaderFollowerCore(resolve_scenario(scenario, followers), 1, effort_weight=effort_weight,
                               derivative_filter=derivative_filter)
     view = None
@@ -150,8 +182,11 @@ class LeaderFollowerParallelEnv(ParallelEnv):
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
-        """Start an episode; ``seed`` reseeds the env's RNG (first reset without one uses the scenario's seed)."""
-        self.core.reset(seeds=[seed])
+        """Start an episode; ``seed`` reseeds the env's RNG (first reset without one uses the scenario's seed).
+
+        ``ValueError`` unless ``seed`` is None or a non-negative integer.
+        """
+        self.core.reset(seeds=[check_seed(seed)])
         self.agents = self.possible_agents[:]
         if self._view is not None:
             self._view.start(self.core)
@@ -224,18 +259,42 @@ class _CheckedAEC(parallel_to_aec_wrapper):
 
     The plain conversion buffers actions until the last agent of a cycle and steps the
     parallel env then, so a bad leader action would surface only at a follower's step.
+    An agent whose episode has ended is stepped with ``None`` (PettingZoo's convention); an
+    action for it raises ``RuntimeError`` instead of the conversion's bare ``AssertionError``.
     """
 
     def step(self, action: Any) -> None:  # noqa: D102
         agent = self.agent_selection
         if not (self.terminations.get(agent) or self.truncations.get(agent)):
             check_action(action, (2,), agent)
+        elif action is not None:
+            raise RuntimeError(f"step() called with an action for {agent}, whose episode has ended; step it with "
+                               f"None (PettingZoo's AEC convention) or call reset()")
         super().step(action)
+
+
+class _OrderEnforcing(OrderEnforcingWrapper):
+    """PettingZoo's order enforcement, raising ``RuntimeError`` (as the parallel env does), not asserting or warning.
+
+    Stepping before :meth:`reset`, or once every agent is done, raises ``RuntimeError``.
+    """
+
+    def step(self, action: Any) -> None:  # noqa: D102
+        if not self._has_reset:
+            raise RuntimeError("step() called before reset(); call reset() first")
+        if not self.agents:
+            raise RuntimeError("step() called on a finished episode; call reset() first")
+        super().step(action)
+
+    def observe(self, agent: str) -> Any:  # noqa: D102
+        if not self._has_reset:
+            raise RuntimeError("observe() called before reset(); call reset() first")
+        return super().observe(agent)
 
 
 def raw_env(**kwargs: Any) -> Any:
     """The AEC view of the parallel environment (actions validated at the acting agent's step)."""
-    return OrderEnforcingWrapper(_CheckedAEC(LeaderFollowerParallelEnv(**kwargs)))
+    return _OrderEnforcing(_CheckedAEC(LeaderFollowerParallelEnv(**kwargs)))
 
 
 env = raw_env

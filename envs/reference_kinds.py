@@ -44,10 +44,23 @@ def as_number(where: str, value: Any) -> float:
     try:
         out = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{where} must be a number, got {value!r}") from None
+        raise ValueError(f"{where} must be a number, got {short_repr(value)}") from None
+    except OverflowError:  # an integer of more than 308 digits
+        raise ValueError(f"{where} must be finite, got {short_repr(value)}") from None
     if not math.isfinite(out):
-        raise ValueError(f"{where} must be finite, got {value!r}")
+        raise ValueError(f"{where} must be finite, got {short_repr(value)}")
     return out
+
+
+def short_repr(value: Any) -> str:
+    """``repr(value)`` cut to 60 characters; a huge integer is named by its number of digits, not printed."""
+    if isinstance(value, int) and value.bit_length() > 200:
+        try:
+            return f"a {len(str(abs(value)))}-digit integer"
+        except ValueError:  # more digits than Python converts to text
+            return f"an integer of about {int(value.bit_length() * math.log10(2)):,} digits"
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 class _Kind:

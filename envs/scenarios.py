@@ -37,14 +37,18 @@ Reference kinds: ``lissajous`` (amplitude, frequency, phase, center), ``circle``
 angular_rate, phase, center), ``line`` (speed, heading, start) and ``constant`` (wheel_speeds
 [ωR, ωL] rad/s, an arc or a line), one dataclass each in :mod:`envs.reference_kinds`.  Unknown keys
 anywhere are refused by name, and every value is checked where it is built (a :class:`Scenario`
-or :class:`Event` made in code is validated as one read from a file).  YAML aliases are refused
-(:mod:`envs.safe_yaml`).
+or :class:`Event` made in code is validated as one read from a file).  YAML aliases, repeated keys,
+nesting deeper than 64 levels and files over 16 MiB are refused (:mod:`envs.safe_yaml`).
+
+Limits (each refused with one line naming the scenario): at most :data:`MAX_STEPS` control steps and
+:data:`MAX_PHYSICS_STEPS` RK4 steps (``duration / physics_dt``) per episode, and at most
+:data:`MAX_FOLLOWERS` followers.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -54,8 +58,8 @@ import numpy as np
 from envs.formation import Formation, FormationTask, formation_from_mapping, task_from_mapping
 from envs.params import PARAM_NAMES, PlantParams
 from envs.reference import min_speed
-from envs.reference_kinds import Lissajous, Reference, as_number, as_pair, reference_from_mapping
-from envs.safe_yaml import load_yaml
+from envs.reference_kinds import Lissajous, Reference, as_number, as_pair, reference_from_mapping, short_repr
+from envs.safe_yaml import load_file
 
 DATA_DIR = Path(__file__).with_name("data")
 
@@ -65,6 +69,14 @@ MIN_REFERENCE_SPEED = 0.02
 #: Most control steps one episode may have (about 28 h at 100 Hz): beyond it the reference check and an
 #: evaluation's logs no longer fit this project's memory budget.
 MAX_STEPS = 10_000_000
+
+#: Most RK4 steps one episode may have (``duration / physics_dt``; the paper's 60 s take 60 000): a tiny
+#: ``physics_dt`` would otherwise make one control step run for hours.
+MAX_PHYSICS_STEPS = 100_000_000
+
+#: Most followers a chain may have: every follower adds a robot to each step, and the formation metrics
+#: compare every pair of robots.
+MAX_FOLLOWERS = 1000
 
 #: What the followers do: track the robot ahead's wheel speeds (the paper's task) or keep formation slots.
 TASKS = ("wheel_speed", "formation")
@@ -92,9 +104,10 @@ def _mapping(where: str, value: Any) -> Mapping[str, Any]:
 
 def _integer(where: str, value: Any) -> int:
     """An integer from ``value`` (an int or a whole float, not a bool or a string)."""
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating) \
-            or not float(value).is_integer():
-        raise ValueError(f"{where} must be an integer, got {value!r}")
+    if isinstance(value, int | np.integer) and not isinstance(value, bool):
+        return int(value)
+    if not isinstance(value, float | np.floating) or not float(value).is_integer():
+        raise ValueError(f"{where} must be an integer, got {short_repr(value)}")
     return int(value)
 
 
@@ -230,22 +243,28 @@ class Scenario:
         for key in ("duration", "control_dt", "physics_dt", "torque_limit", "spacing", "omega_max"):
             if not as_number(f"{where}: {key}", getattr(self, key)) > 0:
                 raise ValueError(f"{where}: {key} must be positive, got {getattr(self, key)}")
+        steps = self.duration / self.control_dt
+        if math.isfinite(steps) and round(steps) > MAX_STEPS:
+            raise ValueError(f"{where}: duration {self.duration:g} s is {round(steps):,} control steps; at most "
+                             f"{MAX_STEPS:,} are supported (checking its reference alone would allocate "
+                             f"{round(steps) * 8 / 1024**3:.1f} GiB)")
+        physics_steps = self.duration / self.physics_dt
+        if not physics_steps <= MAX_PHYSICS_STEPS:
+            raise ValueError(f"{where}: duration {self.duration:g} s at physics_dt {self.physics_dt:g} s is "
+                             f"{physics_steps:.3g} RK4 steps; at most {MAX_PHYSICS_STEPS:,} are supported")
         ratio = self.control_dt / self.physics_dt
-        if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
+        if not math.isfinite(ratio) or abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
             raise ValueError(f"{where}: control_dt {self.control_dt} must be a whole multiple "
                              f"of physics_dt {self.physics_dt}")
-        steps = self.duration / self.control_dt
-        if abs(steps - round(steps)) > 1e-6 * steps or round(steps) < 1:
+        if not math.isfinite(steps) or abs(steps - round(steps)) > 1e-6 * steps or round(steps) < 1:
             raise ValueError(f"{where}: duration {self.duration} must be a whole number of "
                              f"control steps of {self.control_dt}")
-        if self.num_steps > MAX_STEPS:
-            raise ValueError(f"{where}: duration {self.duration:g} s is {self.num_steps:,} control steps; at most "
-                             f"{MAX_STEPS:,} are supported (checking its reference alone would allocate "
-                             f"{self.num_steps * 8 / 1024**3:.1f} GiB)")
         for key in ("followers", "measurement_delay", "seed"):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or (key != "seed" and value < 0):
-                raise ValueError(f"{where}: {key} must be a non-negative integer, got {value!r}")
+                raise ValueError(f"{where}: {key} must be a non-negative integer, got {short_repr(value)}")
+        if self.followers > MAX_FOLLOWERS:
+            raise ValueError(f"{where}: followers {self.followers:,} is more than the {MAX_FOLLOWERS:,} supported")
         if self.measurement_delay >= self.num_steps:
             raise ValueError(f"{where}: measurement_delay {self.measurement_delay} steps is not shorter than the "
                              f"episode ({self.num_steps} control steps)")
@@ -322,8 +341,10 @@ class Scenario:
         if not isinstance(spec, Mapping):
             raise ValueError(f"a scenario must be a mapping, got {type(spec).__name__}")
         _refuse_unknown("scenario", spec, _SCENARIO_KEYS)
+        if "name" not in spec:
+            raise ValueError("scenario: 'name' is required (a non-empty string naming the scenario in results)")
         kw: dict[str, Any] = {k: v for k, v in spec.items() if k not in ("reference", "params", "events", "formation")}
-        name = kw.get("name", "unnamed")
+        name = kw["name"]
         if not isinstance(name, str) or not name:
             raise ValueError(f"scenario name must be a non-empty string, got {name!r}")
         where = f"scenario {name!r}"
@@ -333,6 +354,9 @@ class Scenario:
         for key in ("followers", "measurement_delay", "seed"):
             if key in kw:
                 kw[key] = _integer(f"{where}: {key}", kw[key])
+        if not 0 <= kw.get("followers", 1) <= MAX_FOLLOWERS:  # before any list of agent names is built
+            raise ValueError(f"{where}: followers must be an integer in [0, {MAX_FOLLOWERS:,}], "
+                             f"got {short_repr(kw['followers'])}")
         if "reference" in spec:
             kw["reference"] = reference_from_mapping(spec["reference"], f"{where}: reference")
         params = _mapping(f"{where}: params", spec.get("params"))
@@ -383,17 +407,13 @@ class Scenario:
 
 
 def read_data_file(path: Path) -> Any:
-    """The document in a ``.json``, ``.yaml`` or ``.yml`` file; ``ValueError`` naming the file if it is not valid."""
-    try:
-        text = Path(path).read_text()
-    except (OSError, UnicodeDecodeError) as err:
-        raise ValueError(f"{path}: cannot be read ({err})") from None
-    if Path(path).suffix.lower() == ".json":
-        try:
-            return json.loads(text)
-        except ValueError as err:
-            raise ValueError(f"{path}: not valid JSON: {err}") from None
-    return load_yaml(text, str(path))
+    """The document in a ``.json``, ``.yaml`` or ``.yml`` file; ``ValueError`` naming the file if it is not valid.
+
+    Files larger than :data:`~envs.safe_yaml.MAX_FILE_BYTES` (16 MiB), nested deeper than
+    :data:`~envs.safe_yaml.MAX_DEPTH` or repeating a key are refused before a scenario is built
+    (:mod:`envs.safe_yaml`).
+    """
+    return load_file(path)
 
 
 def load_scenario(source: str | Path) -> Scenario:

@@ -25,16 +25,21 @@ from gymnasium.vector.vector_env import AutoresetMode
 from envs.core import LeaderFollowerCore, ScenarioSampler, check_action
 from envs.interface import Interface
 from envs.kernel import OBS_BOUND
-from envs.leader_follower import core_interface, resolve_scenario
+from envs.leader_follower import check_seed, check_weights, core_interface, resolve_scenario
+from envs.reference_kinds import short_repr
 from envs.scenarios import Scenario
 
 
 def _seeds(seed: int | Sequence[int | None] | None, n: int) -> list[int | None]:
     if seed is None:
         return [None] * n
-    if isinstance(seed, int | np.integer):
-        return [int(seed) + i for i in range(n)]
-    seeds = list(seed)
+    if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+        first = int(seed) if check_seed(seed) is not None else 0
+        return [first + i for i in range(n)]
+    if not isinstance(seed, Sequence) or isinstance(seed, str | bytes):
+        raise ValueError(f"reset(seed=...) must be None, a non-negative integer or a list of {n} (each one or None), "
+                         f"got {short_repr(seed)}")
+    seeds = [check_seed(s) for s in seed]
     if len(seeds) != n:
         raise ValueError(f"got {len(seeds)} seeds for {n} environments")
     return seeds
@@ -61,6 +66,7 @@ class LeaderFollowerVectorEnv(gym.vector.VectorEnv):
             raise ValueError("the batched env does not render; render a single env instead")
         source = scenario if isinstance(scenario, Sequence) and not isinstance(scenario, str) else \
             resolve_scenario(scenario, followers)  # type: ignore[arg-type]
+        effort_weight, derivative_filter = check_weights(effort_weight, derivative_filter)
         self.core = LeaderFollowerCore(source, num_envs, effort_weight=effort_weight,
                                        derivative_filter=derivative_filter)
         self.interface = Interface.from_mapping(interface)

@@ -5,6 +5,9 @@ from __future__ import annotations
 import argparse
 from typing import NoReturn
 
+#: Most noise seeds per scenario an evaluation runs (``--seeds``): every seed is an episode and a cell file.
+MAX_SEEDS = 1000
+
 
 def positive_int(text: str) -> int:
     """An integer >= 1."""
@@ -16,13 +19,29 @@ def nonnegative_int(text: str) -> int:
     return _int_at_least(text, 0)
 
 
-def _int_at_least(text: str, lo: int) -> int:
+def seed_count(text: str) -> int:
+    """``--seeds``: an integer in [1, :data:`MAX_SEEDS`]."""
+    return _int_at_least(text, 1, MAX_SEEDS)
+
+
+def follower_count(text: str) -> int:
+    """``--followers``: an integer in [0, :data:`envs.scenarios.MAX_FOLLOWERS`]."""
+    from envs.scenarios import MAX_FOLLOWERS
+
+    return _int_at_least(text, 0, MAX_FOLLOWERS)
+
+
+def _int_at_least(text: str, lo: int, hi: int | None = None) -> int:
+    if len(text) > 30:  # int() of a 5 000-digit text raises; no count of this project is that long
+        raise argparse.ArgumentTypeError(f"must be an integer of at most 30 characters, got {len(text):,}")
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
     if value < lo:
         raise argparse.ArgumentTypeError(f"must be an integer >= {lo}, got {value}")
+    if hi is not None and value > hi:
+        raise argparse.ArgumentTypeError(f"must be at most {hi:,}, got {value:,}")
     return value
 
 

@@ -41,12 +41,24 @@ class SuiteEntry:
 
 @dataclasses.dataclass(frozen=True)
 class Suite:
-    """A named, versioned list of scenarios."""
+    """A named, versioned list of scenarios.
+
+    Built, it has checked that every episode fits the evaluation's memory budget alone
+    (:data:`evaluation.runner.MEMORY_BUDGET`, sizes in :mod:`evaluation.memory`): a chain too long
+    for its pair distances is refused here, naming the scenario and its size, before anything runs.
+    """
 
     name: str
     version: int
     description: str
     entries: tuple[SuiteEntry, ...]
+
+    def __post_init__(self) -> None:
+        from evaluation import runner
+        from evaluation.memory import check_episode
+
+        for entry in self.entries:
+            check_episode(entry.scenario, runner.MEMORY_BUDGET)
 
     @property
     def scenarios(self) -> list[Scenario]:

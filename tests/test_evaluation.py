@@ -249,14 +249,20 @@ def test_batches_fit_the_memory_budget_and_an_episode_that_cannot_is_refused(mon
     short = paper_scenario().truncate(1.0)
     suite = Suite("t", 0, "test", tuple(SuiteEntry(short.replace(name=f"s{i}")) for i in range(10)))
     cells = runner._cells(suite, 1)
+    from evaluation import memory
+
     one = runner.trajectory_bytes(short)
-    assert one == 101 * 2 * 19 * 4  # (steps + 1) × robots × logged floats × float32
+    assert memory.log_bytes(short) == 101 * 2 * 19 * 4  # (steps + 1) × robots × logged floats × float32
+    assert one == memory.episode_bytes(short) > memory.log_bytes(short)  # + the core's arrays and scoring's scratch
     monkeypatch.setattr(runner, "MEMORY_BUDGET", 3 * one)
     assert [len(b) for b in runner._batches(cells, chunk=256)] == [3, 3, 3, 1]
     assert [len(b) for b in runner._batches(cells, chunk=2)] == [2, 2, 2, 2, 2]
-    big = paper_scenario().truncate(1e5, followers=9)  # 10 million steps of 10 robots: 7.1 GiB of logs
+    monkeypatch.setattr(runner, "MEMORY_BUDGET", one - 1)
+    with pytest.raises(ValueError, match=r"one episode logs 0\.0 GiB \(100 steps\)"):
+        runner._batches(cells, chunk=256)
+    big = paper_scenario().truncate(1e5, followers=9)  # 10 million steps of 10 robots: 7.1 GiB of logs alone
     monkeypatch.setattr(runner, "MEMORY_BUDGET", 2 * 1024**3)
-    with pytest.raises(ValueError, match=r"one episode logs 7\.1 GiB \(10,000,000 steps\)"):
+    with pytest.raises(ValueError, match=r"one episode takes 22\.0 GiB \(10,000,000 steps × 10 robots"):
         runner._batches(runner._cells(Suite("big", 0, "big", (SuiteEntry(big),)), 1), chunk=256)
 
 
