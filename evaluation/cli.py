@@ -25,7 +25,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from evaluation.cli_args import OneLineParser, nonnegative_int, positive_int, shard
+from evaluation.cli_args import OneLineParser, follower_count, positive_int, seed_count, shard
 from evaluation.suites import available_suites
 
 PROG = "lf-evaluate"
@@ -43,9 +43,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="built-in scenario name or a .yaml/.json file (repeatable)")
     p.add_argument("--suite", action="append", default=[], choices=available_suites(),
                    help="a named suite (repeatable)")
-    p.add_argument("--seeds", type=positive_int, default=1,
+    p.add_argument("--seeds", type=seed_count, default=1,
                    help="noise seeds per scenario with sensor noise (default 1; noise-free scenarios run once)")
-    p.add_argument("--followers", type=nonnegative_int, default=None,
+    p.add_argument("--followers", type=follower_count, default=None,
                    help="override the chain length of every scenario")
     p.add_argument("--out", type=Path, default=None, help="folder for results.json, leaderboard.md/.csv and figures")
     group = p.add_mutually_exclusive_group()

@@ -99,11 +99,10 @@ def fingerprint(policy: Any) -> str:
 
 
 def trajectory_bytes(scenario: Any) -> int:
-    """Bytes :func:`evaluation.rollout.rollout` logs for one episode of ``scenario``."""
-    from evaluation.rollout import FORMATION_FLOATS_PER_ROBOT, LOGGED_FLOATS_PER_ROBOT
+    """Bytes one episode of ``scenario`` may hold: log, core arrays, scoring's scratch (:mod:`evaluation.memory`)."""
+    from evaluation.memory import episode_bytes
 
-    floats = LOGGED_FLOATS_PER_ROBOT + (FORMATION_FLOATS_PER_ROBOT if scenario.task == "formation" else 0)
-    return (scenario.num_steps + 1) * (scenario.followers + 1) * floats * 4
+    return episode_bytes(scenario)
 
 
 def load_records(path: Path) -> list[dict[str, Any]]:
