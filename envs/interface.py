@@ -39,6 +39,7 @@ Reward (``reward``), with e the *true* tracking error and a the applied normaliz
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -47,6 +48,7 @@ import numpy as np
 from envs.dynamics import input_matrix
 from envs.fields import CONFIG, FORMATION_OBS, FORMATION_TRUTH, OBS, TRUTH
 from envs.params import PlantParams
+from envs.reference_kinds import short_repr
 
 #: σ of the log reward of the formation task [m]: the slot error where it is steepest.
 FORMATION_SIGMA = 0.02
@@ -91,8 +93,13 @@ class Interface:
             raise ValueError(f"interface history must be an integer in [0, 100], got {self.history!r}")
         for key in ("sigma", "integral_time", "integral_limit", "accel_scale", "increment"):
             value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int | float) or not (np.isfinite(value) and value > 0):
-                raise ValueError(f"interface {key} must be a positive number, got {value!r}")
+            try:  # math.isfinite of an integer past 1e308 overflows
+                ok = not isinstance(value, bool) and isinstance(value, int | float) and math.isfinite(value) \
+                    and value > 0
+            except OverflowError:
+                ok = False
+            if not ok:
+                raise ValueError(f"interface {key} must be a positive number, got {short_repr(value)}")
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any] | Interface | None) -> Interface:

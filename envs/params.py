@@ -59,7 +59,11 @@ class PlantParams:
 
     def __post_init__(self) -> None:
         for name in PARAM_NAMES:
-            value = np.asarray(getattr(self, name), dtype=float)
+            try:
+                value = np.asarray(getattr(self, name), dtype=float)
+            except (TypeError, ValueError, OverflowError):
+                raise ValueError(f"PlantParams.{name} must be a finite number or array, got "
+                                 f"{type(getattr(self, name)).__name__}") from None
             if not np.all(np.isfinite(value)):
                 raise ValueError(f"PlantParams.{name} must be finite, got {getattr(self, name)!r}")
             if not np.all(value > 0):
@@ -91,6 +95,9 @@ class PlantParams:
                 out[k] = float(v)
             except (TypeError, ValueError):
                 raise ValueError(f"plant parameter {k} must be a number, got {v!r}") from None
+            except OverflowError:  # an integer of more than 308 digits
+                raise ValueError(f"plant parameter {k} must be finite, got an integer of {len(str(v)):,} digits") \
+                    from None
         return dataclasses.replace(base, **out)
 
     def as_array(self) -> np.ndarray:

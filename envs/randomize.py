@@ -94,7 +94,12 @@ def _acceptable(ref: Reference, base: Scenario, max_speed: float) -> bool:
 
 
 def sample_scenario(seed: int, spec: RandomScenarioSpec | None = None) -> Scenario:
-    """The randomized scenario of ``seed`` (deterministic); named ``random-<seed>``."""
+    """The randomized scenario of ``seed`` (deterministic); named ``random-<seed>``.
+
+    ``ValueError`` unless ``seed`` is a non-negative integer.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"sample_scenario: seed must be a non-negative integer, got {seed!r:.60}")
     spec = spec if spec is not None else RandomScenarioSpec()
     rng = np.random.default_rng(seed)
     base = spec.base

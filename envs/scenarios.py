@@ -261,7 +261,7 @@ class Scenario:
                              f"control steps of {self.control_dt}")
         for key in ("followers", "measurement_delay", "seed"):
             value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int | np.integer) or (key != "seed" and value < 0):
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
                 raise ValueError(f"{where}: {key} must be a non-negative integer, got {short_repr(value)}")
         if self.followers > MAX_FOLLOWERS:
             raise ValueError(f"{where}: followers {self.followers:,} is more than the {MAX_FOLLOWERS:,} supported")

@@ -58,6 +58,8 @@ SCENARIO_FILES = [
     ("followers.json", '{"name": "x", "followers": 1e12}', r"followers must be an integer in \[0, 1,000\]"),
     ("followers.yaml", "name: x\nfollowers: " + "9" * 400 + "\n", r"followers must be an integer in \[0, 1,000\]"),
     ("physics_dt.yaml", "name: x\nphysics_dt: 1.0e-12\n", r"physics_dt 1e-12 s is 6e\+13 RK4 steps"),
+    ("mass.yaml", "name: x\nparams: {M: " + "9" * 400 + "}\n", r"parameter M must be finite, got an integer of 400"),
+    ("seed.yaml", "name: x\nduration: 0.1\nseed: -1\n", r"seed must be a non-negative integer, got -1"),
     ("tiny_dt.yaml", "name: x\ncontrol_dt: 1.0e-320\nphysics_dt: 1.0e-320\n", r"RK4 steps; at most"),
 ]
 
@@ -213,6 +215,10 @@ ENV_CASES = [
      ValueError, "effort_weight must be a number, got 'a'"),
     ("vector derivative_filter='a'", lambda: LeaderFollowerVectorEnv(2, scenario=_short(), derivative_filter="a"),
      ValueError, "derivative_filter must be a number"),
+    ("interface sigma=10**400", lambda: leader_follower.parallel_env(scenario=_short(), interface={"sigma": 10**400}),
+     ValueError, "interface sigma must be a positive number, got a 401-digit integer"),
+    ("sample_scenario('a')", lambda: __import__("envs.randomize").randomize.sample_scenario("a"), ValueError,
+     "seed must be a non-negative integer, got 'a'"),
     ("parallel_env followers=10**6", lambda: leader_follower.parallel_env(scenario=_short(), followers=10**6),
      ValueError, "more than the 1,000 supported"),
 ]
