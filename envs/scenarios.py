@@ -41,8 +41,8 @@ or :class:`Event` made in code is validated as one read from a file).  YAML alia
 nesting deeper than 64 levels and files over 16 MiB are refused (:mod:`envs.safe_yaml`).
 
 Limits (each refused with one line naming the scenario): at most :data:`MAX_STEPS` control steps and
-:data:`MAX_PHYSICS_STEPS` RK4 steps (``duration / physics_dt``) per episode, and at most
-:data:`MAX_FOLLOWERS` followers.
+:data:`MAX_PHYSICS_STEPS` RK4 steps (``duration / physics_dt``) per episode, at most
+:data:`MAX_FOLLOWERS` followers and a delay of at most :data:`MAX_DELAY` control steps.
 """
 
 from __future__ import annotations
@@ -73,6 +73,10 @@ MAX_STEPS = 10_000_000
 #: Most RK4 steps one episode may have (``duration / physics_dt``; the paper's 60 s take 60 000): a tiny
 #: ``physics_dt`` would otherwise make one control step run for hours.
 MAX_PHYSICS_STEPS = 100_000_000
+
+#: Longest measurement delay [control steps] (100 s at 100 Hz): the core buffers every robot's last
+#: ``measurement_delay + 1`` measurements and poses.
+MAX_DELAY = 10_000
 
 #: Most followers a chain may have: every follower adds a robot to each step, and the formation metrics
 #: compare every pair of robots.
@@ -268,6 +272,9 @@ class Scenario:
         if self.measurement_delay >= self.num_steps:
             raise ValueError(f"{where}: measurement_delay {self.measurement_delay} steps is not shorter than the "
                              f"episode ({self.num_steps} control steps)")
+        if self.measurement_delay > MAX_DELAY:
+            raise ValueError(f"{where}: measurement_delay {self.measurement_delay:,} steps is more than the "
+                             f"{MAX_DELAY:,} supported (the core keeps every robot's measurements that long)")
         if not as_number(f"{where}: sensor_noise", self.sensor_noise) >= 0:
             raise ValueError(f"{where}: sensor_noise must be >= 0, got {self.sensor_noise}")
         if not isinstance(self.params, PlantParams):

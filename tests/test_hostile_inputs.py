@@ -60,6 +60,7 @@ SCENARIO_FILES = [
     ("physics_dt.yaml", "name: x\nphysics_dt: 1.0e-12\n", r"physics_dt 1e-12 s is 6e\+13 RK4 steps"),
     ("mass.yaml", "name: x\nparams: {M: " + "9" * 400 + "}\n", r"parameter M must be finite, got an integer of 400"),
     ("seed.yaml", "name: x\nduration: 0.1\nseed: -1\n", r"seed must be a non-negative integer, got -1"),
+    ("delay.yaml", "name: x\nduration: 1000.0\nmeasurement_delay: 10001\n", r"measurement_delay 10,001 steps is more"),
     ("tiny_dt.yaml", "name: x\ncontrol_dt: 1.0e-320\nphysics_dt: 1.0e-320\n", r"RK4 steps; at most"),
 ]
 
