@@ -228,8 +228,12 @@ class _Space:
 
 
 def run_sweep(file: Path, out: Path = Path("runs"), address: str | None = None, resume: Path | None = None) -> Path:
-    """Run (or, with ``resume``, restore and finish) the sweep of ``file``; returns its folder."""
-    from evaluation.distributed import ray_session
+    """Run (or, with ``resume``, restore and finish) the sweep of ``file``; returns its folder.
+
+    Tune's state is hashed as it is written and, on resume, verified before Ray starts
+    (:mod:`agents.tune_state`): a file with no hash or another hash refuses the resume.
+    """
+    from agents import tune_state
 
     sweep = Sweep.load(file)
     root = Path(resume) if resume is not None else Path(out) / sweep.name
@@ -237,15 +241,33 @@ def run_sweep(file: Path, out: Path = Path("runs"), address: str | None = None, 
         raise ValueError(f"--resume {root}: no such sweep folder")
     if resume is None and root.exists() and any(root.iterdir()):
         raise ValueError(f"{root} exists; pass --resume {root} to continue that sweep, or another name")
+    if resume is None and Path(out).exists() and not Path(out).is_dir():
+        raise ValueError(f"--out {out} is a file; it must be the folder the sweep folder goes in")
     root = root.resolve()
+    if resume is not None:
+        tune_state.verify(root)  # nothing of Tune's is unpickled unverified
+    tune_state.activate(root)
+    try:
+        _run(sweep, file, root, address, resume is not None)
+    finally:
+        tune_state.activate(None)
+    return root
+
+
+def _run(sweep: Sweep, file: Path, root: Path, address: str | None, resume: bool) -> None:
+    from agents import tune_state
+    from evaluation.distributed import ray_session
+
     with ray_session(address or "local", "--sweep"):
         from ray import tune
+
+        from agents.tune_callback import HashTuneState
 
         for algo, combination in [(a, c) for a in sweep.algorithms for c in sweep.combinations()]:
             name = f"{algo}-{_grid_tag(combination)}" if combination else algo
             experiment = root / "tune" / name
             space = _space(sweep, algo, root, file, combination)
-            if resume is not None and tune.Tuner.can_restore(str(experiment)):
+            if resume and tune.Tuner.can_restore(str(experiment)):
                 tuner = tune.Tuner.restore(str(experiment), _trainable, resume_errored=True, param_space=space)
             else:
                 tuner = tune.Tuner(
@@ -255,6 +277,8 @@ def run_sweep(file: Path, out: Path = Path("runs"), address: str | None = None, 
                                                 metric="score", mode="min"),
                     run_config=tune.RunConfig(name=name, storage_path=str(root / "tune"), verbose=0,
                                               failure_config=tune.FailureConfig(max_failures=0),
-                                              checkpoint_config=tune.CheckpointConfig(num_to_keep=2)))
+                                              checkpoint_config=tune.CheckpointConfig(num_to_keep=2),
+                                              callbacks=[HashTuneState()]))
+            tune_state.record(root)  # tuner.pkl, written as the Tuner is made
             tuner.fit()
-    return root
+            tune_state.record(root)

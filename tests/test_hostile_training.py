@@ -369,3 +369,98 @@ def test_sweep_names_never_leave_out(tmp_path: Path, text: str, pattern: str) ->
     with pytest.raises(ValueError, match=pattern):
         run_sweep(file, tmp_path / "deep" / "er" / "runs")
     assert sorted(p.name for p in tmp_path.rglob("*")) == ["deep", "er", "s.yml"]
+
+
+# -- 5: Ray Tune's pickles are verified before a sweep resumes ---------------------------------------------------
+
+class _Payload:
+    """A pickle that, when loaded, creates a marker file (what a planted pickle could do with any code)."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (Path.touch, (Path(self.marker),))
+
+
+def _fake_sweep(tmp_path: Path) -> tuple[Path, Path]:
+    """A sweep file and a sweep folder holding (stand-in) Tune state, hashed as the driver records it."""
+    import pickle
+
+    from agents import tune_state
+
+    file = tmp_path / "small.yml"
+    file.write_text("name: small\nalgorithms: [ppo]\ntimesteps: 64\nchunk: 64\n")
+    root = tmp_path / "runs" / "small"
+    experiment = root / "tune" / "ppo"
+    (experiment / "trial_1" / "checkpoint_000000" / "run").mkdir(parents=True)
+    (experiment / "tuner.pkl").write_bytes(pickle.dumps({"tuner": 1}))
+    (experiment / "experiment_state-2026.json").write_text("{}")
+    (experiment / "trial_1" / "checkpoint_000000" / "run" / "meta.json").write_text("{}")
+    (experiment / "trial_1" / "result.json").write_text("{}")
+    tune_state.record(root)
+    (experiment / "trial_1" / "result.json").write_text('{"appended": 1}')  # a log Tune never unpickles
+    return file, root
+
+
+@pytest.mark.parametrize("tamper", ["tuner.pkl replaced", "searcher state planted", "checkpoint meta edited",
+                                    "manifest removed"])
+def test_a_sweep_whose_tune_state_changed_is_not_resumed(tmp_path: Path, tamper: str,
+                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    import pickle
+
+    from agents.sweep import run_sweep
+    from agents.train_cli import main
+    from agents.tune_state import verify
+
+    file, root = _fake_sweep(tmp_path)
+    verify(root)  # as recorded: accepted
+    marker = tmp_path / "pwned"
+    experiment = root / "tune" / "ppo"
+    pattern = {"tuner.pkl replaced": r"tuner\.pkl: sha256 does not match",
+               "searcher state planted": r"searcher-state-x\.pkl: no sha256 is recorded",
+               "checkpoint meta edited": r"run/meta\.json: sha256 does not match",
+               "manifest removed": r"holds Ray Tune state but .*tune_sha256\.json is missing"}[tamper]
+    if tamper == "tuner.pkl replaced":
+        (experiment / "tuner.pkl").write_bytes(pickle.dumps(_Payload(marker)))
+    elif tamper == "searcher state planted":
+        (experiment / "searcher-state-x.pkl").write_bytes(pickle.dumps(_Payload(marker)))
+    elif tamper == "checkpoint meta edited":
+        (experiment / "trial_1" / "checkpoint_000000" / "run" / "meta.json").write_text('{"sha256": {}}')
+    else:
+        (root / "tune_sha256.json").unlink()
+    with pytest.raises(ValueError, match=pattern):
+        run_sweep(file, resume=root)
+    code, err = _cli(main, ["--sweep", str(file), "--resume", str(root)], capsys)
+    _assert_one_line(code, err, pattern)
+    assert not marker.exists()
+
+
+@pytest.mark.slow
+def test_a_real_sweep_resumes_verified_and_refuses_a_planted_tuner_pkl(tmp_path: Path) -> None:
+    """End to end on Ray Tune: the recorded state lets a finished sweep resume; a payload in tuner.pkl does not run."""
+    import pickle
+
+    ray = pytest.importorskip("ray")
+    pytest.importorskip("ray.tune")
+    from agents.sweep import run_sweep
+    from agents.tune_state import MANIFEST, verify
+
+    file = tmp_path / "small.yml"
+    file.write_text("name: small\nalgorithms: [ppo]\nseeds: [0]\ntimesteps: 64\nchunk: 64\n"
+                    "config: {n_envs: 1, eval_episodes: 1, hyperparams: {n_steps: 64, batch_size: 64, n_epochs: 1}}\n")
+    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
+    try:
+        root = run_sweep(file, tmp_path / "runs")
+        recorded = json.loads((root / MANIFEST).read_text())["sha256"]
+        assert "tune/ppo/tuner.pkl" in recorded and any("experiment_state" in k for k in recorded)
+        assert any("/checkpoint_" in k for k in recorded)
+        verify(root)
+        assert run_sweep(file, resume=root) == root  # a finished sweep, verified, restores and has nothing to do
+        marker = tmp_path / "pwned"
+        (root / "tune" / "ppo" / "tuner.pkl").write_bytes(pickle.dumps(_Payload(marker)))
+        with pytest.raises(ValueError, match=r"tuner\.pkl: sha256 does not match"):
+            run_sweep(file, resume=root)
+        assert not marker.exists()
+    finally:
+        ray.shutdown()
