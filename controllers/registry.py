@@ -14,19 +14,25 @@ Where names come from (all of them present whatever was imported first):
   NAME, itself any of the above; one member per member of NAME).
 
 A factory is called as ``factory(context, **options)``; a class is a factory.  What it returns
-must satisfy :class:`controllers.base.Controller`.
+must satisfy :class:`controllers.base.Controller`.  A plug-in (an entry point or a ``module:Name``
+spec) is built and called through :mod:`controllers.plugins`: timed, never from the standard library;
+an entry point whose name is not a plain name (:data:`PLUGIN_NAME`) is refused when the registry loads.
+Where a name becomes a path (the figure folders), :func:`folder_name` makes it one safe component.
 """
 
 from __future__ import annotations
 
 import functools
+import hashlib
 import importlib
 import re
+import sys
 from collections.abc import Callable, Sequence
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from controllers import plugins
 from controllers.adrc import ADRC
 from controllers.base import ControlContext, Controller, ControllerBase
 from controllers.dob import DOB
@@ -57,7 +63,12 @@ _PROVIDERS = ("agents.catalog",)
 
 _FACTORIES: dict[str, Callable[..., Controller]] = {}
 _INFO: dict[str, dict[str, Any]] = {}
+_REFUSED: dict[str, str] = {}
+"""Entry points refused when the registry loaded: name -> why (what :func:`resolve` answers for them)."""
 _loaded = False
+
+#: What an entry point may be called: it becomes a ``--policy`` name, a table row and a folder name.
+PLUGIN_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,99}")
 
 _MODULE_SPEC = re.compile(r"[A-Za-z_][\w]*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z_]\w*)*")
 
@@ -83,14 +94,23 @@ def _load_providers() -> None:
     for module in _PROVIDERS:
         importlib.import_module(module).register_all()
     for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
-        if ep.name not in _CLASSES and ep.name not in _FACTORIES and ep.name not in ALIASES:
-            register(ep.name, _lazy(ep.name, ep.value, ep.load), kind=f"plugin ({ep.value.split(':')[0]})")
+        if ep.name in _CLASSES or ep.name in _FACTORIES or ep.name in ALIASES:
+            continue
+        if not PLUGIN_NAME.fullmatch(ep.name) or ".." in ep.name:
+            _REFUSED[ep.name] = (f"entry point {ep.name!r} = {ep.value!r} ({ENTRY_POINT_GROUP}) refused: a policy "
+                                 f"name is letters, digits and _.+- (at most 100, no '..')")
+            print(f"leader_follower: {_REFUSED[ep.name]}", file=sys.stderr)
+            continue
+        register(ep.name, _lazy(ep.name, ep.value, ep.load), kind=f"plugin ({ep.value.split(':')[0]})",
+                 plugin=True)
 
 
 def _lazy(name: str, where: str, load: Callable[[], Any]) -> Callable[..., Controller]:
     def factory(context: ControlContext | None = None, **options: Any) -> Controller:
+        plugins.refuse_standard_library(name, module=where.partition(":")[0].strip())
         try:
-            obj = load()
+            with plugins.deadline(f"policy {name!r}: loading {where}"):
+                obj = load()
         except Exception as err:  # noqa: BLE001 - a broken plug-in is a one-line error when it is used
             raise ValueError(f"policy {name!r}: cannot load {where} ({type(err).__name__}: {err})") from None
         return construct(name, obj, context, **options)
@@ -98,35 +118,46 @@ def _lazy(name: str, where: str, load: Callable[[], Any]) -> Callable[..., Contr
 
 
 def construct(name: str, obj: Any, context: ControlContext | None, **options: Any) -> Controller:
-    """Build a policy from a class or factory ``obj``; ``ValueError`` if it is not a :class:`Controller`."""
+    """Build plug-in ``name`` from a class or factory ``obj``, behind :class:`controllers.plugins.Guarded`.
+
+    ``ValueError`` naming it if ``obj`` is not callable or comes from the standard library, if building
+    it raises (or takes longer than :data:`controllers.plugins.TIMEOUT_S`), or if what it builds is not a
+    :class:`Controller`.
+    """
     if not callable(obj):
         raise ValueError(f"policy {name!r}: {obj!r} is neither a class nor a factory")
-    try:
-        policy = obj(context if context is not None else ControlContext(), **options)
-    except TypeError as err:
-        raise ValueError(f"policy {name!r}: cannot build it as factory(context, **options): {err}") from None
+    plugins.refuse_standard_library(name, obj)
+    policy = plugins.build(name, obj, context if context is not None else ControlContext(), **options)
     missing = [m for m in ("name", "uses_ground_truth", "estimate", "reset", "act") if not hasattr(policy, m)]
     if missing:
         raise ValueError(f"policy {name!r}: {type(policy).__name__} lacks {missing} of the Controller Protocol "
                          f"(controllers/base.py)")
-    return policy  # type: ignore[no-any-return]
+    return plugins.Guarded(name, policy)  # type: ignore[return-value]
 
 
 def register(name: str, factory: Callable[..., Controller], kind: str = "RL", training: str = "",
-             members: Sequence[str] = (), member_of: str | None = None, task: str = "wheel_speed") -> None:
+             members: Sequence[str] = (), member_of: str | None = None, task: str = "wheel_speed",
+             plugin: bool = False) -> None:
     """Add a policy factory ``factory(context, **options)``, with its kind and training budget.
 
     A learned policy trained with several seeds is one row of the tables: it is registered with
     ``members`` (the names of its per-seed models, each registered with ``member_of`` this name),
     and evaluation runs every member on every episode (:func:`members`).  ``task`` is what it
     was made for: ``wheel_speed`` (a wheel controller, which ``formation:NAME`` can put under the
-    formation law) or ``formation`` (it observes the formation itself).
+    formation law) or ``formation`` (it observes the formation itself).  ``plugin``: it runs the user's
+    code (:func:`is_plugin`).
     """
     if name in _CLASSES or name in _FACTORIES or name in ALIASES:
         raise ValueError(f"policy {name!r} is already registered")
     _FACTORIES[name] = factory
     _INFO[name] = {"kind": kind, "training": training, "members": list(members), "member_of": member_of,
-                   "task": task}
+                   "task": task, "plugin": plugin}
+
+
+def is_plugin(name: str) -> bool:
+    """True if policy ``name`` runs code this project did not write (a plug-in, or the formation law over one)."""
+    _load_providers()
+    return bool(_INFO.get(canonical(name), {}).get("plugin"))
 
 
 def task(name: str) -> str:
@@ -158,8 +189,30 @@ def unregister(name: str) -> None:
 
 
 def canonical(name: str) -> str:
-    """The registered name behind an alias (the name itself otherwise)."""
+    """The registered name behind an alias (the name itself otherwise), also inside ``formation:ALIAS``."""
+    prefix, sep, rest = name.partition(":")
+    if sep and prefix in (FORMATION_PREFIX, VELOCITY_PREFIX) and rest in ALIASES:
+        return f"{prefix}:{ALIASES[rest]}"
     return ALIASES.get(name, name)
+
+
+#: A policy name that is its own folder (``:`` written ``_``): lower case, so no two share one on a case-blind disk.
+_PLAIN_FOLDER = re.compile(r"[a-z0-9][a-z0-9.+@:-]{0,99}")
+
+
+def folder_name(name: str) -> str:
+    """One safe path component for policy ``name`` (its figure folder), a different one for every name.
+
+    A plain name (lower-case letters, digits, ``.+@-`` and ``:``, at most 100 characters, not ending in
+    ``.``) is its own folder with ``:`` written ``_`` (``formation:neurorobust`` -> ``formation_neurorobust``).
+    Any other name (a path of ``ALGO:PATH``, an entry point with ``_`` or capitals) is ``_``, then up to
+    60 of its characters with every run outside ``A-Za-z0-9+@-`` written ``_``, then ``-`` and 12 hex
+    digits of its sha256: it starts with ``_``, which no plain name's folder does, and is never ``..``.
+    """
+    if _PLAIN_FOLDER.fullmatch(name) and not name.endswith("."):
+        return name.replace(":", "_")
+    readable = re.sub(r"[^A-Za-z0-9+@-]+", "_", name)[:60]
+    return f"_{readable}-{hashlib.sha256(name.encode()).hexdigest()[:12]}"
 
 
 def kind(name: str) -> str:
@@ -195,11 +248,15 @@ def resolve(spec: str) -> str:
     _load_providers()
     if spec in _CLASSES or spec in _FACTORIES or spec in ALIASES:
         return spec
+    if spec in _REFUSED:
+        raise ValueError(f"policy {spec!r}: {_REFUSED[spec]}")
     from agents.algorithms import ALGORITHMS
 
     prefix, sep, rest = spec.partition(":")
     if sep and prefix in (FORMATION_PREFIX, VELOCITY_PREFIX):
-        _register_formation(spec, rest, law=prefix == FORMATION_PREFIX)
+        spec = canonical(spec)  # formation:ALIAS is the law over the alias's target: one row
+        if spec not in _FACTORIES:
+            _register_formation(spec, spec.partition(":")[2], law=prefix == FORMATION_PREFIX)
         return spec
     if sep and prefix in ALGORITHMS:
         from agents.catalog import register_path
@@ -242,17 +299,21 @@ def _register_formation(spec: str, wheel: str, law: bool = True) -> None:
     prefix = FORMATION_PREFIX if law else VELOCITY_PREFIX
     parts = members(wheel)
     names = [f"{prefix}:{m}" for m in parts] if parts != [wheel] else []
+    plugin = is_plugin(wheel)
     for name, part in zip(names, parts, strict=False):
         if name not in _FACTORIES:
             register(name, factory(name, part), kind=label, training=training_budget(wheel), member_of=spec,
-                     task="formation")
-    register(spec, factory(spec, wheel), kind=label, training=training_budget(wheel), members=names, task="formation")
+                     task="formation", plugin=plugin)
+    register(spec, factory(spec, wheel), kind=label, training=training_budget(wheel), members=names, task="formation",
+             plugin=plugin)
 
 
 def _register_module_spec(spec: str) -> None:
     module_name, _, attr = spec.partition(":")
+    plugins.refuse_standard_library(spec, module=module_name)  # before importing: `antigravity` opens a browser
     try:
-        obj: Any = importlib.import_module(module_name)
+        with plugins.deadline(f"policy {spec!r}: importing {module_name}"):
+            obj: Any = importlib.import_module(module_name)
     except Exception as err:  # noqa: BLE001 - the user's module failing to import is their one-line error
         raise ValueError(f"policy {spec!r}: cannot import {module_name} ({type(err).__name__}: {err})") from None
     for part in attr.split("."):
@@ -260,7 +321,7 @@ def _register_module_spec(spec: str) -> None:
             raise ValueError(f"policy {spec!r}: {module_name} has no attribute {attr!r}")
         obj = getattr(obj, part)
     construct(spec, obj, None)  # fail now, not in the middle of a run
-    register(spec, functools.partial(construct, spec, obj), kind="user", training="")
+    register(spec, functools.partial(construct, spec, obj), kind="user", training="", plugin=True)
 
 
 def make(name: str, context: ControlContext | None = None, **options: Any) -> Controller:

@@ -25,7 +25,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from evaluation.cli_args import OneLineParser, follower_count, positive_int, seed_count, shard
+from evaluation.cli_args import OneLineParser, fraction, policy_pair, follower_count, positive_int, seed_count, shard
 from evaluation.suites import available_suites
 
 PROG = "lf-evaluate"
@@ -57,6 +57,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         "on each suite's first scenario (comma list, 'all', 'none'; default 'first': "
                         "formation:neurorobust or neurorobust if evaluated, else the first policy)")
     p.add_argument("--chunk", type=positive_int, default=256, help="most episodes per batch")
+    p.add_argument("--success-tolerance", type=fraction, default=None, metavar="FRACTION",
+                   help="an episode succeeds when it does not diverge and its score is at most FRACTION of the "
+                        "reference's RMS wheel speed (formation: of the robot's width, and no collision); default: "
+                        "each suite's (0.02; formation 0.25), see evaluation/success.py")
+    p.add_argument("--compare", action="append", default=[], type=policy_pair, metavar="X,Y",
+                   help="also compare X and Y paired, episode by episode, on every suite (the top five always "
+                        "are): P(X better than Y) and the IQM difference with CIs (repeatable)")
     p.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
                    help="run the cells as Ray tasks: a local Ray for the run (default 'local'), 'auto' (this "
                         "machine's cluster) or ray://HOST:PORT; needs the ray extra")
@@ -67,6 +74,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--allow-unverified-models", action="store_true",
                    help="load RL models whose sha256 is not recorded or does not match (they are pickles: only for "
                         "files you trust)")
+    p.add_argument("--plugin-timeout", type=float, default=60.0, metavar="SECONDS",
+                   help="most seconds one call into a plug-in (module:Class, an entry point) may take: building it, "
+                        "reset, act; past it the call fails (its episodes are scored failed). 0: no limit (a "
+                        "debugger in your act). Built-in controllers are not timed (default 60)")
     return p.parse_args(argv)
 
 
@@ -82,6 +93,7 @@ def resolve_policies(spec: str) -> list[str]:
     out: list[str] = []
     for n in names:
         for name in registry.formation_policies() if n == f"{registry.FORMATION_PREFIX}:all" else [registry.resolve(n)]:
+            name = registry.canonical(name)  # an alias is its target's row, never a second one
             if name not in out:
                 out.append(name)
     return out
@@ -143,14 +155,18 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     from agents import settings
+    from controllers import plugins
     from evaluation.leaderboard import rich_table
     from evaluation.report import agent_table
+    from evaluation.rollout import check_policies
     from evaluation.runner import RunConfig, Runner
 
     settings.ALLOW_UNVERIFIED = args.allow_unverified_models
+    plugins.set_timeout(args.plugin_timeout)
     console = Console(width=None if sys.stdout.isatty() else 200)
     policies = resolve_policies(args.policy)
     suites = build_suites(args)
+    check_policies(policies, [e.scenario for s in suites for e in s.entries])  # plug-ins act once, tasks match
     config = RunConfig(policies, suites, args.seeds, args.out, args.resume, args.chunk,
                        figure_policies(args.figures, policies), overwrite=args.overwrite, shard=args.shard,
                        ray=args.ray)

@@ -18,8 +18,13 @@ scenarios of different durations, each logged up to its own end.  Logged arrays 
 ``formation`` (formation task only, else None) ``(T + 1, B, N, 4)``: the true separation error l − l_d [m],
              bearing error ψ − ψ_d wrapped [rad] and slot error q_i − s_i (x, y) [m] (zeros for the leader)
 
-``failed`` (B,) marks episodes that diverged (or whose policy raised), with ``reason`` (B,)
-and ``valid_steps`` (B,): entries past an episode's end or failure are NaN.
+``failed`` (B,) marks episodes that diverged (or whose policy raised, returned anything but finite
+actions ``(B, n, 2)`` or an ``estimate`` other than None or ``(B, n, 2)``), with ``reason`` (B,) and
+``valid_steps`` (B,): entries past an episode's end or failure are NaN.
+
+:func:`check_policies` is what the evaluation runs before anything is simulated: a policy made for
+the formation task on a wheel-speed scenario is refused, and every plug-in is built and asked for one
+action on a real observation batch, so that one that cannot act is a one-line error naming it.
 """
 
 from __future__ import annotations
@@ -119,50 +124,92 @@ class _Log:
                           self.formation)
 
 
-def _act(policy: Controller, core: LeaderFollowerCore, log: _Log, k: int, live: np.ndarray) -> np.ndarray | None:
-    """The policy's actions for step k, with its failures recorded; None if it raised (the run ends)."""
+def as_action(raw: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """What ``act`` returned as float64 actions shaped ``shape`` = (B, n, 2); ``ValueError`` saying why not.
+
+    The shape is checked before anything is converted (a policy returning a huge array is not copied).
+    """
+    if raw is None:
+        raise ValueError(f"act() returned None, expected actions shaped (B episodes, n robots, 2) = {shape}")
+    got = raw.shape if isinstance(raw, np.ndarray) else np.shape(raw)
+    if tuple(got) != shape:
+        raise ValueError(f"act() returned shape {tuple(got)}, expected (B episodes, n robots, 2) = {shape}")
+    try:
+        return np.asarray(raw, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"act() returned {type(raw).__name__} values that are not numbers ({err})") from None
+
+
+def check_estimate(estimate: Any, shape: tuple[int, ...]) -> Any:
+    """A policy's ``estimate``, None or shaped ``shape`` = (B, n, 2); ``ValueError`` if it is anything else."""
+    if estimate is not None and (not isinstance(estimate, np.ndarray) or estimate.shape != shape):
+        got = estimate.shape if isinstance(estimate, np.ndarray) else type(estimate).__name__
+        raise ValueError(f"its estimate is {got}, expected None or an array (B episodes, n robots, 2) = {shape}")
+    return estimate
+
+
+def _act(policy: Controller, core: LeaderFollowerCore, log: _Log, k: int,
+         live: np.ndarray) -> tuple[np.ndarray, Any] | None:
+    """The policy's actions and estimate for step k, with its failures recorded; None if it failed (the run ends).
+
+    A policy that raises, returns anything but actions ``(B, n, 2)`` or a malformed ``estimate`` fails
+    every live episode (its reason says which); non-finite actions fail the episodes they belong to.
+    """
     t = k * core.control_dt
+    shape = (core.num_envs, core.num_robots, 2)
     try:
         with np.errstate(all="ignore"):  # a policy blowing up is caught below as a failure, not a warning
             obs = observation_for(policy, core.observation)
-            action = np.asarray(policy.act(obs, core.truth if policy.uses_ground_truth else None), dtype=float)
+            raw = policy.act(obs, core.truth if policy.uses_ground_truth else None)
+            estimate = getattr(policy, "estimate", None)
     except Exception as err:  # noqa: BLE001 - a policy's crash is scored as its failure
         log.fail(live, f"policy raised at t = {t:.2f} s: {type(err).__name__}: {err}")
+        return None
+    try:
+        action = as_action(raw, shape)
+        check_estimate(estimate, shape)
+    except ValueError as err:
+        log.fail(live, f"policy broke the Controller Protocol at t = {t:.2f} s: {err}")
         return None
     bad = ~np.isfinite(action).all(axis=(1, 2))
     if bad.any():
         log.fail(bad & live, f"policy returned a non-finite action at t = {t:.2f} s")
         action = np.where(bad[:, None, None], 0.0, action)
     ident = getattr(policy, "identifier_state", None)
-    if ident is not None:
+    if ident is not None and np.shape(ident) == shape:  # not of the Protocol: a malformed one is not logged
         with np.errstate(all="ignore"):
             log.arrays["identifier"][k, live] = np.asarray(ident)[live]
-    return action
+    return action, estimate
 
 
 def rollout(policy: Controller, scenarios: Sequence[Scenario], seeds: Sequence[int] | None = None,
             progress: Callable[[int, int], None] | None = None) -> Trajectory:
     """Run ``policy`` on ``scenarios`` (one episode each, seeded by ``seeds``, default the scenarios' own).
 
-    A policy that returns non-finite actions or raises marks its episodes failed; the run
-    itself never raises for that (a diverging policy is a result, not an error).
+    A policy that returns non-finite or malformed actions or raises (in ``reset`` or ``act``) marks
+    its episodes failed; the run itself never raises for that (a diverging policy is a result, not an
+    error).
     """
     scenarios = list(scenarios)
     seeds = [s.seed for s in scenarios] if seeds is None else [int(s) for s in seeds]
     core = LeaderFollowerCore(scenarios, len(scenarios))
     core.reset(seeds=seeds)
-    policy.reset()
     log = _Log(core)
     T = int(core.num_steps.max())
     log.state(0, np.ones(core.num_envs, dtype=bool))
+    try:
+        policy.reset()
+    except Exception as err:  # noqa: BLE001 - a policy's crash is scored as its failure
+        log.fail(np.ones(core.num_envs, dtype=bool), f"policy raised in reset(): {type(err).__name__}: {err}")
+        T = 0
     for k in range(T):
         live = (~log.failed) & (k < core.num_steps)
         if not live.any():
             break
-        action = _act(policy, core, log, k, live)
-        if action is None:
+        acted = _act(policy, core, log, k, live)
+        if acted is None:
             break
-        estimate = getattr(policy, "estimate", None)
+        action, estimate = acted
         core.step(action)
         step_live = live & ~log.failed
         log.step(k, action, estimate, step_live)
@@ -173,3 +220,59 @@ def rollout(policy: Controller, scenarios: Sequence[Scenario], seeds: Sequence[i
         if progress is not None:
             progress(k + 1, T)
     return log.trajectory(scenarios, seeds)
+
+
+def check_policies(names: Sequence[str], scenarios: Sequence[Scenario]) -> None:
+    """Refuse, before anything is simulated, a policy that cannot run on ``scenarios``: ``ValueError`` naming it.
+
+    A policy made for the formation task (``formation:NAME``, a model trained for it) has no formation
+    to keep in a wheel-speed scenario and would fail every episode: refused.  (A wheel controller on a
+    formation scenario is the wheel-replay baseline of the README, and runs.)  Every plug-in
+    (:func:`controllers.registry.is_plugin`) is built for each distinct context of ``scenarios``
+    (control period, torque limit, chain length, task, formation offset), reset, and asked for one
+    action on a real observation batch of two episodes: it must return finite actions ``(2, n, 2)``
+    and an ``estimate`` of None or that shape, each call within ``--plugin-timeout``.
+    """
+    from controllers import registry
+    from controllers.base import ControlContext
+
+    wheel = next((s for s in scenarios if s.task == "wheel_speed"), None)
+    contexts: dict[tuple[Any, ...], Scenario] = {}
+    for s in scenarios:
+        offset = s.formation.offset if s.formation is not None else None
+        contexts.setdefault((s.control_dt, s.torque_limit, s.followers, s.task, offset), s)
+    for name in map(registry.resolve, names):
+        if wheel is not None and registry.task(name) == "formation":
+            raise ValueError(f"policy {name!r} is made for the formation task; scenario {wheel.name!r} is a "
+                             f"wheel-speed scenario (task: wheel_speed), where it would fail every episode: evaluate "
+                             f"it on formation scenarios (--suite formation) or use the wheel controller alone")
+        if not registry.is_plugin(name):
+            continue
+        for scenario in contexts.values():
+            _probe(name, registry.make(name, ControlContext.from_scenario(scenario)), scenario)
+
+
+def _probe(name: str, policy: Controller, scenario: Scenario) -> None:
+    """Reset ``policy`` and ask it for one action on two episodes of ``scenario``; ``ValueError`` naming the fault."""
+    core = LeaderFollowerCore([scenario, scenario], 2)
+    core.reset(seeds=[0, 1])
+    shape = (core.num_envs, core.num_robots, 2)
+    where = f"policy {name!r} on scenario {scenario.name!r}"
+    try:
+        policy.reset()
+    except Exception as err:  # noqa: BLE001 - the user's code failing is their one-line error
+        raise ValueError(f"{where}: reset() raised {type(err).__name__}: {err}") from None
+    try:
+        with np.errstate(all="ignore"):
+            raw = policy.act(observation_for(policy, core.observation), core.truth if policy.uses_ground_truth
+                             else None)
+            estimate = getattr(policy, "estimate", None)
+    except Exception as err:  # noqa: BLE001 - the user's code failing is their one-line error
+        raise ValueError(f"{where}: act() raised {type(err).__name__}: {err}") from None
+    try:
+        action = as_action(raw, shape)
+        check_estimate(estimate, shape)
+    except ValueError as err:
+        raise ValueError(f"{where}: {err}") from None
+    if not np.isfinite(action).all():
+        raise ValueError(f"{where}: act() returned non-finite actions on the first observation")

@@ -1,0 +1,167 @@
+"""Plug-ins under guard: the user's code is timed, kept out of the standard library, and never exits the run.
+
+A *plug-in* is a controller this project did not write: a ``package.module:Name`` spec or an entry
+point of the group ``leader_follower.controllers`` (:mod:`controllers.registry`).  The registry
+builds it through :func:`build` and hands out a :class:`Guarded` view of it, so that
+
+* every call into its code (importing it, building it, ``reset``, ``act``) returns within
+  :data:`TIMEOUT_S` seconds or raises :class:`PluginTimeout` (``lf-evaluate --plugin-timeout``);
+  the built-in controllers and this project's trained models are never timed;
+* ``sys.exit`` in its code is an error of the plug-in (:class:`PluginError`), not the end of the run;
+* a name from the Python standard library (``os:system``, ``sys:exit``, ``builtins:input``,
+  ``code:interact``) is refused before anything is imported or called: none of it is a controller.
+
+The limit is a ``SIGALRM`` timer (``signal.setitimer``) armed in the main thread around each call
+and disarmed after it; no thread is started or killed.  Where there is no ``SIGALRM`` (Windows),
+outside the main thread, or while another timer of the process runs, calls are not timed.  The
+exception raised in the plug-in's code is not an ``Exception`` (its ``except Exception`` does not
+swallow it); one that swallows every ``BaseException`` in a loop defeats it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import signal
+import sys
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
+
+import numpy as np
+
+#: Seconds one call into a plug-in may take (0: no limit).  60 s is far above a controller's step (a
+#: batch of 10 000 episodes takes milliseconds in numpy) and above a first call that compiles (numba,
+#: torch: seconds), yet a plug-in that hangs costs a minute, not the run.  Set by ``--plugin-timeout``.
+TIMEOUT_S = 60.0
+
+
+class PluginError(RuntimeError):
+    """A plug-in broke its contract at run time (it called ``sys.exit``, or timed out)."""
+
+
+class PluginTimeout(PluginError, TimeoutError):
+    """A call into a plug-in did not return within :data:`TIMEOUT_S` seconds."""
+
+
+def set_timeout(seconds: float) -> None:
+    """Set :data:`TIMEOUT_S` (``--plugin-timeout``); ``ValueError`` unless a finite number >= 0."""
+    global TIMEOUT_S
+    if not (isinstance(seconds, (int, float)) and np.isfinite(seconds) and seconds >= 0):
+        raise ValueError(f"--plugin-timeout must be a number of seconds >= 0 (0: no limit), got {seconds!r}")
+    TIMEOUT_S = float(seconds)
+
+
+def _can_time() -> bool:
+    return (hasattr(signal, "SIGALRM") and threading.current_thread() is threading.main_thread()
+            and signal.getitimer(signal.ITIMER_REAL)[0] == 0)  # a running timer is someone else's (or ours, nested)
+
+
+class _Expired(BaseException):
+    """Raised inside the plug-in's code when its time is up.
+
+    Not an ``Exception``, so ``except Exception`` in the plug-in does not swallow it; :func:`deadline`
+    turns it into :class:`PluginTimeout` at the boundary.
+    """
+
+
+@contextlib.contextmanager
+def deadline(what: str, seconds: float | None = None) -> Iterator[None]:
+    """Run the body within ``seconds`` (default :data:`TIMEOUT_S`), else raise :class:`PluginTimeout` naming ``what``.
+
+    ``SystemExit`` raised in the body becomes :class:`PluginError`: a plug-in does not end the run.
+    """
+    limit = TIMEOUT_S if seconds is None else seconds
+    armed = limit > 0 and _can_time()
+    inside = [False]
+
+    def expired(signum: int, frame: Any) -> None:
+        if inside[0]:
+            raise _Expired
+
+    previous: Any = None
+    try:
+        if armed:
+            previous = signal.signal(signal.SIGALRM, expired)
+            # It fires again every max(limit, 1 s) until the call returns: a plug-in that catches the first
+            # one (``except BaseException``) and goes on is interrupted again.
+            signal.setitimer(signal.ITIMER_REAL, limit, max(limit, 1.0))
+        inside[0] = True
+        yield
+    except _Expired:
+        raise PluginTimeout(f"{what} did not return within {limit:g} s (--plugin-timeout)") from None
+    except SystemExit as err:
+        raise PluginError(f"{what} called sys.exit({err.code!r})") from None
+    finally:
+        inside[0] = False
+        if armed:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, previous)
+
+
+def standard_library(module: str) -> bool:
+    """True if ``module`` (a dotted name) belongs to the Python standard library (or is ``builtins``)."""
+    return module.partition(".")[0] in sys.stdlib_module_names
+
+
+def refuse_standard_library(name: str, obj: Any = None, module: str | None = None) -> None:
+    """``ValueError`` if policy ``name`` points into the standard library (``module``, or where ``obj`` is from)."""
+    if isinstance(obj, functools.partial):
+        obj = obj.func
+    where = module if module is not None else str(getattr(obj, "__module__", None) or "")
+    if where and standard_library(where):
+        label = getattr(obj, "__qualname__", None) or name.partition(":")[2] or name
+        raise ValueError(f"policy {name!r}: {where}.{label} is part of Python's standard library, not a controller "
+                         f"(expected package.module:ClassName of your own code)")
+
+
+class Guarded:
+    """A plug-in controller seen through the :class:`controllers.base.Controller` Protocol, every call timed.
+
+    ``reset`` and ``act`` run under :func:`deadline`; attributes (``name``, ``estimate``,
+    ``fingerprint``, ``observes_formation``, …) are the plug-in's own, read and set through.
+    """
+
+    _own = ("policy", "label")
+
+    def __init__(self, label: str, policy: Any) -> None:
+        object.__setattr__(self, "label", label)
+        object.__setattr__(self, "policy", policy)
+
+    def __getattr__(self, attr: str) -> Any:
+        if attr in Guarded._own:  # not yet set (unpickling): never recurse
+            raise AttributeError(attr)
+        return getattr(self.policy, attr)
+
+    def __setattr__(self, attr: str, value: Any) -> None:
+        if attr in Guarded._own:
+            object.__setattr__(self, attr, value)
+        else:
+            setattr(self.policy, attr, value)
+
+    def reset(self, indices: Sequence[int] | np.ndarray | None = None) -> None:
+        """The plug-in's ``reset(indices)``, timed."""
+        with deadline(f"policy {self.label!r}: reset()"):
+            self.policy.reset(indices)
+
+    def act(self, obs: np.ndarray, truth: np.ndarray | None = None) -> np.ndarray:
+        """The plug-in's ``act(obs, truth)``, timed; what it returns is checked by the caller."""
+        with deadline(f"policy {self.label!r}: act()"):
+            return self.policy.act(obs, truth)  # type: ignore[no-any-return]
+
+    def __repr__(self) -> str:
+        return f"Guarded({self.label!r}, {self.policy!r})"
+
+
+def build(name: str, factory: Callable[..., Any], *args: Any, **options: Any) -> Any:
+    """``factory(*args, **options)`` within :func:`deadline`; what it raises is ``ValueError`` naming ``name``.
+
+    A ``TypeError`` is read as a wrong signature (the message says which one the registry calls).
+    """
+    try:
+        with deadline(f"policy {name!r}: building it"):
+            return factory(*args, **options)
+    except TypeError as err:
+        raise ValueError(f"policy {name!r}: cannot build it as factory(context, **options): {err}") from None
+    except Exception as err:  # noqa: BLE001 - the user's constructor failing is their one-line error
+        raise ValueError(f"policy {name!r}: building it raised {type(err).__name__}: {err}") from None
