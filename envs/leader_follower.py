@@ -30,19 +30,33 @@ Start
 
 Termination and truncation
     If any wheel becomes non-finite or exceeds ``omega_max``, the whole chain terminates (the
-    robots are coupled through their references); ``info[agent]["diverged"]`` says who and when,
-    and the state stays at its last finite value.  The episode truncates at the scenario's
-    ``duration``, which is scenario data, so the env truncates itself.
+    robots are coupled through their references); ``info[agent]["diverged"]`` turns 1.0,
+    :attr:`LeaderFollowerParallelEnv.divergence_reason` says who and when, and the state stays
+    at its last finite value.  The episode truncates at the scenario's ``duration``, which is
+    scenario data, so the env truncates itself, or after ``max_cycles`` steps if that is sooner
+    (PettingZoo's convention); the final infos then hold ``TimeLimit.truncated`` = 1.0.
 
 Interface
     ``interface=`` (an :class:`envs.interface.Interface` or a dict of its options) changes what the
     agents observe (``tracking``: 14 + 2·history fields), how their action becomes a torque
     (``accel``, ``incremental``) and the reward (``log``); the default is what this docstring says.
 
-Info (per agent): ground truth for scoring and for the oracle only; see
-:meth:`envs.core.LeaderFollowerCore.agent_infos`.
+Interface for training with a generic client (TorchRL, SuperSuit + SB3, RLlib)
+    Pass ``interface={"obs": "tracking", "reward": "log"}``.  The default reward is the raw
+    ``−(eR² + eL²)``: about −1 per step while tracking, but −1e3 per step and −1e7 per episode
+    once a random policy spins the wheels up, which swamps a value function; ``log`` is
+    ``−log(1 + e²/σ²)``, bounded per step.  ``tracking`` adds the errors (reference − speed)
+    and their history as features, which the default's raw speeds leave the network to learn.
 
-Version history: v0, first release.
+Info (per agent): the same keys at reset and every step, float32 values of fixed shapes (the
+table of :mod:`envs.agent_infos`): ``time`` and the ground truth ``omega``, ``pose``, ``b``,
+``lumped``, ``disturbance``, ``params``, ``target`` (for the oracle and scoring only, never a
+policy under evaluation), ``diverged`` (0.0/1.0) and ``TimeLimit.truncated`` (0.0/1.0, 1.0 iff
+the last step truncated the episode; a reset does not clear it, so SuperSuit's vectorizer keeps
+it).  ``infos="minimal"`` keeps only the last two.
+
+Version history: v0, first release; infos of fixed keys and float32 values, ``max_cycles`` and
+``infos=`` (the reward and observation unchanged).
 """
 
 from __future__ import annotations
@@ -57,6 +71,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
+from envs.agent_infos import agent_infos, check_info_mode
 from envs.core import LeaderFollowerCore, ScenarioSampler, check_action
 from envs.interface import CoreInterface, Interface
 from envs.kernel import OBS_BOUND
@@ -142,6 +157,9 @@ class LeaderFollowerParallelEnv(ParallelEnv):
         effort_weight: c in the reward.
         derivative_filter: T_f [s] of the follower's reference-derivative estimate.
         interface: observation, action and reward options (:mod:`envs.interface`; default: the first round's).
+        max_cycles: truncate after this many steps (PettingZoo's convention) if sooner than the scenario's
+            ``duration``; ``None``: at the duration.
+        infos: ``"full"`` (ground truth, ``diverged``, ``TimeLimit.truncated``) or ``"minimal"`` (the last two).
     """
 
     metadata: dict[str, Any] = {"name": "leader_follower_v0", "render_modes": list(RENDER_MODES), "render_fps": 20,
@@ -149,8 +167,15 @@ class LeaderFollowerParallelEnv(ParallelEnv):
 
     def __init__(self, scenario: Scenario | str | ScenarioSampler = "paper", followers: int | None = None,
                  render_mode: str | None = None, effort_weight: float = 1e-3,
-                 derivative_filter: float = 0.05, interface: Interface | dict[str, Any] | None = None) -> None:
+                 derivative_filter: float = 0.05, interface: Interface | dict[str, Any] | None = None,
+                 max_cycles: int | None = None, infos: str = "full") -> None:
         self.render_mode = render_mode
+        if max_cycles is not None and (isinstance(max_cycles, bool) or not isinstance(max_cycles, int | np.integer)
+                                       or max_cycles < 1):
+            raise ValueError(f"max_cycles must be a positive integer or None, got {short_repr(max_cycles)}")
+        self.max_cycles = None if max_cycles is None else int(max_cycles)
+        self.infos = check_info_mode(infos)
+        self._truncated = False
         self.core, self._view = single_episode_core(scenario, followers, render_mode, effort_weight,
                                                     derivative_filter)
         self.interface = Interface.from_mapping(interface)
@@ -180,6 +205,11 @@ class LeaderFollowerParallelEnv(ParallelEnv):
         """The scenario of the current episode."""
         return self.core.scenarios[0]
 
+    @property
+    def divergence_reason(self) -> str:
+        """Who diverged and when, as text, once the episode terminated; ``""`` while it runs."""
+        return self.core.divergence_reason(0)
+
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
         """Start an episode; ``seed`` reseeds the env's RNG (first reset without one uses the scenario's seed).
@@ -195,7 +225,7 @@ class LeaderFollowerParallelEnv(ParallelEnv):
         return obs, self._infos()
 
     def _infos(self) -> dict[str, dict[str, Any]]:
-        return dict(zip(self.possible_agents, self.core.agent_infos(0)))  # noqa: B905
+        return dict(zip(self.possible_agents, agent_infos(self.core, self.infos, self._truncated)))  # noqa: B905
 
     def step(self, actions: dict[str, Any]) -> tuple[dict[str, np.ndarray], dict[str, float], dict[str, bool],
                                                      dict[str, bool], dict[str, dict[str, Any]]]:
@@ -230,6 +260,9 @@ class LeaderFollowerParallelEnv(ParallelEnv):
             obs = dict(zip(self.possible_agents, self._io.observe()[0].copy()))  # noqa: B905
             rewards = dict(zip(self.possible_agents, self._io.reward()[0].tolist()))  # noqa: B905
         term, trunc = self.core.ended(0)
+        if self.max_cycles is not None and not term and self.core.step_count.item(0) >= self.max_cycles:
+            trunc = True
+        self._truncated = trunc
         terminations = dict.fromkeys(self.possible_agents, term)
         truncations = dict.fromkeys(self.possible_agents, trunc)
         infos = self._infos()

@@ -289,7 +289,8 @@ def test_divergence_terminates_with_reason_and_no_nan():
         if any(term.values()):
             break
     assert all(term.values()) and not any(trunc.values())
-    assert "follower_1 diverged" in infos["leader"]["diverged"]
+    assert "follower_1 diverged" in env.divergence_reason
+    assert all(info["diverged"] == 1.0 and info["diverged"].dtype == np.float32 for info in infos.values())
     assert all(np.all(np.isfinite(o)) for o in obs.values())
     assert all(np.isfinite(r) for r in rew.values())
     assert np.all(np.isfinite(env.core.state)) and np.all(np.abs(env.core.state[0, :, :2]) <= 100.0)

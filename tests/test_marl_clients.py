@@ -1,0 +1,136 @@
+"""The multi-agent clients users plug the PettingZoo env into: TorchRL, SuperSuit + SB3, RLlib, PettingZoo's tests.
+
+Each client's tests skip cleanly when it is not installed (``pip install -c constraints.txt '.[marl]'``).
+"""
+
+
+import numpy as np
+import pytest
+from pettingzoo.test import max_cycles_test
+
+from envs import leader_follower
+from envs.leader_follower import parallel_env
+from envs.scenarios import Event, paper_scenario
+
+pytestmark = pytest.mark.filterwarnings("ignore:We recommend agents to be named")
+
+LEARNABLE = {"observation": "tracking", "action": "accel", "reward": "log"}
+
+
+def blow_up(followers: int = 1, duration: float = 1.0, noise: bool = False):
+    """A short scenario whose follower_1 diverges at 0.5 s (a huge disturbance), with noise and delay if asked."""
+    sc = paper_scenario().replace(followers=followers, events=(Event(0.5, 5.0, ("follower_1",), (), (1e5, -1e5)),))
+    if noise:
+        sc = sc.replace(sensor_noise=0.02, measurement_delay=2)
+    return sc.truncate(duration)
+
+
+def rollout_infos(env, steps: int, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    _, infos = env.reset(seed=seed)
+    seen = [infos]
+    for _ in range(steps):
+        acts = {a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.agents}
+        _, _, term, trunc, infos = env.step(acts)
+        seen.append(infos)
+        if all(term.values()) or all(trunc.values()):
+            _, infos = env.reset()
+            seen.append(infos)
+    return seen
+
+
+# --- the infos contract --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("mode", ["full", "minimal"])
+def test_infos_have_the_same_keys_shapes_and_float32_at_reset_and_every_step(mode):
+    env = parallel_env(scenario=blow_up(3), infos=mode)
+    seen = rollout_infos(env, 120)
+    first = seen[0]["leader"]
+    layout = {k: np.shape(v) for k, v in first.items()}
+    assert ("omega" in layout) == (mode == "full") and {"diverged", "TimeLimit.truncated"} <= layout.keys()
+    for infos in seen:
+        assert infos.keys() == set(env.possible_agents)
+        for info in infos.values():
+            assert {k: np.shape(v) for k, v in info.items()} == layout
+            assert all(np.asarray(v).dtype == np.float32 for v in info.values())
+    diverged = [infos["leader"]["diverged"] for infos in seen]
+    assert diverged[0] == 0.0 and 1.0 in diverged and set(diverged) == {0.0, 1.0}
+
+
+def test_diverged_is_numeric_and_the_reason_is_an_attribute():
+    env = parallel_env(scenario=blow_up(1))
+    env.reset(seed=0)
+    assert env.divergence_reason == ""
+    for _ in range(100):
+        _, _, term, _, infos = env.step({a: np.zeros(2, np.float32) for a in env.agents})
+        if all(term.values()):
+            break
+    assert all(term.values()) and all(info["diverged"] == 1.0 for info in infos.values())
+    assert "follower_1 diverged at t = " in env.divergence_reason
+    _, infos = env.reset()
+    assert env.divergence_reason == "" and infos["leader"]["diverged"] == 0.0
+
+
+def test_minimal_infos_leave_reward_and_observation_unchanged():
+    runs = []
+    for mode in ("full", "minimal"):
+        env = parallel_env(scenario=blow_up(2, noise=True), infos=mode)
+        obs, _ = env.reset(seed=3)
+        rows = [obs]
+        for _ in range(30):
+            o, r, _, _, _ = env.step({a: np.full(2, 0.3, np.float32) for a in env.agents})
+            rows.append((o, r))
+        runs.append(rows)
+    assert str(runs[0]) == str(runs[1])
+
+
+@pytest.mark.parametrize("bad", [0, -3, 2.5, True, "10"])
+def test_max_cycles_must_be_a_positive_integer(bad):
+    with pytest.raises(ValueError, match="max_cycles must be a positive integer"):
+        parallel_env(max_cycles=bad)
+
+
+def test_infos_option_is_checked():
+    with pytest.raises(ValueError, match=r"infos must be one of \['full', 'minimal'\], got 'none'"):
+        parallel_env(infos="none")
+
+
+# --- truncation: max_cycles and TimeLimit.truncated ---------------------------------------------------------------
+
+
+def test_pettingzoo_max_cycles_test():
+    max_cycles_test(leader_follower)
+
+
+def test_max_cycles_truncates_and_sets_timelimit_truncated_until_the_next_step():
+    env = parallel_env(followers=2, max_cycles=7)
+    _, infos = env.reset(seed=0)
+    assert infos["leader"]["TimeLimit.truncated"] == 0.0
+    for k in range(7):
+        _, _, term, trunc, infos = env.step({a: np.zeros(2, np.float32) for a in env.agents})
+        assert all(trunc.values()) == (k == 6) and not any(term.values())
+        assert all(info["TimeLimit.truncated"] == float(k == 6) for info in infos.values())
+    assert env.agents == []
+    _, infos = env.reset()  # a reset keeps the flag (SuperSuit merges the reset's infos over the final step's)
+    assert infos["leader"]["TimeLimit.truncated"] == 1.0
+    _, _, _, _, infos = env.step({a: np.zeros(2, np.float32) for a in env.agents})
+    assert infos["leader"]["TimeLimit.truncated"] == 0.0
+
+
+def test_max_cycles_longer_than_the_duration_truncates_at_the_duration():
+    env = parallel_env(scenario=paper_scenario().truncate(0.05), max_cycles=1000)
+    env.reset(seed=0)
+    for _ in range(5):
+        _, _, _, trunc, infos = env.step({a: np.zeros(2, np.float32) for a in env.agents})
+    assert all(trunc.values()) and infos["leader"]["TimeLimit.truncated"] == 1.0
+
+
+def test_divergence_is_not_a_truncation():
+    env = parallel_env(scenario=blow_up(1))
+    env.reset(seed=0)
+    for _ in range(100):
+        _, _, term, trunc, infos = env.step({a: np.zeros(2, np.float32) for a in env.agents})
+        if all(term.values()):
+            break
+    assert not any(trunc.values()) and infos["leader"]["TimeLimit.truncated"] == 0.0
