@@ -40,8 +40,13 @@ SCORING_BYTES_PER_PAIR = 56
 #: base (5 each), filters (4), action (2), reward (1), truth, and float32 observations counted as half.
 _CORE_FLOATS_PER_ROBOT = 5 + 5 + 4 + 2 + 1 + len(kernel.TRUTH_FIELDS) + len(kernel.OBS_FIELDS) // 2 + 1
 
-#: The formation sensor's values per robot (observations as float32 twice: alone and in the joint view).
-_FORMATION_FLOATS_PER_ROBOT = len(FORMATION_OBS_FIELDS) + len(FORMATION_TRUTH_FIELDS)
+#: The formation sensor's values per robot (its float32 observations, and the joint float32 view, count half).
+_FORMATION_FLOATS_PER_ROBOT = len(FORMATION_OBS_FIELDS) + len(FORMATION_TRUTH_FIELDS) + \
+    (len(kernel.OBS_FIELDS) + 2 * len(FORMATION_OBS_FIELDS)) // 2 + 1
+
+#: The core's values per episode whatever its size: the reference curve (12), the configuration (5), the
+#: noise key, step counts, status, the formation sensor's constants and bookkeeping, rounded up.
+_CORE_FLOATS_PER_EPISODE = 32
 
 
 def log_bytes(scenario: Any) -> int:
@@ -54,7 +59,8 @@ def core_bytes(scenario: Any) -> int:
     """Bytes of the batched core's arrays for one episode of ``scenario`` (its row of every array)."""
     robots, delay = scenario.followers + 1, scenario.measurement_delay + 1
     events = max(1, len(scenario.events))
-    floats = robots * _CORE_FLOATS_PER_ROBOT + events * (kernel.EVENT_COLUMNS + robots) + delay * robots * 2
+    floats = _CORE_FLOATS_PER_EPISODE + robots * _CORE_FLOATS_PER_ROBOT + events * (kernel.EVENT_COLUMNS + robots) \
+        + delay * robots * 2
     if scenario.task == "formation":
         changes = 1 + sum(e.formation is not None for e in scenario.events)
         floats += changes * (SCHEDULE_COLUMNS + 4 * robots) + delay * robots * 3 + robots * _FORMATION_FLOATS_PER_ROBOT

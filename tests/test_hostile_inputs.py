@@ -240,3 +240,14 @@ def test_valid_seeds_and_arguments_still_work():
     LeaderFollowerEnv(scenario=_short()).reset(seed=2**70)  # numpy seeds any non-negative integer
     LeaderFollowerVectorEnv(2, scenario=_short()).reset(seed=[None, 4])
     assert json.loads(json.dumps(_short().as_dict()))["name"] == "short"
+
+
+@pytest.mark.parametrize("name, followers, delay", [("formation", 12, 3), ("paper", 5, 40), ("paper", 0, 0)])
+def test_core_bytes_bound_the_cores_arrays(name, followers, delay):
+    from envs.core import LeaderFollowerCore
+
+    scenario = load_scenario(name).truncate(2.0, followers=followers, measurement_delay=delay)
+    core = LeaderFollowerCore(scenario, 1)
+    core.reset()
+    held = sum(v.nbytes for v in vars(core).values() if isinstance(v, np.ndarray))
+    assert held <= memory.core_bytes(scenario) <= 1.25 * held
