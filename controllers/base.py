@@ -65,6 +65,11 @@ class Controller(Protocol):
     action, ``(B, n, 2)``, or None when it forms no such estimate.  A policy with a true attribute
     ``observes_formation`` is given the formation task's whole observation ``(B, n, 17)``
     (:attr:`envs.core.LeaderFollowerCore.observation`); every other policy the 8 wheel fields.
+
+    Evaluation holds every policy to these shapes: ``act`` returning anything but an array
+    ``(B, n, 2)``, or an ``estimate`` other than None or ``(B, n, 2)``, fails the batch's episodes
+    with that reason (:func:`evaluation.rollout.rollout`), and a plug-in doing so on its first
+    observation is refused before anything is simulated (:func:`evaluation.rollout.check_policies`).
     """
 
     name: str

@@ -261,6 +261,32 @@ def test_the_cli_refuses_a_broken_plugin_with_one_line_and_writes_nothing(tmp_pa
     assert not out.exists()  # refused before pid (listed first) ran
 
 
+def test_policy_all_checks_its_entry_point_plugins_before_simulating(tmp_path):
+    (tmp_path / "hostile_ep.py").write_text(textwrap.dedent('''
+        class Scalar:
+            name, uses_ground_truth, estimate = "scalar", False, None
+
+            def __init__(self, context):
+                pass
+
+            def reset(self, indices=None):
+                pass
+
+            def act(self, obs, truth=None):
+                return 0.0
+    '''))
+    info = tmp_path / "hostile_ep-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: hostile_ep\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(f"[{registry.ENTRY_POINT_GROUP}]\nscalar-plugin = hostile_ep:Scalar\n")
+    out = tmp_path / "out"
+    proc = _evaluate(tmp_path, "--policy", "all", "--scenario", "paper", "--out", str(out))
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert proc.stderr.strip().count("\n") == 0, proc.stderr
+    assert "policy 'scalar-plugin' on scenario 'paper': act() returned shape ()" in proc.stderr
+    assert not out.exists()
+
+
 # ... and plug-ins that fail later are scored failed while the run goes on.
 
 @pytest.mark.parametrize("how, reason", [
