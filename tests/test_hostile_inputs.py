@@ -97,11 +97,11 @@ def test_the_readers_keep_what_they_accept():
     assert load_json('{"a": 1, "b": {"a": 2}}', "f") == {"a": 1, "b": {"a": 2}}  # one key in two mappings
     nested = "[" * MAX_DEPTH + "]" * MAX_DEPTH
     assert load_yaml(nested, "f") is not None and load_json(nested, "f") is not None
-    for text in ("[" * (MAX_DEPTH + 1) + "]" * (MAX_DEPTH + 1),):
-        with pytest.raises(ValueError, match="nested"):
-            load_yaml(text, "f")
-        with pytest.raises(ValueError, match="nested"):
-            load_json(text, "f")
+    deeper = "[" * (MAX_DEPTH + 1) + "]" * (MAX_DEPTH + 1)
+    with pytest.raises(ValueError, match="nested"):
+        load_yaml(deeper, "f")
+    with pytest.raises(ValueError, match="nested"):
+        load_json(deeper, "f")
 
 
 def test_scenarios_in_code_have_the_same_limits():
@@ -204,6 +204,8 @@ ENV_CASES = [
     ("vector reset seed='abc'", lambda: LeaderFollowerVectorEnv(2, scenario=_short()).reset(seed="abc"),
      ValueError, "got 'abc'"),
     ("AEC step before reset", _aec_step_before_reset, RuntimeError, r"before reset\(\)"),
+    ("AEC observe before reset", lambda: leader_follower.env(scenario=_short()).observe("leader"), RuntimeError,
+     r"observe\(\) called before reset\(\)"),
     ("AEC step after the end", lambda: _aec_finished(None), RuntimeError, "finished episode"),
     ("AEC action for a done agent", _aec_action_for_a_done_agent, RuntimeError, "whose episode has ended"),
     ("followers=1.5", lambda: leader_follower.parallel_env(scenario=_short(), followers=1.5),
