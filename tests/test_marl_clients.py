@@ -12,7 +12,8 @@ from envs import leader_follower
 from envs.leader_follower import parallel_env
 from envs.scenarios import Event, paper_scenario
 
-pytestmark = pytest.mark.filterwarnings("ignore:We recommend agents to be named")
+pytestmark = [pytest.mark.filterwarnings("ignore:We recommend agents to be named"),
+              pytest.mark.filterwarnings("ignore:PettingZoo in TorchRL is tested using version")]
 
 LEARNABLE = {"observation": "tracking", "action": "accel", "reward": "log"}
 
@@ -134,3 +135,99 @@ def test_divergence_is_not_a_truncation():
         if all(term.values()):
             break
     assert not any(trunc.values()) and infos["leader"]["TimeLimit.truncated"] == 0.0
+
+
+# --- TorchRL --------------------------------------------------------------------------------------------------------
+
+GROUP_MAPS = {"default": None, "custom": "leader_followers", "all": "all_in_one"}
+
+
+def torchrl_env(followers: int, group_map: str, noise: bool, duration: float = 1.0, **kwargs):
+    from torchrl.envs.libs.pettingzoo import PettingZooWrapper
+    from torchrl.envs.utils import MarlGroupMapType
+
+    names = [f"follower_{i}" for i in range(1, followers + 1)]
+    groups = {"default": None, "custom": {"leader": ["leader"], "followers": names},
+              "all": MarlGroupMapType.ALL_IN_ONE_GROUP}[group_map]
+    return PettingZooWrapper(parallel_env(scenario=blow_up(followers, duration, noise), **kwargs), group_map=groups,
+                             seed=0)
+
+
+@pytest.mark.parametrize("followers", [1, 3])
+@pytest.mark.parametrize("group_map", ["default", "custom", "all"])
+@pytest.mark.parametrize("noise", [False, True])
+def test_torchrl_check_env_specs_and_a_rollout_through_divergence(followers, group_map, noise):
+    pytest.importorskip("torchrl")
+    from torchrl.envs.utils import check_env_specs
+
+    env = torchrl_env(followers, group_map, noise)
+    check_env_specs(env)
+    td = env.rollout(120, break_when_any_done=False)  # diverges at 0.5 s (step 50), resets, diverges again
+    group = next(iter(env.group_map))
+    diverged = td["next", group, "info", "diverged"]
+    assert diverged.dtype.is_floating_point and diverged.max() == 1.0 and td["next", "done"].sum() >= 2
+    assert td["next", group, "observation"].isfinite().all() and td["next", group, "reward"].isfinite().all()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("followers", [1, 3])
+@pytest.mark.parametrize("group_map", ["default", "custom"])
+@pytest.mark.parametrize("noise", [False, True])
+def test_torchrl_10000_step_random_rollout(followers, group_map, noise):
+    pytest.importorskip("torchrl")
+    env = torchrl_env(followers, group_map, noise, duration=3.0)
+    td = env.rollout(10_000, break_when_any_done=False)
+    assert td.batch_size[0] == 10_000 and td["next", "done"].sum() >= 10_000 // 300
+    group = next(iter(env.group_map))
+    assert td["next", group, "observation"].isfinite().all() and td["next", group, "reward"].isfinite().all()
+
+
+def test_torchrl_minimal_infos_give_two_info_keys():
+    pytest.importorskip("torchrl")
+    env = torchrl_env(1, "default", False, infos="minimal")
+    assert set(env.observation_spec["leader", "info"].keys()) == {"diverged", "TimeLimit.truncated"}
+
+
+# --- SuperSuit + SB3 ------------------------------------------------------------------------------------------------
+
+
+def supersuit_vec_env(followers: int = 2, duration: float = 0.05, **kwargs):
+    ss = pytest.importorskip("supersuit")
+    env = ss.pettingzoo_env_to_vec_env_v1(parallel_env(scenario=paper_scenario().replace(followers=followers)
+                                                       .truncate(duration), **kwargs))
+    return ss.concat_vec_envs_v1(env, 4, num_cpus=1, base_class="stable_baselines3")
+
+
+def test_supersuit_recipe_marks_the_time_limit_so_sb3_bootstraps():
+    venv = supersuit_vec_env(interface=LEARNABLE)
+    venv.reset()
+    assert venv.num_envs == 4 * 3
+    for k in range(5):  # 0.05 s = 5 control steps
+        _, _, dones, infos = venv.step(np.zeros((venv.num_envs, 2), np.float32))
+        assert dones.all() == (k == 4)
+    # SB3's rule (OnPolicyAlgorithm.collect_rollouts): bootstrap where done, terminal_observation and truncated
+    assert all(info.get("terminal_observation") is not None and info.get("TimeLimit.truncated", False)
+               for info in infos)
+    _, _, dones, infos = venv.step(np.zeros((venv.num_envs, 2), np.float32))
+    assert not dones.any() and not any(info["TimeLimit.truncated"] for info in infos)
+
+
+def test_supersuit_recipe_does_not_mark_a_divergence_as_truncated():
+    ss = pytest.importorskip("supersuit")
+    env = ss.pettingzoo_env_to_vec_env_v1(parallel_env(scenario=blow_up(1)))
+    venv = ss.concat_vec_envs_v1(env, 2, num_cpus=1, base_class="stable_baselines3")
+    venv.reset()
+    for _ in range(100):
+        _, _, dones, infos = venv.step(np.zeros((venv.num_envs, 2), np.float32))
+        if dones.all():
+            break
+    assert dones.all() and not any(info.get("TimeLimit.truncated", False) for info in infos)
+
+
+def test_sb3_ppo_learns_through_the_supersuit_recipe():
+    from stable_baselines3 import PPO
+
+    venv = supersuit_vec_env(duration=0.1, interface=LEARNABLE)
+    model = PPO("MlpPolicy", venv, n_steps=16, batch_size=64, n_epochs=1, verbose=0)
+    model.learn(2 * 16 * venv.num_envs)
+    assert model.num_timesteps == 2 * 16 * venv.num_envs
