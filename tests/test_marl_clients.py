@@ -4,6 +4,9 @@ Each client's tests skip cleanly when it is not installed (``pip install -c cons
 """
 
 
+import importlib
+from pathlib import Path
+
 import numpy as np
 import pytest
 from pettingzoo.test import max_cycles_test
@@ -13,7 +16,8 @@ from envs.leader_follower import parallel_env
 from envs.scenarios import Event, paper_scenario
 
 pytestmark = [pytest.mark.filterwarnings("ignore:We recommend agents to be named"),
-              pytest.mark.filterwarnings("ignore:PettingZoo in TorchRL is tested using version")]
+              pytest.mark.filterwarnings("ignore:PettingZoo in TorchRL is tested using version"),
+              pytest.mark.filterwarnings("ignore:The `render_mode` attribute is not defined")]
 
 LEARNABLE = {"observation": "tracking", "action": "accel", "reward": "log"}
 
@@ -231,3 +235,37 @@ def test_sb3_ppo_learns_through_the_supersuit_recipe():
     model = PPO("MlpPolicy", venv, n_steps=16, batch_size=64, n_epochs=1, verbose=0)
     model.learn(2 * 16 * venv.num_envs)
     assert model.num_timesteps == 2 * 16 * venv.num_envs
+
+
+# --- the examples: each trains for a few iterations, writes policy.pt, which lf-evaluate scores -------------------
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def example(name: str):
+    import sys
+
+    if str(EXAMPLES) not in sys.path:
+        sys.path.insert(0, str(EXAMPLES))
+    return importlib.import_module(name)
+
+
+def test_the_adapter_acts_as_the_trained_sb3_model_in_its_training_env(tmp_path):
+    pytest.importorskip("supersuit")
+    from stable_baselines3 import PPO
+
+    ss_example, marl = example("supersuit_ppo"), example("marl_policy")
+    path = ss_example.train(ss_example.parse(["--minutes", "0.01", "--n-envs", "2", "--n-steps", "16",
+                                              "--out", str(tmp_path)]))
+    model = PPO.load(tmp_path / "model.zip", device="cpu")
+    policy = marl.MarlPolicy(None, path)
+    norm = policy.obs_norm
+    env = parallel_env(scenario=paper_scenario().truncate(0.5), interface=ss_example.LEARNABLE)
+    obs, _ = env.reset(seed=1)
+    for _ in range(40):
+        x = np.stack([obs[a] for a in env.possible_agents]).astype(float)
+        x = np.clip((x - norm["mean"]) / np.sqrt(norm["var"] + norm["epsilon"]), -norm["clip"], norm["clip"])
+        u, _ = model.predict(x.astype(np.float32), deterministic=True)
+        policy.act(env.core.obs)
+        np.testing.assert_allclose(policy.io.previous[0], np.clip(u, -1, 1), atol=1e-5)
+        obs, *_ = env.step(dict(zip(env.possible_agents, np.clip(u, -1, 1).astype(np.float32), strict=True)))
