@@ -2,10 +2,8 @@
 
 import json
 import shutil
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -69,29 +67,30 @@ def test_training_is_deterministic(tmp_path, algo):
 
 
 def test_killed_run_resumes_from_its_checkpoint(tmp_path):
-    cmd = [sys.executable, str(ROOT / "train.py"), "--algo", "sac", "--timesteps", "3000", "--n-envs", "2",
-           "--checkpoint-freq", "400", "--eval-freq", "0", "--no-progress", "--no-tensorboard", "--out",
-           str(tmp_path), "--name", "killed", "--hyperparams", "learning_starts=200", "batch_size=64"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    run = tmp_path / "killed"
-    deadline = time.time() + 180
+    from kill_hook import KILLED
+
     from agents.runs import complete_checkpoints, read_meta
 
-    while time.time() < deadline and not (run.is_dir() and (run / "meta.json").is_file()
-                                          and complete_checkpoints(run, read_meta(run))):
-        time.sleep(0.1)
-    time.sleep(0.5)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    args = ["--algo", "sac", "--timesteps", "1200", "--n-envs", "2", "--checkpoint-freq", "400", "--eval-freq", "0",
+            "--no-progress", "--no-tensorboard", "--out", str(tmp_path), "--name", "killed", "--hyperparams",
+            "learning_starts=200", "batch_size=64"]
+    # killed at step 600 (the 150th call of the checkpoint callback; a call steps 2 envs × 2 followers): after
+    # the checkpoint of step 400, before the one of step 800, at that step on any machine
+    proc = subprocess.run([sys.executable, str(ROOT / "tests" / "kill_hook.py"),
+                           "agents.callbacks:HashedCheckpoints._on_step", "150", str(ROOT / "train.py"), *args],
+                          cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, timeout=300)
+    assert proc.returncode == KILLED, proc.stderr
+    run = tmp_path / "killed"
     assert not (run / "model.zip").exists()  # killed before the end
     killed = read_meta(run)
     step = complete_checkpoints(run, killed)[0]
-    assert 0 < step < 3000 and killed["status"] == "training" and killed["wall_time_s"] > 0
+    assert 0 < step < 1200 and killed["status"] == "training" and killed["wall_time_s"] > 0
+    assert step == 400  # its last checkpoint, not the step it died at
     # --resume alone: algorithm, target and configuration come from the run's meta.json
     subprocess.run([sys.executable, str(ROOT / "train.py"), "--resume", str(run), "--no-progress"], cwd=ROOT,
                    check=True, stdout=subprocess.DEVNULL, timeout=300)
     meta = read_meta(run)
-    assert meta["status"] == "done" and meta["steps_done"] >= 3000 and meta["algo"] == "sac"
+    assert meta["status"] == "done" and meta["steps_done"] >= 1200 and meta["algo"] == "sac"
     assert meta["resumed_from"] == [step] and meta["config"] == killed["config"]
     assert meta["wall_time_s"] > killed["wall_time_s"]  # the killed segment's time is counted
 

@@ -2,7 +2,6 @@
 
 import json
 import math
-import signal
 import subprocess
 import sys
 import time
@@ -11,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from kill_hook import KILLED
 
 import controllers
 import evaluate
@@ -96,17 +96,17 @@ def test_kill_halfway_leaves_valid_files_and_resume_completes(tmp_path):
            "1", "--quiet", "--figures", "none", "--seeds", "2"]
     for f in files:
         cmd += ["--scenario", str(f)]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 120
-    while time.time() < deadline and not (out / "results.json").exists():
-        time.sleep(0.05)
-    time.sleep(0.3)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    # killed when its 3rd episode's cell file is written, before results.json is rewritten (batches of 1
+    # episode): at that point on any machine
+    proc = subprocess.run([sys.executable, str(ROOT / "tests" / "kill_hook.py"), "evaluation.runner:Runner.store",
+                           "3", *cmd[1:]], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                          timeout=300)
+    assert proc.returncode == KILLED, proc.stderr
     partial = json.loads((out / "results.json").read_text())  # complete JSON, whatever the moment of the kill
     assert partial["complete"] is False
     done = {(r["policy"], r["scenario"], r["seed"]) for r in partial["records"]}
     assert 0 < len(done) < 3 * 7  # 3 policies × (1 noise-free + 3 noisy × 2 seeds) episodes
+    assert len(done) == 2 and len(list((out / "cells").glob("*.json"))) == 3  # the 3rd cell is on disk only
     assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
     subprocess.run(cmd + ["--resume"], cwd=ROOT, check=True, stdout=subprocess.DEVNULL, timeout=300)
     full = json.loads((out / "results.json").read_text())
