@@ -8,12 +8,13 @@ from controllers import registry
 from controllers.base import ControlContext, Controller
 from controllers.registry import option_defaults
 from envs.core import LeaderFollowerCore
-from envs.randomize import sample_scenario
+from envs.randomize import RandomScenarioSpec, sample_scenario
 from envs.scenarios import paper_scenario
 from evaluation.rollout import rollout
 from evaluation.scoring import episode_metrics
 
 PAPER = paper_scenario()
+SPEC = RandomScenarioSpec()  # the default ranges, built once (each build parses paper.yaml)
 MODEL_BASED = sorted(registry._CLASSES)  # the controllers of this issue (trained agents are tested apart)
 CLASSICAL = [n for n in MODEL_BASED if n != "oracle"]
 
@@ -112,17 +113,27 @@ def _same(batch, single, b):
     assert batch.failed[b] == single.failed[0]
 
 
-def test_batch_of_1000_randomized_scenarios_equals_one_at_a_time():
-    scenarios = [sample_scenario(s).truncate(1.0) for s in range(1000)]
+def _batch_of_1000_equals_one_at_a_time(every: int) -> None:
+    """1,000 randomized episodes in one batch (the multi-threaded kernel) against every ``every``-th run alone."""
+    scenarios = [sample_scenario(s, SPEC).truncate(1.0) for s in range(1000)]
     policy = controllers.make("neurorobust")
     batch = rollout(policy, scenarios)
-    for b, s in enumerate(scenarios):
-        _same(batch, rollout(policy, [s]), b)
+    for b in range(0, len(scenarios), every):
+        _same(batch, rollout(policy, [scenarios[b]]), b)
+
+
+def test_batch_of_1000_randomized_scenarios_equals_50_of_them_one_at_a_time():
+    _batch_of_1000_equals_one_at_a_time(every=20)
+
+
+@pytest.mark.slow
+def test_batch_of_1000_randomized_scenarios_equals_one_at_a_time():
+    _batch_of_1000_equals_one_at_a_time(every=1)
 
 
 @pytest.mark.parametrize("name", [n for n in MODEL_BASED if n != "neurorobust"])
 def test_batch_equals_single_for_every_controller(name):
-    scenarios = [sample_scenario(s).truncate(1.0) for s in range(40)]
+    scenarios = [sample_scenario(s, SPEC).truncate(1.0) for s in range(40)]
     policy = controllers.make(name)
     batch = rollout(policy, scenarios)
     for b in range(0, 40, 3):
@@ -265,6 +276,7 @@ def test_the_nolearn_ablation_is_neurorobust_with_frozen_weights(paper_runs):
     assert np.all(learned < ours) and np.all(ours < 0.25 * base)  # structure gives most, learning the rest
 
 
+@pytest.mark.slow
 def test_lp_weights_stay_bounded_where_the_plain_gradient_law_drifts():
     """Ten minutes of a persistent disturbance and sensor noise (σ-modification and projection)."""
     from envs.scenarios import Event

@@ -13,7 +13,7 @@ import envs  # noqa: F401  (registers LeaderFollower-v0)
 from envs.core import LeaderFollowerCore
 from envs.gym_env import LeaderFollowerEnv
 from envs.leader_follower import parallel_env, raw_env
-from envs.randomize import sample_scenario
+from envs.randomize import RandomScenarioSpec, sample_scenario
 from envs.scenarios import Event, paper_scenario
 from envs.vector_env import LeaderFollowerSB3VecEnv, LeaderFollowerVectorEnv
 
@@ -92,7 +92,8 @@ def test_batch_equals_single_episodes():
 
 
 def test_parallel_kernel_equals_serial_kernel():
-    scenarios = [sample_scenario(s).truncate(1.0) for s in range(300)]
+    spec = RandomScenarioSpec()  # the default ranges, built once (each build parses paper.yaml)
+    scenarios = [sample_scenario(s, spec).truncate(1.0) for s in range(300)]
     acts = np.random.default_rng(2).uniform(-0.2, 0.2, size=(100, 300, 2, 2))
     big = LeaderFollowerCore(scenarios, 300)  # above the threshold: multi-threaded kernel
     assert big._step_kernel is not LeaderFollowerCore(scenarios[:1], 1)._step_kernel

@@ -338,7 +338,20 @@ def test_evaluate_writes_formation_records_and_leaderboard(tmp_path: object,
     assert "slot RMSE" in capsys.readouterr().out  # the per-agent table shows the formation metrics
 
 
-def test_formation_figures_are_written(tmp_path: object) -> None:
+def test_formation_figures_are_written(tmp_path: object, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The three figures, the animation cut to 6 frames (each of its 120 frames is a full redraw)."""
+    import evaluation.formation_figures
+
+    monkeypatch.setattr(evaluation.formation_figures, "GIF_FRAMES", 6)
+    _formation_figures_are_written(tmp_path)
+
+
+@pytest.mark.slow
+def test_formation_figures_are_written_with_every_frame(tmp_path: object) -> None:
+    _formation_figures_are_written(tmp_path)
+
+
+def _formation_figures_are_written(tmp_path: object) -> None:
     from pathlib import Path
 
     from evaluation.formation_figures import formation_figures

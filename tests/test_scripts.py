@@ -66,6 +66,7 @@ def test_benchmarks_parse_their_options(script):
     assert proc.returncode == 0 and "usage" in proc.stdout, proc.stderr
 
 
+@pytest.mark.slow
 def test_margins_measures_what_the_analysis_predicts(tmp_path):
     out = tmp_path / "margins.md"
     proc = _script(ROOT / "scripts" / "margins.py", "--policies", "neurorobust-lp",

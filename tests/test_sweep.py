@@ -21,6 +21,7 @@ config: {agent: shared, n_envs: 2, eval_episodes: 1, hyperparams: {n_steps: 256,
 """
 
 
+@pytest.mark.slow
 def test_a_sweep_runs_a_killed_trial_resumes_and_its_models_score(tmp_path: Path,
                                                                    monkeypatch: pytest.MonkeyPatch) -> None:
     """``train.py --sweep``: a trial killed after its first chunk, its run folder deleted (another node), resumed."""
@@ -60,6 +61,7 @@ def test_a_sweep_runs_a_killed_trial_resumes_and_its_models_score(tmp_path: Path
     assert {r["member"].rsplit("@", 1)[1] for r in records} == {"seed0", "seed1"}
 
 
+@pytest.mark.slow
 def test_an_optuna_search_over_a_grid_repeats_each_configuration_over_the_seeds(tmp_path: Path) -> None:
     from agents.sweep import run_sweep
 

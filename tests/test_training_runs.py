@@ -85,15 +85,30 @@ def test_a_failed_start_leaves_no_run_folder(tmp_path):
     (["--hyperparams", "learning_rate=lin_x"], "learning_rate must be a positive number or lin_"),
     (["--tune", "2", "--eval-freq", "0"], "--eval-freq must be > 0"),
 ])
-def test_bad_training_flags_are_one_line_errors(tmp_path, flags, message):
-    cmd = [sys.executable, str(ROOT / "train.py"), "--algo", "ppo", "--out", str(tmp_path), "--no-progress", *flags]
-    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
-    assert proc.returncode != 0
-    err = proc.stderr.strip().splitlines()
-    assert "Traceback" not in proc.stderr and any(__import__("re").search(message, line) for line in err), err
+def test_bad_training_flags_are_one_line_errors(tmp_path, capsys, flags, message):
+    """In this process (a ``train.py`` process costs seconds of imports; the script itself is checked below)."""
+    with pytest.raises(SystemExit) as exit_:
+        train_cli.main(["--algo", "ppo", "--out", str(tmp_path), "--no-progress", *flags])
+    code = exit_.value.code
+    assert code != 0 and code is not None  # a message (exit status 1) or argparse's status 2
+    stderr = code if isinstance(code, str) else capsys.readouterr().err  # what the interpreter prints on stderr
+    err = stderr.strip().splitlines()
+    assert "Traceback" not in stderr and any(__import__("re").search(message, line) for line in err), err
     assert list(tmp_path.iterdir()) == []  # refused before any folder exists
 
 
+def test_train_py_refuses_a_bad_flag_in_one_line(tmp_path):
+    """The script as a user runs it: exit status 1, one line on stderr, no traceback, no folder."""
+    cmd = [sys.executable, str(ROOT / "train.py"), "--algo", "ppo", "--out", str(tmp_path), "--no-progress",
+           "--hyperparams", "gamma=2.0"]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr
+    [line] = proc.stderr.strip().splitlines()
+    assert line.startswith("lf-train: ") and "gamma must be in (0, 1]" in line, line
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.slow
 def test_tune_runs_trials_on_validation_and_resumes_from_its_journal(tmp_path):
     from agents.tuning import tune
 
