@@ -25,7 +25,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from evaluation.cli_args import OneLineParser, fraction, policy_pair, follower_count, positive_int, seed_count, shard
+from evaluation.cli_args import OneLineParser, follower_count, fraction, policy_pair, positive_int, seed_count, shard
 from evaluation.suites import available_suites
 
 PROG = "lf-evaluate"
@@ -155,7 +155,8 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     from agents import settings
-    from controllers import plugins
+    from controllers import plugins, registry
+    from evaluation import paired
     from evaluation.leaderboard import rich_table
     from evaluation.report import agent_table
     from evaluation.rollout import check_policies
@@ -169,7 +170,8 @@ def run(args: argparse.Namespace) -> int:
     check_policies(policies, [e.scenario for s in suites for e in s.entries])  # plug-ins act once, tasks match
     config = RunConfig(policies, suites, args.seeds, args.out, args.resume, args.chunk,
                        figure_policies(args.figures, policies), overwrite=args.overwrite, shard=args.shard,
-                       ray=args.ray)
+                       ray=args.ray, success_tolerance=args.success_tolerance,
+                       compare=[(registry.canonical(x), registry.canonical(y)) for x, y in args.compare])
     runner = Runner(config)
     if args.quiet or args.ray is not None:
         runner.run()
@@ -181,8 +183,20 @@ def run(args: argparse.Namespace) -> int:
         console.print(rich_table(rows, suite))
         if " (episode set " not in suite and (suite == "scenarios" or len(runner.records) <= 4 * len(policies)):
             console.print(agent_table(runner.records, suite))
+    for x, y in config.compare:
+        for suite in runner.leaderboards():
+            try:
+                c = paired.compare(runner.records, suite.split(" (episode set ")[0], x, y)
+            except ValueError as err:
+                console.print(f"--compare {x},{y} on {suite}: {err}", markup=False)
+                continue
+            console.print(f"{suite}: P({x} better than {y}) = {c['p_better']:.2f} [{c['p_better_ci'][0]:.2f}, "
+                          f"{c['p_better_ci'][1]:.2f}] over {c['episodes']} shared episodes; ΔIQM = "
+                          f"{c['delta_iqm']:+.3g} [{c['delta_iqm_ci'][0]:+.3g}, {c['delta_iqm_ci'][1]:+.3g}]: "
+                          f"{paired.verdict(c)}", markup=False)
     if args.out is not None:
-        console.print(f"results in {args.out}/ (results.json, leaderboard.md, leaderboard.csv, figures)", markup=False)
+        console.print(f"results in {args.out}/ (results.json, leaderboard.md, leaderboard.csv, paired comparisons, "
+                      f"figures)", markup=False)
     return 0
 
 

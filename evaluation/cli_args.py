@@ -56,6 +56,22 @@ def positive_float(text: str) -> float:
     return value
 
 
+def fraction(text: str) -> float:
+    """A success tolerance: a finite number > 0 and at most 10 (a fraction of the task's scale)."""
+    value = positive_float(text)
+    if value > 10:
+        raise argparse.ArgumentTypeError(f"must be a fraction of the reference's scale (0 < x <= 10), got {text!r}")
+    return value
+
+
+def policy_pair(text: str) -> tuple[str, str]:
+    """``X,Y``: two different policy names."""
+    names = [t.strip() for t in text.split(",")]
+    if len(names) != 2 or not all(names) or names[0] == names[1]:
+        raise argparse.ArgumentTypeError(f"must be two different policy names X,Y, got {text!r}")
+    return names[0], names[1]
+
+
 def shard(text: str) -> tuple[int, int]:
     """``i/N`` with 0 <= i < N: shard i of N."""
     i, sep, n = text.partition("/")

@@ -252,24 +252,137 @@ def robustness_curves(records: list[dict[str, Any]], out_dir: Path, units: dict[
     return written
 
 
-def leaderboard_bars(rows: list[dict[str, Any]], suite: str, path: Path) -> Path:
-    """Horizontal bars of each policy's IQM score with its 95 % CI (log scale), best on top."""
-    fig, axes = _figure(1, 1, (7, 0.35 * len(rows) + 1.5))
-    ax = axes[0, 0]
-    rows = [r for r in rows if np.isfinite(r["iqm"])][::-1]
+def leaderboard_dots(rows: list[dict[str, Any]], suite: str, path: Path) -> Path:
+    """Each policy's success rate and score IQM as points with 95 % CI whiskers, in table order (best on top).
+
+    A dot plot, not bars: on the log axis of the score a bar's length would depend on where the axis
+    starts, a point's position does not.  The formation task's score is in m, the wheel task's in rad/s.
+    """
+    rows = list(rows)[::-1]
+    fig, axes = _figure(1, 2, (9, 0.3 * len(rows) + 1.6))
     y = np.arange(len(rows))
-    iqm = np.array([r["iqm"] for r in rows])
-    lo = np.array([r["iqm_ci"][0] for r in rows])
-    hi = np.array([r["iqm_ci"][1] for r in rows])
-    ax.barh(y, iqm, color=["tab:gray" if reads_truth(r["policy"]) else "tab:blue" for r in rows])
-    xerr = np.vstack([np.maximum(iqm - lo, 0), np.maximum(hi - iqm, 0)])
-    ax.errorbar(iqm, y, xerr=xerr, fmt="none", ecolor="k", capsize=3)
-    ax.set_yticks(y, [r["policy"] + ("*" if reads_truth(r["policy"]) else "") +
-                      (f" ({100 * r['failure_rate']:.0f} % failed)" if r["failure_rate"] else "") for r in rows],
-                  fontsize=7)
+    colors = ["tab:gray" if reads_truth(r["policy"]) else "tab:blue" for r in rows]
+    for ax, key, label in ((axes[0, 0], "success_rate", "success rate [%]"), (axes[0, 1], "iqm", "score IQM")):
+        scale = 100.0 if key == "success_rate" else 1.0
+        value = np.array([r[key] for r in rows], dtype=float) * scale
+        ci = np.array([r["success_ci" if key == "success_rate" else "iqm_ci"] for r in rows], dtype=float) * scale
+        err = np.vstack([np.maximum(value - ci[:, 0], 0), np.maximum(ci[:, 1] - value, 0)])
+        ok = np.isfinite(value)
+        ax.errorbar(value[ok], y[ok], xerr=err[:, ok], fmt="none", ecolor="0.4", capsize=2, lw=1)
+        ax.scatter(value[ok], y[ok], c=[c for c, k in zip(colors, ok, strict=True) if k], s=18, zorder=3)
+        ax.grid(axis="x", which="both", alpha=0.3)
+        ax.set_xlabel(label + ("" if key == "success_rate" else
+                               (" [m]" if rows and rows[0].get("task") == "formation" else " [rad/s]")), fontsize=8)
+    axes[0, 0].set_xlim(-3, 103)
+    axes[0, 0].set_yticks(y, [r["policy"] + ("*" if reads_truth(r["policy"]) else "") for r in rows], fontsize=7)
+    axes[0, 1].set_yticks(y, [""] * len(rows))
+    axes[0, 1].set_xscale("log")
+    fig.suptitle(f"leaderboard: {suite} (95 % CIs; * reads ground truth)", fontsize=9)
+    return _save(fig, path)
+
+
+def performance_profiles(records: list[dict[str, Any]], suite: str, path: Path, policies: list[str],
+                         resamples: int = 200) -> Path:
+    """Performance profiles (rliable): the fraction of episodes whose score is at most τ, against τ (log axis).
+
+    One curve per policy (in ``policies`` order), with a 95 % band from a bootstrap over the episodes;
+    diverged episodes count at their cap (:func:`evaluation.success.capped_score`), so a curve that stops
+    short of 1 shows the share of divergences.  Higher and further left is better.
+    """
+    from matplotlib import colormaps
+
+    from evaluation.leaderboard import episodes_of
+    from evaluation.success import capped_score
+
+    eps = episodes_of(records, suite)
+    scores = {p: np.array([capped_score(r) for r in eps[p].values()]) for p in policies if p in eps}
+    finite = np.concatenate([v for v in scores.values()]) if scores else np.array([1.0])
+    positive = finite[finite > 0]
+    low = float(positive.min()) / 2 if positive.size else 1e-4
+    taus = np.geomspace(low, float(finite.max()) * 1.05, 200)
+    fig, axes = _figure(1, 1, (7, 4.2))
+    ax = axes[0, 0]
+    palette = colormaps["tab20"].colors  # type: ignore[attr-defined]
+    rng = np.random.default_rng(0)
+    for j, (policy, x) in enumerate(scores.items()):
+        curve = (x[None, :] <= taus[:, None]).mean(axis=1)
+        draws = x[rng.integers(0, x.size, (resamples, x.size))]
+        band = np.percentile((draws[:, None, :] <= taus[None, :, None]).mean(axis=2), [2.5, 97.5],
+                             axis=0)
+        color = palette[j % len(palette)]
+        style = "--" if reads_truth(policy) else "-"
+        ax.plot(taus, curve, style, color=color, lw=1.2, label=policy + ("*" if reads_truth(policy) else ""))
+        ax.fill_between(taus, band[0], band[1], color=color, alpha=0.15, lw=0)
     ax.set_xscale("log")
-    ax.set_xlabel("score IQM, mean tracking RMSE [rad/s] (95 % CI)")
-    ax.set_title(f"leaderboard: {suite}", fontsize=9)
+    ax.set_ylim(-0.02, 1.02)
+    formation = any(r.get("task") == "formation" for e in eps.values() for r in e.values())
+    ax.set_xlabel(f"τ: score [{'m' if formation else 'rad/s'}] (diverged episodes at the cap)")
+    ax.set_ylabel("fraction of episodes with score ≤ τ")
+    ax.set_title(f"performance profiles: {suite} (95 % bootstrap bands)", fontsize=9)
+    ax.grid(which="both", alpha=0.3)
+    ax.legend(fontsize=6, ncol=2, loc="lower right")
+    return _save(fig, path)
+
+
+def paired_matrix(comparisons: list[dict[str, Any]], suite: str, path: Path) -> Path:
+    """The probability-of-improvement matrix: cell (X, Y) is P(X better than Y) with its 95 % CI."""
+    names = list(dict.fromkeys([c["x"] for c in comparisons] + [c["y"] for c in comparisons]))
+    n = len(names)
+    P = np.full((n, n), np.nan)
+    text: dict[tuple[int, int], str] = {}
+    for c in comparisons:
+        i, j = names.index(c["x"]), names.index(c["y"])
+        lo, hi = c["p_better_ci"]
+        P[i, j], P[j, i] = c["p_better"], 1 - c["p_better"]
+        text[i, j] = f"{c['p_better']:.2f}\n[{lo:.2f}, {hi:.2f}]"
+        text[j, i] = f"{1 - c['p_better']:.2f}\n[{1 - hi:.2f}, {1 - lo:.2f}]"
+    fig, axes = _figure(1, 1, (1.3 * n + 2.5, 1.0 * n + 1.5))
+    ax = axes[0, 0]
+    image = ax.imshow(P, cmap="RdBu", vmin=0, vmax=1)
+    for (i, j), t in text.items():
+        ax.text(j, i, t, ha="center", va="center", fontsize=6, color="white" if abs(P[i, j] - 0.5) > 0.3 else "black")
+    ax.set_xticks(range(n), names, rotation=30, ha="right", fontsize=7)
+    ax.set_yticks(range(n), names, fontsize=7)
+    ax.set_xlabel("Y")
+    ax.set_ylabel("X")
+    fig.colorbar(image, ax=ax, label="P(X better than Y) on the same episodes")
+    ax.set_title(f"paired comparisons: {suite} (95 % CIs)", fontsize=9)
+    return _save(fig, path)
+
+
+def robustness_success(records: list[dict[str, Any]], path: Path, grid: dict[str, tuple[tuple[float, ...], str]],
+                       policies: list[str], tolerance: float | None = None) -> Path:
+    """The curves the per-axis robustness scores summarize: success fraction against each axis' sweep value."""
+    from matplotlib import colormaps
+
+    from evaluation.leaderboard import episodes_of
+    from evaluation.success import succeeded
+
+    wins: dict[str, dict[str, dict[float, list[bool]]]] = defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
+    for policy, eps in episodes_of(records, "robustness").items():
+        for r in eps.values():
+            if r.get("dimension") is not None:
+                wins[r["dimension"]][policy][r["value"]].append(succeeded(r, tolerance))
+    axes_names = [a for a in grid if a in wins]
+    cols = 4
+    rows = max(1, -(-len(axes_names) // cols))
+    fig, axes = _figure(rows, cols, (12, 2.6 * rows + 0.8))
+    palette = colormaps["tab20"].colors  # type: ignore[attr-defined]
+    for k, axis in enumerate(axes_names):
+        ax = axes[k // cols, k % cols]
+        for j, policy in enumerate(p for p in policies if p in wins[axis]):
+            xs = sorted(wins[axis][policy])
+            ax.plot(xs, [100 * np.mean(wins[axis][policy][x]) for x in xs], "o-", ms=2.5, lw=1,
+                    color=palette[j % len(palette)], label=policy)
+        ax.set_title(f"{axis} [{grid[axis][1].split(':')[0]}]", fontsize=7)
+        ax.set_ylim(-5, 105)
+        ax.tick_params(labelsize=6)
+    for k in range(len(axes_names), rows * cols):
+        axes[k // cols, k % cols].set_visible(False)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=6, ncol=6, loc="lower center", bbox_to_anchor=(0.5, -0.02))
+    fig.suptitle("robustness: success rate [%] against each axis' value (what the per-axis scores average)",
+                 fontsize=9)
     return _save(fig, path)
 
 

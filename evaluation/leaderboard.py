@@ -1,4 +1,10 @@
-"""Leaderboard tables from per-episode records: one row per policy, as Markdown, CSV and rich."""
+"""Leaderboard tables from per-episode records: one row per policy, as Markdown, CSV and rich.
+
+Two tables per suite: the **main table** (:data:`MAIN_COLUMNS`: rank, policy, kind, success %, score IQM
+with its CI, CVaR, divergence %, training budget), printed in the terminal and first in
+``leaderboard.md``, and the **full table** (:data:`COLUMNS`) after it and in the CSV.  Rows rank by
+success rate, then IQM (:func:`evaluation.aggregate.rank`).
+"""
 
 from __future__ import annotations
 
@@ -11,10 +17,15 @@ import numpy as np
 
 from evaluation.aggregate import rank, summarize
 from evaluation.scoring import FORMATION_SCORE_TEXT, PRIMARY_SCORE_TEXT
+from evaluation.success import CVAR_FRACTION, cap_text, capped_score, default_tolerance, succeeded
 
-COLUMNS = ("rank", "policy", "kind", "iqm", "iqm_ci", "seed_iqm", "mean", "mean_ci", "failure_rate", "episodes",
-           "leader_rmse", "follower_rmse", "separation_rmse", "bearing_rmse", "min_distance", "collisions",
-           "peak_error", "control_energy", "torque_variation", "estimate_rmse", "training")
+COLUMNS = ("rank", "policy", "kind", "success_rate", "success_ci", "iqm", "iqm_ci", "seed_iqm", "cvar", "cvar_ci",
+           "mean", "mean_ci", "divergence_rate", "episodes", "leader_rmse", "follower_rmse", "separation_rmse",
+           "bearing_rmse", "min_distance", "collisions", "peak_error", "control_energy", "torque_variation",
+           "estimate_rmse", "training")
+
+#: The main table's columns (the score and its CI in one cell).
+MAIN_COLUMNS = ("rank", "policy", "kind", "success_rate", "iqm", "cvar", "divergence_rate", "training")
 
 #: Columns of the formation task only (mean over followers and episodes; min_distance the least, collisions the sum).
 FORMATION_COLUMNS = ("separation_rmse", "bearing_rmse", "min_distance", "collisions")
@@ -51,17 +62,34 @@ def episode_sets(records: list[dict[str, Any]], suite: str, first: list[str] | N
     return sorted(groups.values(), key=lambda g: (-len(g), min(order.get(p, len(order)) for p in g), g))
 
 
+def episodes_of(records: list[dict[str, Any]], suite: str) -> dict[str, dict[tuple[str, int, str], dict[str, Any]]]:
+    """One record per episode of each policy of ``suite``: {policy: {(scenario_hash, seed, member): record}}.
+
+    Every record of an episode (one per robot) carries the episode's score, divergence and scale;
+    the leader's is kept.
+    """
+    out: dict[str, dict[tuple[str, int, str], dict[str, Any]]] = defaultdict(dict)
+    for r in records:
+        if r["suite"] == suite:
+            key = (r["scenario_hash"], r["seed"], r.get("member", r["policy"]))
+            if key not in out[r["policy"]] or r["agent"] == "leader":
+                out[r["policy"]][key] = r
+    return out
+
+
 def table(records: list[dict[str, Any]], suite: str, kinds: dict[str, str] | None = None,
-          training: dict[str, str] | None = None) -> list[dict[str, Any]]:
-    """Rows of the leaderboard of ``suite``, best first (ranking rule: :func:`evaluation.aggregate.rank`)."""
+          training: dict[str, str] | None = None, tolerance: float | None = None) -> list[dict[str, Any]]:
+    """Rows of the leaderboard of ``suite``, best first (ranking rule: :func:`evaluation.aggregate.rank`).
+
+    ``tolerance`` is the suite's success tolerance (:mod:`evaluation.success`; None: the task's default).
+    """
     kinds, training = kinds or {}, training or {}
-    episodes: dict[str, dict[tuple[str, int, str], dict[str, Any]]] = defaultdict(dict)
+    episodes = episodes_of(records, suite)
     per_agent: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
     formation = False
     for r in records:
         if r["suite"] != suite:
             continue
-        episodes[r["policy"]][(r["scenario_hash"], r["seed"], r.get("member", r["policy"]))] = r
         formation |= r.get("task") == "formation"
         if r["failed"]:
             continue
@@ -79,20 +107,22 @@ def table(records: list[dict[str, Any]], suite: str, kinds: dict[str, str] | Non
         acc["torque_variation"].append(sum(r["metrics"]["torque_variation"]))
         if "estimate_rmse" in r["metrics"]:
             acc["estimate_rmse"].append(float(np.mean(r["metrics"]["estimate_rmse"])))
-    summaries = {p: summarize([e["score"] for e in eps.values()], [e["failed"] for e in eps.values()],
-                              [k[2] for k in eps])
+    summaries = {p: summarize([capped_score(e) for e in eps.values()], [e["failed"] for e in eps.values()],
+                              [k[2] for k in eps], [succeeded(e, tolerance) for e in eps.values()])
                  for p, eps in episodes.items()}
+    task = "formation" if formation else "wheel_speed"
     rows = []
     for i, policy in enumerate(rank(summaries), start=1):
         s = summaries[policy]
         acc = per_agent[policy]
-        rows.append({"rank": i, "policy": policy, "kind": kinds.get(policy, ""), "iqm": s["iqm"],
-                     "iqm_ci": s["iqm_ci"], "seed_iqm": _spread(s), "mean": s["mean"], "mean_ci": s["mean_ci"],
-                     "failure_rate": s["failure_rate"], "episodes": s["episodes"],
+        rows.append({"rank": i, "policy": policy, "kind": kinds.get(policy, ""),
+                     **{k: s[k] for k in ("success_rate", "success_ci", "iqm", "iqm_ci", "cvar", "cvar_ci", "mean",
+                                          "mean_ci", "divergence_rate", "episodes")},
+                     "seed_iqm": _spread(s),
                      **{k: _nanmean(acc[k]) for k in ("leader_rmse", "follower_rmse", "peak_error", "control_energy",
                                                       "torque_variation", "estimate_rmse")},
                      **_formation_columns(acc, formation, len({k[2] for k in episodes[policy]})),
-                     "task": "formation" if formation else "wheel_speed",
+                     "task": task, "tolerance": default_tolerance(task) if tolerance is None else tolerance,
                      "training": training.get(policy, "")})
     return rows
 
@@ -116,9 +146,9 @@ def _spread(summary: dict[str, Any]) -> str:
     if not values:
         return ""
     text = " / ".join("–" if not np.isfinite(v) else f"{v:.3g}" for v in values)
-    failures = summary.get("group_failure_rate", [])
-    if any(f > 0 for f in failures):
-        text += " (failed " + " / ".join(f"{100 * f:.0f} %" for f in failures) + ")"
+    rates = summary.get("group_success_rate", [])
+    if any(r < 1 for r in rates):
+        text += " (success " + " / ".join(f"{100 * r:.0f} %" for r in rates) + ")"
     return text
 
 
@@ -128,21 +158,23 @@ def _fmt(value: Any, key: str) -> str:
     if isinstance(value, float):
         if not np.isfinite(value):
             return "–"
-        if key == "failure_rate":
-            return f"{100 * value:.0f} %"
+        if key in ("divergence_rate", "success_rate"):
+            return f"{100 * value:.0f} %" if value in (0.0, 1.0) or 0.01 <= value <= 0.99 else f"{100 * value:.1f} %"
         if key in ("control_energy", "collisions"):
             return f"{value:.3g}"
         return f"{value:.4f}" if abs(value) >= 1e-3 or value == 0 else f"{value:.2e}"
     return str(value)
 
 
-HEADERS = {"rank": "#", "policy": "policy", "kind": "kind", "iqm": "score IQM", "iqm_ci": "95 % CI",
-           "seed_iqm": "IQM per training seed",
-           "mean": "score mean", "mean_ci": "95 % CI", "failure_rate": "failed", "episodes": "episodes",
+HEADERS = {"rank": "#", "policy": "policy", "kind": "kind", "success_rate": "success", "success_ci": "95 % CI",
+           "iqm": "score IQM", "iqm_ci": "95 % CI", "seed_iqm": "IQM per training seed",
+           "cvar": "CVaR 10 %", "cvar_ci": "95 % CI", "mean": "score mean", "mean_ci": "95 % CI",
+           "divergence_rate": "diverged", "episodes": "episodes",
            "leader_rmse": "leader RMSE", "follower_rmse": "follower RMSE", "peak_error": "peak |e|",
            "control_energy": "∫τᵀτ dt", "torque_variation": "TV(τ)", "estimate_rmse": "b̂ RMSE",
            "separation_rmse": "l RMSE", "bearing_rmse": "ψ RMSE", "min_distance": "min distance",
            "collisions": "collisions", "training": "training budget"}
+MAIN_HEADERS = {**HEADERS, "iqm": "score IQM [95 % CI]", "cvar": "CVaR 10 %"}
 UNITS = ("Scores and RMSE in rad/s, peak |e| in rad/s (after the first second), ∫τᵀτ dt in N²·m²·s, "
          "TV(τ) (total variation of the torque, chattering) in N·m, b̂ RMSE (estimate of the lumped "
          "uncertainty against the truth) in rad/s².  * the oracle reads ground truth: a bound, not a competitor.  "
@@ -166,55 +198,83 @@ def score_text(rows: list[dict[str, Any]]) -> str:
     return FORMATION_SCORE_TEXT if _formation_rows(rows) else PRIMARY_SCORE_TEXT
 
 
+def success_text(rows: list[dict[str, Any]]) -> str:
+    """How a table's rows decide success and count divergence (the note under every table)."""
+    formation = _formation_rows(rows)
+    tol = rows[0]["tolerance"] if rows else default_tolerance("wheel_speed")
+    rule = (f"no collision and a score of at most {100 * tol:g} % of the robot's width ℓ = 2L" if formation else
+            f"a score of at most {100 * tol:g} % of the RMS of the leader's reference wheel speeds")
+    return (f"Success: the episode did not diverge, with {rule}; rows rank by success rate, then score IQM.  "
+            f"IQM, mean and CVaR {100 * CVAR_FRACTION:g} % (the mean of the worst tenth of the episodes) are over "
+            f"all episodes; {cap_text('formation' if formation else 'wheel_speed')}.  Overlapping CIs do not make "
+            f"a tie: the paired comparisons (paired_<suite>.md) compare two policies episode by episode.")
+
+
 def _units(rows: list[dict[str, Any]]) -> str:
     return FORMATION_UNITS if _formation_rows(rows) else UNITS
 
 
-def _columns(rows: list[dict[str, Any]]) -> list[str]:
+def _columns(rows: list[dict[str, Any]], which: tuple[str, ...] = COLUMNS) -> list[str]:
     """Columns with content; CIs and the episode count only when some policy has several episodes."""
     several = any(r["episodes"] > 1 for r in rows)
-    return [c for c in COLUMNS if any(r.get(c) not in ("", None) for r in rows)
-            and (several or c not in ("iqm_ci", "mean_ci", "mean"))]
+    return [c for c in which if any(r.get(c) not in ("", None) for r in rows)
+            and (several or not (c.endswith("_ci") or c in ("mean", "cvar")))]
+
+
+def _cell(r: dict[str, Any], c: str, main: bool) -> str:
+    if c == "policy":
+        return r["policy"] + ("*" if reads_truth(r["policy"]) else "")
+    if main and c == "iqm" and r["episodes"] > 1:
+        return f"{_fmt(r['iqm'], c)} {_fmt(r['iqm_ci'], c)}"
+    return _fmt(r[c], c)
+
+
+def _markdown_table(rows: list[dict[str, Any]], cols: list[str], headers: dict[str, str], main: bool) -> list[str]:
+    lines = ["| " + " | ".join(headers[c].replace("|", "\\|") for c in cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(_cell(r, c, main) for c in cols) + " |" for r in rows]
+    return lines
 
 
 def markdown(rows: list[dict[str, Any]], suite: str, provenance: str = "") -> str:
-    """The table as Markdown with the primary score stated in its header (and where it came from)."""
-    cols = _columns(rows)
-    lines = [f"**{suite}** — primary score: {score_text(rows)}." + (f" {provenance}" if provenance else ""), "",
-             "| " + " | ".join(HEADERS[c].replace("|", "\\|") for c in cols) + " |", "|" + "---|" * len(cols)]
-    for r in rows:
-        name = r["policy"] + ("*" if reads_truth(r["policy"]) else "")
-        lines.append("| " + " | ".join(name if c == "policy" else _fmt(r[c], c) for c in cols) + " |")
-    lines += ["", _units(rows), ""]
+    """The main table, then the full one, as Markdown with the primary score stated in the header."""
+    lines = [f"**{suite}** — primary score: {score_text(rows)}." + (f" {provenance}" if provenance else ""), ""]
+    lines += _markdown_table(rows, _columns(rows, MAIN_COLUMNS), MAIN_HEADERS, main=True)
+    lines += ["", success_text(rows), "", f"All metrics of **{suite}**:", ""]
+    lines += _markdown_table(rows, _columns(rows), HEADERS, main=False)
+    lines += ["", _units(rows) + "  Per-robot columns (RMSE, peak, energy, TV, b̂) average the episodes that did "
+              "not diverge.", ""]
     return "\n".join(lines)
 
 
+_INTERVALS = ("success_ci", "iqm_ci", "cvar_ci", "mean_ci")
+
+
 def csv_text(rows: list[dict[str, Any]], suite: str) -> str:
-    """The table as CSV, one row per policy, CIs split into low/high columns."""
+    """The full table as CSV, one row per policy, CIs split into low/high columns."""
     buf = io.StringIO()
-    fields = ["suite", "task"] + [c for c in COLUMNS if not c.endswith("_ci")] + ["iqm_ci_low", "iqm_ci_high",
-                                                                          "mean_ci_low", "mean_ci_high"]
-    writer = csv.DictWriter(buf, fieldnames=fields)
+    fields = ["suite", "task", "tolerance"] + [c for c in COLUMNS if c not in _INTERVALS] + \
+        [f"{c}_{end}" for c in _INTERVALS for end in ("low", "high")]
+    writer = csv.DictWriter(buf, fieldnames=fields, extrasaction="ignore")
     writer.writeheader()
     for r in rows:
-        row = {k: v for k, v in r.items() if not k.endswith("_ci")}
-        row.update(suite=suite, iqm_ci_low=r["iqm_ci"][0], iqm_ci_high=r["iqm_ci"][1], mean_ci_low=r["mean_ci"][0],
-                   mean_ci_high=r["mean_ci"][1])
+        row = {k: v for k, v in r.items() if k not in _INTERVALS}
+        row["suite"] = suite
+        for c in _INTERVALS:
+            row[f"{c}_low"], row[f"{c}_high"] = r[c]
         writer.writerow(row)
     return buf.getvalue()
 
 
 def rich_table(rows: list[dict[str, Any]], suite: str) -> Any:
-    """The table as a ``rich.table.Table`` for the terminal."""
+    """The main table as a ``rich.table.Table`` for the terminal (the full one is in leaderboard.md/.csv)."""
     from rich.markup import escape
     from rich.table import Table
 
-    cols = _columns(rows)
-    t = Table(title=escape(f"{suite}: primary score = {score_text(rows)}"), caption=escape(_units(rows)),
-              title_justify="left")
+    cols = _columns(rows, MAIN_COLUMNS)
+    t = Table(title=escape(f"{suite}: primary score = {score_text(rows)}"),
+              caption=escape(success_text(rows)), title_justify="left")
     for c in cols:
-        t.add_column(HEADERS[c], justify="left" if c in ("policy", "kind", "training") else "right")
+        t.add_column(MAIN_HEADERS[c], justify="left" if c in ("policy", "kind", "training") else "right")
     for r in rows:
-        name = r["policy"] + ("*" if reads_truth(r["policy"]) else "")
-        t.add_row(*(escape(name) if c == "policy" else escape(_fmt(r[c], c)) for c in cols))
+        t.add_row(*(escape(_cell(r, c, main=True)) for c in cols))
     return t

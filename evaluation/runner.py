@@ -39,8 +39,8 @@ from controllers import registry
 from controllers.base import ControlContext, Controller
 from controllers.registry import kind, training_budget
 from envs.scenarios import Scenario
+from evaluation import analysis, figures, outfolder
 from evaluation import cells as cellfiles
-from evaluation import figures, outfolder
 from evaluation.io import atomic_write_text, dump_json, provenance, scenario_hash
 from evaluation.leaderboard import csv_text, episode_sets, markdown, table
 from evaluation.rollout import rollout
@@ -51,7 +51,7 @@ RESULTS_VERSION = 2
 
 #: Version of everything that changes a score (physics, scenarios' meaning, metrics); a recorded cell of
 #: another code version is re-run on resume.  Bump it with any change that alters a number in results.json.
-CODE_VERSION = "3"
+CODE_VERSION = "4"
 
 #: Memory one batch's logged trajectories may take [bytes] (the batch is split to fit; an episode that
 #: alone exceeds it is refused with its size).
@@ -82,6 +82,10 @@ class RunConfig:
     """(i, N): run only the cells of shard i of N (their digest modulo N); None: every cell."""
     ray: str | None = None
     """Run the cells as Ray tasks on this cluster address (``local``, ``auto``, ``ray://…``); None: serially."""
+    success_tolerance: float | None = None
+    """Success tolerance for every suite's tables (a fraction, :mod:`evaluation.success`); None: each suite's own."""
+    compare: list[tuple[str, str]] = dataclasses.field(default_factory=list)
+    """Pairs of policies compared paired on every suite beside the top five (:mod:`evaluation.paired`)."""
 
 
 def prepare_out(out: Path, resume: bool, overwrite: bool) -> list[str]:
@@ -138,7 +142,8 @@ def _records_for(traj: Any, b: int, policy: str, member: str, version: str, suit
             "scenario": entry.scenario.name, "scenario_hash": digest, "dimension": entry.dimension,
             "value": entry.value, "seed": seed, "agent": name, "code_version": CODE_VERSION,
             "policy_fingerprint": version, "failed": ep["failed"], "reason": ep["reason"],
-            "score": ep["score"], "string_stability": ep["string_stability"], "metrics": agent,
+            "score": ep["score"], "reference_rms": ep["reference_rms"], "episode_collisions": ep["collisions"],
+            "string_stability": ep["string_stability"], "metrics": agent,
             "events": [{"index": e["index"], "start": e["start"], "end": e["end"], **e["agents"][name]}
                        for e in ep["events"]],
             "scenario_spec": spec,
@@ -427,8 +432,15 @@ class Runner:
             groups = episode_sets(records, suite, self.config.policies) or [[]]
             for i, group in enumerate(groups, start=1):
                 chosen = [r for r in records if r["suite"] == suite and r["policy"] in group]
-                boards[suite if i == 1 else f"{suite} (episode set {i})"] = table(chosen, suite, kinds, budgets)
+                boards[suite if i == 1 else f"{suite} (episode set {i})"] = table(chosen, suite, kinds, budgets,
+                                                                                  self.tolerance(suite))
         return boards
+
+    def tolerance(self, suite: str) -> float | None:
+        """The success tolerance of ``suite``'s tables: ``--success-tolerance``, else the suite's, else None."""
+        if self.config.success_tolerance is not None:
+            return self.config.success_tolerance
+        return next((s.success_tolerance for s in self.config.suites if s.name == suite), None)
 
     def write(self, final: bool = False) -> None:
         """Rewrite the result files atomically from every cell file of the folder (no-op without ``out``).
@@ -453,8 +465,10 @@ class Runner:
         boards = self.leaderboards(records)
         updated = time.strftime("%Y-%m-%dT%H:%M:%S")
         meta = {**self.meta, "updated": updated, "complete": final, "timings_s": self.timings}
+        tolerances = {s: self.tolerance(s) for s in {r["suite"] for r in records}}
+        result = analysis.analyses(records, boards, tolerances, self.config.compare) if final else {}
         self._wrote([out / name for name in outfolder.RESULT_FILES])
-        dump_json(out / "results.json", {**meta, "leaderboards": boards, "records": records})
+        dump_json(out / "results.json", {**meta, "leaderboards": boards, **result, "records": records})
         prov: dict[str, Any] = self.meta["provenance"]  # type: ignore[assignment]
         source = f"(commit {prov['git_commit'][:12]}, {updated[:10]}, seeds per noisy scenario: " \
                  f"{self.config.seeds})"
@@ -467,10 +481,11 @@ class Runner:
             csv_text(rows, suite) if i == 0 else csv_text(rows, suite).split("\n", 1)[1]
             for i, (suite, rows) in enumerate(boards.items())))
         if final:
+            analysis.write(out, result, records, boards, tolerances, source, self._wrote)
             for suite, rows in boards.items():
                 if rows and any(np.isfinite(r["iqm"]) for r in rows):
-                    path = out / f"leaderboard_{suite.replace(' (episode set ', '_set').rstrip(')')}.png"
+                    path = out / f"leaderboard_{analysis.file_stem(suite)}.png"
                     self._wrote([path])
-                    figures.leaderboard_bars(rows, suite, path)
+                    figures.leaderboard_dots(rows, suite, path)
             if any(s.name == "robustness" for s in self.config.suites):
                 self._wrote(figures.robustness_curves(records, out, {k: v[1] for k, v in ROBUSTNESS_GRID.items()}))

@@ -33,7 +33,13 @@ def _pair(x: np.ndarray) -> list[float]:
 
 
 def episode_metrics(traj: Trajectory, b: int) -> dict[str, Any]:
-    """Every metric of episode b: ``{"failed", "reason", "score", "agents": {name: {...}}, "events": [...]}``."""
+    """Every metric of episode b: ``{"failed", "reason", "score", "reference_rms", "collisions", "agents", "events"}``.
+
+    ``reference_rms`` is the RMS of the leader's reference wheel speeds over the episode [rad/s] (the
+    scale of the success rule, :mod:`evaluation.success`); ``collisions`` the entries into contact of
+    the whole chain (formation task; 0 otherwise); ``agents`` maps each robot to its metrics and
+    ``events`` lists each event's windowed metrics.
+    """
     scenario = traj.scenarios[b]
     dt = scenario.control_dt
     time = traj.time
@@ -84,14 +90,18 @@ def episode_metrics(traj: Trajectory, b: int) -> dict[str, Any]:
         events.append({"index": j, "start": ev.start, "end": ev.end, "agents": per_agent})
     score = float("nan") if failed else float(np.mean(rmse_all))
     stability = _pair(m.string_stability(norms))
+    collisions = 0
     if traj.formation is not None:
         score, stability = _formation(traj, b, agents, events)
         score = float("nan") if failed else score
+        collisions = sum(a["collisions"] for a in agents.values()) // 2  # each pair's entries, counted once
     return {
         "failed": failed,
         "reason": traj.reason[b],
         PRIMARY_SCORE: score,
         "string_stability": stability,
+        "reference_rms": float(np.sqrt(np.nanmean(traj.curve[:, b, 0][whole].astype(float) ** 2))),
+        "collisions": int(collisions),
         "agents": agents,
         "events": events,
     }

@@ -1,10 +1,12 @@
 """Named, versioned suites of scenarios (a suite's version changes whenever its scenarios do).
 
 ``paper``       v1  the paper's scenario (docs/model.md §5).
-``robustness``  v1  one perturbation dimension at a time, each swept over a grid, from the
+``robustness``  v2  one perturbation dimension at a time, each swept over a grid, from the
                     paper's reference and plant with no other perturbation (``nominal``): a curve
                     per dimension for every policy.  Parameter changes act for the whole episode;
-                    disturbances on the paper's window [30, 40) s.
+                    disturbances on the paper's window [30, 40) s.  v2 added the input-gain
+                    mismatch (M and J ÷ r: A × r, b unchanged), reference speed and chain
+                    length axes.
 ``heldout``     v1  100 randomized scenarios from seeds training never draws
                     (:data:`envs.randomize.HELDOUT_SEEDS`), each with one or two parameter events
                     and one or two disturbance events at once, noise, delay up to 2 steps, and
@@ -52,6 +54,8 @@ class Suite:
     version: int
     description: str
     entries: tuple[SuiteEntry, ...]
+    success_tolerance: float | None = None
+    """The success rule's tolerance (a fraction: :mod:`evaluation.success`); None: the task's default."""
 
     def __post_init__(self) -> None:
         from evaluation import runner
@@ -76,6 +80,9 @@ ROBUSTNESS_GRID: dict[str, tuple[tuple[float, ...], str]] = {
     "sensor_noise": ((0.0, 0.01, 0.02, 0.05, 0.1), "rad/s std"),
     "measurement_delay": ((0, 1, 2, 3, 4, 5), "control steps"),
     "torque_limit": ((0.004, 0.006, 0.008, 0.01, 0.02, 0.05), "N·m"),
+    "input_gain": ((0.5, 0.75, 1.0, 1.5, 2.0, 3.0), "× A: true input gain over the nominal An (M and J ÷ r)"),
+    "reference_speed": ((0.5, 0.75, 1.0, 1.5, 2.0), "× the reference's frequencies (and speed)"),
+    "followers": ((0, 1, 2, 4), "robots behind the leader"),
 }
 
 
@@ -97,6 +104,18 @@ def _perturb(base: Scenario, dimension: str, value: float) -> Scenario:
         return base.replace(name=name, measurement_delay=int(value))
     if dimension == "torque_limit":
         return base.replace(name=name, torque_limit=float(value))
+    if dimension == "input_gain":
+        # M and J scaled by 1/r scale m1, m2 and V by 1/r: A = [[m1, m2], [m2, m1]]⁻¹/R grows by r while
+        # b = V(ωL − ωR)(m·ω)/Δ, with Δ = m1² − m2², is unchanged: a pure input-gain mismatch.
+        return base.replace(name=name, params=dataclasses.replace(p, M=p.M / value, J=p.J / value))
+    if dimension == "reference_speed":
+        ref = base.reference
+        if not hasattr(ref, "frequency"):
+            raise ValueError(f"reference_speed scales a Lissajous reference's frequencies; {base.name!r} has none")
+        return base.replace(name=name, reference=dataclasses.replace(ref, frequency=tuple(
+            f * value for f in ref.frequency)))  # type: ignore[attr-defined]
+    if dimension == "followers":
+        return base.replace(name=name, followers=int(value))
     raise ValueError(f"unknown robustness dimension {dimension!r}")
 
 
@@ -108,7 +127,7 @@ def _robustness() -> Suite:
     base = load_scenario("nominal")
     entries = tuple(SuiteEntry(_perturb(base, dim, v), dim, float(v))
                     for dim, (values, _) in ROBUSTNESS_GRID.items() for v in values)
-    return Suite("robustness", 1, "one perturbation dimension at a time over a grid", entries)
+    return Suite("robustness", 2, "one perturbation dimension at a time over a grid", entries)
 
 
 HELDOUT_SPEC = PERTURBATION_FAMILY

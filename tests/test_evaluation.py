@@ -58,11 +58,12 @@ def test_bootstrap_and_iqm_known_answers():
     assert lo < 5.0 < hi
     assert hi - lo == pytest.approx(2 * 1.96 / 20, rel=0.15)  # ±1.96 σ/√n
     assert bootstrap_ci([3.0], "iqm") == (3.0, 3.0)
-    s = summarize([1.0, 2.0, float("nan")], [False, False, True])
-    assert s["failure_rate"] == pytest.approx(1 / 3) and s["mean"] == 1.5
-    summaries = {"a": {"failure_rate": 0.0, "iqm": 2.0}, "b": {"failure_rate": 0.0, "iqm": 1.0},
-                 "c": {"failure_rate": 0.5, "iqm": 0.1}}
-    assert rank(summaries) == ["b", "a", "c"]  # failures rank first, then the IQM
+    s = summarize([1.0, 2.0, 100.0], [False, False, True])  # the diverged episode at its cap
+    assert s["divergence_rate"] == pytest.approx(1 / 3) and s["mean"] == pytest.approx(103 / 3)
+    assert s["success_rate"] == pytest.approx(2 / 3) and s["cvar"] == 100.0
+    summaries = {"a": {"success_rate": 1.0, "iqm": 2.0}, "b": {"success_rate": 1.0, "iqm": 1.0},
+                 "c": {"success_rate": 0.5, "iqm": 0.1}}
+    assert rank(summaries) == ["b", "a", "c"]  # success ranks first, then the IQM
 
 
 def test_atomic_write_keeps_the_old_file_when_writing_fails(tmp_path, monkeypatch):
@@ -151,7 +152,7 @@ def test_a_diverging_policy_is_reported_failed_and_the_run_goes_on(tmp_path):
         assert [r for r in records if r["policy"] == "nominal-fl" and not r["failed"]]
         rows = runner.leaderboards()["t"]
         assert [r["policy"] for r in rows] == ["nominal-fl", "test-wild"]
-        assert rows[1]["failure_rate"] == 1.0
+        assert rows[1]["divergence_rate"] == 1.0 and rows[1]["success_rate"] == 0.0
         assert "100 %" in (tmp_path / "leaderboard.md").read_text()
     finally:
         registry._FACTORIES.pop("test-wild", None)

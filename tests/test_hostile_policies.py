@@ -186,7 +186,7 @@ def test_figures_of_a_policy_named_like_a_path_stay_inside_out(tmp_path, monkeyp
 
     drawn = []
     monkeypatch.setattr(runner.figures, "paper_figures", lambda traj, b, folder, title: drawn.append(folder) or [])
-    for plot in ("leaderboard_bars", "leaderboard_dots"):  # not what this test is about
+    for plot in ("leaderboard_dots", "performance_profiles"):  # not what this test is about
         monkeypatch.setattr(runner.figures, plot, lambda *args: [], raising=False)
     name = "../../../escape"
     registry.register(name, lambda context=None, **o: controllers.make("pid", context, **o), kind="test")
