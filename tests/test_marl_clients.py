@@ -269,3 +269,83 @@ def test_the_adapter_acts_as_the_trained_sb3_model_in_its_training_env(tmp_path)
         policy.act(env.core.obs)
         np.testing.assert_allclose(policy.io.previous[0], np.clip(u, -1, 1), atol=1e-5)
         obs, *_ = env.step(dict(zip(env.possible_agents, np.clip(u, -1, 1).astype(np.float32), strict=True)))
+
+
+def lf_evaluate(runs: Path, policies: str):
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "PYTHONPATH": str(EXAMPLES), "LF_MARL_RUNS": str(runs)}
+    return subprocess.run([str(Path(sys.executable).with_name("lf-evaluate")), "--policy", policies, "--scenario",
+                           "paper", "--quiet", "--out", str(runs / "eval")], env=env, capture_output=True, text=True,
+                          timeout=300, cwd=runs)
+
+
+@pytest.mark.slow
+def test_supersuit_and_torchrl_examples_train_and_lf_evaluate_scores_them_beside_nominal_fl(tmp_path):
+    pytest.importorskip("supersuit")
+    pytest.importorskip("torchrl")
+    ss_example, trl_example = example("supersuit_ppo"), example("torchrl_mappo")
+    ss_example.main(["--minutes", "0.01", "--n-envs", "2", "--n-steps", "16", "--scenario", "paper",
+                     "--out", str(tmp_path / "supersuit_ppo")])
+    trl_example.main(["--minutes", "0.01", "--frames-per-batch", "100", "--minibatch", "50", "--epochs", "1",
+                      "--scenario", "paper", "--out", str(tmp_path / "torchrl_mappo")])
+    proc = lf_evaluate(tmp_path, "marl_policy:SuperSuitPPO,marl_policy:TorchRLMAPPO,nominal-fl")
+    assert proc.returncode == 0, proc.stderr
+    rows = [line for line in proc.stdout.splitlines() if "│" in line]
+    for name in ("marl_policy:SuperSuitPPO", "marl_policy:TorchRLMAPPO", "nominal-fl"):
+        assert any(name in row and "follower_1" in row for row in rows), proc.stdout
+
+
+def test_torchrl_example_trains_and_writes_a_policy_per_group(tmp_path):
+    pytest.importorskip("torchrl")
+    trl_example, marl = example("torchrl_mappo"), example("marl_policy")
+    path = trl_example.train(trl_example.parse(["--minutes", "0.01", "--frames-per-batch", "100", "--minibatch", "50",
+                                                "--epochs", "1", "--critic", "local", "--scenario", "paper",
+                                                "--out", str(tmp_path)]))
+    policy = marl.MarlPolicy(None, path)
+    assert policy.agents == {"leader": "leader", "follower_1": "followers"} and policy.output == "tanh"
+    action = policy.act(np.full((2, 3, 8), 3.0, np.float32))  # a longer chain: follower_2 uses the followers' net
+    assert action.shape == (2, 3, 2) and np.all(np.abs(action) <= 1.0)
+
+
+def test_a_missing_or_foreign_policy_file_is_one_value_error(tmp_path, monkeypatch):
+    import controllers
+
+    marl = example("marl_policy")
+    monkeypatch.setattr(marl.RLlibPPO, "path", tmp_path / "nothing.pt")
+    with pytest.raises(ValueError, match="nothing.pt: no such policy file"):
+        controllers.make("marl_policy:RLlibPPO")
+    (tmp_path / "foreign.pt").write_bytes(b"not a torch file")
+    with pytest.raises(ValueError, match="foreign.pt: not a policy file"):
+        marl.MarlPolicy(None, tmp_path / "foreign.pt")
+
+
+@pytest.mark.parametrize("share", [True, False])
+def test_torchrl_actor_export_is_the_multiagent_mlp(share):
+    torch = pytest.importorskip("torch")
+    pytest.importorskip("torchrl")
+    from torchrl.modules import MultiAgentMLP
+
+    trl_example, marl = example("torchrl_mappo"), example("marl_policy")
+    net = MultiAgentMLP(n_agent_inputs=5, n_agent_outputs=4, n_agents=3, centralised=False, share_params=share,
+                        depth=2, num_cells=8, activation_class=torch.nn.Tanh)
+    x = torch.randn(7, 3, 5)
+    with torch.no_grad():
+        y = net(x).double().numpy()
+    for i in range(3):
+        layers = [(layer[0], *(t.numpy() for t in layer[1:])) for layer in trl_example.agent_layers(net, i)]
+        np.testing.assert_allclose(marl.forward(layers, x[:, i].double().numpy()), y[:, i], rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_rllib_example_trains_one_policy_per_robot_and_lf_evaluate_scores_it(tmp_path):
+    pytest.importorskip("ray.rllib")
+    rllib_example, marl = example("rllib_ppo"), example("marl_policy")
+    path = rllib_example.train(rllib_example.parse(["--minutes", "0.01", "--iterations", "1", "--batch", "400",
+                                                    "--minibatch", "200", "--epochs", "1", "--scenario", "paper",
+                                                    "--out", str(tmp_path / "rllib_ppo")]))
+    assert set(marl.load_policy(path)["nets"]) == {"leader", "follower_1"}
+    proc = lf_evaluate(tmp_path, "marl_policy:RLlibPPO,nominal-fl")
+    assert proc.returncode == 0 and "marl_policy:RLlibPPO" in proc.stdout, proc.stderr
