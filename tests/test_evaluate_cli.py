@@ -1,11 +1,15 @@
 """lf-evaluate at its seams: one-line errors before any simulation, output folders never silently mixed."""
 
+import contextlib
+import io
 import json
 import re
 import shutil
 import subprocess
 import sys
 import time
+import traceback
+import warnings
 from pathlib import Path
 
 import pytest
@@ -24,10 +28,41 @@ def _scenario(tmp_path, name="short", **changes):
     return path
 
 
-def _evaluate(*args, timeout=120):
-    proc = subprocess.run([sys.executable, str(ROOT / "evaluate.py"), *args, "--quiet"], cwd=ROOT,
-                          capture_output=True, text=True, timeout=timeout)
-    return proc
+def _evaluate(*args):
+    """``evaluate.py ARGS --quiet`` in this process, as its process would end: exit status, stdout, stderr.
+
+    A ``SystemExit`` message is printed on stderr with status 1, an uncaught exception as its traceback and
+    warnings as Python prints them (a process per call would cost a second of imports each;
+    :func:`test_evaluate_py_runs_as_a_script` runs the script itself).
+    """
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), \
+            warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        try:
+            code = cli.main([*args, "--quiet"])
+        except SystemExit as exit_:
+            code = exit_.code if isinstance(exit_.code, int) else 1 if exit_.code is not None else 0
+            if isinstance(exit_.code, str):
+                print(exit_.code, file=sys.stderr)
+        except Exception:  # noqa: BLE001 - reported as the process would report it
+            traceback.print_exc()
+            code = 1
+        for w in caught:
+            print(warnings.formatwarning(w.message, w.category, w.filename, w.lineno, w.line), file=sys.stderr)
+    return subprocess.CompletedProcess(list(args), code, out.getvalue(), err.getvalue())
+
+
+def test_evaluate_py_runs_as_a_script(tmp_path):
+    """The script a user runs: a bad flag is one line on stderr and exit status 1, a good run exits 0."""
+    def script(*args):
+        return subprocess.run([sys.executable, str(ROOT / "evaluate.py"), *args, "--quiet"], cwd=ROOT,
+                              capture_output=True, text=True, timeout=120)
+
+    _one_line_error(script("--policy", "no-such", "--scenario", str(_scenario(tmp_path))), "unknown policy 'no-such'")
+    proc = script("--policy", "pid", "--scenario", str(_scenario(tmp_path)), "--out", str(tmp_path / "out"))
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr
+    assert json.loads((tmp_path / "out" / "results.json").read_text())["complete"] is True
 
 
 def _one_line_error(proc, pattern):
