@@ -38,6 +38,7 @@ def analyses(records: list[dict[str, Any]], boards: dict[str, list[dict[str, Any
         for x, y in compare or []:
             if x in names and y in names and not any({c["x"], c["y"]} == {x, y} for c in comparisons):
                 comparisons.append(paired.compare(chosen, suite, x, y))
+        comparisons = [c for c in comparisons if c["episodes"] >= paired.MIN_EPISODES]
         if comparisons:
             out["paired"][board] = comparisons
     robust = boards.get("robustness")

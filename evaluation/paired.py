@@ -12,7 +12,8 @@ test still separates them):
 Both come with 95 % percentile CIs of a paired bootstrap: resample the shared episodes with
 replacement (:data:`RESAMPLES` times, fixed seed) and recompute both on each resample.  A diverged
 episode counts at its cap (:func:`evaluation.success.capped_score`).  Reading: X is better than Y on
-this suite when the CI of P(X better than Y) lies above 0.5 (and that of ΔIQM below 0).
+this suite when the CI of P(X better than Y) lies above 0.5 (and that of ΔIQM below 0); with fewer than
+:data:`MIN_EPISODES` shared episodes no verdict is given (and a suite's matrix is not written).
 """
 
 from __future__ import annotations
@@ -27,6 +28,9 @@ from evaluation.success import capped_score
 
 #: How many of a suite's best policies (not counting the oracle) the comparison matrix holds.
 TOP = 5
+
+#: Fewest shared episodes for a verdict: a bootstrap over fewer (one paper scenario) has no spread to show.
+MIN_EPISODES = 10
 
 
 def _scores(episodes: dict[tuple[str, int, str], dict[str, Any]]) -> dict[tuple[str, int], list[float]]:
@@ -109,7 +113,9 @@ def matrix(records: list[dict[str, Any]], suite: str, policies: list[str]) -> li
 
 
 def verdict(c: dict[str, Any]) -> str:
-    """'x better', 'y better' or 'not separated' from the CI of P(x better than y)."""
+    """'x better', 'y better' or 'not separated' from the CI of P(x better than y) (or too few episodes)."""
+    if c["episodes"] < MIN_EPISODES:
+        return f"too few episodes ({c['episodes']} < {MIN_EPISODES})"
     lo, hi = c["p_better_ci"]
     if lo > 0.5:
         return f"{c['x']} better"

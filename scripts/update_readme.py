@@ -1,7 +1,7 @@
 """Copy the committed result tables into the README's table markers.
 
 The leaderboards (docs/results/<suite>/leaderboard.md, the formation suites' too, and the formation task
-on the paper's scenario), the formation law's ablation and gain search, the learned policies' ablations
+on the paper's scenario), their paired comparisons (paired_<suite>.md), the per-axis robustness scores, the formation law's ablation and gain search, the learned policies' ablations
 (docs/results/{interface,learners}_ablation.md), the hyperparameter search
 (docs/results/tuning/ppo_trials.md) and the table of shipped models (made here from their meta.json).
 
@@ -20,6 +20,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 SUITES = ("paper", "robustness", "heldout", "formation", "formation-heldout")
 FILES = {**{s: f"docs/results/{s}/leaderboard.md" for s in SUITES},
+         **{f"paired_{s}": f"docs/results/{s}/paired_{s}.md" for s in SUITES if s != "paper"},  # one episode
+         "robustness_scores": "docs/results/robustness/robustness_scores.md",
          "formation_paper": "docs/results/formation-paper/leaderboard.md",
          "formation_ablation": "docs/results/formation_ablation.md",
          "formation_gains": "docs/results/formation_gains.md",

@@ -97,6 +97,12 @@ def test_paired_comparison_counts_ties_half_and_compares_every_seed_pair() -> No
         paired.compare(records + [_rec("z", 1.0, h="other")], "t", "x", "z")
 
 
+def test_no_verdict_from_too_few_episodes() -> None:
+    records = [_rec(p, v, h=f"s{k}") for k in range(3) for p, v in (("x", 0.1), ("y", 0.2))]
+    c = paired.compare(records, "t", "x", "y")
+    assert c["p_better_ci"] == (1.0, 1.0) and paired.verdict(c).startswith("too few episodes (3 < 10)")
+
+
 def test_the_top_five_skip_the_oracle() -> None:
     rows = [{"policy": p} for p in ("oracle", "a", "b", "formation:oracle", "c", "d", "e", "f")]
     assert paired.top_policies(rows) == ["a", "b", "c", "d", "e"]
@@ -162,7 +168,7 @@ def test_main_table_is_compact_and_full_table_and_csv_keep_everything(tmp_path: 
     path = tmp_path / "short.json"
     path.write_text(json.dumps(spec))
     out = tmp_path / "out"
-    assert main(["--policy", "pid,nominal-fl,dob", "--scenario", str(path), "--seeds", "3", "--out", str(out),
+    assert main(["--policy", "pid,nominal-fl,dob", "--scenario", str(path), "--seeds", "10", "--out", str(out),
                  "--quiet", "--figures", "none", "--compare", "pid,dob"]) == 0
     data = json.loads((out / "results.json").read_text())
     assert len(data["paired"]["scenarios"]) == 3  # the top three of three: every pair
