@@ -42,7 +42,7 @@ def _params(run):
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac", "td3", "recurrentppo", "tqc", "crossq"])
-def test_short_training_run_writes_a_complete_run_folder(tmp_path, algo):
+def test_short_training_run_writes_a_complete_run_folder(tmp_path, algo, short_validation):
     run = train(_config(tmp_path, algo, f"{algo}_run", eval_freq=800, eval_episodes=1))
     meta = json.loads((run / "meta.json").read_text())
     assert meta["status"] == "done" and meta["steps_done"] >= 1200 and meta["algo"] == algo

@@ -35,6 +35,7 @@ def local_ray(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):  # type: ignore[
     os.environ.pop(KILL_ONCE_ENV, None)
 
 
+@pytest.mark.slow  # the killed-worker test below checks the same equality in the default suite
 def test_ray_run_equals_the_serial_run_record_for_record(tmp_path: Path, local_ray) -> None:  # type: ignore[no-untyped-def]
     files = _scenarios(tmp_path)
     _run(tmp_path / "serial", files)

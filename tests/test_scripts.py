@@ -30,7 +30,7 @@ def test_tune_gains_reproduces_the_committed_gains(tmp_path):
     assert fresh["scores"]["nominal-fl"] == committed["scores"]["nominal-fl"]
 
 
-def test_ship_model_copies_only_the_verified_files_meta_names(tmp_path):
+def test_ship_model_copies_only_the_verified_files_meta_names(tmp_path, short_validation):
     run = train(TrainConfig(algo="ppo", timesteps=128, n_envs=2, out=tmp_path, name="r", eval_freq=64,
                             eval_episodes=1, checkpoint_freq=0, progress_bar=False, tensorboard=False,
                             hyperparams={"n_steps": 64, "batch_size": 64, "n_epochs": 1}))
@@ -44,15 +44,23 @@ def test_ship_model_copies_only_the_verified_files_meta_names(tmp_path):
     assert meta["checkpoint"] == "best validation score" and set(meta["sha256"]) == {"model.zip", "vecnormalize.pkl"}
     assert (folder / "model.zip").read_bytes() == (run / "best_model.zip").read_bytes()
     load_policy("tiny", folder)  # verified
-    again = _script(ROOT / "scripts" / "ship_model.py", run, "tiny", "--dest", dest)
-    assert again.returncode == 1 and "already exists" in again.stderr and "Traceback" not in again.stderr
+    # the refusals in this process (a process costs seconds of imports): a message is exit status 1, one line
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        import ship_model
+    finally:
+        sys.path.remove(str(ROOT / "scripts"))
+    with pytest.raises(SystemExit, match="already exists") as again:
+        ship_model.main([str(run), "tiny", "--dest", str(dest)])
+    assert isinstance(again.value.code, str) and "\n" not in again.value.code
     unfinished = tmp_path / "unfinished"
     shutil.copytree(run, unfinished)
     meta = read_meta(unfinished)
     meta["status"] = "training"
     (unfinished / "meta.json").write_text(__import__("json").dumps(meta))
-    proc = _script(ROOT / "scripts" / "ship_model.py", unfinished, "x", "--dest", dest)
-    assert proc.returncode == 1 and "has not finished training" in proc.stderr
+    with pytest.raises(SystemExit, match="has not finished training") as proc:
+        ship_model.main([str(unfinished), "x", "--dest", str(dest)])
+    assert isinstance(proc.value.code, str)
 
 
 def test_the_readme_tables_are_the_committed_leaderboards():
@@ -88,7 +96,7 @@ def test_margins_measures_what_the_analysis_predicts(tmp_path):
     assert "| 2 | 39 |" in out.read_text()  # 39 heldout scenarios with two steps of delay
 
 
-def test_train_shipped_trains_resumes_and_refuses_unknown_keys(tmp_path, monkeypatch):
+def test_train_shipped_trains_resumes_and_refuses_unknown_keys(tmp_path, monkeypatch, short_validation):
     sys.path.insert(0, str(ROOT / "scripts"))
     try:
         import train_shipped
