@@ -108,6 +108,20 @@ def test_pettingzoo_max_cycles_test():
     max_cycles_test(leader_follower)
 
 
+@pytest.mark.parametrize("mode", ["full", "minimal"])
+def test_every_pettingzoo_test_passes_with_the_new_options(mode, monkeypatch):
+    from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, render_test, seed_test
+
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    noisy = paper_scenario().replace(followers=2, sensor_noise=0.02, measurement_delay=2)
+    parallel_api_test(parallel_env(scenario=noisy, infos=mode, max_cycles=120), num_cycles=150)
+    api_test(leader_follower.raw_env(scenario=noisy, infos=mode, max_cycles=30), num_cycles=40)
+    parallel_seed_test(lambda: parallel_env(scenario=noisy, infos=mode, max_cycles=60), num_cycles=80)
+    seed_test(lambda: leader_follower.raw_env(scenario=noisy, infos=mode, max_cycles=20), num_cycles=30)
+    render_test(lambda render_mode=None: leader_follower.raw_env(scenario=noisy.truncate(1.0), infos=mode,
+                                                                 render_mode=render_mode))
+
+
 def test_max_cycles_truncates_and_sets_timelimit_truncated_until_the_next_step():
     env = parallel_env(followers=2, max_cycles=7)
     _, infos = env.reset(seed=0)
