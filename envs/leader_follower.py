@@ -42,11 +42,15 @@ Interface
     (``accel``, ``incremental``) and the reward (``log``); the default is what this docstring says.
 
 Interface for training with a generic client (TorchRL, SuperSuit + SB3, RLlib)
-    Pass ``interface={"obs": "tracking", "reward": "log"}``.  The default reward is the raw
-    ``−(eR² + eL²)``: about −1 per step while tracking, but −1e3 per step and −1e7 per episode
-    once a random policy spins the wheels up, which swamps a value function; ``log`` is
-    ``−log(1 + e²/σ²)``, bounded per step.  ``tracking`` adds the errors (reference − speed)
-    and their history as features, which the default's raw speeds leave the network to learn.
+    Pass ``interface={"observation": "tracking", "action": "accel", "reward": "log"}`` (the
+    examples/ scripts do).  The default reward is the raw ``−(eR² + eL²)``: about −0.02 per step
+    at nominal FL's 0.09 rad/s, but a random policy spins the wheels up to ``omega_max`` (the
+    paper scenario diverges near 38 s) and earns down to −1.5e4 per step and −1.3e7 to −1.7e7 per
+    episode, a scale that swamps a value function; ``log`` is ``−log(1 + e²/σ²)``, at least −15 per
+    step for the same random policy (−7e4 per episode).  ``tracking`` adds the error (reference −
+    speed), its integral and history as features, which the raw speeds leave the network to find;
+    ``accel`` maps the action through the nominal An⁻¹ (cond 24).  PPO on the paper scenario:
+    0.43 rad/s with the default, 0.028 with these (README, "The design, and what each choice bought").
 
 Info (per agent): the same keys at reset and every step, float32 values of fixed shapes (the
 table of :mod:`envs.agent_infos`): ``time`` and the ground truth ``omega``, ``pose``, ``b``,
