@@ -363,3 +363,9 @@ def test_rllib_example_trains_one_policy_per_robot_and_lf_evaluate_scores_it(tmp
     assert set(marl.load_policy(path)["nets"]) == {"leader", "follower_1"}
     proc = lf_evaluate(tmp_path, "marl_policy:RLlibPPO,nominal-fl")
     assert proc.returncode == 0 and "marl_policy:RLlibPPO" in proc.stdout, proc.stderr
+
+
+def test_the_examples_train_with_the_interface_the_env_docstring_names():
+    interfaces = [example(name).LEARNABLE for name in ("supersuit_ppo", "torchrl_mappo", "rllib_ppo")]
+    assert all(i == LEARNABLE for i in interfaces)
+    assert 'interface={"observation": "tracking", "action": "accel", "reward": "log"}' in leader_follower.__doc__
