@@ -19,7 +19,7 @@ network.
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +29,7 @@ from controllers.base import ControlContext
 from envs.interface import AgentInterface, Interface
 
 FORMAT = "lf-marl-policy-v1"
-ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0)}
+ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0)}
 
 #: Folder of the examples' runs (``<runs>/<example>/policy.pt``); ``LF_MARL_RUNS`` overrides it.
 RUNS = Path(os.environ.get("LF_MARL_RUNS", "runs/marl"))

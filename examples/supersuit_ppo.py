@@ -71,18 +71,21 @@ def scenario_source(name: str) -> Any:
     return name
 
 
-def make_vec_env(options: Options) -> Any:
-    """The tutorial recipe: parallel env -> SuperSuit vec env of robots -> ``n_envs`` copies -> SB3 VecNormalize."""
+def make_vec_env(options: Options) -> tuple[Any, list[str]]:
+    """The tutorial recipe: parallel env -> SuperSuit vec env of robots -> ``n_envs`` copies -> SB3 VecNormalize.
+
+    Returns the vec env and the chain's agents (the vec env's slots are the copies' robots in this order).
+    """
     import supersuit as ss
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from envs.leader_follower import parallel_env
 
-    env = ss.pettingzoo_env_to_vec_env_v1(parallel_env(scenario=scenario_source(options.scenario),
-                                                       interface=LEARNABLE))
+    chain = parallel_env(scenario=scenario_source(options.scenario), interface=LEARNABLE)
+    env = ss.pettingzoo_env_to_vec_env_v1(chain)
     venv = ss.concat_vec_envs_v1(env, options.n_envs, num_cpus=1, base_class="stable_baselines3")
     venv.venv.reset(seed=options.seed)  # copy i from seed + i; SB3's later resets continue these RNGs
-    return VecNormalize(VecMonitor(venv), norm_obs=True, norm_reward=True, gamma=0.98)
+    return VecNormalize(VecMonitor(venv), norm_obs=True, norm_reward=True, gamma=0.98), list(chain.possible_agents)
 
 
 def train(options: Options) -> Path:
@@ -102,7 +105,7 @@ def train(options: Options) -> Path:
             return time.monotonic() < self.deadline
 
     torch.manual_seed(options.seed)
-    venv = make_vec_env(options)
+    venv, agents = make_vec_env(options)
     batch = options.n_steps * venv.num_envs
     model = PPO("MlpPolicy", venv, n_steps=options.n_steps, batch_size=min(512, batch), n_epochs=10, gamma=0.98,
                 gae_lambda=0.95, learning_rate=3e-4, clip_range=0.2, max_grad_norm=0.5,
@@ -115,7 +118,6 @@ def train(options: Options) -> Path:
     policy = model.policy
     layers = torch_layers(policy.mlp_extractor.policy_net, policy.action_net)
     rms = venv.obs_rms
-    agents = venv.venv.venv.venv.vec_envs[0].par_env.possible_agents  # VecNormalize > VecMonitor > SB3 > Concat
     path = save_policy(options.out / "policy.pt", {"shared": layers}, dict.fromkeys(agents, "shared"), LEARNABLE,
                        output="clip", obs_norm={"mean": rms.mean, "var": rms.var, "epsilon": venv.epsilon,
                                                 "clip": venv.clip_obs},
