@@ -16,9 +16,9 @@ key                   shape    meaning [unit]                                   
 ``disturbance``       (2,)     the scenario's disturbance [rad/s²]                        full
 ``params``            (5,)     true (M, d, R, L, J) in :data:`~envs.params.PARAM_NAMES`   full
 ``target``            (2,)     what the robot must track (the reward's target) [rad/s]    full
-``formation``         (8,)     the robot's row of ``formation_truth`` (formation task)    full
 ``diverged``          ()       1.0 once the chain terminated by divergence, else 0.0      both
 ``TimeLimit.truncated`` ()     1.0 iff the last step taken truncated the episode          both
+``formation``         (8,)     the robot's row of ``formation_truth`` (formation task)    full
 ===================== ======== ========================================================== =======
 
 ``TimeLimit.truncated`` is the flag SB3 reads to bootstrap a cut-off episode.  A reset does
@@ -43,6 +43,7 @@ from envs.reference_kinds import short_repr
 INFO_MODES = ("full", "minimal")
 
 _TRUTH_KEYS = ("omega", "pose", "b", "lumped", "disturbance", "params", "target")
+_ZERO, _ONE = np.float32(0.0), np.float32(1.0)
 
 
 def check_info_mode(mode: Any) -> str:
@@ -59,10 +60,10 @@ def info_shapes(core: LeaderFollowerCore, mode: str) -> dict[str, tuple[int, ...
         shapes["time"] = ()
         row = np.zeros(core.truth.shape[-1])
         shapes.update({k: row[s].shape for k, s in zip(_TRUTH_KEYS, _INFO_SLICES, strict=True)})
-        if core.formation:
-            shapes["formation"] = (core.formation_truth.shape[-1],)
     shapes["diverged"] = ()
     shapes["TimeLimit.truncated"] = ()
+    if mode == "full" and core.formation:
+        shapes["formation"] = (core.formation_truth.shape[-1],)
     return shapes
 
 
@@ -71,19 +72,17 @@ def agent_infos(core: LeaderFollowerCore, mode: str, truncated: bool) -> list[di
 
     ``truncated`` is the value of ``TimeLimit.truncated`` (the env's last step's flag).
     """
-    diverged = np.float32(core.status.item(0) != 0)
-    cut = np.float32(truncated)
+    diverged = _ONE if core.status.item(0) else _ZERO  # numpy scalars are immutable: shared, not copied
+    cut = _ONE if truncated else _ZERO
     if mode == "minimal":
         return [{"diverged": diverged, "TimeLimit.truncated": cut} for _ in range(core.num_robots)]
     t = np.float32(core.step_count.item(0) * core.control_dt)
     rows = core.truth[0].astype(np.float32)
     om, po, dr, lu, di, pa, ta = _INFO_SLICES
     infos: list[dict[str, Any]] = [{"time": t, "omega": r[om], "pose": r[po], "b": r[dr], "lumped": r[lu],
-                                    "disturbance": r[di], "params": r[pa], "target": r[ta]} for r in rows]
+                                    "disturbance": r[di], "params": r[pa], "target": r[ta], "diverged": diverged,
+                                    "TimeLimit.truncated": cut} for r in rows]
     if core.formation:
         for info, row in zip(infos, core.formation_truth[0].astype(np.float32), strict=True):
             info["formation"] = row
-    for info in infos:
-        info["diverged"] = diverged
-        info["TimeLimit.truncated"] = cut
     return infos

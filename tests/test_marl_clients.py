@@ -63,6 +63,18 @@ def test_infos_have_the_same_keys_shapes_and_float32_at_reset_and_every_step(mod
     assert diverged[0] == 0.0 and 1.0 in diverged and set(diverged) == {0.0, 1.0}
 
 
+@pytest.mark.parametrize("mode", ["full", "minimal"])
+def test_info_shapes_is_the_contract_of_both_tasks(mode):
+    from envs.agent_infos import info_shapes
+
+    for scenario in ("paper", "formation"):
+        env = parallel_env(scenario=scenario, infos=mode)
+        for infos in rollout_infos(env, 5):
+            assert all({k: np.shape(v) for k, v in info.items()} == info_shapes(env.core, mode)
+                       for info in infos.values())
+        assert ("formation" in info_shapes(env.core, mode)) == (scenario == "formation" and mode == "full")
+
+
 def test_diverged_is_numeric_and_the_reason_is_an_attribute():
     env = parallel_env(scenario=blow_up(1))
     env.reset(seed=0)
