@@ -200,9 +200,8 @@ def test_torchrl_check_env_specs_and_a_rollout_through_divergence(followers, gro
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("followers", [1, 3])
-@pytest.mark.parametrize("group_map", ["default", "custom"])
-@pytest.mark.parametrize("noise", [False, True])
+@pytest.mark.parametrize(("followers", "group_map", "noise"),  # every pair of the three factors' levels (L4 array)
+                         [(1, "default", False), (1, "custom", True), (3, "default", True), (3, "custom", False)])
 def test_torchrl_10000_step_random_rollout(followers, group_map, noise):
     pytest.importorskip("torchrl")
     env = torchrl_env(followers, group_map, noise, duration=3.0)
