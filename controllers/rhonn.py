@@ -77,8 +77,8 @@ class RHONN:
         lam: λ [1/s]; gamma: γ; s_z: sigmoid scale of ω [rad/s]; s_u: of τ [N·m].
         normalized: divide γ by ‖ζ‖²; w_max: radius of the weight ball ‖W − W₀‖ ≤ w_max (inf: none);
         sigma: σ of the σ-modification ẇ = −γ(ζ e + σ (w − w₀)) [1/s·(unit ζ)⁻²] (0: the plain
-        gradient law), which pulls the weights back to their initial values W₀ and so keeps them
-        bounded under noise and persistent disturbances (Ioannou & Kokotović's σ-modification).
+            gradient law), which pulls the weights back to their initial values W₀ and so keeps them
+            bounded under noise and persistent disturbances (Ioannou & Kokotović's σ-modification).
     """
 
     def __init__(self, form: str, model: NominalModel, dt: float, lam: float, gamma: float, s_z: float, s_u: float,

@@ -3,7 +3,8 @@
 The leaderboards (docs/results/<suite>/leaderboard.md, the formation suites' too, and the formation task
 on the paper's scenario), their paired comparisons (paired_<suite>.md), the per-axis robustness scores, the formation law's ablation and gain search, the learned policies' ablations
 (docs/results/{interface,learners}_ablation.md), the hyperparameter search
-(docs/results/tuning/ppo_trials.md) and the table of shipped models (made here from their meta.json).
+(docs/results/tuning/ppo_trials.md), the table of shipped models (made here from their meta.json) and the
+headline table (``headline``: the best policy of each kind on each suite, from the suites' leaderboard.csv).
 
 Usage: ``python scripts/update_readme.py`` after regenerating the results with the commands the
 README shows beside each table; ``--check`` changes nothing and exits 1 if the README's tables
@@ -13,6 +14,7 @@ differ from the committed files (the tests run it).
 from __future__ import annotations
 
 import argparse
+import csv
 import re
 import sys
 from pathlib import Path
@@ -49,10 +51,63 @@ def shipped_table() -> str:
     return "\n".join(lines)
 
 
+HEADLINE_KINDS = ("oracle", "classical", "neuro-robust", "learned")
+
+
+def _family(kind: str) -> str | None:
+    """The headline column of a leaderboard's ``kind`` (None for ablations, which are not contenders)."""
+    if "ablation" in kind:
+        return None
+    for prefix, family in (("oracle", "oracle"), ("classical", "classical"), ("neuro-robust", "neuro-robust"),
+                           ("RL", "learned")):
+        if kind.startswith(prefix):
+            return family
+    return None
+
+
+def _number(x: float) -> str:
+    return f"{x:.4f}" if abs(x) >= 1e-3 else f"{x:.2e}"
+
+
+def headline_table(root: Path = ROOT) -> str:
+    """The best-ranked policy of each kind on each suite: name, success rate and score IQM (leaderboard.csv)."""
+    lines = ["| suite (score, lower is better) | oracle* (bound) | best classical | best neuro-robust | best learned |",
+             "|---|---|---|---|---|"]
+    for suite in SUITES:
+        path = root / "docs" / "results" / suite / "leaderboard.csv"
+        if not path.is_file():
+            continue
+        with path.open(newline="") as f:
+            # the suite's own table (a folder that also ran other episodes has "SUITE (episode set 2)" rows)
+            rows = sorted((r for r in csv.DictReader(f) if r.get("suite", suite) == suite),
+                          key=lambda r: int(r["rank"]))
+        best: dict[str, dict[str, str]] = {}
+        for row in rows:
+            family = _family(row["kind"])
+            if family and family not in best:
+                best[family] = row
+        unit = "slot error [m]" if rows and rows[0].get("task") == "formation" else "tracking RMSE [rad/s]"
+        cells = []
+        for family in HEADLINE_KINDS:
+            row = best.get(family)
+            if row is None:
+                cells.append("–")
+                continue
+            success = f"{100 * float(row['success_rate']):.0f} %" if row.get("success_rate") else "–"
+            name = row["policy"] + ("*" if family == "oracle" else "")
+            cells.append(f"`{name}` {success} · {_number(float(row['iqm']))}")
+        lines.append(f"| [{suite}](docs/results/{suite}/leaderboard.md) ({unit}) | " + " | ".join(cells) + " |")
+    lines += ["", "Each cell: the policy ranked first among its kind on that suite, its success rate (no divergence, "
+              "tracking within the suite's tolerance) and its score IQM; ablations left out.  * the oracle reads "
+              "ground truth: a bound, not a competitor."]
+    return "\n".join(lines)
+
+
 def updated(text: str, root: Path = ROOT) -> str:
     """``text`` with every ``<!-- table:NAME -->…<!-- /table:NAME -->`` block replaced by its file's table."""
     blocks = {name: (root / rel).read_text().strip() for name, rel in FILES.items() if (root / rel).is_file()}
     blocks["shipped"] = shipped_table()
+    blocks["headline"] = headline_table(root)
     for name, body in blocks.items():
         pattern = re.compile(rf"<!-- table:{name} -->.*?<!-- /table:{name} -->", re.S)
         block = f"<!-- table:{name} -->\n{body}\n<!-- /table:{name} -->"

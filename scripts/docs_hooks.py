@@ -1,0 +1,123 @@
+"""MkDocs hooks: the site's result pages are made from the committed results when the site is built.
+
+Named in ``mkdocs.yml`` (``hooks:``). Two things happen at build time, so that no page holds a pasted
+copy of a result:
+
+* ``on_files`` adds one page per suite, ``leaderboards/<suite>.md``, made from
+  ``docs/results/<suite>/``: the leaderboard (``leaderboard.md``), the paired comparisons
+  (``paired_<suite>.md``) and the per-axis robustness scores (``robustness_scores.md``) where they
+  exist, and every figure (PNG, GIF) found under the folder. A suite without its ``leaderboard.md``
+  fails the build (a ``PluginError`` naming the file).
+* ``on_page_markdown`` fills every ``<!-- table:NAME -->…<!-- /table:NAME -->`` block of a page with
+  the table ``scripts/update_readme.py`` fills the README's with (the same code, the same files); the
+  headline table's links to a suite's results folder become links to its page.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import re
+from functools import cache
+from pathlib import Path
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # mkdocs is imported where it is used: the page makers run (and are tested) without it
+    from mkdocs.structure.files import Files
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "docs" / "results"
+
+# suite folder under docs/results -> (page title, the command that produced it)
+SUITE_PAGES: dict[str, tuple[str, str]] = {
+    "paper": ("The paper's scenario",
+              "python evaluate.py --policy all --suite paper --out docs/results/paper --overwrite"),
+    "robustness": ("Robustness suite (one perturbation at a time)",
+                   "python evaluate.py --policy all --suite robustness --seeds 3 --out docs/results/robustness "
+                   "--overwrite"),
+    "heldout": ("Held-out suite (the training family, unseen seeds)",
+                "python evaluate.py --policy all --suite heldout --seeds 2 --out docs/results/heldout --overwrite"),
+    "formation-paper": ("Formation: the paper's scenario with a wedge",
+                        "python evaluate.py --policy formation:neurorobust,formation:pid,formation:neurorobust-lp,"
+                        "formation:nominal-fl,formation-pid+ppo,neurorobust --scenario formation "
+                        "--out docs/results/formation-paper --overwrite --figures formation:neurorobust"),
+    "formation": ("Formation suite",
+                  "python evaluate.py --policy formation:all,neurorobust --suite formation "
+                  "--out docs/results/formation --overwrite"),
+    "formation-heldout": ("Formation held-out suite",
+                          "python evaluate.py --policy formation:all,neurorobust --suite formation-heldout "
+                          "--out docs/results/formation-heldout --overwrite"),
+}
+FIGURE_SUFFIXES = (".png", ".gif")
+
+
+@cache
+def _update_readme() -> ModuleType:
+    """``scripts/update_readme.py`` as a module (``scripts/`` is not a package)."""
+    spec = importlib.util.spec_from_file_location("update_readme", ROOT / "scripts" / "update_readme.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _caption(path: Path, folder: Path) -> str:
+    """A figure's caption from its path: ``figures/paper/neurorobust/fig3_wheel_speeds.png`` → policy and name."""
+    rel = path.relative_to(folder)
+    name = path.stem.replace("_", " ")
+    return f"{rel.parts[-2]}: {name}" if rel.parts[0] == "figures" and len(rel.parts) >= 3 else name
+
+
+def suite_page(suite: str, results: Path = RESULTS) -> str:
+    """The markdown of ``leaderboards/<suite>.md``, read from ``results/<suite>/`` now.
+
+    Raises:
+        FileNotFoundError: the suite's ``leaderboard.md`` is missing.
+    """
+    title, command = SUITE_PAGES[suite]
+    folder = results / suite
+    board = folder / "leaderboard.md"
+    if not board.is_file():
+        shown = board.relative_to(ROOT) if board.is_relative_to(ROOT) else board
+        raise FileNotFoundError(f"{shown} is missing (run: {command})")
+    rel = f"../results/{suite}"
+    parts = [f"# {title}", "",
+             f"Produced by `{command}`; this page is made from `docs/results/{suite}/` each time the site is "
+             f"built. All rows as CSV: [leaderboard.csv]({rel}/leaderboard.csv). How the tables rank and what "
+             "each column means: [Leaderboards and metrics](index.md).", "",
+             board.read_text().strip(), ""]
+    for name, heading in ((f"paired_{suite}.md", "Paired comparisons"),
+                          ("robustness_scores.md", "Per-axis robustness scores")):
+        if (folder / name).is_file():
+            parts += [f"## {heading}", "", (folder / name).read_text().strip(), ""]
+    figures = sorted(p for p in folder.rglob("*") if p.suffix in FIGURE_SUFFIXES and "cells" not in p.parts)
+    if figures:
+        parts += ["## Figures", ""]
+        for fig in figures:
+            path = fig.relative_to(folder).as_posix()
+            parts += [f"![{_caption(fig, folder)}]({rel}/{path})", "", f"*{_caption(fig, folder)}*", ""]
+    return "\n".join(parts)
+
+
+def on_files(files: Files, config: Any) -> Files:
+    """Add the generated leaderboard pages, one per suite of :data:`SUITE_PAGES`."""
+    from mkdocs.exceptions import PluginError
+    from mkdocs.structure.files import File
+
+    for suite in SUITE_PAGES:
+        try:
+            content = suite_page(suite)
+        except FileNotFoundError as err:
+            raise PluginError(f"docs hook: {err}") from None
+        files.append(File.generated(config, f"leaderboards/{suite}.md", content=content))
+    return files
+
+
+def on_page_markdown(markdown: str, page: Any, config: Any, files: Files) -> str:
+    """Fill the page's ``<!-- table:NAME -->`` blocks from the committed results."""
+    if "<!-- table:" not in markdown:
+        return markdown
+    filled = _update_readme().updated(markdown)
+    # the headline table links each suite to its folder (from the README); on the site, to its page
+    up = "../" * page.file.src_uri.count("/") if page is not None else ""
+    return re.sub(r"\]\(docs/results/([\w-]+)/leaderboard\.md\)", rf"]({up}leaderboards/\1.md)", filled)
