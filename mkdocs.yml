@@ -1,6 +1,7 @@
 # The documentation site: `pip install -c constraints.txt -e ".[docs]"`, then `mkdocs build --strict`
-# (the site in site/) or `mkdocs serve -a 127.0.0.1:8000`. The leaderboard pages and every
-# <!-- table:NAME --> block are filled from docs/results/ at build time (scripts/docs_hooks.py).
+# (the site in site/) or `mkdocs serve -a 127.0.0.1:8000`. The leaderboard pages, every
+# <!-- table:NAME --> block (from docs/results/) and the API pages (one mkdocstrings block per module
+# of each package) are made at build time by scripts/docs_hooks.py.
 site_name: Leader–follower robust-control benchmark
 site_description: Learned policies against the neuro-robust controller of Rodriguez-Castellanos et al. (2024) on leader–follower differential-drive robots
 docs_dir: docs
@@ -34,7 +35,6 @@ plugins:
             docstring_style: google
             # several parameters described on one line (`a, b: ...`) are not an error
             docstring_options: {warn_unknown_params: false, warn_missing_types: false}
-            show_submodules: true
             show_source: false
             show_root_heading: true
             heading_level: 2

@@ -8,6 +8,9 @@ copy of a result:
   (``paired_<suite>.md``) and the per-axis robustness scores (``robustness_scores.md``) where they
   exist, and every figure (PNG, GIF) found under the folder. A suite without its ``leaderboard.md``
   fails the build (a ``PluginError`` naming the file).
+* ``on_files`` also adds ``api/<package>.md`` for each package of :data:`API_PACKAGES`: the package's
+  docstring, then one mkdocstrings block per module found in its folder now (a new module gets its
+  section without anyone editing a page).
 * ``on_page_markdown`` fills every ``<!-- table:NAME -->…<!-- /table:NAME -->`` block of a page with
   the table ``scripts/update_readme.py`` fills the README's with (the same code, the same files); the
   headline table's links to a suite's results folder become links to its page.
@@ -49,6 +52,7 @@ SUITE_PAGES: dict[str, tuple[str, str]] = {
                           "--out docs/results/formation-heldout --overwrite"),
 }
 FIGURE_SUFFIXES = (".png", ".gif")
+API_PACKAGES = ("envs", "controllers", "agents", "evaluation")
 
 
 @cache
@@ -99,8 +103,18 @@ def suite_page(suite: str, results: Path = RESULTS) -> str:
     return "\n".join(parts)
 
 
+def api_page(package: str, root: Path = ROOT) -> str:
+    """The markdown of ``api/<package>.md``: the package's docstring, then each of its modules' API."""
+    modules = sorted(p.stem for p in (root / package).glob("*.py") if p.stem != "__init__")
+    parts = [f"# `{package}`", "", f"::: {package}", "    options:", "      show_root_heading: false",
+             "      members: false", ""]
+    for module in modules:
+        parts += [f"::: {package}.{module}", ""]
+    return "\n".join(parts)
+
+
 def on_files(files: Files, config: Any) -> Files:
-    """Add the generated leaderboard pages, one per suite of :data:`SUITE_PAGES`."""
+    """Add the generated pages: one per suite of :data:`SUITE_PAGES`, one per package of :data:`API_PACKAGES`."""
     from mkdocs.exceptions import PluginError
     from mkdocs.structure.files import File
 
@@ -110,6 +124,8 @@ def on_files(files: Files, config: Any) -> Files:
         except FileNotFoundError as err:
             raise PluginError(f"docs hook: {err}") from None
         files.append(File.generated(config, f"leaderboards/{suite}.md", content=content))
+    for package in API_PACKAGES:
+        files.append(File.generated(config, f"api/{package}.md", content=api_page(package)))
     return files
 
 

@@ -135,10 +135,22 @@ def test_headline_links_become_page_links_on_the_site() -> None:
     assert "](leaderboards/paper.md)" in filled and "docs/results/paper/leaderboard.md" not in filled
 
 
+def test_api_pages_list_every_module_found_now(tmp_path: Path) -> None:
+    (tmp_path / "pkg").mkdir()
+    for name in ("__init__", "b_module", "a_module"):
+        (tmp_path / "pkg" / f"{name}.py").write_text('"""Doc."""\n')
+    page = _hooks().api_page("pkg", root=tmp_path)
+    assert page.splitlines()[0] == "# `pkg`"
+    assert [line for line in page.splitlines() if line.startswith(":::")] == [
+        "::: pkg", "::: pkg.a_module", "::: pkg.b_module"]
+
+
 def test_every_suite_page_is_in_the_navigation() -> None:
     nav = (ROOT / "mkdocs.yml").read_text()
     for suite in _hooks().SUITE_PAGES:
         assert f"leaderboards/{suite}.md" in nav
+    for package in _hooks().API_PACKAGES:
+        assert f"api/{package}.md" in nav
 
 
 # --- the built site in headless Chromium ------------------------------------------------------------
