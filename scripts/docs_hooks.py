@@ -94,7 +94,8 @@ def suite_page(suite: str, results: Path = RESULTS) -> str:
                           ("robustness_scores.md", "Per-axis robustness scores")):
         if (folder / name).is_file():
             parts += [f"## {heading}", "", (folder / name).read_text().strip(), ""]
-    figures = sorted(p for p in folder.rglob("*") if p.suffix in FIGURE_SUFFIXES and "cells" not in p.parts)
+    figures = sorted((p for p in folder.rglob("*") if p.suffix in FIGURE_SUFFIXES and "cells" not in p.parts),
+                     key=lambda p: (len(p.relative_to(folder).parts), p))  # the suite's own figures first
     if figures:
         parts += ["## Figures", ""]
         for fig in figures:
