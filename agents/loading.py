@@ -23,10 +23,12 @@ from __future__ import annotations
 import io
 import pickle
 import re
+from collections import OrderedDict
 from pathlib import Path
 from typing import Any
 
 from agents.catalog import PRETRAINED, budget, shipped
+from agents.inference import torch_threads
 from agents.policy import SB3Policy
 from agents.runs import META, read_meta, read_verified, sha256, sha256_bytes
 from controllers.base import ControlContext
@@ -80,6 +82,26 @@ def load_model(algo: str, data: bytes, path: Path, **kwargs: Any) -> Any:
         raise ValueError(f"{path}: cannot load it as a {algo} model ({type(err).__name__}: {str(err)[:160]})") from None
 
 
+#: Models :func:`load_policy` unpickled, by (algorithm, sha256 of the model's bytes, sha256 of the normalization's):
+#: an evaluation builds a policy for every batch of every seed, and loading one zip costs 0.3–1 s (a suite of 9
+#: batches loaded each of ``ppo``'s 3 models 10 times).  The bytes are still read and verified every time; the
+#: objects are shared by the policies made of the same bytes, which only read them (scoring never trains).
+_LOADED: OrderedDict[tuple[str, str, str], tuple[Any, Any]] = OrderedDict()
+_LOADED_MAX = 16
+
+
+def _loaded(algo: str, model_bytes: bytes, norm_bytes: bytes, load: Any) -> tuple[Any, Any]:
+    """``load()`` = (model, normalizer) for these bytes, once per process (the :data:`_LOADED` cache, LRU)."""
+    key = (algo, sha256_bytes(model_bytes), sha256_bytes(norm_bytes))
+    if key in _LOADED:
+        _LOADED.move_to_end(key)
+        return _LOADED[key]
+    value = _LOADED[key] = load()
+    while len(_LOADED) > _LOADED_MAX:
+        _LOADED.popitem(last=False)
+    return value  # type: ignore[no-any-return]
+
+
 def load_policy(name: str, path: Path, algo: str | None = None, context: ControlContext | None = None,
                 allow_unverified: bool = False) -> SB3Policy:
     """An :class:`SB3Policy` from a run folder, a shipped folder or a model zip.
@@ -96,7 +118,7 @@ def load_policy(name: str, path: Path, algo: str | None = None, context: Control
     if algo is None:
         raise ValueError(f"{path}: no meta.json says which algorithm made it; use --policy ALGO:PATH")
     model_bytes = read_verified(folder, model_rel, meta, allow_unverified)
-    normalizer, norm_bytes = None, b""
+    norm_bytes = b""
     norm_rel = normalizer_file(model_rel)
     normalized = bool((meta.get("hyperparams") or {}).get("normalize")) if meta else (folder / norm_rel).is_file()
     if normalized:
@@ -104,8 +126,10 @@ def load_policy(name: str, path: Path, algo: str | None = None, context: Control
             raise ValueError(f"{folder / model_rel} was trained with observation normalization but "
                              f"{folder / norm_rel} is missing; refusing to score it without")
         norm_bytes = read_verified(folder, norm_rel, meta, allow_unverified)
-        normalizer = pickle.loads(norm_bytes)  # noqa: S301 - the verified bytes
-    model = load_model(algo, model_bytes, folder / model_rel)
+    with torch_threads(1):  # building a 64×64 MLP: torch's threads cost 10× the work (agents.inference)
+        model, normalizer = _loaded(algo, model_bytes, norm_bytes, lambda: (
+            load_model(algo, model_bytes, folder / model_rel),
+            pickle.loads(norm_bytes) if normalized else None))  # noqa: S301 - the verified bytes
     policy = SB3Policy(name, model, normalizer, meta.get("agent", "shared"), meta.get("driver"),
                        meta.get("residual"), float(meta.get("residual_scale", 0.0)), context,
                        Interface.from_mapping(meta.get("interface")), meta.get("task", "wheel_speed"),

@@ -7,6 +7,11 @@ metadata; a residual model adds its correction to its base controller's action. 
 observation and action mapping are its run's :class:`~envs.interface.Interface` (recorded in
 meta.json), applied by the same :class:`~envs.interface.AgentInterface` as in training.  A recurrent
 model (RecurrentPPO) keeps its LSTM state per episode, restarted by :meth:`SB3Policy.reset`.
+
+Speed: the actors :mod:`agents.inference` knows (PPO, A2C, SAC, TQC, TD3 MLPs) are computed with numpy
+float32 instead of ``model.predict`` (equal to float32 round-off, 10–40× cheaper a call), and the frozen
+normalization is applied with the ``VecNormalize``'s own arithmetic without its per-call deep copy (bit for
+bit).  Other models (recurrent ones, other layers, test doubles) go through ``predict`` as before.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ from typing import Any
 import numpy as np
 
 import controllers
+from agents.inference import NumpyActor, numpy_actor, threads_for, torch_threads
 from agents.residual import residual_action, set_command
 from agents.vec_env import check_residual_level, controlled_robots
 from controllers.base import ControlContext, Controller, observation_for
@@ -62,6 +68,8 @@ class SB3Policy:
         self.interface = interface if interface is not None else Interface()
         self.io: AgentInterface | None = None
         self.recurrent = type(model).__name__ == "RecurrentPPO"
+        self.actor: NumpyActor | None = None if self.recurrent else numpy_actor(model)
+        """The numpy computation of ``model.predict(obs, deterministic=True)`` (None: ``predict`` is called)."""
         self._lstm: Any = None
         self._restart: np.ndarray | None = None
         self.estimate: np.ndarray | None = None
@@ -90,9 +98,28 @@ class SB3Policy:
         return self.io.observe(obs, starts), starts
 
     def normalize(self, rows: np.ndarray) -> np.ndarray:
-        """VecNormalize's observation transform with the frozen training statistics, as float32."""
-        out = rows if self.normalizer is None else self.normalizer.normalize_obs(rows)
-        return np.asarray(out, dtype=np.float32)
+        """VecNormalize's observation transform with the frozen training statistics, as float32 (rows, F).
+
+        ``clip((x − mean) / sqrt(var + ε), ±clip_obs)`` in float64, SB3's own expression, read from the
+        normalizer at every call; a normalizer of another shape (dict observations) is asked itself.
+        """
+        vn = self.normalizer
+        if vn is None:
+            return np.asarray(rows, dtype=np.float32)
+        rms = getattr(vn, "obs_rms", None)
+        if not getattr(vn, "norm_obs", False) or not isinstance(getattr(rms, "mean", None), np.ndarray):
+            return np.asarray(vn.normalize_obs(rows), dtype=np.float32)
+        scaled = (rows - rms.mean) / np.sqrt(rms.var + vn.epsilon)
+        # np.clip's bits through two ufuncs (np.clip's Python wrapper costs more than the arithmetic here)
+        return np.minimum(np.maximum(scaled, -vn.clip_obs, out=scaled), vn.clip_obs, out=scaled).astype(np.float32)
+
+    def predict(self, flat: np.ndarray) -> np.ndarray:
+        """Deterministic actions (rows, 2) of normalized observations ``flat`` (rows, F) float32 (not recurrent)."""
+        if self.actor is not None:
+            return self.actor(flat)
+        with torch_threads(threads_for(len(flat))):
+            action, _ = self.model.predict(flat, deterministic=True)
+        return np.asarray(action)
 
     def act(self, obs: np.ndarray, truth: np.ndarray | None = None) -> np.ndarray:
         """Normalized actions ``(B, n, 2)`` for observations ``(B, n, 8)``."""
@@ -102,34 +129,39 @@ class SB3Policy:
         obs = np.asarray(given, dtype=np.float32)  # no copy when the core's float32 observation comes in
         B, n = obs.shape[:2]
         robots = controlled_robots(self.agent, n)
-        full = np.zeros((B, n, 2))
+        # every robot learning (the shipped wheel-speed models): slices are views, no index copies
+        sel: list[int] | slice = slice(None) if len(robots) == n else robots
+        full: np.ndarray | None = None
         if self.driver is not None and len(robots) < n:
             full = np.asarray(self.driver.act(observation_for(self.driver, given)), dtype=float).copy()
         features, starts = self._features(obs, robots)
-        rows = features[:, robots]
+        rows = features[:, sel]
         base = None
         command = check_residual_level(self.residual_level, self.base, robots)
         if self.base is not None and not command:
             base = np.asarray(self.base.act(observation_for(self.base, given)), dtype=float)
-            rows = np.concatenate([rows, base[:, robots].astype(np.float32)], axis=-1)
+            rows = np.concatenate([rows, base[:, sel].astype(np.float32)], axis=-1)
             self.estimate = getattr(self.base, "estimate", None)
         flat = self.normalize(rows.reshape(B * len(robots), -1))
         if self.recurrent:
             first = np.zeros((B, len(robots)), dtype=bool)
             first[starts] = True
-            action, self._lstm = self.model.predict(flat, state=self._lstm, episode_start=first.reshape(-1),
-                                                    deterministic=True)
+            with torch_threads(threads_for(len(flat))):
+                action, self._lstm = self.model.predict(flat, state=self._lstm, episode_start=first.reshape(-1),
+                                                        deterministic=True)
         else:
-            action, _ = self.model.predict(flat, deterministic=True)
+            action = self.predict(flat)
         assert self.io is not None
-        action = self.io.command(np.asarray(action, dtype=float).reshape(B, len(robots), 2), robots)
+        action = self.io.command(np.asarray(action, dtype=float).reshape(B, len(robots), 2), sel)
         if command:
             assert self.base is not None
             set_command(self.base, robots, n, action, self.residual_scale)
-            full[:, robots] = np.asarray(self.base.act(observation_for(self.base, given)), dtype=float)[:, robots]
+            action = np.asarray(self.base.act(observation_for(self.base, given)), dtype=float)[:, sel]
             self.estimate = getattr(self.base, "estimate", None)
         elif base is not None:
-            full[:, robots] = residual_action(base[:, robots], action, self.residual_scale)
-        else:
-            full[:, robots] = action
+            action = residual_action(base[:, sel], action, self.residual_scale)
+        if full is None and isinstance(sel, slice):
+            return np.array(action, dtype=float)  # a fresh array: the caller may keep it
+        full = np.zeros((B, n, 2)) if full is None else full
+        full[:, sel] = action
         return full

@@ -1,0 +1,145 @@
+"""The evaluation's fast paths compute what the slow ones did.
+
+* :mod:`agents.inference`: a learned policy's deterministic action without ``model.predict``, equal to it to
+  float32 round-off (:data:`ATOL`, :data:`RTOL`) for the shipped models and every algorithm's actor, and
+  ``predict`` itself for the models it does not know;
+* :meth:`agents.policy.SB3Policy.normalize`: ``VecNormalize.normalize_obs`` bit for bit;
+* :mod:`agents.loading`: a model is unpickled once per process, still verified every time.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import controllers
+from agents import inference, loading
+from agents.catalog import PRETRAINED
+from agents.loading import load_policy
+from controllers.base import ControlContext
+from envs.scenarios import paper_scenario
+from evaluation.rollout import rollout
+
+#: How far the numpy actor may be from ``model.predict`` [normalized action units]: float32 round-off of three
+#: 64-wide products (ε₃₂ = 1.2e-7 a rounding, a few dozen roundings, |a| ≤ 1).
+ATOL = 2e-6
+RTOL = 1e-5
+
+
+def _observations(policy, rows: int = 64) -> np.ndarray:
+    """Normalized observations the model sees: a real episode's features, and wide random ones."""
+    scenario = paper_scenario().truncate(0.3)
+    seen: list[np.ndarray] = []
+    predict = policy.predict
+
+    def spy(flat: np.ndarray) -> np.ndarray:
+        seen.append(flat.copy())
+        return predict(flat)
+
+    policy.predict = spy
+    try:
+        rollout(policy, [scenario])
+    finally:
+        del policy.predict
+    dim = seen[0].shape[1]
+    wide = np.random.default_rng(0).normal(0.0, 3.0, (rows, dim)).astype(np.float32)
+    return np.concatenate([*seen, wide])
+
+
+@pytest.mark.parametrize("name", ["ppo@seed0", "pid+ppo@seed1"])
+def test_shipped_models_act_as_predict_within_float32_roundoff(name):
+    policy = controllers.make(name, ControlContext())
+    assert policy.actor is not None  # the shipped models take the fast path
+    x = _observations(policy)
+    ours = policy.actor(x)
+    theirs, _ = policy.model.predict(x, deterministic=True)
+    assert ours.dtype == theirs.dtype == np.float32 and ours.shape == theirs.shape
+    np.testing.assert_allclose(ours, theirs, rtol=RTOL, atol=ATOL)
+
+
+def test_a_shipped_model_scores_as_through_predict():
+    """A whole (short) episode: the fast path's torques are predict's to round-off, closed loop."""
+    scenario = paper_scenario().truncate(0.5)
+    fast = controllers.make("pid+ppo@seed0", ControlContext.from_scenario(scenario))
+    slow = controllers.make("pid+ppo@seed0", ControlContext.from_scenario(scenario))
+    slow.actor = None
+    a, b = rollout(fast, [scenario]), rollout(slow, [scenario])
+    np.testing.assert_allclose(a.tau, b.tau, rtol=0, atol=1e-6 * scenario.torque_limit)
+    np.testing.assert_allclose(a.omega, b.omega, rtol=0, atol=1e-5)
+
+
+def _fresh(algo: str):
+    from agents.algorithms import DEFAULT_POLICY, algo_class
+
+    env = gym.make("Pendulum-v1")  # a Box of 3 observations and 1 action in [-2, 2]: the unscaling is exercised
+    kwargs = {"policy_kwargs": {"net_arch": [16, 16]}, "seed": 0, "device": "cpu"}
+    return algo_class(algo)(DEFAULT_POLICY.get(algo, "MlpPolicy"), env, **kwargs)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac", "td3", "tqc"])
+def test_every_known_actor_acts_as_predict(algo):
+    model = _fresh(algo)
+    actor = inference.numpy_actor(model)
+    assert actor is not None
+    x = np.random.default_rng(1).normal(0.0, 2.0, (257, 3)).astype(np.float32)
+    theirs, _ = model.predict(x, deterministic=True)
+    np.testing.assert_allclose(actor(x), theirs, rtol=RTOL, atol=ATOL * 2)  # the action space is [-2, 2]
+    with torch_no_grad():  # the weights are read in place: a model trained further is read as it is now
+        for p in model.policy.parameters():
+            p.mul_(1.5)
+    theirs, _ = model.predict(x, deterministic=True)
+    np.testing.assert_allclose(actor(x), theirs, rtol=RTOL, atol=ATOL * 2)
+
+
+def torch_no_grad():
+    import torch
+
+    return torch.no_grad()
+
+
+@pytest.mark.parametrize("algo", ["recurrentppo", "crossq"])
+def test_unknown_actors_keep_predict(algo):
+    """A recurrent policy and CrossQ's batch renormalization are not computed here: ``predict`` acts for them."""
+    from agents.policy import SB3Policy
+
+    model = _fresh(algo)
+    assert inference.numpy_actor(model) is None
+    policy = SB3Policy("probe", model, None, "shared", None, None, 0.0)
+    assert policy.actor is None
+    assert inference.numpy_actor(object()) is None
+
+
+def test_the_normalization_is_vecnormalize_bit_for_bit():
+    policy = controllers.make("ppo@seed2", ControlContext())
+    x = _observations(policy, rows=0)  # already normalized rows: undo nothing, just use them as raw inputs
+    x = np.concatenate([x * 40.0, np.full((1, x.shape[1]), 1e6, np.float32)])  # the ±clip_obs edge too
+    np.testing.assert_array_equal(policy.normalize(x), policy.normalizer.normalize_obs(x))
+
+
+def test_torch_threads_are_restored():
+    import torch
+
+    before = torch.get_num_threads()
+    with inference.torch_threads(1):
+        assert torch.get_num_threads() == 1
+    assert torch.get_num_threads() == before
+    assert inference.threads_for(10) == 1
+
+
+def test_a_model_is_unpickled_once_and_verified_every_time(monkeypatch, tmp_path):
+    import shutil
+
+    calls = []
+    real = loading.load_model
+    monkeypatch.setattr(loading, "load_model", lambda *a, **k: calls.append(a[2]) or real(*a, **k))
+    monkeypatch.setattr(loading, "_LOADED", type(loading._LOADED)())
+    folder = tmp_path / "ppo"
+    shutil.copytree(PRETRAINED / "ppo" / "seed0", folder)
+    first, second = load_policy("a", folder), load_policy("b", folder)
+    assert len(calls) == 1 and first.model is second.model and first.fingerprint == second.fingerprint
+    data = bytearray((folder / "model.zip").read_bytes())
+    data[-1] ^= 1
+    (folder / "model.zip").write_bytes(bytes(data))
+    with pytest.raises(ValueError, match="sha256"):
+        load_policy("c", folder)
