@@ -11,7 +11,7 @@ import pytest
 import torch
 
 import evaluate
-from agents import settings
+from agents import settings, train_cli
 from agents.loading import load_policy, sha256, shipped
 from agents.training import TrainConfig, resume_config, train
 from agents.vec_env import AgentVecEnv
@@ -43,9 +43,9 @@ def _params(run):
 
 @pytest.mark.parametrize("algo", ["ppo", "sac", "td3", "recurrentppo", "tqc", "crossq"])
 def test_short_training_run_writes_a_complete_run_folder(tmp_path, algo, short_validation):
-    run = train(_config(tmp_path, algo, f"{algo}_run", eval_freq=800, eval_episodes=1))
+    run = train(_config(tmp_path, algo, f"{algo}_run", timesteps=600, eval_freq=400, eval_episodes=1))
     meta = json.loads((run / "meta.json").read_text())
-    assert meta["status"] == "done" and meta["steps_done"] >= 1200 and meta["algo"] == algo
+    assert meta["status"] == "done" and meta["steps_done"] >= 600 and meta["algo"] == algo
     assert meta["provenance"]["git_commit"] and meta["command"] and meta["wall_time_s"] > 0
     for f in ("model.zip", "vecnormalize.pkl", "best_model.zip", "validation.json"):
         assert (run / f).is_file(), f
@@ -57,12 +57,12 @@ def test_short_training_run_writes_a_complete_run_folder(tmp_path, algo, short_v
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
 def test_training_is_deterministic(tmp_path, algo):
-    a = _params(train(_config(tmp_path, algo, "a")))
-    b = _params(train(_config(tmp_path, algo, "b")))
+    a = _params(train(_config(tmp_path, algo, "a", timesteps=600)))  # SAC: 400 gradient steps after its start
+    b = _params(train(_config(tmp_path, algo, "b", timesteps=600)))
     assert a.keys() == b.keys()
     for k in a:
         assert torch.equal(a[k], b[k]), k
-    c = _params(train(_config(tmp_path, algo, "c", seed=4)))
+    c = _params(train(_config(tmp_path, algo, "c", timesteps=600, seed=4)))
     assert any(not torch.equal(a[k], c[k]) for k in a)
 
 
@@ -87,8 +87,7 @@ def test_killed_run_resumes_from_its_checkpoint(tmp_path):
     assert 0 < step < 1200 and killed["status"] == "training" and killed["wall_time_s"] > 0
     assert step == 400  # its last checkpoint, not the step it died at
     # --resume alone: algorithm, target and configuration come from the run's meta.json
-    subprocess.run([sys.executable, str(ROOT / "train.py"), "--resume", str(run), "--no-progress"], cwd=ROOT,
-                   check=True, stdout=subprocess.DEVNULL, timeout=300)
+    assert train_cli.main(["--resume", str(run), "--no-progress"]) == 0  # in this process: only the kill needs one
     meta = read_meta(run)
     assert meta["status"] == "done" and meta["steps_done"] >= 1200 and meta["algo"] == "sac"
     assert meta["resumed_from"] == [step] and meta["config"] == killed["config"]

@@ -7,7 +7,7 @@ import controllers
 from controllers import registry
 from controllers.base import ControlContext, Controller
 from controllers.registry import option_defaults
-from envs.core import LeaderFollowerCore
+from envs.core import PARALLEL_THRESHOLD, LeaderFollowerCore
 from envs.randomize import RandomScenarioSpec, sample_scenario
 from envs.scenarios import paper_scenario
 from evaluation.rollout import rollout
@@ -113,22 +113,26 @@ def _same(batch, single, b):
     assert batch.failed[b] == single.failed[0]
 
 
-def _batch_of_1000_equals_one_at_a_time(every: int) -> None:
-    """1,000 randomized episodes in one batch (the multi-threaded kernel) against every ``every``-th run alone."""
-    scenarios = [sample_scenario(s, SPEC).truncate(1.0) for s in range(1000)]
+def _batch_equals_one_at_a_time(n: int, every: int) -> None:
+    """``n`` randomized episodes in one batch against every ``every``-th of them run alone."""
+    scenarios = [sample_scenario(s, SPEC).truncate(1.0) for s in range(n)]
     policy = controllers.make("neurorobust")
     batch = rollout(policy, scenarios)
     for b in range(0, len(scenarios), every):
         _same(batch, rollout(policy, [scenarios[b]]), b)
 
 
-def test_batch_of_1000_randomized_scenarios_equals_50_of_them_one_at_a_time():
-    _batch_of_1000_equals_one_at_a_time(every=20)
+def test_batch_of_250_randomized_scenarios_equals_25_of_them_one_at_a_time():
+    """The single-threaded kernel's largest batches (the multi-threaded one's JIT costs 30 s: slow tests)."""
+    assert 250 < PARALLEL_THRESHOLD
+    _batch_equals_one_at_a_time(250, every=10)
 
 
 @pytest.mark.slow
 def test_batch_of_1000_randomized_scenarios_equals_one_at_a_time():
-    _batch_of_1000_equals_one_at_a_time(every=1)
+    """1,000 episodes in one batch (the multi-threaded kernel) against each of them run alone."""
+    assert 1000 >= PARALLEL_THRESHOLD
+    _batch_equals_one_at_a_time(1000, every=1)
 
 
 @pytest.mark.parametrize("name", [n for n in MODEL_BASED if n != "neurorobust"])

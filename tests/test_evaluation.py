@@ -109,15 +109,14 @@ def test_kill_halfway_leaves_valid_files_and_resume_completes(tmp_path):
     assert 0 < len(done) < 3 * 7  # 3 policies × (1 noise-free + 3 noisy × 2 seeds) episodes
     assert len(done) == 2 and len(list((out / "cells").glob("*.json"))) == 3  # the 3rd cell is on disk only
     assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
-    subprocess.run(cmd + ["--resume"], cwd=ROOT, check=True, stdout=subprocess.DEVNULL, timeout=300)
+    assert evaluate.main(cmd[2:] + ["--resume"]) == 0  # in this process: only the kill needs one
     full = json.loads((out / "results.json").read_text())
     keys = [(r["policy"], r["scenario"], r["seed"], r["agent"]) for r in full["records"]]
     assert len(keys) == len(set(keys)) == 3 * 7 * 2  # every episode once, both agents
     assert full["complete"] is True
     # Resumed results equal an uninterrupted run's.
     fresh = tmp_path / "fresh"
-    subprocess.run([c if c != str(out) else str(fresh) for c in cmd], cwd=ROOT, check=True,
-                   stdout=subprocess.DEVNULL, timeout=300)
+    assert evaluate.main([c if c != str(out) else str(fresh) for c in cmd[2:]]) == 0
     ref = {(r["policy"], r["scenario"], r["seed"], r["agent"]): r["score"]
            for r in json.loads((fresh / "results.json").read_text())["records"]}
     got = {(r["policy"], r["scenario"], r["seed"], r["agent"]): r["score"] for r in full["records"]}
@@ -179,7 +178,8 @@ seed: 3
 def test_scenario_file_by_hand_is_accepted_and_unknown_key_refused(tmp_path, capsys):
     good = tmp_path / "hand.yaml"
     good.write_text(HAND)
-    assert evaluate.main(["--policy", "dob", "--scenario", str(good), "--out", str(tmp_path / "o"), "--quiet"]) == 0
+    assert evaluate.main(["--policy", "dob", "--scenario", str(good), "--out", str(tmp_path / "o"), "--quiet",
+                          "--figures", "none"]) == 0
     text = capsys.readouterr().out
     assert "by-hand" in text and "follower_2" in text
     bad = tmp_path / "bad.yaml"

@@ -1,5 +1,6 @@
 """Smoke tests of scripts/ and benchmarks/: each runs for real on something small, outside the shipped files."""
 
+import runpy
 import shutil
 import subprocess
 import sys
@@ -69,9 +70,14 @@ def test_the_readme_tables_are_the_committed_leaderboards():
 
 
 @pytest.mark.parametrize("script", ["benchmarks/bench_env.py", "benchmarks/bench_training.py"])
-def test_benchmarks_parse_their_options(script):
-    proc = _script(ROOT / script, "--help", timeout=120)
-    assert proc.returncode == 0 and "usage" in proc.stdout, proc.stderr
+def test_benchmarks_parse_their_options(script, monkeypatch, capsys):
+    """``--help`` in this process (a process would spend seconds importing what this one has imported)."""
+    path = ROOT / script
+    monkeypatch.syspath_prepend(str(path.parent))  # as ``python benchmarks/x.py`` has it
+    monkeypatch.setattr(sys, "argv", [str(path), "--help"])
+    with pytest.raises(SystemExit) as exit_:
+        runpy.run_path(str(path), run_name="__main__")
+    assert exit_.value.code == 0 and "usage" in capsys.readouterr().out
 
 
 @pytest.mark.slow
