@@ -47,12 +47,8 @@ def register_all() -> None:
         registry.register(name, _refuse(broken[name.split("@")[0]]), kind="RL (unreadable meta.json)")
     for name, group in groups({k: v for k, v in every.items() if k.split("@")[0] not in broken}).items():
         metas = [every[m] for m in group]
-        kind = "RL (residual)" if metas[0].get("residual") else "RL"
-        if Interface.from_mapping(metas[0].get("interface")).uses_model:
-            kind += " + nominal model"
+        kind = kind_of(metas[0])
         task = metas[0].get("task", "wheel_speed")
-        if task == "formation":
-            kind += ", trained for formation"
         for member in group:
             if member != name:
                 registry.register(member, _factory(member, _folder(member)), kind=kind,
@@ -63,6 +59,30 @@ def register_all() -> None:
 
 #: Shipped models whose meta.json could not be read: name -> the one-line error (filled by :func:`shipped`).
 _BROKEN: dict[str, str] = {}
+
+
+def kind_of(meta: dict[str, Any]) -> str:
+    """The kind column of a trained policy from its ``meta.json``: RL, residual, nominal model, formation task."""
+    kind = "RL (residual)" if meta.get("residual") else "RL"
+    if Interface.from_mapping(meta.get("interface")).uses_model:
+        kind += " + nominal model"
+    if meta.get("task", "wheel_speed") == "formation":
+        kind += ", trained for formation"
+    return kind
+
+
+def _run_meta(path: Path) -> dict[str, Any] | None:
+    """The ``meta.json`` of run folder ``path`` (or of the run a model zip ``path`` lies in); None if none is readable.
+
+    Only for the tables' kind and budget: loading the model checks the run for real.
+    """
+    from agents.runs import read_meta
+
+    folder = path if path.is_dir() else path.parent
+    try:
+        return read_meta(folder) if (folder / "meta.json").is_file() else None
+    except ValueError:
+        return None
 
 
 def _refuse(error: str) -> Any:
@@ -98,12 +118,14 @@ def register_path(spec: str) -> str:
             _same_configuration(spec, seeds, metas)
             names = [f"{spec}@{s.name}" for s in seeds]
             for name, folder, meta in zip(names, seeds, metas, strict=True):
-                registry.register(name, _factory(name, folder, algo), kind="RL", training=budget(meta), member_of=spec,
-                                  task=meta.get("task", "wheel_speed"))
-            registry.register(spec, _factory(spec, seeds[0], algo), kind="RL", training=group_budget(metas),
-                              members=names, task=metas[0].get("task", "wheel_speed"))
+                registry.register(name, _factory(name, folder, algo), kind=kind_of(meta), training=budget(meta),
+                                  member_of=spec, task=meta.get("task", "wheel_speed"))
+            registry.register(spec, _factory(spec, seeds[0], algo), kind=kind_of(metas[0]),
+                              training=group_budget(metas), members=names, task=metas[0].get("task", "wheel_speed"))
         else:
-            registry.register(spec, _factory(spec, Path(path), algo), kind="RL", training="")
+            meta = _run_meta(Path(path))
+            registry.register(spec, _factory(spec, Path(path), algo), kind=kind_of(meta) if meta else "RL",
+                              training=budget(meta) if meta else "", task=(meta or {}).get("task", "wheel_speed"))
     return spec
 
 

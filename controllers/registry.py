@@ -9,7 +9,8 @@ Where names come from (all of them present whatever was imported first):
   every entry point of the group :data:`ENTRY_POINT_GROUP` that an installed package declares
   (``name = "pkg.module:ClassOrFactory"``, imported only when that policy is built);
 * specs resolved on demand (:func:`resolve`): ``ALGO:PATH`` (a trained model),
-  ``package.module:Name`` (a controller class or factory in the user's own module) and
+  ``package.module:Name`` (a controller class or factory in the user's own module), a plug-in with
+  options ``SPEC(key=value, ...)`` (:func:`parse_options`: Python literals only, never evaluated) and
   ``formation:NAME`` (the l–ψ formation law of :mod:`controllers.formation` over the wheel controller
   NAME, itself any of the above; one member per member of NAME).
 
@@ -22,6 +23,7 @@ Where a name becomes a path (the figure folders), :func:`folder_name` makes it o
 
 from __future__ import annotations
 
+import ast
 import functools
 import hashlib
 import importlib
@@ -71,6 +73,9 @@ _loaded = False
 PLUGIN_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,99}")
 
 _MODULE_SPEC = re.compile(r"[A-Za-z_][\w]*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z_]\w*)*")
+
+#: A plug-in with options: ``SPEC(key=value, ...)``, SPEC a ``module:Name`` or an entry point's name.
+_WITH_OPTIONS = re.compile(r"(?P<base>[^()\s]+)\((?P<options>.*)\)", re.DOTALL)
 
 
 @functools.cache
@@ -244,7 +249,7 @@ def available(aliases: bool = True) -> list[str]:
 
 
 def resolve(spec: str) -> str:
-    """The registry name of ``spec``, registering ``ALGO:PATH`` and ``module:Name`` specs on first use."""
+    """The registry name of ``spec``, registering ``ALGO:PATH``, ``module:Name`` and ``SPEC(k=v)`` on first use."""
     _load_providers()
     if spec in _CLASSES or spec in _FACTORIES or spec in ALIASES:
         return spec
@@ -262,6 +267,9 @@ def resolve(spec: str) -> str:
         from agents.catalog import register_path
 
         return register_path(spec)
+    with_options = parse_options(spec) if "(" in spec or ")" in spec else None
+    if with_options is not None:
+        return _register_with_options(spec, *with_options)
     if sep and _MODULE_SPEC.fullmatch(spec):
         _register_module_spec(spec)
         return spec
@@ -320,15 +328,71 @@ def _register_module_spec(spec: str) -> None:
         if not hasattr(obj, part):
             raise ValueError(f"policy {spec!r}: {module_name} has no attribute {attr!r}")
         obj = getattr(obj, part)
-    construct(spec, obj, None)  # fail now, not in the middle of a run
-    register(spec, functools.partial(construct, spec, obj), kind="user", training="", plugin=True)
+    policy = construct(spec, obj, None)  # fail now, not in the middle of a run
+    label = getattr(policy, "name", None)
+    kind = f"user ({label})" if isinstance(label, str) and label and label != spec else "user"
+    register(spec, functools.partial(construct, spec, obj), kind=kind, training="", plugin=True)
+
+
+def parse_options(spec: str) -> tuple[str, dict[str, Any]] | None:
+    """``SPEC(key=value, ...)`` -> (SPEC, options); None if ``spec`` has no parentheses.
+
+    Each value is a Python literal (a number, string, bool, None, or a list/tuple/dict of them) read by
+    :func:`ast.literal_eval`: nothing is evaluated, imported or called.  ``ValueError`` naming the spec
+    for anything else (a positional argument, a name, a call, a repeated key).
+    """
+    match = _WITH_OPTIONS.fullmatch(spec.strip())
+    if match is None:
+        if "(" in spec or ")" in spec:
+            raise ValueError(f"policy {spec!r}: options are written SPEC(key=value, ...), e.g. "
+                             f"my_module:MyController(k=2.0)")
+        return None
+    base, text = match["base"], match["options"]
+    try:
+        call = ast.parse(f"f({text})", mode="eval").body
+    except SyntaxError:
+        raise ValueError(f"policy {spec!r}: cannot read the options ({text!r}); write key=value, ...") from None
+    if not isinstance(call, ast.Call) or call.args:
+        raise ValueError(f"policy {spec!r}: options are key=value pairs, not positional arguments")
+    options: dict[str, Any] = {}
+    for keyword in call.keywords:
+        if keyword.arg is None:
+            raise ValueError(f"policy {spec!r}: options are key=value pairs, not **mappings")
+        if keyword.arg in options:
+            raise ValueError(f"policy {spec!r}: option {keyword.arg!r} given twice")
+        try:
+            options[keyword.arg] = ast.literal_eval(keyword.value)
+        except (ValueError, TypeError, SyntaxError, MemoryError, RecursionError):
+            raise ValueError(f"policy {spec!r}: option {keyword.arg}={ast.unparse(keyword.value)} is not a Python "
+                             f"literal (a number, string, True/False/None, or a list/tuple/dict of them)") from None
+    return base, options
+
+
+def _register_with_options(spec: str, base: str, options: dict[str, Any]) -> str:
+    """Register plug-in ``base`` built with ``options`` as the policy ``base(key=value, ...)``; returns that name."""
+    base = canonical(resolve(base))
+    if not is_plugin(base) or base.startswith((FORMATION_PREFIX + ":", VELOCITY_PREFIX + ":")):
+        raise ValueError(f"policy {spec!r}: options in parentheses are for a plug-in (module:Class or an entry "
+                         f"point); {base!r} is not one")
+    name = f"{base}({', '.join(f'{k}={v!r}' for k, v in options.items())})"
+    if name not in _FACTORIES:
+        def factory(context: ControlContext | None = None, **more: Any) -> Controller:
+            return make(base, context, **{**options, **more})
+
+        try:
+            factory(None)  # a wrong option is a one-line error now, not in the middle of a run
+        except ValueError as err:
+            why = str(err).split(": ", 1)[-1] if str(err).startswith("policy ") else str(err)
+            raise ValueError(f"policy {spec!r}: {why}") from None
+        register(name, factory, kind=kind(base), training="", plugin=True)
+    return name
 
 
 def make(name: str, context: ControlContext | None = None, **options: Any) -> Controller:
     """Build policy ``name`` (a :func:`resolve` spec is registered first); unknown names and options: ``ValueError``."""
     _load_providers()
     name = canonical(name)
-    if name not in _CLASSES and name not in _FACTORIES and ":" in name:
+    if name not in _CLASSES and name not in _FACTORIES and (":" in name or "(" in name):
         name = resolve(name)
     if name in _CLASSES:
         cls = _CLASSES[name]

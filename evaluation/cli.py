@@ -21,6 +21,7 @@ stderr and exit status 1, before anything is simulated.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -35,7 +36,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     """The command line."""
     p = OneLineParser(prog=PROG, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policy", required=True,
-                   help="a registered name, ALGO:PATH (a trained model), module:Class (your controller), "
+                   help="a registered name, ALGO:PATH (a trained model), module:Class (your controller; "
+                        "module:Class(k=2.0) passes it options, Python literals), "
                         "formation:NAME (the l–ψ formation law over wheel controller NAME), a comma-separated list, "
                         "'all' (every registered policy) or 'formation:all' (the law over every wheel controller, and "
                         "the models trained for the formation task)")
@@ -52,9 +54,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     group.add_argument("--resume", action="store_true",
                        help="continue OUT: skip the cells already recorded there (stale ones are re-run)")
     group.add_argument("--overwrite", action="store_true", help="replace this project's result files in OUT")
-    p.add_argument("--figures", default="first",
+    p.add_argument("--figures", nargs="?", const="all", default="first", metavar="WHICH",
                    help="policies whose paper Figures 3-7 (formation scenarios: paths, errors, animation) are drawn "
-                        "on each suite's first scenario (comma list, 'all', 'none'; default 'first': "
+                        "into OUT/figures/ on each suite's first scenario, only with --out (comma list, 'all', "
+                        "'none'; bare --figures: all; default 'first', drawn whenever --out is given: "
                         "formation:neurorobust or neurorobust if evaluated, else the first policy)")
     p.add_argument("--chunk", type=positive_int, default=256, help="most episodes per batch")
     p.add_argument("--success-tolerance", type=fraction, default=None, metavar="FRACTION",
@@ -70,7 +73,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--shard", type=shard, default=None, metavar="I/N",
                    help="run only the cells of shard I of N (their key's sha256 modulo N), e.g. one per job of a "
                         "SLURM array into a shared --out; a last run with --resume and no --shard merges them")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress on stderr (default: a bar on a terminal, else a line every 15 s and per policy)")
     p.add_argument("--allow-unverified-models", action="store_true",
                    help="load RL models whose sha256 is not recorded or does not match (they are pickles: only for "
                         "files you trust)")
@@ -87,7 +91,7 @@ def resolve_policies(spec: str) -> list[str]:
 
     if spec == "all":
         return [n for n in registry.available(aliases=False) if registry.task(n) == "wheel_speed"]
-    names = [s.strip() for s in spec.split(",") if s.strip()]
+    names = [s.strip() for s in re.split(r",(?![^()]*\))", spec) if s.strip()]  # not inside a plug-in's (k=v, ...)
     if not names:
         raise ValueError(f"--policy {spec!r} names no policy")
     out: list[str] = []
@@ -134,18 +138,10 @@ def build_suites(args: argparse.Namespace) -> list[Any]:
 
 
 def _run_with_progress(runner: Any, console: Any) -> None:
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+    """Run with the progress on stderr (policy, episodes done, rate, time left: :mod:`evaluation.progress`)."""
+    from evaluation.progress import EvaluationProgress
 
-    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
-                  TimeElapsedColumn(), console=console, transient=True) as bar:
-        tasks: dict[str, Any] = {}
-
-        def progress(label: str, k: int, total: int) -> None:
-            if label not in tasks:
-                tasks[label] = bar.add_task(label, total=total)
-            if k % 50 == 0 or k == total:
-                bar.update(tasks[label], completed=k)
-
+    with EvaluationProgress(runner.config.policies) as progress:
         runner.progress = progress
         runner.run()
 
@@ -158,7 +154,7 @@ def run(args: argparse.Namespace) -> int:
     from controllers import plugins, registry
     from evaluation import paired
     from evaluation.leaderboard import rich_table
-    from evaluation.report import agent_table
+    from evaluation.report import agent_table, for_scale, seeds_notes
     from evaluation.rollout import check_policies
     from evaluation.runner import RunConfig, Runner
 
@@ -183,6 +179,8 @@ def run(args: argparse.Namespace) -> int:
         console.print(rich_table(rows, suite))
         if " (episode set " not in suite and (suite == "scenarios" or len(runner.records) <= 4 * len(policies)):
             console.print(agent_table(runner.records, suite))
+    for line in [*seeds_notes(config), *([scale] if (scale := for_scale(config)) else [])]:
+        console.print(line, markup=False)
     for x, y in config.compare:
         for suite in runner.leaderboards():
             try:

@@ -273,8 +273,13 @@ def rich_table(rows: list[dict[str, Any]], suite: str) -> Any:
     cols = _columns(rows, MAIN_COLUMNS)
     t = Table(title=escape(f"{suite}: primary score = {score_text(rows)}"),
               caption=escape(success_text(rows)), title_justify="left")
+    one = bool(rows) and all(r["episodes"] == 1 for r in rows)  # no interquartile mean of a single episode
     for c in cols:
-        t.add_column(MAIN_HEADERS[c], justify="left" if c in ("policy", "kind", "training") else "right")
+        header = "score (one episode)" if c == "iqm" and one else MAIN_HEADERS[c]
+        # The policy's name is what --policy takes: folded onto more lines if it must, never cut to "ppo:runs/p…".
+        t.add_column(header, justify="left" if c in ("policy", "kind", "training") else "right",
+                     **({"overflow": "fold", "min_width": min(40, max(len(r["policy"]) for r in rows) + 1)}
+                        if c == "policy" and rows else {}))
     for r in rows:
         t.add_row(*(escape(_cell(r, c, main=True)) for c in cols))
     return t

@@ -1,10 +1,24 @@
-"""Per-agent tables for the terminal (what one scenario did to each robot)."""
+"""Per-agent tables for the terminal (what one scenario did to each robot), and a reference score for scale."""
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+#: The row a newcomer reads a score against (:func:`for_scale`): the paper's controller without its estimator.
+REFERENCE = "nominal-fl"
+#: The committed tables (``docs/results/<suite>/leaderboard.md``) that :func:`seeds_notes` compares a run with.
+COMMITTED = Path(__file__).resolve().parents[1] / "docs" / "results"
+#: Most episodes of a run that :func:`for_scale` runs the reference on (it is a one-line aside, not a run).
+SCALE_EPISODES = 4
+
+
+def _cell(value: float, spec: str) -> str:
+    """``value`` formatted by ``spec``; ``–`` where there is none (NaN: no episode had it), as the leaderboard."""
+    return format(value, spec) if np.isfinite(value) else "–"
 
 
 def agent_table(records: list[dict[str, Any]], suite: str) -> Any:
@@ -26,11 +40,12 @@ def agent_table(records: list[dict[str, Any]], suite: str) -> Any:
             vals = [v for v in vals if v is not None]
             return float(np.mean(vals)) if vals else float("nan")
 
-        t.add_row(policy, scenario, agent, f"{mean(lambda m: m['rmse'][0]):.4f}", f"{mean(lambda m: m['rmse'][1]):.4f}",
-                  f"{mean(lambda m: max(m['peak_error'])):.4f}", f"{mean(lambda m: m['control_energy']):.3g}",
-                  f"{mean(lambda m: sum(m['torque_variation'])):.4f}",
-                  f"{mean(lambda m: np.mean(m['estimate_rmse']) if 'estimate_rmse' in m else None):.3f}",
-                  f"{mean(lambda m: np.mean(m['rmse_vs_reference'])):.4f}" if agent != "leader" else "",
+        t.add_row(policy, scenario, agent, _cell(mean(lambda m: m['rmse'][0]), ".4f"),
+                  _cell(mean(lambda m: m['rmse'][1]), ".4f"), _cell(mean(lambda m: max(m['peak_error'])), ".4f"),
+                  _cell(mean(lambda m: m['control_energy']), ".3g"),
+                  _cell(mean(lambda m: sum(m['torque_variation'])), ".4f"),
+                  _cell(mean(lambda m: np.mean(m['estimate_rmse']) if 'estimate_rmse' in m else None), ".3f"),
+                  _cell(mean(lambda m: np.mean(m['rmse_vs_reference'])), ".4f") if agent != "leader" else "",
                   f"{len(rs) - len(ok)}/{len(rs)}")
     return t
 
@@ -70,3 +85,62 @@ def _groups(records: list[dict[str, Any]], suite: str) -> dict[tuple[str, str, s
         if r["suite"] == suite:
             groups.setdefault((r["policy"], r["scenario"], r["agent"]), []).append(r)
     return groups
+
+
+def for_scale(config: Any) -> str | None:
+    """One line with :data:`REFERENCE`'s score on a small run's episodes, or None where it would not help.
+
+    For a run of one suite of wheel-speed scenarios, at most :data:`SCALE_EPISODES` episodes, that does not
+    evaluate the reference itself: a newcomer's ``--scenario paper`` prints a score of 0.0050 with nothing
+    beside it to say whether that is good.  The reference runs on the same episodes (scenarios and seeds;
+    milliseconds to a second) and is written nowhere: the line says it is for scale.  ``config`` is the
+    run's :class:`evaluation.runner.RunConfig`.
+    """
+    from evaluation.runner import RunConfig, Runner
+
+    if REFERENCE in config.policies or len(config.suites) != 1:
+        return None
+    suite = config.suites[0]
+    scenarios = [e.scenario for e in suite.entries]
+    episodes = sum(config.seeds if s.sensor_noise > 0 else 1 for s in scenarios)
+    if not scenarios or episodes > SCALE_EPISODES or any(s.task != "wheel_speed" for s in scenarios):
+        return None
+    runner = Runner(RunConfig([REFERENCE], [suite], config.seeds, success_tolerance=config.success_tolerance))
+    runner.run()
+    rows = [r for rs in runner.leaderboards().values() for r in rs if r["policy"] == REFERENCE]
+    if not rows:
+        return None
+    row = rows[0]
+    where = "this scenario" if len(scenarios) == 1 else "these scenarios"
+    return (f"for scale: {REFERENCE} (Table 1's nominal model, no estimator) scores {row['iqm']:.4f} on {where} "
+            f"(success {100 * row['success_rate']:.0f} %; lower is better); run beside yours, not recorded")
+
+
+def committed_seeds(suite: str, results: Path | None = None) -> int | None:
+    """The seeds per noisy scenario of ``suite``'s committed table (its leaderboard.md's first line), None if none."""
+    path = (COMMITTED if results is None else results) / suite / "leaderboard.md"
+    try:
+        with path.open(encoding="utf-8") as f:
+            first = f.readline(4096)
+    except OSError:
+        return None
+    match = re.search(r"seeds per noisy scenario: (\d+)", first)
+    return int(match[1]) if match else None
+
+
+def seeds_notes(config: Any, results: Path | None = None) -> list[str]:
+    """One line per named suite whose noisy scenarios ran with fewer seeds than its committed table.
+
+    Fewer noise realizations move the scores and can reorder close rows (at ``--seeds 1`` the robustness
+    suite ranks pid first, at the committed ``--seeds 3`` it does not), so the run says why it differs.
+    """
+    notes = []
+    for suite in config.suites:
+        if not any(e.scenario.sensor_noise > 0 for e in suite.entries):
+            continue
+        committed = committed_seeds(suite.name, results)
+        if committed is not None and config.seeds < committed:
+            notes.append(f"note: {suite.name}'s noisy scenarios ran with --seeds {config.seeds}; its committed table "
+                         f"(docs/results/{suite.name}/leaderboard.md, the README's) used --seeds {committed}, so "
+                         f"scores and close ranks differ from it")
+    return notes

@@ -1,4 +1,9 @@
-"""Bring your own controller: run it with ``lf-evaluate --policy proportional:Proportional --scenario paper``."""
+"""Bring your own controller: the proportional law below, on the paper's scenario.
+
+From the repository's root, run it with
+``PYTHONPATH=examples lf-evaluate --policy proportional:Proportional --scenario paper``, and with another gain
+``PYTHONPATH=examples lf-evaluate --policy 'proportional:Proportional(k=40)' --scenario paper``.
+"""
 
 import numpy as np
 

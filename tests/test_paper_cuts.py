@@ -1,0 +1,151 @@
+"""Paper cuts a new user hit (issue 24): the CLI's flags, plug-in options, a user's run's row, the terminal tables."""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+
+import pytest
+
+from controllers import registry
+from envs.scenarios import paper_scenario
+from evaluation import cli, report
+from evaluation.leaderboard import rich_table
+from evaluation.runner import RunConfig, Runner
+from evaluation.suites import Suite, SuiteEntry
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _suite(*scenarios) -> Suite:
+    return Suite("scenarios", 0, "test", tuple(SuiteEntry(s) for s in scenarios))
+
+
+def _short(**changes):
+    return paper_scenario().truncate(0.5, **{"name": "short", **changes})
+
+
+@pytest.fixture(scope="module")
+def runner() -> Runner:
+    """nominal-fl on half a second of the paper's scenario: records and rows to render."""
+    run = Runner(RunConfig(["nominal-fl"], [_suite(_short())]))
+    run.run()
+    return run
+
+
+def _text(renderable, width: int = 120) -> str:
+    from rich.console import Console
+
+    console = Console(file=io.StringIO(), width=width, color_system=None)
+    console.print(renderable)
+    return console.file.getvalue()  # type: ignore[attr-defined]
+
+
+# --figures
+
+def test_bare_figures_is_all_and_the_default_draws_with_out():
+    base = ["--policy", "pid", "--scenario", "paper"]
+    assert cli.parse_args([*base, "--figures"]).figures == "all"  # was: "expected one argument"
+    assert cli.parse_args(base).figures == "first"
+    assert cli.parse_args([*base, "--figures", "none"]).figures == "none"
+    helptext = _help()
+    assert "bare --figures: all" in helptext and "whenever --out is given" in helptext
+
+
+def _help() -> str:
+    import contextlib
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf), pytest.raises(SystemExit):
+        cli.parse_args(["--help"])
+    return " ".join(buf.getvalue().split())
+
+
+# Plug-ins: the example's command, the name attribute, options
+
+def test_the_examples_docstring_command_sets_pythonpath():
+    doc = (ROOT / "examples" / "proportional.py").read_text().split('"""')[1]
+    assert "PYTHONPATH=examples lf-evaluate --policy proportional:Proportional" in doc
+
+
+def test_a_plugins_options_are_literals_passed_to_its_constructor(monkeypatch, tmp_path):
+    monkeypatch.syspath_prepend(str(ROOT / "examples"))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    (tmp_path / "two_gains.py").write_text("from proportional import Proportional\n\n\nclass Two(Proportional):\n"
+                                           "    def __init__(self, context, k=20.0, limits=(1, 2)):\n"
+                                           "        super().__init__(context, k)\n        self.limits = limits\n")
+    name = registry.resolve("proportional:Proportional( k = 2 )")
+    assert name == "proportional:Proportional(k=2)"
+    assert registry.make(name).k == 2 and registry.make("proportional:Proportional").k == 20.0
+    assert registry.kind(name) == "user (proportional)"  # the plug-in's own name, beside the spec it was given
+    assert registry.is_plugin(name)
+    two = cli.resolve_policies("two_gains:Two(k=2.5, limits=[3, 4]),pid")  # commas inside the parentheses
+    assert two == ["two_gains:Two(k=2.5, limits=[3, 4])", "pid"] and registry.make(two[0]).limits == [3, 4]
+    assert registry.kind(two[0]) == "user (proportional)"
+
+
+@pytest.mark.parametrize("spec, message", [
+    ("proportional:Proportional(kp=2)", r"'proportional:Proportional\(kp=2\)': .*unexpected keyword argument 'kp'"),
+    ("proportional:Proportional(2)", "not positional arguments"),
+    ("proportional:Proportional(k=__import__('os').getcwd())", "is not a Python literal"),
+    ("proportional:Proportional(k=1, k=2)", "given twice"),
+    ("proportional:Proportional(k=2", r"written SPEC\(key=value"),
+    ("pid(kp=2)", "for a plug-in"),
+])
+def test_a_bad_plugin_option_is_one_line_naming_it(monkeypatch, spec, message):
+    monkeypatch.syspath_prepend(str(ROOT / "examples"))
+    with pytest.raises(ValueError, match=message):
+        registry.resolve(spec)
+
+
+# A user's run: its kind, budget, and its whole name in the table
+
+def test_a_users_run_has_the_kind_and_budget_its_meta_records(tmp_path):
+    run = tmp_path / "runs" / "ppo_shared_random_s0_20261216-030000"
+    run.mkdir(parents=True)
+    (run / "meta.json").write_text(json.dumps({"algo": "ppo", "interface": {"action": "accel"}, "steps_done": 50000,
+                                               "wall_time_s": 120.0, "provenance": {"cpus": 2}}))
+    spec = registry.resolve(f"ppo:{run}")
+    try:
+        assert registry.kind(spec) == "RL + nominal model"  # was "RL"
+        assert registry.training_budget(spec) == "50,000 steps, 2 min on 2 cores"  # was ""
+    finally:
+        registry.unregister(spec)
+
+
+def test_the_terminal_table_does_not_cut_a_policys_name(runner):
+    rows = [dict(r) for r in next(iter(runner.leaderboards().values()))]
+    long = "ppo:runs/ppo_shared_random_s0_20261216"
+    rows[0]["policy"] = long
+    text = _text(rich_table(rows, "scenarios"), width=100)
+    assert long in text and "…" not in text
+    assert "score (one episode)" in text and "IQM [95 % CI]" not in text  # one episode is not an IQM
+
+
+# The per-agent table, the reference for scale, the seeds note
+
+def test_the_per_agent_table_writes_a_missing_estimate_as_a_dash(runner):
+    text = _text(report.agent_table(runner.records, "scenarios"), width=160)
+    assert "nan" not in text and "–" in text  # nominal-fl forms no b̂
+
+
+def test_a_small_run_prints_nominal_fl_for_scale():
+    line = report.for_scale(RunConfig(["pid"], [_suite(_short())]))
+    assert line is not None and line.startswith("for scale: nominal-fl") and "not recorded" in line
+    assert report.for_scale(RunConfig(["pid", "nominal-fl"], [_suite(_short())])) is None  # it has its own row
+    many = _suite(*(_short(name=f"s{k}") for k in range(report.SCALE_EPISODES + 1)))
+    assert report.for_scale(RunConfig(["pid"], [many])) is None  # not a small run: no extra simulation
+
+
+def test_fewer_seeds_than_the_committed_table_is_said(tmp_path):
+    (tmp_path / "noisy").mkdir()
+    (tmp_path / "noisy" / "leaderboard.md").write_text("**noisy** — primary score: ... (commit abc, 2026-12-16, "
+                                                      "seeds per noisy scenario: 3)\n\n| # |\n")
+    noisy = Suite("noisy", 0, "test", (SuiteEntry(_short(sensor_noise=0.01)),))
+    clean = Suite("noisy", 0, "test", (SuiteEntry(_short()),))
+    notes = report.seeds_notes(RunConfig(["pid"], [noisy], seeds=1), tmp_path)
+    assert len(notes) == 1 and "--seeds 1" in notes[0] and "--seeds 3" in notes[0]
+    assert report.seeds_notes(RunConfig(["pid"], [noisy], seeds=3), tmp_path) == []
+    assert report.seeds_notes(RunConfig(["pid"], [clean], seeds=1), tmp_path) == []  # noise-free: seeds do not matter
+    assert report.committed_seeds("robustness") == 3  # the committed table the README shows
