@@ -9,6 +9,8 @@
 
 from __future__ import annotations
 
+import re
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -143,3 +145,70 @@ def test_a_model_is_unpickled_once_and_verified_every_time(monkeypatch, tmp_path
     (folder / "model.zip").write_bytes(bytes(data))
     with pytest.raises(ValueError, match="sha256"):
         load_policy("c", folder)
+
+
+def _feed(progress, batches, T=1000):
+    """The runner's calls for ``batches`` = [(member, suite, after, total)], every step of each batch."""
+    for member, suite, after, total in batches:
+        for k in range(1, T + 1):
+            progress(f"{member} on {suite} ({after}/{total} episodes)", k, T)
+
+
+def test_progress_says_which_policy_how_far_how_fast_and_how_long():
+    import io
+
+    from evaluation.progress import EvaluationProgress
+
+    now = [0.0]
+
+    def clock():
+        now[0] += 0.01  # every look at the clock: 10 ms later
+        return now[0]
+
+    out = io.StringIO()
+    with EvaluationProgress(["pid", "ppo"], out, interactive=False, every_s=0.05, clock=clock) as progress:
+        _feed(progress, [("pid", "robustness", 4, 6), ("pid", "robustness", 6, 6)])
+        _feed(progress, [(f"ppo@seed{s}", "robustness", 2 * s + 2, 6) for s in range(3)])
+    lines = out.getvalue().splitlines()
+    assert all(line.startswith("lf-evaluate: ") for line in lines), lines
+    assert any(re.search(r"ppo on robustness \[ppo@seed1\]: [23]/6 episodes \(\d+ %\), [\d.]+ episodes/s "
+                         r"\([\d.]+ k episode-steps/s\), 0:00:0\d left", line) for line in lines), lines
+    done = [line for line in lines if " in 0:" in line]
+    assert [d.split(":")[1].strip() for d in done] == ["pid on robustness", "ppo on robustness"], done
+    assert "6/6 episodes in 0:00:0" in done[1]
+    # the episodes of a batch count in proportion to its steps: the count rises inside the first pid batch
+    counts = [int(m[1]) for line in lines if (m := re.search(r"pid on robustness: (\d)/6", line))]
+    assert counts == sorted(counts) and 0 < counts[0] < 4, counts
+
+
+def test_progress_bar_on_a_terminal_runs_and_goes_away():
+    import io
+
+    from evaluation.progress import EvaluationProgress
+
+    out = io.StringIO()
+    with EvaluationProgress(["pid"], out, interactive=True) as progress:
+        _feed(progress, [("pid", "paper", 1, 1)])
+        assert progress._rich.tasks[0].fields["info"].startswith("1/1 episodes (100 %)")
+
+
+def test_lf_evaluate_reports_progress_on_stderr_unless_quiet(tmp_path):
+    import contextlib
+    import io
+
+    import yaml
+
+    from evaluation import cli
+
+    path = tmp_path / "short.yaml"
+    path.write_text(yaml.safe_dump(paper_scenario().truncate(0.5, name="short").as_dict()))
+    for quiet in (False, True):
+        out, err = io.StringIO(), io.StringIO()
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            assert cli.main(["--policy", "pid", "--scenario", str(path), *(["--quiet"] if quiet else [])]) == 0
+        assert "pid" in out.getvalue() and "lf-evaluate" not in out.getvalue()
+        if quiet:
+            assert err.getvalue() == ""
+        else:
+            assert re.fullmatch(r"lf-evaluate: pid on scenarios: 1/1 episodes in 0:00:0\d, [\d.]+ (k )?episodes/s "
+                                r"\([\d.]+ k episode-steps/s\)\n", err.getvalue()), err.getvalue()
