@@ -15,7 +15,8 @@ Examples::
 Hyperparameters come from ``agents/hyperparams/<algo>.yml``; ``--hyperparams key=value``
 overrides them (unknown keys and bad values are refused).  ``--resume RUN`` continues a killed
 run with the configuration recorded in its meta.json; a flag that would change it is refused.
-The run folder is printed at the end; evaluate it with
+Each validation's score is printed as training goes, the final and best ones and the run folder at
+the end; evaluate it with
 ``lf-evaluate --policy sac:RUN_FOLDER --suite heldout``.
 """
 
@@ -118,5 +119,9 @@ def main(argv: list[str] | None = None) -> int:
         run = train(config)
     except ValueError as err:
         raise SystemExit(f"lf-train: {err}") from None
+    from agents.validation import summary
+
+    for line in summary(run):
+        print(line)
     print(run)
     return 0

@@ -120,6 +120,8 @@ class TrainConfig:
     """``wheel_speed`` (the paper's) or ``formation``: the randomized family and validation scenarios of that task."""
     residual_level: str = "torque"
     """``torque`` or ``command`` (a formation layer's follower velocity; :mod:`agents.residual`)."""
+    print_validation: bool = True
+    """Print each validation's score (and whether it is the best so far) as training goes."""
 
 
 #: The fields that define a run: recorded in meta.json, taken from it on resume, never changed by it.
@@ -406,7 +408,8 @@ def _callbacks(plan: _Plan, run: Path, meta: dict[str, Any], clock: Any, slots: 
 
         callbacks.append(ValidationCallback(config, run, meta, validation_scenarios(config.eval_episodes, config.task),
                                             max(1, config.eval_freq // slots), clock, report,
-                                            RESIDUAL_MARGIN if config.residual is not None else 0.0))
+                                            RESIDUAL_MARGIN if config.residual is not None else 0.0,
+                                            echo=print if config.print_validation else None))
     return callbacks
 
 

@@ -49,14 +49,16 @@ class ValidationCallback(BaseCallback):
     as often with a score lower by more than the fraction m (residuals: m = 0.02, so a residual
     keeps its base, scored at step 0, unless training beats it by more than 2 % on validation;
     smaller gains on 16 scenarios did not carry over to the suites).  ``report`` returning False
-    stops training (a pruned search trial).
+    stops training (a pruned search trial).  ``echo`` is told one line per validation (``lf-train``
+    prints it above the progress bar).
     """
 
     def __init__(self, config: Any, run: Path, meta: dict[str, Any], scenarios: list[Scenario], every: int,
-                 clock: Any = None, report: Report | None = None, margin: float = 0.0) -> None:
+                 clock: Any = None, report: Report | None = None, margin: float = 0.0,
+                 echo: Callable[[str], None] | None = None) -> None:
         super().__init__(verbose=0)
         self.config, self.run, self.meta, self.scenarios, self.every = config, run, meta, scenarios, every
-        self.clock, self.report, self.margin = clock, report, margin
+        self.clock, self.report, self.margin, self.echo = clock, report, margin, echo
         best = meta.get("best")
         self.best: tuple[float, float] | None = (best["failure_rate"], best["score"]) if best else None
         path = run / "validation.json"
@@ -104,6 +106,36 @@ class ValidationCallback(BaseCallback):
                 files.append("best_vecnormalize.pkl")
             self.meta["best"] = {"timesteps": int(self.num_timesteps), "score": score, "failure_rate": failed}
             record_hashes(self.run, self.meta, files)
+        if self.echo is not None:
+            best = self.meta.get("best")
+            kept = "  (best so far)" if best and best["timesteps"] == int(self.num_timesteps) else (
+                f"  (best: {_score_text(best['score'], best['failure_rate'])} at {best['timesteps']:,})"
+                if best else "")
+            self.echo(f"validation at {int(self.num_timesteps):,} steps: {_score_text(score, failed)}{kept}")
         if self.report is not None:
             return bool(self.report(int(self.num_timesteps), score, failed))
         return True
+
+
+def _score_text(score: float, failure_rate: float) -> str:
+    return f"score {score:.4f} rad/s, {100 * failure_rate:.0f} % failed"
+
+
+def summary(run: Path) -> list[str]:
+    """Lines on a finished run's validation: its final score and its best (the model ``lf-evaluate`` loads).
+
+    Read from the run's ``validation.json`` and ``meta.json``; empty when it never validated (``--eval-freq 0``).
+    """
+    path = Path(run) / "validation.json"
+    history = json.loads(path.read_text()) if path.is_file() else []
+    if not history:
+        return []
+    last = history[-1]
+    lines = [f"final validation ({last['timesteps']:,} steps): {_score_text(last['score'], last['failure_rate'])}"]
+    meta_path = Path(run) / "meta.json"
+    best = (json.loads(meta_path.read_text()) if meta_path.is_file() else {}).get("best")
+    if best:
+        lines.append(f"best validation ({best['timesteps']:,} steps): "
+                     f"{_score_text(best['score'], best['failure_rate'])}, kept as best_model.zip (what lf-evaluate "
+                     f"loads); lower is better")
+    return lines

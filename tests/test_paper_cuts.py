@@ -149,3 +149,49 @@ def test_fewer_seeds_than_the_committed_table_is_said(tmp_path):
     assert report.seeds_notes(RunConfig(["pid"], [noisy], seeds=3), tmp_path) == []
     assert report.seeds_notes(RunConfig(["pid"], [clean], seeds=1), tmp_path) == []  # noise-free: seeds do not matter
     assert report.committed_seeds("robustness") == 3  # the committed table the README shows
+
+
+# lf-train: the validation scores as training goes, the final and best at the end
+
+class _StubModel:
+    """What ValidationCallback asks of an SB3 model: a logger, save() and no VecNormalize."""
+
+    num_timesteps = 0
+
+    def __init__(self) -> None:
+        from stable_baselines3.common.logger import Logger
+
+        self.logger = Logger(None, [])
+
+    def get_vec_normalize_env(self) -> None:
+        return None
+
+    def save(self, path: str) -> None:
+        Path(path).write_bytes(b"model")
+
+
+def test_training_prints_each_validation_and_the_final_and_best_scores(tmp_path, monkeypatch):
+    import agents.policy
+    import agents.validation as validation
+    from agents.training import TrainConfig
+
+    scores = iter([(0.5, 0.25), (0.02, 0.0), (0.03, 0.0)])
+    monkeypatch.setattr(validation, "validation_score", lambda policy, scenarios: next(scores))
+    monkeypatch.setattr(agents.policy, "SB3Policy", lambda *args: None)
+    (tmp_path / "meta.json").write_text("{}")
+    lines: list[str] = []
+    callback = validation.ValidationCallback(TrainConfig(), tmp_path, {}, [_short()], every=1, echo=lines.append)
+    callback.model = _StubModel()  # type: ignore[assignment]
+    for steps in (0, 1000, 2000):
+        callback.num_timesteps = steps
+        callback._validate()
+    assert lines == ["validation at 0 steps: score 0.5000 rad/s, 25 % failed  (best so far)",
+                     "validation at 1,000 steps: score 0.0200 rad/s, 0 % failed  (best so far)",
+                     "validation at 2,000 steps: score 0.0300 rad/s, 0 % failed  (best: score 0.0200 rad/s, 0 % "
+                     "failed at 1,000)"]
+    assert validation.summary(tmp_path) == [
+        "final validation (2,000 steps): score 0.0300 rad/s, 0 % failed",
+        "best validation (1,000 steps): score 0.0200 rad/s, 0 % failed, kept as best_model.zip (what lf-evaluate "
+        "loads); lower is better"]
+    assert validation.summary(tmp_path / "no-run") == []  # --eval-freq 0: nothing to say
+    assert TrainConfig().print_validation  # lf-train prints them by default
