@@ -21,13 +21,25 @@ _WHEELS = ("right", "left")
 
 
 def _figure(rows: int, cols: int, size: tuple[float, float]) -> tuple[Any, Any]:
+    fig = _blank(size)
+    axes = fig.subplots(rows, cols, squeeze=False)
+    return fig, axes
+
+
+def _blank(size: tuple[float, float]) -> Any:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=size, dpi=110, layout="constrained")
     FigureCanvasAgg(fig)
-    axes = fig.subplots(rows, cols, squeeze=False)
-    return fig, axes
+    return fig
+
+
+#: How a reference the data should meet (a target, the reference path) is drawn: on top of the data, thin,
+#: black and dashed, so that it shows where the data covers it and the data shows where it does not.
+_REFERENCE_STYLE: dict[str, Any] = {"color": "k", "ls": (0, (4, 2)), "lw": 0.9, "zorder": 5}
+#: The data under a reference: wider and a little transparent.
+_DATA_WIDTH = 1.8
 
 
 def _save(fig: Any, path: Path) -> Path:
@@ -42,16 +54,25 @@ def _edges(traj: Trajectory, b: int) -> list[float]:
     return sorted({t for e in s.events for t in (e.start, e.end) if t < s.duration})
 
 
-def _insets(ax: Any, t: np.ndarray, series: list[tuple[np.ndarray, str, str]], edges: list[float]) -> None:
-    """Zoomed insets around up to four event edges, along the top of ``ax``."""
-    for j, edge in enumerate(edges[:4]):
-        inset = ax.inset_axes((0.02 + 0.245 * j, 0.62, 0.22, 0.34))
+#: Zoom panels per robot in Fig. 3 (one per event edge, the first ones).
+_ZOOMS = 4
+
+
+def _zooms(axes: list[Any], t: np.ndarray, series: list[tuple[np.ndarray, str, str]], edges: list[float]) -> None:
+    """Zoomed panels (their own axes, below the error axis) around the first :data:`_ZOOMS` event edges."""
+    for j, inset in enumerate(axes):
+        if j >= len(edges):
+            inset.set_visible(False)
+            continue
+        edge = edges[j]
         window = (t >= edge - 0.1) & (t <= edge + 0.6)
         for y, style, color in series:
             inset.plot(t[window], y[window], style, color=color, lw=0.9)
         inset.axvline(edge, color="grey", lw=0.6, ls=":")
-        inset.tick_params(labelsize=5)
-        inset.set_title(f"t = {edge:g} s", fontsize=6, pad=1)
+        inset.axhline(0.0, **{**_REFERENCE_STYLE, "lw": 0.6})
+        inset.tick_params(labelsize=6)
+        inset.set_title(f"zoom at t = {edge:g} s", fontsize=7, pad=2)
+        inset.set_xlabel("t [s]", fontsize=6, labelpad=1)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,26 +115,28 @@ def paper_figures(traj: Trajectory, b: int, out_dir: Path, policy: str) -> list[
 def _fig3(ep: _Episode) -> Any:
     """Wheel speeds against their targets, and the errors with insets at the event edges."""
     traj, b, t, n = ep.traj, ep.b, ep.t, ep.n
-    fig, axes = _figure(2 * len(ep.agents), 1, (9, 4.6 * len(ep.agents)))
+    # Per robot: speeds, errors, then a row of zooms on their own axes (not over the error axis' ticks).
+    fig = _blank((9, 6.2 * len(ep.agents)))
+    grid = fig.add_gridspec(3 * len(ep.agents), _ZOOMS, height_ratios=[3.0, 2.0, 1.5] * len(ep.agents))
     for i, name in enumerate(ep.agents):
-        ax, ax_e = axes[2 * i, 0], axes[2 * i + 1, 0]
+        ax = fig.add_subplot(grid[3 * i, :])
+        ax_e = fig.add_subplot(grid[3 * i + 1, :], sharex=ax)
+        zooms = [fig.add_subplot(grid[3 * i + 2, j]) for j in range(_ZOOMS)]
         series = []
         for w, color in enumerate(_COLORS):
-            ax.plot(t, traj.target[:n, b, i, w], "--", color="k", lw=0.8, label="target" if w == 0 else None)
-            ax.plot(t, traj.omega[:n, b, i, w], color=color, lw=1.0, label=f"ω {_WHEELS[w]}")
+            ax.plot(t, traj.omega[:n, b, i, w], color=color, lw=_DATA_WIDTH, alpha=0.8, label=f"ω {_WHEELS[w]}")
+            ax.plot(t, traj.target[:n, b, i, w], **_REFERENCE_STYLE, label="target" if w == 0 else None)
             err = traj.omega[:n, b, i, w] - traj.target[:n, b, i, w]
             ax_e.plot(t, err, color=color, lw=0.8, label=f"e {_WHEELS[w]}")
             series.append((err, "-", color))
         for edge in ep.edges:
             ax_e.axvline(edge, color="grey", lw=0.6, ls=":")
-        peak = float(np.nanmax(np.abs([s_[0] for s_ in series]))) if n > 1 else 1.0
-        ax_e.set_ylim(-1.15 * peak, 2.9 * peak)  # headroom for the insets
-        _insets(ax_e, t, series, ep.edges)
+        _zooms(zooms, t, series, ep.edges)
         ax.set_ylabel(f"{name}\nwheel speed [rad/s]")
         ax_e.set_ylabel("error ω − target\n[rad/s]")
+        ax_e.set_xlabel("t [s]")
         ax.legend(loc="lower right", fontsize=7)
         ax_e.legend(loc="lower right", fontsize=7)
-    axes[-1, 0].set_xlabel("t [s]")
     fig.suptitle(f"Fig. 3 — wheel speeds, targets and errors, zoomed at the events ({ep.title})", fontsize=9)
     return fig
 
@@ -145,8 +168,9 @@ def _per_wheel(ep: _Episode, true: np.ndarray, estimate: np.ndarray, start: int,
 
 def _fig4(ep: _Episode) -> Any:
     """The lumped-uncertainty estimate against the truth (from the first step: entry 0 has no step)."""
-    return _per_wheel(ep, ep.traj.lumped, ep.traj.estimate, 1, ("true (mean over step)", "estimate b̂"),
-                      "lumped uncertainty [rad/s²]", "Fig. 4 — estimated and true lumped uncertainty b")
+    # mathtext: the combining hat of "b̂" is not drawn by matplotlib's text layout (it read "estimate b")
+    return _per_wheel(ep, ep.traj.lumped, ep.traj.estimate, 1, ("true (mean over step)", r"estimate $\hat{b}$"),
+                      "lumped uncertainty [rad/s²]", r"Fig. 4 — estimated $\hat{b}$ and true lumped uncertainty $b$")
 
 
 def _fig5(ep: _Episode) -> Any:
@@ -179,13 +203,16 @@ def _fig6(ep: _Episode) -> Any:
         for w in range(2):
             top, bottom = axes[2 * i, w], axes[2 * i + 1, w]
             omega, ident = traj.omega[:n, b, i, w].astype(float), traj.identifier[:n, b, i, w].astype(float)
-            _compare(top, t, omega, ident, _COLORS[w], ("ω (plant)", "x̂ (RHONN)"), "wheel speed [rad/s]", 0.9)
+            _compare(top, t, omega, ident, _COLORS[w], ("ω (plant)", r"$\hat{x}$ (RHONN)"), "wheel speed [rad/s]",
+                     0.9)
             top.set_title(f"{name}, {_WHEELS[w]} wheel", fontsize=8)
             _compare(bottom, t[:-1], np.diff(omega) / dt, np.diff(ident) / dt, _COLORS[w],
-                     ("ω̇ (plant, mean over step)", "x̂̇ (RHONN)"), "wheel acceleration [rad/s²]", 0.7)
+                     (r"$\dot{\omega}$ (plant, mean over step)", r"$\dot{\hat{x}}$ (RHONN)"),
+                     "wheel acceleration [rad/s²]", 0.7)
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
-    fig.suptitle(f"Fig. 6 — identifier states against the plant's: ω and ω̇ ({ep.title})", fontsize=9)
+    fig.suptitle(rf"Fig. 6 — identifier states against the plant's: $\omega$ and $\dot{{\omega}}$ ({ep.title})",
+                 fontsize=9)
     return fig
 
 
@@ -198,13 +225,13 @@ def _fig7(ep: _Episode) -> Any:
     ax = axes[0, 0]
     s = traj.scenarios[b]
     rx, ry, _ = reference_pose(t, s.reference.curve(float(s.params.R), float(s.params.L)))
-    ax.plot(rx, ry, "k--", lw=0.8, label="reference")
+    ax.plot(rx, ry, **_REFERENCE_STYLE, label="reference")
     for i, name in enumerate(ep.agents):
-        ax.plot(traj.pose[:n, b, i, 0], traj.pose[:n, b, i, 1], lw=1.0, label=name)
+        ax.plot(traj.pose[:n, b, i, 0], traj.pose[:n, b, i, 1], lw=_DATA_WIDTH, alpha=0.8, label=name)
         for edge in ep.edges:
             k = int(round(edge / s.control_dt))
             if k < n:
-                ax.plot(traj.pose[k, b, i, 0], traj.pose[k, b, i, 1], "o", ms=4, color="red")
+                ax.plot(traj.pose[k, b, i, 0], traj.pose[k, b, i, 1], "o", ms=4, color="red", zorder=6)
     ax.plot([], [], "o", color="red", ms=4, label="event edges")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
@@ -412,7 +439,8 @@ def learning_curves(curves: dict[str, list[list[dict[str, Any]]]], path: Path,
             if not np.isfinite(x).all():
                 continue
             with np.errstate(invalid="ignore"):
-                ax.plot(x, np.nanmean(score, axis=0), color=color, label=f"{label} ({len(runs)} seeds)")
+                seeds = f"{len(runs)} seed" + ("s" if len(runs) > 1 else "")
+                ax.plot(x, np.nanmean(score, axis=0), color=color, label=f"{label} ({seeds})")
                 if len(runs) > 1:
                     ax.fill_between(x, np.nanmin(score, axis=0), np.nanmax(score, axis=0), color=color, alpha=0.2)
     for j, (name, value) in enumerate(sorted((references or {}).items(), key=lambda kv: kv[1])):
@@ -424,7 +452,33 @@ def learning_curves(curves: dict[str, list[list[dict[str, Any]]]], path: Path,
         ax.set_xlabel(xlabel)
         ax.set_ylabel("validation score [rad/s]")
         ax.set_yscale("log")
+        _log_ticks(ax)
         ax.grid(True, which="both", alpha=0.3)
     axes[0].legend(fontsize=7)
     fig.suptitle("Learning curves: mean over training seeds, band min–max (validation scenarios only)")
     return _save(fig, path)
+
+
+def _log_ticks(ax: Any) -> None:
+    """Labelled ticks on a log y axis at 1, 2, 5 × 10ᵏ (1…9 × 10ᵏ, or round steps, where that gives fewer than 3).
+
+    Matplotlib's default labels only the decades, so a curve within one decade got two labels, one of
+    them a minor tick's ``9 × 10⁰``; these are plain numbers (``0.02``, ``5``, ``10``).
+    """
+    from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullFormatter, NullLocator
+
+    lo, hi = ax.get_ylim()
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
+        return
+    decades = range(int(np.floor(np.log10(lo))), int(np.ceil(np.log10(hi))) + 1)
+    for mantissas in ((1.0,), (1.0, 2.0, 5.0), tuple(float(m) for m in range(1, 10))):
+        ticks = [m * 10.0**k for k in decades for m in mantissas if lo <= m * 10.0**k <= hi]
+        if len(ticks) >= 3:
+            break
+    if len(ticks) < 3:  # within a factor of about two: evenly spaced round numbers
+        ticks = [v for v in MaxNLocator(nbins=4, steps=[1, 2, 2.5, 5, 10]).tick_values(lo, hi) if lo <= v <= hi]
+    ax.yaxis.set_major_locator(FixedLocator(ticks))
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.3g}"))
+    ax.yaxis.set_minor_locator(NullLocator())
+    ax.yaxis.set_minor_formatter(NullFormatter())
+    ax.set_ylim(lo, hi)

@@ -6,6 +6,7 @@ import io
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from controllers import registry
@@ -195,3 +196,83 @@ def test_training_prints_each_validation_and_the_final_and_best_scores(tmp_path,
         "loads); lower is better"]
     assert validation.summary(tmp_path / "no-run") == []  # --eval-freq 0: nothing to say
     assert TrainConfig().print_validation  # lf-train prints them by default
+
+
+# Figures: zooms on their own axes, references on top, readable labels
+
+@pytest.fixture(scope="module")
+def episode():
+    """neurorobust on the paper's scenario up to just past its first event (t = 10 s): one zoom to draw."""
+    from controllers import make
+    from controllers.base import ControlContext
+    from evaluation import figures
+    from evaluation.rollout import rollout
+
+    scenario = paper_scenario().truncate(10.1, name="to-first-event")
+    traj = rollout(make("neurorobust", ControlContext.from_scenario(scenario)), [scenario], [0])
+    t = traj.time[: traj.valid_steps[0] + 1]
+    return figures._Episode(traj, 0, t, len(t), figures._edges(traj, 0), "neurorobust on to-first-event")
+
+
+def test_fig3_zooms_its_events_on_axes_of_their_own(episode):
+    from evaluation import figures
+
+    fig = figures._fig3(episode)
+    shown = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(shown) == 3 * len(episode.agents)  # speeds, errors, one zoom (one event edge) per robot
+    assert not any(ax.child_axes for ax in fig.axes)  # no inset over an axis (and over its tick labels)
+    rows = [set(ax.get_subplotspec().rowspan) for ax in shown]
+    zooms = [ax for ax in shown if ax.get_title().startswith("zoom at t = 10 s")]
+    assert len(zooms) == len(episode.agents)
+    for zoom in zooms:  # a row of its own, under the error axis
+        row = set(zoom.get_subplotspec().rowspan)
+        assert sum(r == row for r in rows) == 1 and (min(row) - 1) % 3 == 1
+    errors = [ax for ax in shown if ax.get_ylabel().startswith("error")]
+    for ax in errors:
+        peak = max(float(np.max(np.abs(line.get_ydata()))) for line in ax.get_lines()
+                   if line.get_label().startswith("e "))
+        assert ax.get_ylim()[1] < 1.5 * peak  # was stretched to 2.9 × the peak for the insets
+
+
+def test_the_target_and_the_reference_path_are_drawn_over_the_data(episode):
+    from evaluation import figures
+
+    for fig, reference in ((figures._fig3(episode), "target"), (figures._fig7(episode), "reference")):
+        ax = next(ax for ax in fig.axes if any(line.get_label() == reference for line in ax.get_lines()))
+        ref = next(line for line in ax.get_lines() if line.get_label() == reference)
+        data = [line for line in ax.get_lines() if line.get_label() not in (reference, "event edges")
+                and not line.get_label().startswith("_")]  # the second wheel's target is unlabelled
+        assert data and all(ref.get_zorder() > line.get_zorder() for line in data)
+        assert all(line.get_linewidth() > ref.get_linewidth() for line in data)
+
+
+def test_fig4_labels_the_estimate_with_its_hat(episode):
+    from evaluation import figures
+
+    fig = figures._fig4(episode)
+    labels = [t.get_text() for ax in fig.axes for t in ax.get_legend().get_texts()]
+    assert r"estimate $\hat{b}$" in labels  # mathtext: the combining hat of "b̂" was not drawn
+
+
+def test_the_learning_curve_labels_its_log_axis_and_counts_one_seed(tmp_path):
+    from evaluation import figures
+
+    history = [{"timesteps": 20000 * k, "score": s, "wall_time_s": 10.0 * k}
+               for k, s in enumerate((14.0, 13.5, 12.0, 10.9, 9.1, 10.5))]
+    captured = {}
+    monkey = pytest.MonkeyPatch()
+    monkey.setattr(figures, "_save", lambda fig, path: captured.setdefault("fig", fig) and path)
+    try:
+        figures.learning_curves({"ppo": [history]}, tmp_path / "curve.png")
+    finally:
+        monkey.undo()
+    fig = captured["fig"]
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    lo, hi = ax.get_ylim()
+    ticks = [t for t in ax.get_yticks() if lo <= t <= hi]
+    assert len(ticks) >= 3 and all(label.get_text() and "times" not in label.get_text()
+                                   for label in ax.get_yticklabels())
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["ppo (1 seed)"]  # was "(1 seeds)"
+    figures.learning_curves({"ppo": [history]}, tmp_path / "curve.png")  # and it renders
+    assert (tmp_path / "curve.png").stat().st_size > 0
