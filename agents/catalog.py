@@ -123,9 +123,10 @@ def register_path(spec: str) -> str:
             registry.register(spec, _factory(spec, seeds[0], algo), kind=kind_of(metas[0]),
                               training=group_budget(metas), members=names, task=metas[0].get("task", "wheel_speed"))
         else:
-            meta = _run_meta(Path(path))
-            registry.register(spec, _factory(spec, Path(path), algo), kind=kind_of(meta) if meta else "RL",
-                              training=budget(meta) if meta else "", task=(meta or {}).get("task", "wheel_speed"))
+            run_meta = _run_meta(Path(path))
+            registry.register(spec, _factory(spec, Path(path), algo), kind=kind_of(run_meta) if run_meta else "RL",
+                              training=budget(run_meta) if run_meta else "",
+                              task=(run_meta or {}).get("task", "wheel_speed"))
     return spec
 
 

@@ -277,9 +277,10 @@ def rich_table(rows: list[dict[str, Any]], suite: str) -> Any:
     for c in cols:
         header = "score (one episode)" if c == "iqm" and one else MAIN_HEADERS[c]
         # The policy's name is what --policy takes: folded onto more lines if it must, never cut to "ppo:runs/p…".
+        policy = c == "policy" and bool(rows)
         t.add_column(header, justify="left" if c in ("policy", "kind", "training") else "right",
-                     **({"overflow": "fold", "min_width": min(40, max(len(r["policy"]) for r in rows) + 1)}
-                        if c == "policy" and rows else {}))
+                     overflow="fold" if policy else "ellipsis",
+                     min_width=min(40, max(len(r["policy"]) for r in rows) + 1) if policy else None)
     for r in rows:
         t.add_row(*(escape(_cell(r, c, main=True)) for c in cols))
     return t

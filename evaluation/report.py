@@ -90,11 +90,12 @@ def _groups(records: list[dict[str, Any]], suite: str) -> dict[tuple[str, str, s
 def for_scale(config: Any) -> str | None:
     """One line with :data:`REFERENCE`'s score on a small run's episodes, or None where it would not help.
 
-    For a run of one suite of wheel-speed scenarios, at most :data:`SCALE_EPISODES` episodes, that does not
-    evaluate the reference itself: a newcomer's ``--scenario paper`` prints a score of 0.0050 with nothing
-    beside it to say whether that is good.  The reference runs on the same episodes (scenarios and seeds;
-    milliseconds to a second) and is written nowhere: the line says it is for scale.  ``config`` is the
-    run's :class:`evaluation.runner.RunConfig`.
+    For a run of one suite of wheel-speed scenarios, at most :data:`SCALE_EPISODES` episodes (each at most
+    10 followers and 120 s), that does not evaluate the reference itself: a newcomer's ``--scenario paper``
+    prints a score of 0.0050 with nothing beside it to say whether that is good.  The reference runs on
+    the same episodes (scenarios and seeds; the paper's 60 s episode took 1.9 s on a shared 2-core
+    machine) and is written nowhere: the line says it is for scale.  ``config`` is the run's
+    :class:`evaluation.runner.RunConfig`.
     """
     from evaluation.runner import RunConfig, Runner
 
@@ -103,7 +104,8 @@ def for_scale(config: Any) -> str | None:
     suite = config.suites[0]
     scenarios = [e.scenario for e in suite.entries]
     episodes = sum(config.seeds if s.sensor_noise > 0 else 1 for s in scenarios)
-    if not scenarios or episodes > SCALE_EPISODES or any(s.task != "wheel_speed" for s in scenarios):
+    if (not scenarios or episodes > SCALE_EPISODES
+            or any(s.task != "wheel_speed" or s.followers > 10 or s.duration > 120.0 for s in scenarios)):
         return None
     runner = Runner(RunConfig([REFERENCE], [suite], config.seeds, success_tolerance=config.success_tolerance))
     runner.run()
