@@ -142,7 +142,7 @@ def seeds_notes(config: Any, results: Path | None = None) -> list[str]:
             continue
         committed = committed_seeds(suite.name, results)
         if committed is not None and config.seeds < committed:
-            notes.append(f"note: {suite.name}'s noisy scenarios ran with --seeds {config.seeds}; its committed table "
-                         f"(docs/results/{suite.name}/leaderboard.md, the README's) used --seeds {committed}, so "
-                         f"scores and close ranks differ from it")
+            notes.append(f"note: the {suite.name} suite's noisy scenarios ran with --seeds {config.seeds}; its "
+                         f"committed table (docs/results/{suite.name}/leaderboard.md, the README's) used --seeds "
+                         f"{committed}, so scores and close ranks differ from it")
     return notes
