@@ -4,10 +4,17 @@
 all with a single call of the compiled kernel (:mod:`envs.kernel`); a single environment is a
 batch of one.  It owns one RNG per episode (seeded through :meth:`reset`), the scenarios, and
 the arrays the kernel works on.  It knows nothing of PettingZoo or Gymnasium.
+
+Threads: a batch of :data:`PARALLEL_THRESHOLD` episodes or more may be stepped by the multi-threaded kernel,
+on as many threads as :func:`set_threads` (``lf-evaluate --threads``) or the ``LF_THREADS`` environment
+variable say, else on the count :class:`ThreadChoice` measures fastest at run time (``auto``); every choice
+gives the same episodes bit for bit.
 """
 
 from __future__ import annotations
 
+import os
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -27,8 +34,123 @@ ScenarioSampler = Callable[[np.random.Generator], Scenario]
 #: params, target), bound once: the single-env step builds these dicts every step.
 _INFO_SLICES = (TRUTH.omega, TRUTH.pose, TRUTH.drift, TRUTH.lumped, TRUTH.disturbance, TRUTH.params, TRUTH.target)
 
-#: Batches at least this large run the multi-threaded kernel (threads cost more than they save below).
+#: Batches at least this large may run the multi-threaded kernel (threads cost more than they save below).
 PARALLEL_THRESHOLD = 256
+
+#: The environment variable that sets the threads of large batches: a positive integer, or ``auto`` (the default).
+THREADS_ENV = "LF_THREADS"
+_THREADS: list[int | None] = []  # what set_threads() set, None for auto (empty: LF_THREADS decides)
+
+
+def max_threads() -> int:
+    """The most threads the multi-threaded kernel can use: numba's ``NUMBA_NUM_THREADS`` (the CPUs by default)."""
+    import numba
+
+    return int(numba.config.NUMBA_NUM_THREADS)
+
+
+def parse_threads(value: Any, where: str = THREADS_ENV) -> int | None:
+    """A thread setting: a positive integer at most :func:`max_threads`, or None for ``auto``/``None``/empty.
+
+    ``ValueError`` naming ``where`` (the flag or the environment variable) and the value otherwise.
+    """
+    if value is None or (isinstance(value, str) and value.strip().lower() in ("", "auto")):
+        return None
+    try:
+        n = int(str(value).strip())
+    except ValueError:
+        n = 0
+    if n < 1 or isinstance(value, bool | float):
+        raise ValueError(f"{where}={value!r}: give a positive number of threads or 'auto'")
+    if n > max_threads():
+        raise ValueError(f"{where}={value!r}: this machine gives numba at most {max_threads()} threads "
+                         f"(NUMBA_NUM_THREADS); give at most that, or 'auto'")
+    return n
+
+
+def set_threads(threads: int | str | None) -> None:
+    """Set the threads of every core built after this call: N (1: the single-threaded kernel) or ``auto``.
+
+    ``auto`` measures (:class:`ThreadChoice`) whatever :data:`THREADS_ENV` says; None leaves the choice to
+    :data:`THREADS_ENV` again (``auto`` when unset).  ``ValueError`` for a bad value (also the variable's).
+    """
+    if threads is None:
+        _THREADS.clear()
+    else:
+        _THREADS[:] = [parse_threads(threads, "--threads")]
+    threads_setting()  # a bad LF_THREADS is refused now, before anything is simulated
+
+
+def threads_setting() -> int | None:
+    """The thread setting in force: :func:`set_threads`'s, else :data:`THREADS_ENV`'s, else None (``auto``)."""
+    return _THREADS[0] if _THREADS else parse_threads(os.environ.get(THREADS_ENV))
+
+
+class ThreadChoice:
+    """The kernel and thread count that step a batch: bit for bit the same episodes whichever is used.
+
+    Below :data:`PARALLEL_THRESHOLD` episodes, or with one thread set, the single-threaded kernel; with N
+    threads set, the multi-threaded one on N threads.  ``auto`` measures: it times :data:`PROBE` steps of the
+    single-threaded kernel and of the multi-threaded one at each candidate count (2, 4, … and the most numba
+    allows), keeps the fastest, and measures again every :data:`REPROBE` steps, so that a machine whose cores
+    are taken by other processes falls back to one thread (never below its rate but for the probes).  The
+    episodes are independent chunks (:func:`envs.kernel._step_impl`): how many threads step them changes no bit.
+    """
+
+    PROBE = 3
+    """Timed steps per candidate (after one untimed step: a first call may compile)."""
+    REPROBE = 500
+    """Steps between two measurements."""
+
+    def __init__(self, num_envs: int, setting: int | None = None) -> None:
+        from envs import kernel
+
+        self.serial, self.parallel = kernel.step_serial, kernel.step_parallel
+        most = max_threads() if num_envs >= PARALLEL_THRESHOLD else 1
+        if setting is not None:
+            most = min(most, setting)
+        counts = sorted({1, most} | {t for t in (2, 4, 8, 16, 32, 64) if t < most})
+        self.candidates = counts if setting is None else [most]
+        """Thread counts tried (1: the single-threaded kernel)."""
+        self.threads = self.candidates[-1] if len(self.candidates) == 1 else 1
+        """The count used now."""
+        self._plan: list[int] = self._probe_plan() if len(self.candidates) > 1 else []
+        self._times: dict[int, list[float]] = {}
+        self._until_probe = self.REPROBE
+        self.history: list[tuple[int, dict[int, float]]] = []
+        """(chosen count, {count: median step time [s]}) of every measurement."""
+
+    def _probe_plan(self) -> list[int]:
+        return [t for t in self.candidates for _ in range(self.PROBE + 1)]
+
+    def _call(self, threads: int, args: tuple[np.ndarray, ...]) -> int:
+        if threads == 1:
+            return self.serial(*args)  # type: ignore[no-any-return]
+        import numba
+
+        numba.set_num_threads(threads)
+        return self.parallel(*args)  # type: ignore[no-any-return]
+
+    def step(self, *args: np.ndarray) -> int:
+        """One step with the kernel's arguments (the kernel's return value)."""
+        if not self._plan:
+            if len(self.candidates) > 1:
+                self._until_probe -= 1
+                if self._until_probe <= 0:
+                    self._plan = self._probe_plan()
+            return self._call(self.threads, args)
+        threads = self._plan.pop(0)
+        t0 = time.perf_counter()
+        bad = self._call(threads, args)
+        elapsed = time.perf_counter() - t0
+        if len(self._plan) % (self.PROBE + 1) != self.PROBE:  # not the untimed first step of this candidate
+            self._times.setdefault(threads, []).append(elapsed)
+        if not self._plan:
+            medians = {t: float(np.median(v)) for t, v in self._times.items()}
+            self.threads = min(medians, key=lambda t: (medians[t], t))
+            self.history.append((self.threads, medians))
+            self._times, self._until_probe = {}, self.REPROBE
+        return bad
 
 
 def check_action(action: Any, shape: tuple[int, ...], who: str, batch: str | None = None) -> np.ndarray:
@@ -131,8 +253,11 @@ class LeaderFollowerCore:
         self.reward = np.zeros((B, N))
         self.truth = np.zeros((B, N, len(kernel.TRUTH_FIELDS)))
         self._rngs: list[np.random.Generator | None] = [None] * B
-        self._reset_kernel = kernel.reset_parallel if B >= PARALLEL_THRESHOLD else kernel.reset_serial
-        self._step_kernel = kernel.step_parallel if B >= PARALLEL_THRESHOLD else kernel.step_serial
+        # Resets are rare and cheap: one thread (the multi-threaded reset kernel would cost its own JIT).
+        self._reset_kernel = kernel.reset_serial
+        self.threads = ThreadChoice(B, threads_setting())
+        """Which kernel and how many threads step this batch (:class:`ThreadChoice`)."""
+        self._step_kernel = kernel.step_serial if self.threads.candidates == [1] else self.threads.step
         self._args: tuple[np.ndarray, ...] | None = None
         self.formation = self.task == "formation"
         if self.formation:

@@ -82,6 +82,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="most seconds one call into a plug-in (module:Class, an entry point) may take: building it, "
                         "reset, act; past it the call fails (its episodes are scored failed). 0: no limit (a "
                         "debugger in your act). Built-in controllers are not timed (default 60)")
+    p.add_argument("--threads", default=None, metavar="N|auto",
+                   help="threads of the batched core for batches of 256 episodes or more: N (1: one thread) or "
+                        "'auto', measured at run time from what is free (default: the LF_THREADS environment "
+                        "variable, else auto); results are the same bit for bit")
     return p.parse_args(argv)
 
 
@@ -152,6 +156,7 @@ def run(args: argparse.Namespace) -> int:
 
     from agents import settings
     from controllers import plugins, registry
+    from envs import core
     from evaluation import paired
     from evaluation.leaderboard import rich_table
     from evaluation.report import agent_table, for_scale, seeds_notes
@@ -160,6 +165,7 @@ def run(args: argparse.Namespace) -> int:
 
     settings.ALLOW_UNVERIFIED = args.allow_unverified_models
     plugins.set_timeout(args.plugin_timeout)
+    core.set_threads(args.threads)  # a bad --threads or LF_THREADS is one line before anything runs
     console = Console(width=None if sys.stdout.isatty() else 200)
     policies = resolve_policies(args.policy)
     suites = build_suites(args)

@@ -212,3 +212,94 @@ def test_lf_evaluate_reports_progress_on_stderr_unless_quiet(tmp_path):
         else:
             assert re.fullmatch(r"lf-evaluate: pid on scenarios: 1/1 episodes in 0:00:0\d, [\d.]+ (k )?episodes/s "
                                 r"\([\d.]+ k episode-steps/s\)\n", err.getvalue()), err.getvalue()
+
+
+# --- the batched core's threads ------------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def no_thread_setting(monkeypatch):
+    from envs import core
+
+    monkeypatch.delenv(core.THREADS_ENV, raising=False)
+    core.set_threads(None)
+    yield core
+    core.set_threads(None)
+
+
+def test_auto_threads_keep_the_fastest_and_measure_again(monkeypatch, no_thread_setting):
+    """``auto`` times each candidate, keeps the fastest, and falls back when the threads stop paying."""
+    import time
+
+    import numba
+
+    core = no_thread_setting
+    monkeypatch.setattr(core, "max_threads", lambda: 4)
+    used: list[int] = []
+    monkeypatch.setattr(numba, "set_num_threads", used.append)
+    cost = {1: 0.004, 2: 0.002, 4: 0.003}  # seconds a step, by thread count
+
+    def kernel(threads):
+        def step(*args):
+            time.sleep(cost[threads() if threads else 1])
+            return 0
+        return step
+
+    choice = core.ThreadChoice(10_000)
+    assert choice.candidates == [1, 2, 4]
+    choice.serial, choice.parallel = kernel(None), kernel(lambda: used[-1])
+    choice.REPROBE = 5
+    for _ in range(3 * (choice.PROBE + 1)):
+        assert choice.step() == 0
+    assert choice.threads == 2 and choice.history[-1][0] == 2
+    cost.update({1: 0.001, 2: 0.004, 4: 0.004})  # another process took the cores
+    for _ in range(5 + 3 * (choice.PROBE + 1)):
+        choice.step()
+    assert choice.threads == 1 and len(choice.history) == 2
+    assert core.ThreadChoice(100).candidates == [1]  # a small batch: one thread, nothing measured
+    assert core.ThreadChoice(10_000, setting=2).candidates == [2]
+
+
+def test_thread_settings_and_their_one_line_errors(monkeypatch, no_thread_setting, capsys):
+    from envs import kernel
+    from evaluation import cli
+
+    core = no_thread_setting
+    big = [paper_scenario().truncate(0.05)] * core.PARALLEL_THRESHOLD
+    monkeypatch.setenv(core.THREADS_ENV, "1")
+    assert core.LeaderFollowerCore(big, len(big))._step_kernel is kernel.step_serial
+    core.set_threads("auto")  # the flag wins over the variable
+    assert (core.LeaderFollowerCore(big, len(big))._step_kernel is not kernel.step_serial) == (core.max_threads() > 1)
+    core.set_threads(None)
+    assert core.LeaderFollowerCore(big, len(big))._step_kernel is kernel.step_serial
+    for value, pattern in (("0", "positive number"), ("x", "positive number"), ("9999", "at most")):
+        monkeypatch.setenv(core.THREADS_ENV, value)
+        with pytest.raises(ValueError, match=f"LF_THREADS='{value}': .*{pattern}"):
+            core.threads_setting()
+        with pytest.raises(SystemExit, match=f"^lf-evaluate: LF_THREADS='{value}': .*{pattern}"):
+            cli.main(["--policy", "pid", "--scenario", "paper", "--quiet"])
+    monkeypatch.delenv(core.THREADS_ENV)
+    with pytest.raises(SystemExit, match="^lf-evaluate: --threads='two': give a positive number of threads or 'auto'$"):
+        cli.main(["--policy", "pid", "--scenario", "paper", "--quiet", "--threads", "two"])
+
+
+@pytest.mark.slow  # the multi-threaded kernel's JIT: about 30 s of CPU in each process using it (not cached)
+def test_any_thread_count_steps_the_same_episodes_bit_for_bit(no_thread_setting):
+    from envs.scenarios import load_scenario
+
+    core = no_thread_setting
+    scenarios = [load_scenario("paper").truncate(12.0, sensor_noise=0.01 * (b % 3), measurement_delay=b % 4)
+                 for b in range(core.PARALLEL_THRESHOLD + 44)]
+    runs = []
+    for setting in (1, "auto", core.max_threads()):
+        core.set_threads(setting)
+        c = core.LeaderFollowerCore(scenarios, len(scenarios))
+        c.threads.REPROBE = 7  # switch often: every count steps some of the episodes
+        c.reset(seeds=list(range(len(scenarios))))
+        rng = np.random.default_rng(0)
+        for _ in range(120):
+            c.step(rng.uniform(-1, 1, c.action.shape))
+        runs.append((c.state.copy(), c.obs.copy(), c.truth.copy(), c.reward.copy(), c.status.copy()))
+    for other in runs[1:]:
+        for a, b in zip(runs[0], other, strict=True):
+            np.testing.assert_array_equal(a, b)
