@@ -116,7 +116,7 @@ def figure_policies(spec: str, policies: list[str]) -> list[str]:
         return list(policies)
     if spec == "none":
         return []
-    names = [p.strip() for p in spec.split(",") if p.strip()]
+    names = [p.strip() for p in re.split(r",(?![^()]*\))", spec) if p.strip()]
     unknown = [n for n in names if n not in policies]
     if unknown or not names:
         raise ValueError(f"--figures {spec!r}: {unknown or 'no policy'} not among the evaluated policies "

@@ -84,6 +84,7 @@ def test_a_plugins_options_are_literals_passed_to_its_constructor(monkeypatch, t
     two = cli.resolve_policies("two_gains:Two(k=2.5, limits=[3, 4]),pid")  # commas inside the parentheses
     assert two == ["two_gains:Two(k=2.5, limits=[3, 4])", "pid"] and registry.make(two[0]).limits == [3, 4]
     assert registry.kind(two[0]) == "user (proportional)"
+    assert cli.figure_policies("two_gains:Two(k=2.5, limits=[3, 4])", two) == two[:1]  # --figures splits alike
 
 
 @pytest.mark.parametrize("spec, message", [
