@@ -1,7 +1,8 @@
 """Environment speed against Gymnasium's Pendulum-v1, measured side by side in one run.
 
 1. One step of the PettingZoo env (1 follower, 10 RK4 sub-steps per control step) against
-   one step of ``gymnasium.make("Pendulum-v1")``.  Target: ratio (ours / Pendulum) <= 1.
+   one step of ``gymnasium.make("Pendulum-v1")``, with the full ground-truth infos (target: ratio
+   (ours / Pendulum) <= 1) and with ``infos="minimal"`` (the lean step; target <= 0.6, issue 21).
 2. Episode-steps per second of the batched env with 10 000 episodes against Gymnasium's
    ``SyncVectorEnv`` of 64 Pendulum-v1.  Target: ratio (ours / Pendulum) >= 30.
 
@@ -32,30 +33,36 @@ def per_step_us(step, n: int) -> float:
 
 
 def single(rounds: int, n: int) -> dict:
-    ours = parallel_env()
-    ours.reset(seed=0)
-    act = {a: np.zeros(2, np.float32) for a in ours.agents}
+    def stepper(env):
+        env.reset(seed=0)
+        act = {a: np.zeros(2, np.float32) for a in env.agents}
+
+        def step():
+            if not env.agents:
+                env.reset()
+            env.step(act)
+
+        return step
+
+    step_ours, step_lean = stepper(parallel_env()), stepper(parallel_env(infos="minimal"))
     pend = gym.make("Pendulum-v1")
     pend.reset(seed=0)
     u = np.zeros(1, np.float32)
-
-    def step_ours():
-        if not ours.agents:
-            ours.reset()
-        ours.step(act)
 
     def step_pend():
         _, _, term, trunc, _ = pend.step(u)
         if term or trunc:
             pend.reset()
 
-    per_step_us(step_ours, 500), per_step_us(step_pend, 500)  # warm up (and compile)
-    a, b = [], []
+    per_step_us(step_ours, 500), per_step_us(step_lean, 500), per_step_us(step_pend, 500)  # warm up (and compile)
+    a, lean, b = [], [], []
     for _ in range(rounds):
         a.append(per_step_us(step_ours, n))
+        lean.append(per_step_us(step_lean, n))
         b.append(per_step_us(step_pend, n))
-    ours_us, pend_us = statistics.median(a), statistics.median(b)
-    return {"pettingzoo_step_us": ours_us, "pendulum_step_us": pend_us, "ratio": ours_us / pend_us}
+    ours_us, lean_us, pend_us = statistics.median(a), statistics.median(lean), statistics.median(b)
+    return {"pettingzoo_step_us": ours_us, "pendulum_step_us": pend_us, "ratio": ours_us / pend_us,
+            "lean_step_us": lean_us, "lean_ratio": lean_us / pend_us}
 
 
 def batched(rounds: int, n: int, num_envs: int = 10_000, sync_envs: int = 64) -> dict:
@@ -78,12 +85,19 @@ def batched(rounds: int, n: int, num_envs: int = 10_000, sync_envs: int = 64) ->
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--rounds", type=int, default=7)
+    parser.add_argument("--single-only", action="store_true", help="only the single step (no 10 000-episode batch)")
     parser.add_argument("--out", type=Path, default=None, help="write the figures as JSON here")
     args = parser.parse_args()
     one = single(args.rounds, 5000)
+    if args.single_only:
+        print(f"single step : PettingZoo env {one['pettingzoo_step_us']:.2f} us (lean {one['lean_step_us']:.2f} us), "
+              f"Pendulum-v1 {one['pendulum_step_us']:.2f} us -> ratios {one['ratio']:.2f}, {one['lean_ratio']:.2f}")
+        return
     many = batched(args.rounds, 40)
     print(f"single step : PettingZoo env {one['pettingzoo_step_us']:.2f} us, "
           f"Pendulum-v1 {one['pendulum_step_us']:.2f} us  -> ratio {one['ratio']:.2f} (target <= 1)")
+    print(f"lean step   : PettingZoo env, infos='minimal' {one['lean_step_us']:.2f} us  -> ratio "
+          f"{one['lean_ratio']:.2f} (target <= 0.6)")
     print(f"batched     : {many['batched_episode_steps_per_s']:.3g} episode-steps/s (10 000 episodes), "
           f"SyncVectorEnv(64 Pendulum) {many['sync64_pendulum_steps_per_s']:.3g}  "
           f"-> ratio {many['ratio']:.1f} (target >= 30)")
