@@ -60,7 +60,8 @@ def test_evaluate_py_runs_as_a_script(tmp_path):
                               capture_output=True, text=True, timeout=120)
 
     _one_line_error(script("--policy", "no-such", "--scenario", str(_scenario(tmp_path))), "unknown policy 'no-such'")
-    proc = script("--policy", "pid", "--scenario", str(_scenario(tmp_path)), "--out", str(tmp_path / "out"))
+    proc = script("--policy", "pid", "--scenario", str(_scenario(tmp_path)), "--out", str(tmp_path / "out"),
+                  "--figures", "none")
     assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr
     assert json.loads((tmp_path / "out" / "results.json").read_text())["complete"] is True
 

@@ -35,7 +35,7 @@ def local_ray(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):  # type: ignore[
     os.environ.pop(KILL_ONCE_ENV, None)
 
 
-@pytest.mark.slow  # the killed-worker test below checks the same equality in the default suite
+@pytest.mark.slow
 def test_ray_run_equals_the_serial_run_record_for_record(tmp_path: Path, local_ray) -> None:  # type: ignore[no-untyped-def]
     files = _scenarios(tmp_path)
     _run(tmp_path / "serial", files)
@@ -45,6 +45,7 @@ def test_ray_run_equals_the_serial_run_record_for_record(tmp_path: Path, local_r
     assert len(list((tmp_path / "ray" / "cells").glob("*.json"))) == 2 * len(files)
 
 
+@pytest.mark.slow  # a local Ray's start and its workers' imports: 15-30 s on 2 cores
 def test_a_killed_worker_loses_and_duplicates_nothing(tmp_path: Path, local_ray) -> None:  # type: ignore[no-untyped-def]
     files = _scenarios(tmp_path)
     _run(tmp_path / "serial", files)
