@@ -170,6 +170,9 @@ def run(args: argparse.Namespace) -> int:
     policies = resolve_policies(args.policy)
     suites = build_suites(args)
     check_policies(policies, [e.scenario for s in suites for e in s.entries])  # plug-ins act once, tasks match
+    if args.out is None and args.figures not in ("first", "none"):
+        console.print(f"--figures {args.figures}: figures are drawn into --out DIR/figures/; without --out none are",
+                      markup=False)
     config = RunConfig(policies, suites, args.seeds, args.out, args.resume, args.chunk,
                        figure_policies(args.figures, policies), overwrite=args.overwrite, shard=args.shard,
                        ray=args.ray, success_tolerance=args.success_tolerance,

@@ -54,6 +54,15 @@ def test_bare_figures_is_all_and_the_default_draws_with_out():
     assert "bare --figures: all" in helptext and "whenever --out is given" in helptext
 
 
+def test_figures_without_out_says_none_are_drawn(capsys, tmp_path):
+    import yaml
+
+    scenario = tmp_path / "short.yaml"
+    scenario.write_text(yaml.safe_dump(_short().as_dict()))
+    assert cli.main(["--policy", "nominal-fl", "--scenario", str(scenario), "--quiet", "--figures"]) == 0
+    assert "--figures all: figures are drawn into --out DIR/figures/; without --out none are" in capsys.readouterr().out
+
+
 def _help() -> str:
     import contextlib
 
