@@ -303,3 +303,18 @@ def test_any_thread_count_steps_the_same_episodes_bit_for_bit(no_thread_setting)
     for other in runs[1:]:
         for a, b in zip(runs[0], other, strict=True):
             np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("script", ["bench_eval.py", "bench_threads.py"])
+def test_the_speed_benchmarks_parse_their_options(script, monkeypatch, capsys):
+    """``--help`` in this process, as ``python benchmarks/SCRIPT --help`` (the runs themselves take minutes)."""
+    import runpy
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / script
+    monkeypatch.syspath_prepend(str(path.parent))
+    monkeypatch.setattr(sys, "argv", [str(path), "--help"])
+    with pytest.raises(SystemExit) as exit_:
+        runpy.run_path(str(path), run_name="__main__")
+    assert exit_.value.code == 0 and "usage" in capsys.readouterr().out
