@@ -94,13 +94,21 @@ class ThreadChoice:
     single-threaded kernel and of the multi-threaded one at each candidate count (2, 4, … and the most numba
     allows), keeps the fastest, and measures again every :data:`REPROBE` steps, so that a machine whose cores
     are taken by other processes falls back to one thread (never below its rate but for the probes).  The
-    episodes are independent chunks (:func:`envs.kernel._step_impl`): how many threads step them changes no bit.
+    multi-threaded kernel is compiled on its first call (about 30 s of CPU, :mod:`envs.kernel` does not cache
+    it), so ``auto`` first steps on one thread and tries the others only once this process has spent
+    :data:`JIT_PAYBACK_S` stepping large batches on one thread (a ski-rental rule: a short evaluation never pays
+    the compilation, a long run at most twice the best).  The episodes are independent chunks
+    (:func:`envs.kernel._step_impl`): how many threads step them changes no bit.
     """
 
     PROBE = 3
     """Timed steps per candidate (after one untimed step: a first call may compile)."""
     REPROBE = 500
     """Steps between two measurements."""
+    JIT_PAYBACK_S = 30.0
+    """Seconds of one-thread stepping (this process, every large batch) before ``auto`` compiles the threads."""
+    serial_seconds = 0.0
+    """Seconds this process's ``auto`` batches stepped on one thread while the threads were not compiled."""
 
     def __init__(self, num_envs: int, setting: int | None = None) -> None:
         from envs import kernel
@@ -114,7 +122,7 @@ class ThreadChoice:
         """Thread counts tried (1: the single-threaded kernel)."""
         self.threads = self.candidates[-1] if len(self.candidates) == 1 else 1
         """The count used now."""
-        self._plan: list[int] = self._probe_plan() if len(self.candidates) > 1 else []
+        self._plan: list[int] = self._probe_plan() if len(self.candidates) > 1 and self.compiled else []
         self._times: dict[int, list[float]] = {}
         self._until_probe = self.REPROBE
         self.history: list[tuple[int, dict[int, float]]] = []
@@ -122,6 +130,11 @@ class ThreadChoice:
 
     def _probe_plan(self) -> list[int]:
         return [t for t in self.candidates for _ in range(self.PROBE + 1)]
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the multi-threaded kernel is compiled in this process (what its first call would cost)."""
+        return bool(getattr(self.parallel, "signatures", True))
 
     def _call(self, threads: int, args: tuple[np.ndarray, ...]) -> int:
         if threads == 1:
@@ -134,6 +147,13 @@ class ThreadChoice:
     def step(self, *args: np.ndarray) -> int:
         """One step with the kernel's arguments (the kernel's return value)."""
         if not self._plan:
+            if len(self.candidates) > 1 and self.threads == 1 and not self.compiled:
+                t0 = time.perf_counter()
+                bad = self.serial(*args)
+                ThreadChoice.serial_seconds += time.perf_counter() - t0
+                if ThreadChoice.serial_seconds >= self.JIT_PAYBACK_S:
+                    self._plan = self._probe_plan()
+                return bad  # type: ignore[no-any-return]
             if len(self.candidates) > 1:
                 self._until_probe -= 1
                 if self._until_probe <= 0:

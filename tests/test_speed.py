@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import re
+import time
 
 import gymnasium as gym
 import numpy as np
@@ -245,9 +246,12 @@ def test_auto_threads_keep_the_fastest_and_measure_again(monkeypatch, no_thread_
             return 0
         return step
 
+    from envs import kernel as kernels
+
+    monkeypatch.setattr(kernels, "step_serial", kernel(None))
+    monkeypatch.setattr(kernels, "step_parallel", kernel(lambda: used[-1]))
     choice = core.ThreadChoice(10_000)
     assert choice.candidates == [1, 2, 4]
-    choice.serial, choice.parallel = kernel(None), kernel(lambda: used[-1])
     choice.REPROBE = 5
     for _ in range(3 * (choice.PROBE + 1)):
         assert choice.step() == 0
@@ -258,6 +262,40 @@ def test_auto_threads_keep_the_fastest_and_measure_again(monkeypatch, no_thread_
     assert choice.threads == 1 and len(choice.history) == 2
     assert core.ThreadChoice(100).candidates == [1]  # a small batch: one thread, nothing measured
     assert core.ThreadChoice(10_000, setting=2).candidates == [2]
+
+
+def test_auto_threads_compile_only_once_one_thread_took_as_long(monkeypatch, no_thread_setting):
+    """Ski rental: the multi-threaded kernel's JIT (30 s) is paid only after as long on one thread."""
+    core = no_thread_setting
+    monkeypatch.setattr(core, "max_threads", lambda: 2)
+    monkeypatch.setattr(core.ThreadChoice, "JIT_PAYBACK_S", 0.05)
+    monkeypatch.setattr(core.ThreadChoice, "serial_seconds", 0.0)
+    calls: list[int] = []
+
+    class Uncompiled:
+        signatures: list = []
+
+        def __call__(self, *args):
+            calls.append(2)
+            return 0
+
+    def serial(*args):
+        calls.append(1)
+        time.sleep(0.01)
+        return 0
+
+    from envs import kernel
+
+    monkeypatch.setattr(kernel, "step_serial", serial)
+    monkeypatch.setattr(kernel, "step_parallel", Uncompiled())
+    choice = core.ThreadChoice(10_000)
+    assert not choice.compiled
+    for _ in range(4):
+        choice.step()
+    assert calls == [1] * 4  # 40 ms on one thread: not yet worth a compilation
+    for _ in range(2 + 2 * (choice.PROBE + 1)):
+        choice.step()
+    assert 2 in calls and choice.history  # past 50 ms the threads were tried
 
 
 def test_thread_settings_and_their_one_line_errors(monkeypatch, no_thread_setting, capsys):
@@ -284,10 +322,11 @@ def test_thread_settings_and_their_one_line_errors(monkeypatch, no_thread_settin
 
 
 @pytest.mark.slow  # the multi-threaded kernel's JIT: about 30 s of CPU in each process using it (not cached)
-def test_any_thread_count_steps_the_same_episodes_bit_for_bit(no_thread_setting):
+def test_any_thread_count_steps_the_same_episodes_bit_for_bit(monkeypatch, no_thread_setting):
     from envs.scenarios import load_scenario
 
     core = no_thread_setting
+    monkeypatch.setattr(core.ThreadChoice, "JIT_PAYBACK_S", 0.0)  # auto tries the threads at once
     scenarios = [load_scenario("paper").truncate(12.0, sensor_noise=0.01 * (b % 3), measurement_delay=b % 4)
                  for b in range(core.PARALLEL_THRESHOLD + 44)]
     runs = []
