@@ -4,7 +4,8 @@
    one step of ``gymnasium.make("Pendulum-v1")``, with the full ground-truth infos (target: ratio
    (ours / Pendulum) <= 1) and with ``infos="minimal"`` (the lean step; target <= 0.6, issue 21).
 2. Episode-steps per second of the batched env with 10 000 episodes against Gymnasium's
-   ``SyncVectorEnv`` of 64 Pendulum-v1.  Target: ratio (ours / Pendulum) >= 30.
+   ``SyncVectorEnv`` of 64 Pendulum-v1.  Target: ratio (ours / Pendulum) >= 30.  On ``--threads``
+   threads (default 1, as Pendulum's side; ``benchmarks/bench_threads.py`` compares thread counts).
 
 Rounds alternate between the two sides and the median round is reported (shared, noisy
 machines).  Usage: ``python benchmarks/bench_env.py [--rounds 7] [--out benchmarks/results/env_speed.json]``.
@@ -21,6 +22,7 @@ import gymnasium as gym
 import numpy as np
 from machine import write_results
 
+from envs.core import set_threads
 from envs.leader_follower import parallel_env
 from envs.vector_env import LeaderFollowerVectorEnv
 
@@ -86,8 +88,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--rounds", type=int, default=7)
     parser.add_argument("--single-only", action="store_true", help="only the single step (no 10 000-episode batch)")
+    parser.add_argument("--threads", default="1", metavar="N|auto", help="threads of the batched env (default 1)")
     parser.add_argument("--out", type=Path, default=None, help="write the figures as JSON here")
     args = parser.parse_args()
+    set_threads(args.threads)
     one = single(args.rounds, 5000)
     if args.single_only:
         print(f"single step : PettingZoo env {one['pettingzoo_step_us']:.2f} us (lean {one['lean_step_us']:.2f} us), "
@@ -102,7 +106,7 @@ def main() -> None:
           f"SyncVectorEnv(64 Pendulum) {many['sync64_pendulum_steps_per_s']:.3g}  "
           f"-> ratio {many['ratio']:.1f} (target >= 30)")
     if args.out:  # the machine, the command and the commit are recorded beside the numbers (machine.py)
-        write_results(args.out, {"single": one, "batched": many, "numpy": np.__version__,
+        write_results(args.out, {"single": one, "batched": {**many, "threads": args.threads}, "numpy": np.__version__,
                                  "gymnasium": gym.__version__})
 
 
