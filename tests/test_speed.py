@@ -202,7 +202,7 @@ def test_lf_evaluate_reports_progress_on_stderr_unless_quiet(tmp_path):
     from evaluation import cli
 
     path = tmp_path / "short.yaml"
-    path.write_text(yaml.safe_dump(paper_scenario().truncate(0.5, name="short").as_dict()))
+    path.write_text(yaml.safe_dump(paper_scenario().truncate(0.05, name="short").as_dict()))
     for quiet in (False, True):
         out, err = io.StringIO(), io.StringIO()
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
@@ -212,7 +212,7 @@ def test_lf_evaluate_reports_progress_on_stderr_unless_quiet(tmp_path):
             assert err.getvalue() == ""
         else:
             assert re.fullmatch(r"lf-evaluate: pid on scenarios: 1/1 episodes in 0:00:0\d, [\d.]+ (k )?episodes/s "
-                                r"\([\d.]+ k episode-steps/s\)\n", err.getvalue()), err.getvalue()
+                                r"\([\d.]+ (k |M )?episode-steps/s\)\n", err.getvalue()), err.getvalue()
 
 
 # --- the batched core's threads ------------------------------------------------------------------------------------
