@@ -106,7 +106,7 @@ class SB3Policy:
         vn = self.normalizer
         if vn is None:
             return np.asarray(rows, dtype=np.float32)
-        rms = getattr(vn, "obs_rms", None)
+        rms: Any = getattr(vn, "obs_rms", None)
         if not getattr(vn, "norm_obs", False) or not isinstance(getattr(rms, "mean", None), np.ndarray):
             return np.asarray(vn.normalize_obs(rows), dtype=np.float32)
         scaled = (rows - rms.mean) / np.sqrt(rms.var + vn.epsilon)
