@@ -98,13 +98,17 @@ def test_bad_training_flags_are_one_line_errors(tmp_path, capsys, flags, message
 
 
 def test_train_py_refuses_a_bad_flag_in_one_line(tmp_path):
-    """The script as a user runs it: exit status 1, one line on stderr, no traceback, no folder."""
+    """The script as a user runs it: argparse's exit status 2, one line on stderr, no traceback, no folder.
+
+    (A flag refused after parsing, exit status 1, costs the process the training stack's imports: the
+    in-process test above checks those messages.)
+    """
     cmd = [sys.executable, str(ROOT / "train.py"), "--algo", "ppo", "--out", str(tmp_path), "--no-progress",
-           "--hyperparams", "gamma=2.0"]
+           "--timesteps", "-5"]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 1 and "Traceback" not in proc.stderr
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
     [line] = proc.stderr.strip().splitlines()
-    assert line.startswith("lf-train: ") and "gamma must be in (0, 1]" in line, line
+    assert line.startswith("lf-train: ") and "--timesteps: must be an integer >= 1" in line, line
     assert list(tmp_path.iterdir()) == []
 
 
