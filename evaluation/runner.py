@@ -388,15 +388,19 @@ class Runner:
         return out
 
     def _run_policy(self, suite: Suite, policy: str) -> None:
+        from evaluation.group import run_group, stack_jobs
+
         jobs = self.jobs(suite, policy)
         total, finished = sum(len(j.cells) for j in jobs), 0
-        for job in jobs:
-            label = f"{job.member} on {suite.name} ({finished + len(job.cells)}/{total} episodes)"
+        for group in stack_jobs(jobs, self.config.chunk, MEMORY_BUDGET):  # a seed group's members in one loop
+            size = sum(len(j.cells) for j in group)
+            label = f"{group[0].member if len(group) == 1 else policy} on {suite.name} ({finished + size}/{total} " \
+                    f"episodes)"
             report = self.progress
             callback = (lambda k, T, label=label, report=report: report(label, k, T)) if report else None
-            for key, records in run_job(job, callback):
+            for key, records in run_group(group, callback):
                 self.store(key, records)
-            finished += len(job.cells)
+            finished += size
             self.write()
         self.figures(suite, policy)
 

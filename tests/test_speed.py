@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 import time
 
@@ -357,3 +358,51 @@ def test_the_speed_benchmarks_parse_their_options(script, monkeypatch, capsys):
     with pytest.raises(SystemExit) as exit_:
         runpy.run_path(str(path), run_name="__main__")
     assert exit_.value.code == 0 and "usage" in capsys.readouterr().out
+
+
+# --- a seed group's members in one rollout ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("policy", ["ppo", "neurorobust-lp+ppo"])
+def test_a_seed_group_in_one_rollout_records_what_its_members_alone_do(policy):
+    """The stacked members' records equal one member at a time's, bit for bit (estimates included)."""
+    from evaluation.group import stack_jobs
+    from evaluation.runner import MEMORY_BUDGET, RunConfig, Runner, run_job
+    from evaluation.suites import Suite, SuiteEntry
+
+    base = paper_scenario().truncate(0.3)
+    entries = (SuiteEntry(base.replace(name="a")), SuiteEntry(base.replace(name="b", sensor_noise=0.01)),
+               SuiteEntry(base.replace(name="c", torque_limit=0.02)))
+    suite = Suite("tiny", 1, "three short scenarios", entries)
+    runner = Runner(RunConfig([policy], [suite], seeds=2))
+    jobs = runner.jobs(suite, policy)
+    groups = stack_jobs(jobs, 256, MEMORY_BUDGET)
+    assert len(jobs) == 3 * len(groups) and all(len(g) == 3 for g in groups)  # each batch of the 3 seeds as one
+    grouped = runner.run()
+    alone = [r for job in jobs for _, records in run_job(job) for r in records]
+
+    def key(r):
+        return r["member"], r["scenario"], r["seed"], r["agent"]
+
+    def text(records):  # NaN-aware equality, every float bit for bit (repr)
+        return {key(r): json.dumps(r, sort_keys=True) for r in records}
+
+    assert sorted(map(key, grouped)) == sorted(map(key, alone))
+    assert text(grouped) == text(alone)
+
+
+def test_stack_jobs_keeps_chunk_and_lone_jobs():
+    from types import SimpleNamespace
+
+    from evaluation.group import stack_jobs
+
+    scenario = paper_scenario().truncate(0.1)
+
+    def job(member, seeds):
+        cells = [SimpleNamespace(digest="d", seed=s, entry=SimpleNamespace(scenario=scenario)) for s in seeds]
+        return SimpleNamespace(policy="p", member=member, cells=cells)
+
+    jobs = [job("p@0", [0, 1]), job("p@0", [2]), job("p@1", [0, 1]), job("p@1", [2]), job("p@2", [0, 1])]
+    groups = stack_jobs(jobs, chunk=4, budget=10**12)
+    assert [[j.member for j in g] for g in groups] == [["p@0", "p@1"], ["p@0", "p@1"], ["p@2"]]
+    assert [[j.member for j in g] for g in stack_jobs(jobs, chunk=1, budget=10**12)] == [[j.member] for j in jobs]
