@@ -9,7 +9,8 @@ learned policy pays its loading as in a process of its own.
 
 Target (issue 21): ``ppo`` (3 seeds) on the robustness suite at most 3× ``pid``'s time, same run.
 ``--predict`` also times every learned policy through SB3's ``model.predict`` (the path before
-:mod:`agents.inference`), as ``NAME (predict)``, for a before/after in the same run.
+:mod:`agents.inference`), as ``NAME (predict)``, for a before/after in the same run (the seed group still
+steps in one rollout, :mod:`evaluation.group`, and models are still loaded once).
 
 Rounds alternate between the policies; the median round is reported (shared, noisy machines), with the
 CPU seconds beside the wall ones (a busy machine stretches the wall time of whoever it preempts).
