@@ -363,14 +363,15 @@ def test_the_speed_benchmarks_parse_their_options(script, monkeypatch, capsys):
 # --- a seed group's members in one rollout ---------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("policy", ["ppo", "neurorobust-lp+ppo"])
+@pytest.mark.parametrize("policy", ["ppo", "neurorobust-lp+ppo", "formation-pid+ppo"])
 def test_a_seed_group_in_one_rollout_records_what_its_members_alone_do(policy):
-    """The stacked members' records equal one member at a time's, bit for bit (estimates included)."""
+    """The stacked members' records equal one member at a time's, bit for bit (estimates, the formation task)."""
+    from envs.scenarios import load_scenario
     from evaluation.group import stack_jobs
     from evaluation.runner import MEMORY_BUDGET, RunConfig, Runner, run_job
     from evaluation.suites import Suite, SuiteEntry
 
-    base = paper_scenario().truncate(0.3)
+    base = load_scenario("formation" if policy.startswith("formation") else "paper").truncate(0.3)
     entries = (SuiteEntry(base.replace(name="a")), SuiteEntry(base.replace(name="b", sensor_noise=0.01)),
                SuiteEntry(base.replace(name="c", torque_limit=0.02)))
     suite = Suite("tiny", 1, "three short scenarios", entries)
