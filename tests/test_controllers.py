@@ -130,9 +130,15 @@ def test_batch_of_250_randomized_scenarios_equals_25_of_them_one_at_a_time():
 
 @pytest.mark.slow
 def test_batch_of_1000_randomized_scenarios_equals_one_at_a_time():
-    """1,000 episodes in one batch (the multi-threaded kernel) against each of them run alone."""
+    """1,000 episodes in one batch on the multi-threaded kernel (every thread numba has) against each alone."""
+    from envs import core
+
     assert 1000 >= PARALLEL_THRESHOLD
-    _batch_equals_one_at_a_time(1000, every=1)
+    core.set_threads(core.max_threads())  # 'auto' would stay on one thread until its JIT pays
+    try:
+        _batch_equals_one_at_a_time(1000, every=1)
+    finally:
+        core.set_threads(None)
 
 
 @pytest.mark.parametrize("name", [n for n in MODEL_BASED if n != "neurorobust"])
