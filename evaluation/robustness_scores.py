@@ -65,7 +65,7 @@ def table(records: list[dict[str, Any]], kinds: dict[str, str], grid: dict[str, 
     """Rows ``{"policy", "kind", "overall", "axes": {axis: fraction}, "outside": [axes]}``, best overall first."""
     scores = axis_scores(records, tolerance)
     axes = [a for a in grid if any(a in s for s in scores.values())]
-    rows = []
+    rows: list[dict[str, Any]] = []
     for policy, per in scores.items():
         values = [per[a] for a in axes if a in per]
         learned = kinds.get(policy, "").startswith("RL")

@@ -338,7 +338,7 @@ class Runner:
         """
         planned = {cellfiles.digest(k): (k, c) for c in cells for k in [self._key(suite, policy, member, version, c)]}
         pairs = {(c.digest, c.seed) for c in cells}
-        hashes = {c.entry.scenario.name: set() for c in cells}
+        hashes: dict[str, set[str]] = {c.entry.scenario.name: set() for c in cells}
         for c in cells:
             hashes[c.entry.scenario.name].add(c.digest)
         members = registry.members(policy)

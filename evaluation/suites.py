@@ -28,7 +28,7 @@ from collections.abc import Callable
 
 from envs.formation import SHAPES, Formation, FormationTask
 from envs.randomize import FORMATION_FAMILY, HELDOUT_SEEDS, PERTURBATION_FAMILY, sample_scenario
-from envs.reference_kinds import reference_from_mapping
+from envs.reference_kinds import Lissajous, reference_from_mapping
 from envs.scenarios import Event, Scenario, load_scenario
 
 
@@ -110,10 +110,10 @@ def _perturb(base: Scenario, dimension: str, value: float) -> Scenario:
         return base.replace(name=name, params=dataclasses.replace(p, M=p.M / value, J=p.J / value))
     if dimension == "reference_speed":
         ref = base.reference
-        if not hasattr(ref, "frequency"):
+        if not isinstance(ref, Lissajous):
             raise ValueError(f"reference_speed scales a Lissajous reference's frequencies; {base.name!r} has none")
-        return base.replace(name=name, reference=dataclasses.replace(ref, frequency=tuple(
-            f * value for f in ref.frequency)))  # type: ignore[attr-defined]
+        fx, fy = ref.frequency
+        return base.replace(name=name, reference=dataclasses.replace(ref, frequency=(fx * value, fy * value)))
     if dimension == "followers":
         return base.replace(name=name, followers=int(value))
     raise ValueError(f"unknown robustness dimension {dimension!r}")
