@@ -96,7 +96,13 @@ def test_parallel_kernel_equals_serial_kernel():
     spec = RandomScenarioSpec()  # the default ranges, built once (each build parses paper.yaml)
     scenarios = [sample_scenario(s, spec).truncate(1.0) for s in range(300)]
     acts = np.random.default_rng(2).uniform(-0.2, 0.2, size=(100, 300, 2, 2))
-    big = LeaderFollowerCore(scenarios, 300)  # above the threshold: multi-threaded kernel
+    from envs import core
+
+    core.set_threads(core.max_threads())  # 'auto' would step on one thread until the threads' JIT pays
+    try:
+        big = LeaderFollowerCore(scenarios, 300)  # above the threshold: multi-threaded kernel
+    finally:
+        core.set_threads(None)
     assert big._step_kernel is not LeaderFollowerCore(scenarios[:1], 1)._step_kernel
     big.reset(seeds=list(range(300)))
     small = [LeaderFollowerCore(scenarios[b], 1) for b in range(0, 300, 37)]
