@@ -35,6 +35,7 @@ import zipfile
 from pathlib import Path, PurePosixPath
 from typing import Any
 
+from envs.safe_yaml import unique_keys
 from evaluation.io import atomic_write_text
 
 META = "meta.json"
@@ -115,16 +116,6 @@ def contained(rel: Any, meta_path: Path, key: str) -> str:
     return rel
 
 
-def _unique(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-    """A JSON object's pairs as a dict; ``ValueError`` for a key given twice (json.loads keeps the last silently)."""
-    out: dict[str, Any] = {}
-    for key, value in pairs:
-        if key in out:
-            raise ValueError(f"duplicate key {key!r}")
-        out[key] = value
-    return out
-
-
 def read_meta(folder: Path) -> dict[str, Any]:
     """``folder/meta.json`` as a dict; ``ValueError`` naming the file if it is missing, too large or not valid.
 
@@ -134,7 +125,7 @@ def read_meta(folder: Path) -> dict[str, Any]:
     if not path.is_file():
         raise ValueError(f"{folder} is not a run folder (no {META})")
     try:
-        meta = json.loads(_read_capped(path, MAX_META_BYTES, "a meta.json"), object_pairs_hook=_unique)
+        meta = json.loads(_read_capped(path, MAX_META_BYTES, "a meta.json"), object_pairs_hook=unique_keys)
     except (ValueError, UnicodeDecodeError, RecursionError) as err:
         if isinstance(err, ValueError) and str(err).startswith(str(path)):
             raise

@@ -81,7 +81,8 @@ def load_yaml(text: str, where: str) -> Any:
         raise ValueError(f"{where}: not valid YAML: {str(err).splitlines()[0]}") from None
 
 
-def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+def unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """A JSON object's pairs as a dict (``json.loads``' ``object_pairs_hook``); ``ValueError`` for a repeated key."""
     out: dict[str, Any] = {}
     for key, value in pairs:
         if key in out:
@@ -107,7 +108,7 @@ def _depth(document: Any) -> int:
 def load_json(text: str, where: str) -> Any:
     """Parse ``text`` as JSON; ``ValueError`` naming ``where`` if invalid, with a repeated key or nested too deep."""
     try:
-        document = json.loads(text, object_pairs_hook=_unique_keys)
+        document = json.loads(text, object_pairs_hook=unique_keys)
     except RecursionError:
         raise ValueError(f"{where}: not valid JSON: nested more than {MAX_DEPTH} levels deep") from None
     except ValueError as err:
