@@ -5,7 +5,8 @@ episode by episode, not through their separate confidence intervals (which overl
 test still separates them):
 
 * **P(X better than Y)** (rliable's probability of improvement, Agarwal et al. 2021): over the shared
-  episodes, the fraction where X's score is lower than Y's, ties counting one half.  For a policy
+  episodes, the fraction where X's score is lower than Y's, ties (scores within :data:`TIE_RELATIVE` of
+  each other) counting one half.  For a policy
   trained with several seeds every model is compared with every model of the other on each episode.
 * **ΔIQM = IQM(X) − IQM(Y)** of the scores on the shared episodes (negative: X better).
 
@@ -28,6 +29,11 @@ from evaluation.success import capped_score
 
 #: How many of a suite's best policies (not counting the oracle) the comparison matrix holds.
 TOP = 5
+
+#: Scores closer than this fraction of the larger are a tie: float32 round-off of a learned policy and the
+#: integration's last digits (1e-8 relative) are not a controller being better; 0.1 % is far below any
+#: difference a design change makes and below the tables' printed precision.
+TIE_RELATIVE = 1e-3
 
 #: Fewest shared episodes for a verdict: a bootstrap over fewer (one paper scenario) has no spread to show.
 MIN_EPISODES = 10
@@ -74,8 +80,10 @@ def compare(records: list[dict[str, Any]], suite: str, x: str, y: str, seed: int
     # per episode: the fraction of model pairs where x is lower (ties one half)
     with np.errstate(invalid="ignore"):
         diff = X[:, :, None] - Y[:, None, :]
+        tie = np.abs(diff) <= TIE_RELATIVE * np.maximum(np.abs(X[:, :, None]), np.abs(Y[:, None, :]))
     valid = np.isfinite(diff)
-    wins = np.where(valid, (diff < 0) + 0.5 * (diff == 0), 0.0).sum(axis=(1, 2)) / valid.sum(axis=(1, 2))
+    wins = np.where(valid, (diff < 0) & ~tie, 0.0) + np.where(valid & tie, 0.5, 0.0)
+    wins = wins.sum(axis=(1, 2)) / valid.sum(axis=(1, 2))
     nx, ny = np.isfinite(X).sum(axis=1), np.isfinite(Y).sum(axis=1)
 
     def stats(idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -127,9 +135,10 @@ def verdict(c: dict[str, Any]) -> str:
 def markdown(comparisons: list[dict[str, Any]], suite: str, units: str = "rad/s") -> str:
     """The comparisons of ``suite`` as a Markdown table with how to read it."""
     lines = [f"**{suite}** — paired comparisons of the best policies (module `evaluation.paired`): "
-             f"P(X better than Y) is the fraction of shared episodes on which X scores lower (ties ½; every "
-             f"training seed against every other); ΔIQM = IQM(X) − IQM(Y) [{units}]; 95 % paired-bootstrap CIs "
-             f"over the episodes.  X is better when the CI of P lies above 0.5.", "",
+             f"P(X better than Y) is the fraction of shared episodes on which X scores lower (ties, within "
+             f"{100 * TIE_RELATIVE:g} %, ½; every training seed against every other); ΔIQM = IQM(X) − IQM(Y) "
+             f"[{units}]; 95 % paired-bootstrap CIs over the episodes.  X is better when the CI of P lies above "
+             f"0.5.", "",
              "| X | Y | episodes | P(X better than Y) [95 % CI] | ΔIQM [95 % CI] | verdict |",
              "|---|---|---|---|---|---|"]
     for c in comparisons:

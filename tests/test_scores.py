@@ -97,6 +97,13 @@ def test_paired_comparison_counts_ties_half_and_compares_every_seed_pair() -> No
         paired.compare(records + [_rec("z", 1.0, h="other")], "t", "x", "z")
 
 
+def test_round_off_differences_are_ties_not_wins() -> None:
+    records = [_rec("x", 0.01 * (1 + 1e-8), h=f"s{k}") for k in range(20)]
+    records += [_rec("y", 0.01, h=f"s{k}") for k in range(20)]
+    c = paired.compare(records, "t", "x", "y")
+    assert c["p_better"] == 0.5 and paired.verdict(c) == "not separated"
+
+
 def test_no_verdict_from_too_few_episodes() -> None:
     records = [_rec(p, v, h=f"s{k}") for k in range(3) for p, v in (("x", 0.1), ("y", 0.2))]
     c = paired.compare(records, "t", "x", "y")
