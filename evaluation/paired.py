@@ -8,7 +8,9 @@ test still separates them):
   episodes, the fraction where X's score is lower than Y's, ties (scores within :data:`TIE_RELATIVE` of
   each other) counting one half.  For a policy
   trained with several seeds every model is compared with every model of the other on each episode.
-* **ΔIQM = IQM(X) − IQM(Y)** of the scores on the shared episodes (negative: X better).
+* **ΔIQM = IQM(X) − IQM(Y)** over the shared episodes (negative: X better), an episode's score being the
+  mean over the policy's training seeds (so both sides trim the same number of values; pooling three seeds
+  against one would trim them differently and show a difference where every episode ties).
 
 Both come with 95 % percentile CIs of a paired bootstrap: resample the shared episodes with
 replacement (:data:`RESAMPLES` times, fixed seed) and recompute both on each resample.  A diverged
@@ -47,7 +49,7 @@ def _scores(episodes: dict[tuple[str, int, str], dict[str, Any]]) -> dict[tuple[
 
 
 def _iqm_rows(values: np.ndarray, counts: np.ndarray) -> np.ndarray:
-    """IQM of each row's first ``counts`` pooled values, rows padded with NaN (vectorized over resamples)."""
+    """IQM of each row's first ``counts`` sorted values (NaN sort last; vectorized over resamples)."""
     a = np.sort(values, axis=1)  # NaN last
     n = counts[:, None]
     k = np.arange(a.shape[1])[None, :]
@@ -84,14 +86,13 @@ def compare(records: list[dict[str, Any]], suite: str, x: str, y: str, seed: int
     valid = np.isfinite(diff)
     wins = np.where(valid, (diff < 0) & ~tie, 0.0) + np.where(valid & tie, 0.5, 0.0)
     wins = wins.sum(axis=(1, 2)) / valid.sum(axis=(1, 2))
-    nx, ny = np.isfinite(X).sum(axis=1), np.isfinite(Y).sum(axis=1)
+    # an episode's score for ΔIQM: the mean over the policy's training seeds, so both IQMs trim the same count
+    xm, ym = np.nanmean(X, axis=1), np.nanmean(Y, axis=1)
 
     def stats(idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """P and ΔIQM for each row of episode indices ``idx`` (resamples × episodes)."""
-        p = wins[idx].mean(axis=1)
-        px = X[idx].reshape(idx.shape[0], -1)
-        py = Y[idx].reshape(idx.shape[0], -1)
-        return p, _iqm_rows(px, nx[idx].sum(axis=1)) - _iqm_rows(py, ny[idx].sum(axis=1))
+        n = np.full(idx.shape[0], idx.shape[1])
+        return wins[idx].mean(axis=1), _iqm_rows(xm[idx], n) - _iqm_rows(ym[idx], n)
 
     everything = np.arange(len(shared))[None, :]
     p0, d0 = stats(everything)
