@@ -404,10 +404,15 @@ def robustness_success(records: list[dict[str, Any]], path: Path, grid: dict[str
         ax.set_title(f"{axis} [{grid[axis][1].split(':')[0]}]", fontsize=7)
         ax.set_ylim(-5, 105)
         ax.tick_params(labelsize=6)
-    for k in range(len(axes_names), rows * cols):
-        axes[k // cols, k % cols].set_visible(False)
     handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, fontsize=6, ncol=6, loc="lower center", bbox_to_anchor=(0.5, -0.02))
+    if len(axes_names) < rows * cols:  # the legend in the first free panel, so it covers no curve
+        spare = axes[len(axes_names) // cols, len(axes_names) % cols]
+        spare.axis("off")
+        spare.legend(handles, labels, fontsize=6, ncol=2, loc="center")
+    else:
+        fig.legend(handles, labels, fontsize=6, ncol=6, loc="outside lower center")
+    for k in range(len(axes_names) + 1, rows * cols):
+        axes[k // cols, k % cols].set_visible(False)
     fig.suptitle("robustness: success rate [%] against each axis' value (what the per-axis scores average)",
                  fontsize=9)
     return _save(fig, path)
