@@ -69,6 +69,12 @@ def _number(x: float) -> str:
     return f"{x:.4f}" if abs(x) >= 1e-3 else f"{x:.2e}"
 
 
+def _percent(fraction: float) -> str:
+    """A success rate in percent to 0.1 (99.5, not a rounded-up 100), whole numbers without decimals."""
+    text = f"{100 * fraction:.1f}"
+    return text[:-2] if text.endswith(".0") else text
+
+
 def headline_table(root: Path = ROOT) -> str:
     """The best-ranked policy of each kind on each suite: name, success rate and score IQM (leaderboard.csv)."""
     lines = ["| suite (score, lower is better) | oracle* (bound) | best classical | best neuro-robust | best learned |",
@@ -93,7 +99,7 @@ def headline_table(root: Path = ROOT) -> str:
             if row is None:
                 cells.append("–")
                 continue
-            success = f"{100 * float(row['success_rate']):.0f} %" if row.get("success_rate") else "–"
+            success = f"{_percent(float(row['success_rate']))} %" if row.get("success_rate") else "–"
             name = row["policy"] + ("*" if family == "oracle" else "")
             cells.append(f"`{name}` {success} · {_number(float(row['iqm']))}")
         lines.append(f"| [{suite}](docs/results/{suite}/leaderboard.md) ({unit}) | " + " | ".join(cells) + " |")

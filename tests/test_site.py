@@ -108,7 +108,7 @@ def test_headline_table_takes_the_best_ranked_policy_of_each_kind(tmp_path: Path
             ("paper", 1, "oracle", "oracle (ground truth)", "1.0", "0.000251"),
             ("paper", 2, "dob", "classical", "1.0", "0.0040"),
             ("paper", 4, "neurorobust-nolearn", "neuro-robust (ablation: γ = 0)", "1.0", "0.0073"),
-            ("paper", 5, "neurorobust", "neuro-robust", "0.95", "0.0050"),
+            ("paper", 5, "neurorobust", "neuro-robust", "0.995", "0.0050"),
             ("paper", 6, "pid+ppo", "RL (residual) + nominal model", "1.0", "0.0105")]
     lines = ["suite,task,rank,policy,kind,success_rate,iqm"]
     lines += [f'{s},wheel_speed,{r},{p},"{k}",{sr},{iqm}' for s, r, p, k, sr, iqm in rows]
@@ -117,7 +117,7 @@ def test_headline_table_takes_the_best_ranked_policy_of_each_kind(tmp_path: Path
     row = next(line for line in table.splitlines() if line.startswith("| [paper]"))
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells == ["[paper](docs/results/paper/leaderboard.md) (tracking RMSE [rad/s])", "`oracle*` 100 % · 2.51e-04",
-                     "`dob` 100 % · 0.0040", "`neurorobust` 95 % · 0.0050", "`pid+ppo` 100 % · 0.0105"]
+                     "`dob` 100 % · 0.0040", "`neurorobust` 99.5 % · 0.0050", "`pid+ppo` 100 % · 0.0105"]
     assert "| [robustness]" not in table  # a suite without results has no row
     # the README's block is this table
     block = "<!-- table:headline -->\nold\n<!-- /table:headline -->"
