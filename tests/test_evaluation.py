@@ -238,7 +238,8 @@ def test_big_suites_end_to_end(tmp_path, suite):
     assert (tmp_path / "leaderboard.md").exists()
     if suite == "robustness":
         assert time.time() - start < 300
-        assert len(list(tmp_path.glob("robustness_*.png"))) == len(ROBUSTNESS_GRID)
+        assert all((tmp_path / f"robustness_{dim}.png").is_file() for dim in ROBUSTNESS_GRID)
+        assert (tmp_path / "robustness_success.png").is_file() and (tmp_path / "robustness_scores.md").is_file()
 
 
 
