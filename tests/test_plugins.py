@@ -18,10 +18,10 @@ def _run(args, cwd, env_path=None, timeout=180):
     return subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
 
 
-def test_the_readme_example_is_the_shipped_example():
+def test_the_documented_example_is_the_shipped_example():
     example = (ROOT / "examples" / "proportional.py").read_text()
     body = example.split('"""', 2)[2].strip()  # everything after the module docstring
-    assert body in (ROOT / "README.md").read_text()
+    assert body in (ROOT / "docs" / "controllers.md").read_text()  # "Bring your own controller", moved from the README
 
 
 def test_a_controller_class_in_the_users_module_is_evaluated_from_another_folder(tmp_path):
