@@ -95,20 +95,26 @@ def train(options: Options) -> Path:
               .training(train_batch_size_per_learner=options.batch, minibatch_size=options.minibatch,
                         num_epochs=options.epochs, lr=3e-4, gamma=0.98, lambda_=0.95)
               .debugging(seed=options.seed))
-    ray.init(num_cpus=2, include_dashboard=False, ignore_reinit_error=True, log_to_driver=False)
-    algo = config.build_algo()
-    start, steps, it = time.monotonic(), 0, 0
-    while it < options.iterations and time.monotonic() - start < 60.0 * options.minutes:
-        result = algo.train()
-        steps = int(result.get("num_env_steps_sampled_lifetime", result.get("env_runners", {})
-                               .get("num_env_steps_sampled_lifetime", steps)))
-        it += 1
-    wall = time.monotonic() - start
-    nets = {}
-    for agent in agents:
-        module = algo.get_module(agent)
-        nets[agent] = torch_layers(module.encoder.actor_encoder, module.pi)
-    algo.stop()
+    started = not ray.is_initialized()  # a Ray this script starts, it stops (a caller's Ray is left running)
+    if started:
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        algo = config.build_algo()
+        start, steps, it = time.monotonic(), 0, 0
+        while it < options.iterations and time.monotonic() - start < 60.0 * options.minutes:
+            result = algo.train()
+            steps = int(result.get("num_env_steps_sampled_lifetime", result.get("env_runners", {})
+                                   .get("num_env_steps_sampled_lifetime", steps)))
+            it += 1
+        wall = time.monotonic() - start
+        nets = {}
+        for agent in agents:
+            module = algo.get_module(agent)
+            nets[agent] = torch_layers(module.encoder.actor_encoder, module.pi)
+        algo.stop()
+    finally:
+        if started:
+            ray.shutdown()
     path = save_policy(options.out / "policy.pt", nets, {a: a for a in agents}, LEARNABLE, output="clip",
                        meta={"client": "ray[rllib] 2.61 PPO, a policy per robot", "iterations": it, "steps": steps,
                              "wall_s": round(wall, 1), "scenario": options.scenario, "seed": options.seed})

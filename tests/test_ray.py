@@ -29,6 +29,7 @@ def local_ray(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):  # type: ignore[
     def start(kill_marker: Path | None = None) -> None:
         if kill_marker is not None:
             monkeypatch.setenv(KILL_ONCE_ENV, str(kill_marker))  # the workers inherit the driver's environment
+        assert not ray.is_initialized(), "an earlier test left Ray running"  # it would not see KILL_ONCE_ENV
         ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield start
     ray.shutdown()
