@@ -35,12 +35,13 @@ from envs.leader_follower import parallel_env
 
 EXAMPLES = ROOT / "examples"
 sys.path.insert(0, str(EXAMPLES))
-LEARNABLE = {"observation": "tracking", "action": "accel", "reward": "log"}
+from marl_policy import LEARNABLE  # noqa: E402  (the examples' interface, written once there)
+
 CLIENTS = ("supersuit", "torchrl", "rllib")
 
 
-def bare(n: int, infos: str) -> Callable[[], float]:
-    env = parallel_env(interface=LEARNABLE, infos=infos)
+def _stepper(env: Any, n: int, done: str) -> Callable[[], float]:
+    """Env-steps/s of ``n`` random steps of a PettingZoo-style parallel ``env`` (reset when ``done`` ends)."""
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     acts = [dict(zip(env.possible_agents, rng.uniform(-1, 1, (2, 2)).astype(np.float32), strict=True))
@@ -50,10 +51,14 @@ def bare(n: int, infos: str) -> Callable[[], float]:
         t = time.perf_counter()
         for k in range(n):
             _, _, term, trunc, _ = env.step(acts[k % 256])
-            if term["leader"] or trunc["leader"]:
+            if term[done] or trunc[done]:
                 env.reset()
         return n / (time.perf_counter() - t)
     return run
+
+
+def bare(n: int, infos: str) -> Callable[[], float]:
+    return _stepper(parallel_env(interface=LEARNABLE, infos=infos), n, "leader")
 
 
 def torchrl(n: int, infos: str) -> Callable[[], float]:
@@ -90,20 +95,7 @@ def supersuit(n: int) -> Callable[[], float]:
 def rllib_env(n: int) -> Callable[[], float]:
     from rllib_ppo import make_env
 
-    env = make_env({"scenario": "paper"})
-    env.reset(seed=0)
-    rng = np.random.default_rng(0)
-    acts = [dict(zip(env.possible_agents, rng.uniform(-1, 1, (2, 2)).astype(np.float32), strict=True))
-            for _ in range(256)]
-
-    def run() -> float:
-        t = time.perf_counter()
-        for k in range(n):
-            _, _, term, trunc, _ = env.step(acts[k % 256])
-            if term["__all__"] or trunc["__all__"]:
-                env.reset()
-        return n / (time.perf_counter() - t)
-    return run
+    return _stepper(make_env({"scenario": "paper"}), n, "__all__")
 
 
 def rllib_runner(n: int) -> Callable[[], float]:

@@ -28,6 +28,10 @@ import numpy as np
 from controllers.base import ControlContext
 from envs.interface import AgentInterface, Interface
 
+#: The interface the examples train with (error features, accelerations, log reward: the README's
+#: recommendation for generic clients).
+LEARNABLE = {"observation": "tracking", "action": "accel", "reward": "log"}
+
 FORMAT = "lf-marl-policy-v1"
 ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0)}
 

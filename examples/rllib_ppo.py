@@ -21,9 +21,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # marl_policy, when run from elsewhere
 
-from marl_policy import RUNS, save_policy, torch_layers  # noqa: E402
-
-LEARNABLE = {"observation": "tracking", "action": "accel", "reward": "log"}
+from marl_policy import LEARNABLE, RUNS, save_policy, torch_layers  # noqa: E402
 
 
 @dataclasses.dataclass

@@ -27,10 +27,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # marl_policy, when run from elsewhere
 
-from marl_policy import RUNS, save_policy, torch_layers  # noqa: E402
+from marl_policy import LEARNABLE, RUNS, save_policy, torch_layers  # noqa: E402
 
 #: The interface to train with (envs/interface.py): the README's "MARL clients" gives the numbers.
-LEARNABLE = {"observation": "tracking", "action": "accel", "reward": "log"}
 
 
 @dataclasses.dataclass

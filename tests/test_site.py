@@ -43,12 +43,17 @@ def _need(module: str) -> None:
 
 
 @functools.cache
-def _hooks() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("docs_hooks", ROOT / "scripts" / "docs_hooks.py")
+def _script(name: str) -> ModuleType:
+    """``scripts/<name>.py`` as a module (``scripts/`` is not a package)."""
+    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+def _hooks() -> ModuleType:
+    return _script("docs_hooks")
 
 
 # --- the hook ---------------------------------------------------------------------------------------
@@ -93,11 +98,7 @@ def test_page_tables_are_filled_from_the_committed_results() -> None:
 
 
 def _update_readme() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("update_readme", ROOT / "scripts" / "update_readme.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return _script("update_readme")
 
 
 def test_headline_table_takes_the_best_ranked_policy_of_each_kind(tmp_path: Path) -> None:
