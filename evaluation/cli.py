@@ -184,14 +184,15 @@ def run(args: argparse.Namespace) -> int:
         _run_with_progress(runner, console)
     for notice in runner.notices:
         console.print(notice, markup=False)
-    for suite, rows in runner.leaderboards().items():
+    boards = runner.leaderboards()  # every table's bootstrap, once
+    for suite, rows in boards.items():
         console.print(rich_table(rows, suite))
         if " (episode set " not in suite and (suite == "scenarios" or len(runner.records) <= 4 * len(policies)):
             console.print(agent_table(runner.records, suite))
     for line in [*seeds_notes(config), *([scale] if (scale := for_scale(config)) else [])]:
         console.print(line, markup=False)
     for x, y in config.compare:
-        for suite in runner.leaderboards():
+        for suite in boards:
             try:
                 c = paired.compare(runner.records, suite.split(" (episode set ")[0], x, y)
             except ValueError as err:
