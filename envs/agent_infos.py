@@ -67,22 +67,23 @@ def info_shapes(core: LeaderFollowerCore, mode: str) -> dict[str, tuple[int, ...
     return shapes
 
 
-def agent_infos(core: LeaderFollowerCore, mode: str, truncated: bool) -> list[dict[str, Any]]:
-    """The infos of episode 0 of ``core``, one fresh dict per robot (safe to keep).
+def agent_infos(core: LeaderFollowerCore, mode: str, truncated: bool, agents: list[str]) -> dict[str, dict[str, Any]]:
+    """The infos of episode 0 of ``core`` by agent name (``agents``: the robots' names in order), one fresh dict each.
 
-    ``truncated`` is the value of ``TimeLimit.truncated`` (the env's last step's flag).
+    ``truncated`` is the value of ``TimeLimit.truncated`` (the env's last step's flag).  The minimal dicts are
+    built in one comprehension: the single env's lean step (issue 21's ≤ 0.6 × a Pendulum-v1 step).
     """
     diverged = _ONE if core.status.item(0) else _ZERO  # numpy scalars are immutable: shared, not copied
     cut = _ONE if truncated else _ZERO
     if mode == "minimal":
-        return [{"diverged": diverged, "TimeLimit.truncated": cut} for _ in range(core.num_robots)]
+        return {agent: {"diverged": diverged, "TimeLimit.truncated": cut} for agent in agents}
     t = np.float32(core.step_count.item(0) * core.control_dt)
     rows = core.truth[0].astype(np.float32)
     om, po, dr, lu, di, pa, ta = _INFO_SLICES
-    infos: list[dict[str, Any]] = [{"time": t, "omega": r[om], "pose": r[po], "b": r[dr], "lumped": r[lu],
-                                    "disturbance": r[di], "params": r[pa], "target": r[ta], "diverged": diverged,
-                                    "TimeLimit.truncated": cut} for r in rows]
+    infos = {agent: {"time": t, "omega": r[om], "pose": r[po], "b": r[dr], "lumped": r[lu], "disturbance": r[di],
+                     "params": r[pa], "target": r[ta], "diverged": diverged, "TimeLimit.truncated": cut}
+             for agent, r in zip(agents, rows, strict=True)}
     if core.formation:
-        for info, row in zip(infos, core.formation_truth[0].astype(np.float32), strict=True):
+        for info, row in zip(infos.values(), core.formation_truth[0].astype(np.float32), strict=True):
             info["formation"] = row
     return infos

@@ -229,7 +229,7 @@ class LeaderFollowerParallelEnv(ParallelEnv):
         return obs, self._infos()
 
     def _infos(self) -> dict[str, dict[str, Any]]:
-        return dict(zip(self.possible_agents, agent_infos(self.core, self.infos, self._truncated)))  # noqa: B905
+        return agent_infos(self.core, self.infos, self._truncated, self.possible_agents)
 
     def step(self, actions: dict[str, Any]) -> tuple[dict[str, np.ndarray], dict[str, float], dict[str, bool],
                                                      dict[str, bool], dict[str, dict[str, Any]]]:
@@ -244,37 +244,36 @@ class LeaderFollowerParallelEnv(ParallelEnv):
             if unknown:
                 raise ValueError(f"unknown agent(s) {unknown}; agents are {self.possible_agents}")
             raise ValueError(f"no action for agent(s) {[a for a in self.possible_agents if a not in actions]}")
+        core, agents = self.core, self.possible_agents
         if self._io is None:
-            batch = self.core.action[0]
+            batch = core.action[0]
             for agent, i in self._index.items():
                 a = actions[agent]
-                if type(a) is np.ndarray and a.shape == (2,) and a.dtype.kind == "f":  # fast path
+                if a.__class__ is np.ndarray and a.shape == (2,) and a.dtype.kind == "f":  # fast path
                     batch[i] = a
                 else:
                     batch[i] = check_action(a, (2,), agent)
-            if self.core.advance():  # refused: some action is not finite; name the agent
-                for agent in self.possible_agents:
+            if core.advance():  # refused: some action is not finite; name the agent
+                for agent in agents:
                     check_action(actions[agent], (2,), agent)
-            obs = dict(zip(self.possible_agents, self.core.obs[0].copy()))  # noqa: B905
-            rewards = dict(zip(self.possible_agents, self.core.reward[0].tolist()))  # noqa: B905
+            obs = dict(zip(agents, core.obs[0].copy()))  # noqa: B905
+            rewards = dict(zip(agents, core.reward[0].tolist()))  # noqa: B905
         else:
-            u = np.stack([check_action(actions[agent], (2,), agent) for agent in self.possible_agents])
+            u = np.stack([check_action(actions[agent], (2,), agent) for agent in agents])
             self._io.apply(u[None])
-            self.core.advance()
-            obs = dict(zip(self.possible_agents, self._io.observe()[0].copy()))  # noqa: B905
-            rewards = dict(zip(self.possible_agents, self._io.reward()[0].tolist()))  # noqa: B905
-        term, trunc = self.core.ended(0)
-        if self.max_cycles is not None and not term and self.core.step_count.item(0) >= self.max_cycles:
+            core.advance()
+            obs = dict(zip(agents, self._io.observe()[0].copy()))  # noqa: B905
+            rewards = dict(zip(agents, self._io.reward()[0].tolist()))  # noqa: B905
+        term, trunc = core.ended(0)
+        if not (term or trunc or self.max_cycles is None) and core.step_count.item(0) >= self.max_cycles:
             trunc = True
         self._truncated = trunc
-        terminations = dict.fromkeys(self.possible_agents, term)
-        truncations = dict.fromkeys(self.possible_agents, trunc)
-        infos = self._infos()
+        infos = agent_infos(core, self.infos, trunc, agents)
         if term or trunc:
             self.agents = []
         if self._view is not None:
-            self._view.record(self.core)
-        return obs, rewards, terminations, truncations, infos
+            self._view.record(core)
+        return obs, rewards, dict.fromkeys(agents, term), dict.fromkeys(agents, trunc), infos
 
     def render(self) -> np.ndarray | None:  # type: ignore[override]
         """Draw robots, their paths and the reference in the plane (the paper's Figure 7)."""
