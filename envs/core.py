@@ -137,7 +137,14 @@ class ThreadChoice:
         return bool(getattr(self.parallel, "signatures", True))
 
     def _call(self, threads: int, args: tuple[np.ndarray, ...]) -> int:
-        if threads == 1:
+        """One step on ``threads`` threads.
+
+        One thread runs the multi-threaded kernel once it is compiled: numba's ``parallel=True`` build of the
+        same code steps about twice as fast on one thread as the serial build (10 000 episodes, this machine:
+        ``benchmarks/bench_threads.py``, ``benchmarks/results/threads.json``), bit for bit the same episodes.
+        Before it is compiled, the serial build (cached on disk: no JIT to pay).
+        """
+        if threads == 1 and not self.compiled:
             return self.serial(*args)  # type: ignore[no-any-return]
         import numba
 

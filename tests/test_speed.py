@@ -322,6 +322,38 @@ def test_thread_settings_and_their_one_line_errors(monkeypatch, no_thread_settin
         cli.main(["--policy", "pid", "--scenario", "paper", "--quiet", "--threads", "two"])
 
 
+def test_one_thread_runs_the_multi_threaded_kernel_once_it_is_compiled(monkeypatch, no_thread_setting):
+    """Its one-thread build is the faster one (core.ThreadChoice._call); before its JIT, the serial one."""
+    core = no_thread_setting
+    monkeypatch.setattr(core, "max_threads", lambda: 2)
+    calls: list[tuple[str, int]] = []
+    threads: list[int] = []
+    import numba
+
+    from envs import kernel
+
+    monkeypatch.setattr(numba, "set_num_threads", threads.append)
+    monkeypatch.setattr(kernel, "step_serial", lambda *a: calls.append(("serial", 1)) or 0)
+    parallel = lambda *a: calls.append(("parallel", threads[-1])) or 0  # noqa: E731 - a plain function: compiled
+    monkeypatch.setattr(kernel, "step_parallel", parallel)
+    choice = core.ThreadChoice(10_000)
+    assert choice.compiled
+    choice._call(1, ())
+    choice._call(2, ())
+    assert calls == [("parallel", 1), ("parallel", 2)]
+
+    class Uncompiled:
+        signatures: list = []
+
+        def __call__(self, *args):
+            raise AssertionError("compiled for one thread")
+
+    monkeypatch.setattr(kernel, "step_parallel", Uncompiled())
+    choice = core.ThreadChoice(10_000)
+    choice._call(1, ())
+    assert calls[-1] == ("serial", 1)
+
+
 @pytest.mark.slow  # the multi-threaded kernel's JIT: about 30 s of CPU in each process using it (not cached)
 def test_any_thread_count_steps_the_same_episodes_bit_for_bit(monkeypatch, no_thread_setting):
     from envs.scenarios import load_scenario
@@ -340,6 +372,13 @@ def test_any_thread_count_steps_the_same_episodes_bit_for_bit(monkeypatch, no_th
         for _ in range(120):
             c.step(rng.uniform(-1, 1, c.action.shape))
         runs.append((c.state.copy(), c.obs.copy(), c.truth.copy(), c.reward.copy(), c.status.copy()))
+    c = core.LeaderFollowerCore(scenarios, len(scenarios))  # one thread of the multi-threaded kernel (compiled now)
+    c.reset(seeds=list(range(len(scenarios))))
+    rng = np.random.default_rng(0)
+    for _ in range(120):
+        c.action[...] = rng.uniform(-1, 1, c.action.shape)
+        assert c.threads._call(1, c._kernel_args) == 0
+    runs.append((c.state.copy(), c.obs.copy(), c.truth.copy(), c.reward.copy(), c.status.copy()))
     for other in runs[1:]:
         for a, b in zip(runs[0], other, strict=True):
             np.testing.assert_array_equal(a, b)
