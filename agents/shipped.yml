@@ -13,6 +13,18 @@ neurorobust-lp+ppo:
   timesteps: 1500000
   eval_episodes: 16
   interface: {observation: tracking, action: accel, reward: log}
+# The paper's structure with an offline learner in place of the RHONN: a residual over nominal FL.  β = 0.5
+# because what nominal FL misses, −An⁻¹(ξ − b_n)/τ_max, reaches 0.45 (99 % of the steps) and 0.50 (max) on the
+# 16 validation episodes, of which β = 0.05 covers 63 % and 0.25 88 % (scripts/residual_need.py); the pilots
+# (seed 0, 1.5 M steps, validation): β = 0.25 0.116, β = 0.5 0.077 with log σ₀ = −1 (0.086 with −2, 0.077 with −0.5).
+nominal-fl+ppo:
+  algo: ppo
+  residual: nominal-fl
+  residual_scale: 0.5
+  timesteps: 1500000
+  eval_episodes: 16
+  hyperparams: {learning_rate: lin_3e-4, init_log_std: -1.0}
+  interface: {observation: tracking, action: accel, reward: log}
 pid+ppo:
   algo: ppo
   residual: pid
