@@ -18,7 +18,7 @@ key                   shape    meaning [unit]                                   
 ``target``            (2,)     what the robot must track (the reward's target) [rad/s]    full
 ``diverged``          ()       1.0 once the chain terminated by divergence, else 0.0      both
 ``TimeLimit.truncated`` ()     1.0 iff the last step taken truncated the episode          both
-``formation``         (8,)     the robot's row of ``formation_truth`` (formation task)    full
+``formation``         (8,)     the robot's row of ``task_truth`` (formation task)         full
 ===================== ======== ========================================================== =======
 
 ``TimeLimit.truncated`` is the flag SB3 reads to bootstrap a cut-off episode.  A reset does
@@ -26,6 +26,8 @@ not clear it: SuperSuit's ``pettingzoo_env_to_vec_env_v1`` resets inside the fin
 merges the reset's infos over the final step's, so the reset after a truncated episode must
 carry the 1.0 for SB3 to see it.  The reason of a divergence, as text, is the env's
 ``divergence_reason`` (and the evaluation's per-agent table and results.json).
+A task with ground truth adds it under its info key (:attr:`envs.tasks.Task.info_key`, ``formation``
+above), the robot's row of the core's ``task_truth``.
 ``infos="minimal"`` keeps only ``diverged`` and ``TimeLimit.truncated`` (the ground truth is
 the oracle's and the scorer's, which read the core directly, not these dicts).
 """
@@ -62,8 +64,9 @@ def info_shapes(core: LeaderFollowerCore, mode: str) -> dict[str, tuple[int, ...
         shapes.update({k: row[s].shape for k, s in zip(_TRUTH_KEYS, _INFO_SLICES, strict=True)})
     shapes["diverged"] = ()
     shapes["TimeLimit.truncated"] = ()
-    if mode == "full" and core.formation:
-        shapes["formation"] = (core.formation_truth.shape[-1],)
+    key = core.task_def.info_key
+    if mode == "full" and core.task_state is not None and key is not None:
+        shapes[key] = (core.task_state.truth.shape[-1],)
     return shapes
 
 
@@ -82,7 +85,8 @@ def agent_infos(core: LeaderFollowerCore, mode: str, truncated: bool) -> list[di
     infos: list[dict[str, Any]] = [{"time": t, "omega": r[om], "pose": r[po], "b": r[dr], "lumped": r[lu],
                                     "disturbance": r[di], "params": r[pa], "target": r[ta], "diverged": diverged,
                                     "TimeLimit.truncated": cut} for r in rows]
-    if core.formation:
-        for info, row in zip(infos, core.formation_truth[0].astype(np.float32), strict=True):
-            info["formation"] = row
+    key = core.task_def.info_key
+    if core.task_state is not None and key is not None:
+        for info, row in zip(infos, core.task_state.truth[0].astype(np.float32), strict=True):
+            info[key] = row
     return infos

@@ -20,12 +20,12 @@ from typing import Any
 
 import numpy as np
 
-from envs import formation_sensor, kernel
+from envs import kernel
 from envs.dynamics import input_matrix
 from envs.fields import CONFIG, TRUTH
-from envs.formation import place
 from envs.params import PARAM_NAMES, PlantParams
 from envs.scenarios import Scenario
+from envs.tasks import TaskState, get_task
 
 #: A callable drawing one scenario from the episode's RNG (domain randomization).
 ScenarioSampler = Callable[[np.random.Generator], Scenario]
@@ -214,10 +214,13 @@ class LeaderFollowerCore:
     ``truth`` (B, N, 20), ``state`` (B, N, 5), ``config`` (B, 5), ``status`` (B,), ``step_count``
     (B,), ``num_steps`` (B,); meanings in :mod:`envs.kernel`, named slices in :mod:`envs.fields`.
 
-    With ``task: formation`` scenarios (all of a batch share the task) the core also keeps
-    ``formation_obs`` (B, N, 9) float32 and ``formation_truth`` (B, N, 8) (:mod:`envs.formation_sensor`),
-    places the followers off their slots at reset, and the followers' ``reward`` is the formation
-    reward; :attr:`observation` is then ``obs`` followed by ``formation_obs`` (B, N, 17).
+    All scenarios of a batch share the task too; what it adds is asked of its :class:`~envs.tasks.Task`
+    (``task_def``) and kept in its :class:`~envs.tasks.TaskState` (``task_state``, None for the wheel-speed
+    task): its fields ``task_obs`` (B, N, F) float32 and truth ``task_truth`` (B, N, K), its placement at
+    reset and its sensing and reward after every step; :attr:`observation` is then ``obs`` followed by
+    ``task_obs``.  For ``task: formation`` (:mod:`envs.tasks.formation`) F = 9, K = 8 (also named
+    ``formation_obs``, ``formation_truth``), the followers start off their slots and their ``reward`` is
+    the formation reward.
     """
 
     def __init__(self, scenarios: Scenario | Sequence[Scenario] | ScenarioSampler, num_envs: int = 1, *,
@@ -279,16 +282,11 @@ class LeaderFollowerCore:
         """Which kernel and how many threads step this batch (:class:`ThreadChoice`)."""
         self._step_kernel = kernel.step_serial if self.threads.candidates == [1] else self.threads.step
         self._args: tuple[np.ndarray, ...] | None = None
-        self.formation = self.task == "formation"
-        if self.formation:
-            K = 1 + max(sum(e.formation is not None for e in s.events) for s in self.scenarios)
-            self.sched = np.zeros((B, K, formation_sensor.SCHEDULE_COLUMNS + 4 * N))
-            self.fconst = np.zeros((B, 3))
-            self.poses = np.zeros((B, D + 1, N, 3))
-            self.formation_obs = np.zeros((B, N, len(formation_sensor.FORMATION_OBS_FIELDS)), dtype=np.float32)
-            self.formation_truth = np.zeros((B, N, len(formation_sensor.FORMATION_TRUTH_FIELDS)))
-            self._observation = np.zeros((B, N, self.obs.shape[2] + self.formation_obs.shape[2]), dtype=np.float32)
-            self._before = np.zeros(B, dtype=np.int64)
+        self.task_def = get_task(self.task)
+        """The batch's task (:mod:`envs.tasks`)."""
+        self.task_state: TaskState | None = self.task_def.bind(self)
+        """The task's arrays bound to this core (None: the task adds nothing)."""
+        self._before = np.zeros(B, dtype=np.int64)
 
     def _check_compatible(self, scenarios: Sequence[Scenario]) -> None:
         for s in scenarios:
@@ -302,8 +300,33 @@ class LeaderFollowerCore:
 
     @property
     def observation(self) -> np.ndarray:
-        """What the robots observe (B, N, F) float32: ``obs``, and for the formation task ``formation_obs`` after it."""
-        return self._observation if self.formation else self.obs
+        """What the robots observe (B, N, F) float32: ``obs``, and the task's ``task_obs`` after it."""
+        return self.obs if self.task_state is None else self.task_state.observation
+
+    @property
+    def task_obs(self) -> np.ndarray | None:
+        """The task's observation fields (B, N, F) float32 (None for the wheel-speed task)."""
+        return None if self.task_state is None else self.task_state.obs
+
+    @property
+    def task_truth(self) -> np.ndarray | None:
+        """The task's ground truth (B, N, K) (None for the wheel-speed task)."""
+        return None if self.task_state is None else self.task_state.truth
+
+    @property
+    def formation(self) -> bool:
+        """TEMPORARY: the batch is of the formation task."""
+        return self.task == "formation"
+
+    @property
+    def formation_obs(self) -> np.ndarray | None:
+        """:attr:`task_obs` by the formation task's name (B, N, 9) float32 (:data:`envs.fields.FORMATION_OBS`)."""
+        return self.task_obs
+
+    @property
+    def formation_truth(self) -> np.ndarray | None:
+        """:attr:`task_truth` by the formation task's name (B, N, 8) (:data:`envs.fields.FORMATION_TRUTH`)."""
+        return self.task_truth
 
     @property
     def terminated(self) -> np.ndarray:
@@ -363,33 +386,8 @@ class LeaderFollowerCore:
         self._reset_kernel(mask, self.state, self.base, self.events, self.curve, self.config, self.key,
                            self.step_count, self.status, self.hist, self.filt, self.action, self.obs,
                            self.reward, self.truth, self._const)
-        if self.formation:
-            for b in idx:
-                self._place(int(b))
-            self._sense(idx.astype(np.int64), True)
-
-    def _place(self, b: int) -> None:
-        """Put the followers of episode b off their slots (the leader is where the kernel put it)."""
-        task = self.scenarios[b].formation
-        assert task is not None
-        for i, slot in enumerate(task.formation.slots, start=1):
-            self.state[b, i, 2:5] = place(self.state[b, slot.leader, 2:5], slot, task.offset, task.start)
-        self.truth[b, :, TRUTH.pose] = self.state[b, :, 2:5]
-
-    def _sense(self, rows: np.ndarray, first: bool) -> None:
-        if self.poses.shape[1] != self.hist.shape[1]:  # _pack grew the delay buffer
-            self.poses = np.zeros((self.num_envs,) + self.hist.shape[1:3] + (3,))
-            first_all = np.arange(self.num_envs, dtype=np.int64)
-            formation_sensor.observe(first_all, True, *self._sensor_args)
-        formation_sensor.observe(rows, first, *self._sensor_args)
-        np.concatenate([self.obs, self.formation_obs], axis=-1, out=self._observation)  # once per step, for every view
-
-    @property
-    def _sensor_args(self) -> tuple[Any, ...]:
-        n = self.nominal
-        return (self.step_count, self.state, self.hist, self.config, self.key, self.sched, self.fconst, self.poses,
-                self.formation_obs, self.formation_truth, self.reward, self.action, self._const, float(n.R),
-                float(n.L))
+        if self.task_state is not None:
+            self.task_state.reset(idx.astype(np.int64))
 
     def _pack(self, b: int, s: Scenario) -> None:
         """Write scenario ``s`` into row b of the kernel arrays (growing them if needed)."""
@@ -419,29 +417,8 @@ class LeaderFollowerCore:
         self.curve[b, 10:12] = (R, L)
         self.config[b] = [float(getattr(s, name)) for name in kernel.CONFIG_FIELDS]
         self.num_steps[b] = s.num_steps
-        if self.formation:
-            self._pack_formation(b, s)
-
-    def _pack_formation(self, b: int, s: Scenario) -> None:
-        """Write the formation schedule and sensor constants of scenario ``s`` into row b."""
-        task = s.formation
-        assert task is not None
-        rows = [(0.0, np.inf, np.ones(self.num_robots, dtype=bool), task.formation)]
-        rows += [(e.start, e.end, e.mask(s.agents), e.formation) for e in s.events if e.formation is not None]
-        if len(rows) > self.sched.shape[1]:
-            self.sched = np.concatenate([self.sched, np.zeros((self.num_envs, len(rows) - self.sched.shape[1],
-                                                               self.sched.shape[2]))], axis=1)
-        self.sched[b] = 0.0
-        self.sched[b, :, 0:2] = np.inf
-        for r, (start, end, mask, formation) in enumerate(rows):
-            row = self.sched[b, r]
-            row[0], row[1] = start, end
-            table = formation.table()
-            for i in range(1, self.num_robots):
-                c = formation_sensor.SCHEDULE_COLUMNS + 4 * i
-                row[c] = float(mask[i])
-                row[c + 1:c + 4] = table[i - 1]
-        self.fconst[b] = [task.offset, task.noise[0], np.radians(task.noise[1])]
+        if self.task_state is not None:
+            self.task_state.pack(b, s)
 
     def step(self, action: Any) -> None:
         """Apply normalized actions ``(B, N, 2)`` in [-1, 1] (clipped) for one control step.
@@ -458,12 +435,13 @@ class LeaderFollowerCore:
         Returns the number of robots whose action is not finite; when it is not 0 the step
         was refused and nothing changed (the caller raises the error naming them).
         """
-        if not self.formation:
+        state = self.task_state
+        if state is None:
             return self._step_kernel(*self._kernel_args)  # type: ignore[no-any-return]
         self._before[:] = self.step_count
         bad = self._step_kernel(*self._kernel_args)
         if not bad:
-            self._sense(np.flatnonzero(self.step_count != self._before), False)
+            state.sense(np.flatnonzero(self.step_count != self._before))
         return bad  # type: ignore[no-any-return]
 
     @property
@@ -492,8 +470,8 @@ class LeaderFollowerCore:
         ω̇ − An·τ over the last control step (2,) [rad/s²] (at reset b(ω) + d: no torque applied
         yet); ``disturbance`` (2,) [rad/s²]; ``params`` the true (M, d, R, L, J) (5,) in
         :data:`~envs.params.PARAM_NAMES` order; ``target`` what the robot must track (2,) [rad/s]
-        (the reward's target); for the formation task ``formation``, the robot's row of
-        ``formation_truth`` (8,); and, once the episode terminated, ``diverged`` with the reason.  Only
+        (the reward's target); the task's info key (``formation`` for the formation task), the robot's
+        row of ``task_truth`` (K,); and, once the episode terminated, ``diverged`` with the reason.  Only
         the oracle and the scoring may read it: policies under evaluation must not.
         """
         rows = self.truth[b].copy()
@@ -501,9 +479,10 @@ class LeaderFollowerCore:
         om, po, dr, lu, di, pa, ta = _INFO_SLICES
         infos = [{"time": t, "omega": r[om], "pose": r[po], "b": r[dr], "lumped": r[lu], "disturbance": r[di],
                   "params": r[pa], "target": r[ta]} for r in rows]
-        if self.formation:
-            for info, row in zip(infos, self.formation_truth[b].copy(), strict=True):
-                info["formation"] = row
+        key = self.task_def.info_key
+        if self.task_state is not None and key is not None:
+            for info, row in zip(infos, self.task_state.truth[b].copy(), strict=True):
+                info[key] = row
         if self.status.item(b):
             reason = self.divergence_reason(b)
             for info in infos:

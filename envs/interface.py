@@ -46,12 +46,14 @@ from typing import Any
 import numpy as np
 
 from envs.dynamics import input_matrix
-from envs.fields import CONFIG, FORMATION_OBS, FORMATION_TRUTH, OBS, TRUTH
+from envs.fields import CONFIG, OBS, TRUTH
 from envs.params import PlantParams
 from envs.reference_kinds import short_repr
+from envs.tasks import Task, get_task, task_names
+from envs.tasks.formation import FORMATION_SIGMA, follower_frame
 
-#: σ of the log reward of the formation task [m]: the slot error where it is steepest.
-FORMATION_SIGMA = 0.02
+__all__ = ["ACTIONS", "FORMATION_SIGMA", "OBSERVATIONS", "REWARDS", "AgentInterface", "CoreInterface", "Interface",
+           "core_reward", "follower_frame", "reward"]
 
 OBSERVATIONS = ("raw", "tracking")
 ACTIONS = ("torque", "accel")
@@ -132,8 +134,9 @@ class Interface:
         return self.action == "accel"
 
     def obs_dim(self, task: str = "wheel_speed") -> int:
-        """Observation fields per robot (the formation task appends its 9 fields)."""
-        extra = 0 if task != "formation" else FORMATION_OBS.size + (4 if self.observation == "tracking" else 0)
+        """Observation fields per robot (the task's follow: formation adds 9, and 4 more in ``tracking``)."""
+        t = get_task(task)
+        extra = len(t.obs_fields) + (t.tracking_fields if self.observation == "tracking" else 0)
         return extra + (OBS.size if self.observation == "raw" else OBS.size + 6 + 2 * self.history)
 
 
@@ -146,14 +149,18 @@ class AgentInterface:
         control_dt: the control period [s] (the integral's step).
         torque_limit: τ_max [N·m] of the normalized torque, one for all episodes or (B,) (``limit``).
         nominal: the nominal plant of the ``accel`` mapping (Table 1's nominal column by default).
+        task: the task whose fields follow the 8 wheel fields of the observations (:mod:`envs.tasks`); None:
+            the registered task with as many fields as the observation has beyond the 8 (the formation task's 9).
 
     Call :meth:`observe` exactly once per observation of the core (``restart`` marks the
     episodes that just started), :meth:`command` once per step with the policy's output.
     """
 
     def __init__(self, interface: Interface, num_envs: int, num_robots: int, control_dt: float,
-                 torque_limit: float | np.ndarray, nominal: PlantParams | None = None) -> None:
+                 torque_limit: float | np.ndarray, nominal: PlantParams | None = None,
+                 task: str | None = None) -> None:
         self.interface = interface
+        self.task: Task | None = None if task is None else get_task(task)
         self.dt = float(control_dt)
         An = input_matrix(nominal if nominal is not None else PlantParams.paper_nominal())
         # torque per unit command [N·m]: τ = An⁻¹ (a_max c); normalized: a = τ / τ_max
@@ -171,17 +178,27 @@ class AgentInterface:
         """The agent's observation ``(B, N, obs_dim)`` float32 of the core's observation, state as is.
 
         ``obs`` is the core's :attr:`~envs.core.LeaderFollowerCore.observation`: the 8 wheel fields, and
-        for the formation task its 9 formation fields after them, which come last in the features too.
+        the task's fields after them (the formation task's 9), which come last in the features too, followed
+        by the task's ``tracking`` features (:meth:`envs.tasks.Task.tracking_features`).
         """
         if self.interface.observation == "raw":
             return np.asarray(obs, dtype=np.float32)
         B, N = obs.shape[:2]
         parts = [np.asarray(obs[..., :OBS.size], dtype=float), self.errors[:, :, 0], self.integral,
                  self.errors[:, :, 1:].reshape(B, N, -1), self.previous]
-        if obs.shape[-1] > OBS.size:  # the formation task: its fields, then the follower-frame features
-            formation = np.asarray(obs[..., OBS.size:], dtype=float)
-            parts += [formation, follower_frame(formation)]
+        if obs.shape[-1] > OBS.size:  # the task's fields, then its features (formation: the follower frame)
+            fields = np.asarray(obs[..., OBS.size:], dtype=float)
+            parts += [fields, *self._task_of(obs).tracking_features(fields)]
         return np.concatenate(parts, axis=-1).astype(np.float32)
+
+    def _task_of(self, obs: np.ndarray) -> Task:
+        if self.task is not None:
+            return self.task
+        width = obs.shape[-1] - OBS.size
+        for name in task_names():
+            if len(get_task(name).obs_fields) == width:
+                return get_task(name)
+        raise ValueError(f"observations of {obs.shape[-1]} fields match no task's; give the interface its task")
 
     def observe(self, obs: np.ndarray, restart: np.ndarray | None = None) -> np.ndarray:
         """Advance the state by one step with ``obs`` (B, N, 8) and return :meth:`features`.
@@ -245,7 +262,7 @@ class CoreInterface:
         self.interface = interface
         self.core = core
         self.io = AgentInterface(interface, core.num_envs, core.num_robots, core.control_dt,
-                                 core.config[:, CONFIG.torque_limit])
+                                 core.config[:, CONFIG.torque_limit], task=core.task)
 
     def start(self, rows: np.ndarray | None = None) -> np.ndarray:
         """Features (B, N, F) once episodes ``rows`` (None: all) were reset."""
@@ -274,12 +291,11 @@ class CoreInterface:
 
 def core_reward(interface: Interface, core: Any) -> np.ndarray:
     """:func:`reward` of the step a :class:`~envs.core.LeaderFollowerCore` just took, with the action it applied."""
-    return reward(interface, core.reward, core.truth, core.action, core.effort_weight,
-                  core.formation_truth if core.formation else None)
+    return reward(interface, core.reward, core.truth, core.action, core.effort_weight, core.task_truth, core.task)
 
 
 def reward(interface: Interface, core_reward: np.ndarray, truth: np.ndarray, action: np.ndarray,
-           effort_weight: float, formation_truth: np.ndarray | None = None) -> np.ndarray:
+           effort_weight: float, task_truth: np.ndarray | None = None, task: str = "formation") -> np.ndarray:
     """Per-robot reward ``(B, N)``: the core's quadratic one, or the log shape on the true error.
 
     Args:
@@ -288,36 +304,17 @@ def reward(interface: Interface, core_reward: np.ndarray, truth: np.ndarray, act
         truth: the core's ground truth (B, N, 20) after the step (true speeds and targets).
         action: the applied normalized action (B, N, 2), clipped to [−1, 1] here as in the kernel.
         effort_weight: c_u.
-        formation_truth: the core's formation truth (B, N, 8) for the formation task: the followers'
-            log reward is then on their slot error [m], −log(1 + ‖q_i − s_i‖²/σ_f²), σ_f = :data:`FORMATION_SIGMA`
-            (their quadratic one, the core's, is already the formation reward).
+        task_truth: the core's task truth (B, N, K), None for the wheel-speed task.
+        task: the task it is of: its :meth:`~envs.tasks.Task.log_reward` puts its term in (the formation task's
+            followers' log reward is on their slot error [m], −log(1 + ‖q_i − s_i‖²/σ_f²), σ_f =
+            :data:`FORMATION_SIGMA`; their quadratic one, the core's, is already the formation reward).
     """
     if interface.reward == "quadratic":
         return core_reward
     e = truth[..., TRUTH.omega] - truth[..., TRUTH.target]
     scaled = np.sum(e * e, axis=-1) / interface.sigma**2
-    if formation_truth is not None:
-        slot = formation_truth[:, 1:, FORMATION_TRUTH.slot_error]
-        scaled[:, 1:] = np.sum(slot * slot, axis=-1) / FORMATION_SIGMA**2
+    if task_truth is not None:
+        get_task(task).log_reward(scaled, task_truth)
     a = np.clip(action, -1.0, 1.0)
     return -np.log1p(scaled) - effort_weight * np.sum(a * a, axis=-1)
 
-
-def follower_frame(formation_obs: np.ndarray) -> np.ndarray:
-    """Slot error and slot velocity in the follower's frame ``(..., 4)`` [m, m, m/s, m/s] of formation fields (..., 9).
-
-    In the leader's frame the follower's reference point is l u(ψ) and its slot l_d u(ψ_d) (u(a) =
-    (cos a, sin a)); the slot moves with the leader, at (v_j, 0) + ω_j l_d u(ψ_d + π/2); both are
-    turned into the follower's frame by β = θ_j − θ_i.  A follower that commands its reference point's
-    velocity to be the slot's velocity less k times the error keeps its slot: these four numbers make
-    formation keeping linear, which is what a learned policy is given (``tracking``, above).
-    """
-    f = np.asarray(formation_obs, dtype=float)
-    F = FORMATION_OBS
-    sep, psi, beta = f[..., F.separation], f[..., F.bearing], f[..., F.relative_heading]
-    v_j, w_j = f[..., F.leader_speed], f[..., F.leader_turn_rate]
-    l_d, psi_d = f[..., F.separation_ref], f[..., F.bearing_ref]
-    ex, ey = sep * np.cos(psi) - l_d * np.cos(psi_d), sep * np.sin(psi) - l_d * np.sin(psi_d)
-    vx, vy = v_j - w_j * l_d * np.sin(psi_d), w_j * l_d * np.cos(psi_d)
-    c, s = np.cos(beta), np.sin(beta)
-    return np.stack([c * ex - s * ey, s * ex + c * ey, c * vx - s * vy, s * vx + c * vy], axis=-1)

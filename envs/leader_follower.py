@@ -131,7 +131,7 @@ RENDER_MODES = ("human", "rgb_array")
 def core_interface(interface: Interface | dict[str, Any] | None, core: LeaderFollowerCore) -> CoreInterface | None:
     """The views' interface helper, or None for the default interface on the wheel-speed task (the views' fast path)."""
     options = Interface.from_mapping(interface)
-    return None if options.is_default and not core.formation else CoreInterface(options, core)
+    return None if options.is_default and core.task_state is None else CoreInterface(options, core)
 
 
 def single_episode_core(scenario: Scenario | str | ScenarioSampler, followers: int | None, render_mode: str | None,

@@ -55,11 +55,12 @@ from typing import Any
 
 import numpy as np
 
-from envs.formation import Formation, FormationTask, formation_from_mapping, task_from_mapping
+from envs.formation import Formation, FormationTask, formation_from_mapping
 from envs.params import PARAM_NAMES, PlantParams
 from envs.reference import min_speed
 from envs.reference_kinds import Lissajous, Reference, as_number, as_pair, reference_from_mapping, short_repr
 from envs.safe_yaml import load_file
+from envs.tasks import get_task, task_names
 
 DATA_DIR = Path(__file__).with_name("data")
 
@@ -82,8 +83,9 @@ MAX_DELAY = 10_000
 #: compare every pair of robots.
 MAX_FOLLOWERS = 1000
 
-#: What the followers do: track the robot ahead's wheel speeds (the paper's task) or keep formation slots.
-TASKS = ("wheel_speed", "formation")
+#: The built-in tasks (what the followers do: track the robot ahead's wheel speeds, the paper's task, or keep
+#: formation slots); :func:`envs.tasks.task_names` also lists those registered later.
+TASKS = task_names()
 
 #: Agent groups an event may name instead of a list of agent names.
 AGENT_GROUPS = ("all", "leader", "followers")
@@ -284,26 +286,9 @@ class Scenario:
         self._check_reference(where)
 
     def _check_task(self, where: str) -> None:
-        if self.task not in TASKS:
-            raise ValueError(f"{where}: task must be one of {', '.join(TASKS)}, got {self.task!r}")
-        if self.task == "wheel_speed":
-            if self.formation is not None or any(e.formation is not None for e in self.events):
-                raise ValueError(f"{where}: a formation section or formation event needs task: formation")
-            return
-        if self.followers < 1:
-            raise ValueError(f"{where}: task formation needs at least one follower")
-        formation = self.formation
-        if formation is None:
-            formation = task_from_mapping(None, self.followers, self.agents)
-        if not isinstance(formation, FormationTask):
-            raise ValueError(f"{where}: formation must be a FormationTask, got {formation!r}")
-        try:
-            object.__setattr__(self, "formation", formation.resized(self.followers))
-            events = tuple(dataclasses.replace(e, formation=e.formation.resized(self.followers))
-                           if isinstance(e, Event) and e.formation is not None else e for e in self.events)
-        except ValueError as err:
-            raise ValueError(f"{where}: {err}") from None
-        object.__setattr__(self, "events", events)
+        """The task (:mod:`envs.tasks`) validates its parts of the scenario and may set fields (its section)."""
+        for key, value in get_task(self.task, where).check_scenario(self, where).items():
+            object.__setattr__(self, key, value)
 
     def _check_events(self, where: str) -> None:
         if not isinstance(self.events, tuple):
@@ -378,12 +363,11 @@ class Scenario:
         agents = agent_names(followers) if isinstance(followers, int) and followers >= 0 else []
         kw["events"] = tuple(Event.from_mapping(e, f"{where}: events[{i}]", followers, agents)
                              for i, e in enumerate(events))
-        if "task" in kw and kw["task"] not in TASKS:
-            raise ValueError(f"{where}: task must be one of {', '.join(TASKS)}, got {kw['task']!r}")
+        task = get_task(kw.get("task", "wheel_speed"), where)
         if spec.get("formation") is not None:
-            if kw.get("task") != "formation":
+            if task.section != "formation":
                 raise ValueError(f"{where}: a formation section needs task: formation")
-            kw["formation"] = task_from_mapping(spec["formation"], followers, agents, f"{where}: formation")
+            kw["formation"] = task.section_from_mapping(spec["formation"], followers, agents, f"{where}: formation")
         return cls(**kw)
 
     def as_dict(self) -> dict[str, Any]:
@@ -396,8 +380,7 @@ class Scenario:
             "measurement_delay": self.measurement_delay, "seed": self.seed, "spacing": self.spacing,
             "omega_max": self.omega_max,
             # The wheel-speed task writes no task keys: its schema form (and so its hash) is the first round's.
-            **({"task": self.task, "formation": self.formation.as_dict(self.agents)}
-               if self.formation is not None else {}),
+            **get_task(self.task).section_as_dict(self),
         }
 
     def replace(self, **changes: Any) -> Scenario:
