@@ -20,6 +20,7 @@ import numpy as np
 from envs.dynamics import coriolis, input_matrix, model_coefficients
 from envs.fields import OBS
 from envs.params import PlantParams
+from envs.tasks import get_task
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,14 +46,13 @@ class ControlContext:
 
     @classmethod
     def from_scenario(cls, scenario: Any, nominal: PlantParams | None = None) -> ControlContext:
-        """The context of a controller for ``scenario``: its control period, torque limit and formation offset.
+        """The context of a controller for ``scenario``: its control period, torque limit and its task's offset.
 
         The nominal plant is Table 1's unless given: a controller never sees the true parameters.
         """
-        formation = getattr(scenario, "formation", None)
         return cls(scenario.control_dt, scenario.torque_limit,
                    nominal if nominal is not None else PlantParams.paper_nominal(),
-                   formation.offset if formation is not None else 0.1)
+                   get_task(getattr(scenario, "task", "wheel_speed")).control_offset(scenario))
 
 
 @runtime_checkable
@@ -63,8 +63,9 @@ class Controller(Protocol):
     (``(B, n, 20)``, named in :data:`envs.fields.TRUTH`); every other policy ignores it.
     ``estimate`` is the lumped uncertainty ω̇ − An·τ [rad/s²] the controller assumed for its last
     action, ``(B, n, 2)``, or None when it forms no such estimate.  A policy with a true attribute
-    ``observes_formation`` is given the formation task's whole observation ``(B, n, 17)``
-    (:attr:`envs.core.LeaderFollowerCore.observation`); every other policy the 8 wheel fields.
+    ``observes_task`` (or its older name ``observes_formation``) is given the task's whole observation,
+    the 8 wheel fields and the task's after them (``(B, n, 17)`` for the formation task,
+    :attr:`envs.core.LeaderFollowerCore.observation`); every other policy the 8 wheel fields.
 
     Evaluation holds every policy to these shapes: ``act`` returning anything but an array
     ``(B, n, 2)``, or an ``estimate`` other than None or ``(B, n, 2)``, fails the batch's episodes
@@ -86,8 +87,9 @@ class Controller(Protocol):
 
 
 def observation_for(policy: Any, observation: np.ndarray) -> np.ndarray:
-    """What ``policy`` is given of the core's observation: all of it if it observes the formation, else the 8 fields."""
-    if getattr(policy, "observes_formation", False) or observation.shape[-1] == OBS.size:
+    """What ``policy`` is given of the core's observation: all of it if it observes the task, else the 8 fields."""
+    if observation.shape[-1] == OBS.size or getattr(policy, "observes_task", False) \
+            or getattr(policy, "observes_formation", False):
         return observation
     return observation[..., :OBS.size]
 

@@ -99,6 +99,13 @@ class Task:
         """How many of ``scenario``'s events change the task's own set points (memory and schedule rows)."""
         return 0
 
+    def state_floats(self, scenario: Scenario) -> int:
+        """float64 values the task's state (:meth:`bind`) keeps for one episode of ``scenario`` (float32 count half).
+
+        What :func:`evaluation.memory.core_bytes` adds to the core's own arrays; 0 without a state.
+        """
+        return 0
+
     def control_offset(self, scenario: Scenario) -> float:
         """The reference-point offset d [m] a controller of this task is given (``ControlContext.formation_offset``)."""
         return 0.1

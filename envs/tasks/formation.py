@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from envs import formation_sensor
+from envs import formation_sensor, kernel
 from envs.fields import FORMATION_OBS, FORMATION_TRUTH, TRUTH
 from envs.formation import FormationTask, place, task_from_mapping
 from envs.tasks.base import Task
@@ -72,6 +72,14 @@ class FormationKeeping(Task):
     def event_changes(self, scenario: Scenario) -> int:
         """The events that change the formation."""
         return sum(e.formation is not None for e in scenario.events)
+
+    def state_floats(self, scenario: Scenario) -> int:
+        """The schedule rows, the delayed poses, and per robot the sensor's fields and the joint observation."""
+        robots, delay = scenario.followers + 1, scenario.measurement_delay + 1
+        changes = 1 + self.event_changes(scenario)
+        per_robot = len(self.obs_fields) + len(self.truth_fields) + \
+            (len(kernel.OBS_FIELDS) + 2 * len(self.obs_fields)) // 2 + 1
+        return changes * (formation_sensor.SCHEDULE_COLUMNS + 4 * robots) + delay * robots * 3 + robots * per_robot
 
     def control_offset(self, scenario: Scenario) -> float:
         """The section's reference-point offset d [m]."""

@@ -1,0 +1,81 @@
+"""What a task owns on the evaluation floor: its log, metrics, score, success test, cap and memory.
+
+The environment side of a task (its observation, truth, sensing and reward) is an
+:class:`envs.tasks.Task`; its scoring side is a :class:`TaskScoring` registered under the same name
+(:mod:`evaluation.tasks.registry`).  The rollout (:mod:`evaluation.rollout`) asks it what to log of the
+task's truth, scoring (:mod:`evaluation.scoring`) for the episode's score and extra metrics, the success
+rule (:mod:`evaluation.success`) for the threshold, the constraint and the cap of a diverged episode,
+the memory estimate (:mod:`evaluation.memory`) for the bytes of its log and scratch, the tables for
+the score's unit and text.  The defaults are the wheel-speed task's: nothing logged, the wheel score.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from envs.scenarios import Scenario
+
+#: The wheel-speed task's primary score (:mod:`evaluation.scoring`).
+PRIMARY_SCORE_TEXT = ("mean tracking RMSE [rad/s] over all robots and both wheels, each robot against its target "
+                      "(reference for the leader, robot ahead for followers); lower is better")
+
+
+class TaskScoring:
+    """The scoring side of one task (module docstring); subclass it and override what the task changes."""
+
+    name: str = ""
+    """The task's name (the scenario's ``task``, the records' ``task``)."""
+    unit: str = "rad/s"
+    """The unit of the primary score."""
+    score_text: str = PRIMARY_SCORE_TEXT
+    """What the primary score is, for tables and results.json."""
+    default_tolerance: float = 0.02
+    """The default success tolerance, a fraction of :meth:`scale` (:mod:`evaluation.success`)."""
+    log_fields: int = 0
+    """float32 values the rollout logs per robot and control step of the task's truth (:meth:`log`)."""
+
+    def new_log(self, steps: int, num_envs: int, num_robots: int) -> np.ndarray | None:
+        """The task's log ``(steps + 1, B, N, log_fields)`` float32 of NaN, or None when it logs nothing."""
+        if not self.log_fields:
+            return None
+        return np.full((steps + 1, num_envs, num_robots, self.log_fields), np.nan, np.float32)
+
+    def log(self, log: np.ndarray, k: int, live: np.ndarray, task_truth: np.ndarray | None) -> None:
+        """Write entry k of the episodes ``live`` (a mask over B) from the core's ``task_truth`` (B, N, K)."""
+
+    def episode_score(self, scenario: Scenario, time: np.ndarray, log: np.ndarray | None, pose: np.ndarray,
+                      agents: list[str], records: dict[str, Any],
+                      events: list[dict[str, Any]]) -> tuple[float, list[float], int] | None:
+        """The task's (score, string-stability ratios, collisions) of one episode, or None for the wheel score.
+
+        ``log`` is the episode's task log ``(T + 1, N, log_fields)``, ``pose`` ``(T + 1, N, 3)``; the task
+        may add its metrics to ``records`` (per robot) and ``events`` (per event) in place.
+        """
+        return None
+
+    def scale(self, record: dict[str, Any]) -> float:
+        """What the tolerance is a fraction of: the RMS of the leader's reference wheel speeds [rad/s]."""
+        return float(record["reference_rms"])
+
+    def threshold(self, record: dict[str, Any], tolerance: float | None = None) -> float:
+        """The largest score of ``record``'s episode that counts as a success (in :attr:`unit`)."""
+        tol = self.default_tolerance if tolerance is None else tolerance
+        return tol * self.scale(record)
+
+    def violates(self, record: dict[str, Any]) -> bool:
+        """Whether ``record``'s episode broke a constraint of the task (a collision), whatever its score."""
+        return False
+
+    def cap(self, record: dict[str, Any]) -> float:
+        """The score a diverged episode counts as: its scenario's divergence bound ω_max [rad/s]."""
+        return float(record.get("scenario_spec", {}).get("omega_max", 100.0))
+
+    def cap_text(self) -> str:
+        """How a diverged episode is counted, for the tables' notes."""
+        return "a diverged episode counts as its scenario's divergence bound ω_max (100 rad/s)"
+
+    def scoring_bytes_per_entry(self, robots: int) -> int:
+        """Bytes of scoring's scratch per logged entry beyond the wheel metrics' (:mod:`evaluation.memory`)."""
+        return 0
