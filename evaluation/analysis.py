@@ -19,6 +19,7 @@ from typing import Any
 from evaluation import figures, paired, robustness_scores
 from evaluation.io import atomic_write_text
 from evaluation.suites import ROBUSTNESS_GRID
+from evaluation.tasks import get_scoring
 
 
 def file_stem(board: str) -> str:
@@ -58,7 +59,7 @@ def write(out: Path, result: dict[str, Any], records: list[dict[str, Any]], boar
             continue
         suite = board.split(" (episode set ")[0]
         stem = file_stem(board)
-        units = "m" if rows[0].get("task") == "formation" else "rad/s"
+        units = get_scoring(rows[0].get("task", "wheel_speed")).unit
         comparisons = result["paired"].get(board)
         if comparisons:
             wrote([out / f"paired_{stem}.md", out / f"paired_{stem}.png"])

@@ -16,6 +16,7 @@ import numpy as np
 from evaluation.io import atomic_write_bytes
 from evaluation.leaderboard import reads_truth
 from evaluation.rollout import Trajectory
+from evaluation.tasks import get_scoring
 
 _WHEELS = ("right", "left")
 
@@ -283,9 +284,10 @@ def leaderboard_dots(rows: list[dict[str, Any]], suite: str, path: Path) -> Path
     """Each policy's success rate and score IQM as points with 95 % CI whiskers, in table order (best on top).
 
     A dot plot, not bars: on the log axis of the score a bar's length would depend on where the axis
-    starts, a point's position does not.  The formation task's score is in m, the wheel task's in rad/s.
+    starts, a point's position does not.  The score is in its task's unit (formation: m, wheel speed: rad/s).
     """
     rows = list(rows)[::-1]
+    unit = get_scoring(str(rows[0].get("task", "wheel_speed")) if rows else "wheel_speed").unit
     fig, axes = _figure(1, 2, (9, 0.3 * len(rows) + 1.6))
     y = np.arange(len(rows))
     colors = ["tab:gray" if reads_truth(r["policy"]) else "tab:blue" for r in rows]
@@ -298,8 +300,7 @@ def leaderboard_dots(rows: list[dict[str, Any]], suite: str, path: Path) -> Path
         ax.errorbar(value[ok], y[ok], xerr=err[:, ok], fmt="none", ecolor="0.4", capsize=2, lw=1)
         ax.scatter(value[ok], y[ok], c=[c for c, k in zip(colors, ok, strict=True) if k], s=18, zorder=3)
         ax.grid(axis="x", which="both", alpha=0.3)
-        ax.set_xlabel(label + ("" if key == "success_rate" else
-                               (" [m]" if rows and rows[0].get("task") == "formation" else " [rad/s]")), fontsize=8)
+        ax.set_xlabel(label + ("" if key == "success_rate" else f" [{unit}]"), fontsize=8)
     axes[0, 0].set_xlim(-3, 103)
     axes[0, 0].set_yticks(y, [r["policy"] + ("*" if reads_truth(r["policy"]) else "") for r in rows], fontsize=7)
     axes[0, 1].set_yticks(y, [""] * len(rows))
@@ -342,8 +343,9 @@ def performance_profiles(records: list[dict[str, Any]], suite: str, path: Path, 
         ax.fill_between(taus, band[0], band[1], color=color, alpha=0.15, lw=0)
     ax.set_xscale("log")
     ax.set_ylim(-0.02, 1.02)
-    formation = any(r.get("task") == "formation" for e in eps.values() for r in e.values())
-    ax.set_xlabel(f"τ: score [{'m' if formation else 'rad/s'}] (diverged episodes at the cap)")
+    task = next((t for e in eps.values() for r in e.values() if (t := r.get("task", "wheel_speed")) != "wheel_speed"),
+                "wheel_speed")
+    ax.set_xlabel(f"τ: score [{get_scoring(task).unit}] (diverged episodes at the cap)")
     ax.set_ylabel("fraction of episodes with score ≤ τ")
     ax.set_title(f"performance profiles: {suite} (95 % bootstrap bands)", fontsize=9)
     ax.grid(which="both", alpha=0.3)

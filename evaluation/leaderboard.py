@@ -16,8 +16,10 @@ from typing import Any
 import numpy as np
 
 from evaluation.aggregate import rank, summarize
-from evaluation.scoring import FORMATION_SCORE_TEXT, PRIMARY_SCORE_TEXT
 from evaluation.success import CVAR_FRACTION, cap_text, capped_score, default_tolerance, succeeded
+from evaluation.tasks import get_scoring
+from evaluation.tasks.base import UNITS_TEXT
+from evaluation.tasks.formation import FORMATION_UNITS as FORMATION_UNITS
 
 COLUMNS = ("rank", "policy", "kind", "success_rate", "success_ci", "iqm", "iqm_ci", "seed_iqm", "cvar", "cvar_ci",
            "mean", "mean_ci", "divergence_rate", "episodes", "leader_rmse", "follower_rmse", "separation_rmse",
@@ -27,7 +29,8 @@ COLUMNS = ("rank", "policy", "kind", "success_rate", "success_ci", "iqm", "iqm_c
 #: The main table's columns (the score and its CI in one cell).
 MAIN_COLUMNS = ("rank", "policy", "kind", "success_rate", "iqm", "cvar", "divergence_rate", "training")
 
-#: Columns of the formation task only (mean over followers and episodes; min_distance the least, collisions the sum).
+#: Columns of the formation task only (mean over followers and episodes; min_distance the least, collisions the sum):
+#: blank unless the table's task fills them (:meth:`evaluation.tasks.TaskScoring.table_columns`).
 FORMATION_COLUMNS = ("separation_rmse", "bearing_rmse", "min_distance", "collisions")
 
 
@@ -86,11 +89,12 @@ def table(records: list[dict[str, Any]], suite: str, kinds: dict[str, str] | Non
     kinds, training = kinds or {}, training or {}
     episodes = episodes_of(records, suite)
     per_agent: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
-    formation = False
+    task = "wheel_speed"  # the table's task: that of its records (another than the wheel-speed task if any)
     for r in records:
         if r["suite"] != suite:
             continue
-        formation |= r.get("task") == "formation"
+        if r.get("task", "wheel_speed") != "wheel_speed":
+            task = r["task"]
         if r["failed"]:
             continue
         acc = per_agent[r["policy"]]
@@ -99,10 +103,9 @@ def table(records: list[dict[str, Any]], suite: str, kinds: dict[str, str] | Non
         for key in FORMATION_COLUMNS:
             if key in r["metrics"]:
                 acc[key].append(r["metrics"][key])
-        if r.get("task") != "formation":
-            acc["peak_error"].append(max(r["metrics"]["peak_error"]))
-        elif "peak_slot_error" in r["metrics"]:
-            acc["peak_error"].append(r["metrics"]["peak_slot_error"])
+        peak = get_scoring(r.get("task", "wheel_speed")).peak_error(r["metrics"])
+        if peak is not None:
+            acc["peak_error"].append(peak)
         acc["control_energy"].append(r["metrics"]["control_energy"])
         acc["torque_variation"].append(sum(r["metrics"]["torque_variation"]))
         if "estimate_rmse" in r["metrics"]:
@@ -110,7 +113,7 @@ def table(records: list[dict[str, Any]], suite: str, kinds: dict[str, str] | Non
     summaries = {p: summarize([capped_score(e) for e in eps.values()], [e["failed"] for e in eps.values()],
                               [k[2] for k in eps], [succeeded(e, tolerance) for e in eps.values()])
                  for p, eps in episodes.items()}
-    task = "formation" if formation else "wheel_speed"
+    scoring = get_scoring(task)
     rows = []
     for i, policy in enumerate(rank(summaries), start=1):
         s = summaries[policy]
@@ -121,23 +124,11 @@ def table(records: list[dict[str, Any]], suite: str, kinds: dict[str, str] | Non
                      "seed_iqm": _spread(s),
                      **{k: _nanmean(acc[k]) for k in ("leader_rmse", "follower_rmse", "peak_error", "control_energy",
                                                       "torque_variation", "estimate_rmse")},
-                     **_formation_columns(acc, formation, len({k[2] for k in episodes[policy]})),
+                     **dict.fromkeys(FORMATION_COLUMNS, ""),
+                     **scoring.table_columns(acc, len({k[2] for k in episodes[policy]})),
                      "task": task, "tolerance": default_tolerance(task) if tolerance is None else tolerance,
                      "training": training.get(policy, "")})
     return rows
-
-
-def _formation_columns(acc: dict[str, list[float]], formation: bool, members: int) -> dict[str, Any]:
-    """The formation columns of a row ('' outside the formation task; follower wheel RMSE blanked inside it).
-
-    Collisions are counted per model: a policy trained with several seeds shows their mean.
-    """
-    if not formation:
-        return dict.fromkeys(FORMATION_COLUMNS, "")
-    distances = [d for d in acc["min_distance"] if np.isfinite(d)]
-    return {"follower_rmse": "", "separation_rmse": _nanmean(acc["separation_rmse"]),
-            "bearing_rmse": _nanmean(acc["bearing_rmse"]), "min_distance": min(distances, default=float("nan")),
-            "collisions": sum(acc["collisions"]) / 2 / max(1, members)}
 
 
 def _spread(summary: dict[str, Any]) -> str:
@@ -175,43 +166,32 @@ HEADERS = {"rank": "#", "policy": "policy", "kind": "kind", "success_rate": "suc
            "separation_rmse": "l RMSE", "bearing_rmse": "ψ RMSE", "min_distance": "min distance",
            "collisions": "collisions", "training": "training budget"}
 MAIN_HEADERS = {**HEADERS, "iqm": "score IQM [95 % CI]", "cvar": "CVaR 10 %"}
-UNITS = ("Scores and RMSE in rad/s, peak |e| in rad/s (after the first second), ∫τᵀτ dt in N²·m²·s, "
-         "TV(τ) (total variation of the torque, chattering) in N·m, b̂ RMSE (estimate of the lumped "
-         "uncertainty against the truth) in rad/s².  * the oracle reads ground truth: a bound, not a competitor.  "
-         "A learned policy trained with several seeds is scored over seeds × episodes; its CIs resample the "
-         "seeds, then the episodes (two-level bootstrap).")
-FORMATION_UNITS = ("Scores, l RMSE (separation error) and min distance (closest two robots' axle centres) in m, "
-                   "ψ RMSE (bearing error) in rad, over the followers and the scored samples of formation_rmse; "
-                   "collisions: entries into contact (centres closer than ℓ = 2L) summed over the pairs of robots "
-                   "and the episodes (per training seed for a learned policy); peak |e|: the followers' peak slot "
-                   "error [m] over the scored samples; leader RMSE in rad/s; the other columns as in the wheel-speed "
-                   "tables.  * the oracle reads ground truth.  A learned policy trained with several seeds is scored "
-                   "over seeds × episodes (its IQM trims the pooled values).")
+UNITS = UNITS_TEXT
 
 
-def _formation_rows(rows: list[dict[str, Any]]) -> bool:
-    return bool(rows) and rows[0].get("task") == "formation"
+def task_of(rows: list[dict[str, Any]]) -> str:
+    """The task of a table's rows (the wheel-speed task for none)."""
+    return str(rows[0].get("task", "wheel_speed")) if rows else "wheel_speed"
 
 
 def score_text(rows: list[dict[str, Any]]) -> str:
-    """The primary score of a table's rows: slot error for the formation task, wheel tracking RMSE otherwise."""
-    return FORMATION_SCORE_TEXT if _formation_rows(rows) else PRIMARY_SCORE_TEXT
+    """The primary score of a table's rows: their task's (slot error, wheel tracking RMSE, ...)."""
+    return get_scoring(task_of(rows)).score_text
 
 
 def success_text(rows: list[dict[str, Any]]) -> str:
     """How a table's rows decide success and count divergence (the note under every table)."""
-    formation = _formation_rows(rows)
+    task = task_of(rows)
     tol = rows[0]["tolerance"] if rows else default_tolerance("wheel_speed")
-    rule = (f"no collision and a score of at most {100 * tol:g} % of the robot's width ℓ = 2L" if formation else
-            f"a score of at most {100 * tol:g} % of the RMS of the leader's reference wheel speeds")
+    rule = get_scoring(task).rule_text(tol)
     return (f"Success: the episode did not diverge, with {rule}; rows rank by success rate, then score IQM.  "
             f"IQM, mean and CVaR {100 * CVAR_FRACTION:g} % (the mean of the worst tenth of the episodes) are over "
-            f"all episodes; {cap_text('formation' if formation else 'wheel_speed')}.  Overlapping CIs do not make "
+            f"all episodes; {cap_text(task)}.  Overlapping CIs do not make "
             f"a tie: the paired comparisons (paired_<suite>.md) compare two policies episode by episode.")
 
 
 def _units(rows: list[dict[str, Any]]) -> str:
-    return FORMATION_UNITS if _formation_rows(rows) else UNITS
+    return get_scoring(task_of(rows)).units_text
 
 
 def _columns(rows: list[dict[str, Any]], which: tuple[str, ...] = COLUMNS) -> list[str]:

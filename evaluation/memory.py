@@ -4,15 +4,16 @@ An episode of ``T`` control steps with ``R = followers + 1`` robots holds, while
 is scored:
 
 * the rollout's **log** (:mod:`evaluation.rollout`): float32 ``(T + 1, R, k)`` arrays, k =
-  :data:`~evaluation.rollout.LOGGED_FLOATS_PER_ROBOT` (+ :data:`~evaluation.rollout.FORMATION_FLOATS_PER_ROBOT`
-  for the formation task);
+  :data:`~evaluation.rollout.LOGGED_FLOATS_PER_ROBOT` (+ the task's
+  :attr:`~evaluation.tasks.TaskScoring.log_fields`, 4 for the formation task);
 * the **core's arrays** (:class:`envs.core.LeaderFollowerCore`): per robot the state, nominal and
   true parameters, filters, observations and ground truth; per event a row with one mask column per
   robot; the measurement-delay buffer ``(measurement_delay + 1, R, 2)`` (and ``(…, R, 3)`` poses for
-  the formation sensor);
+  the formation sensor; a task's state counts :meth:`envs.tasks.Task.state_floats`);
 * **scoring's scratch** (:mod:`evaluation.scoring`): float64 copies of the log while its metrics
   are computed, and for the formation task the distance of every pair of robots at every step,
-  ``(T + 1, P, 2)`` differences with P = R (R − 1) / 2 pairs: the one term quadratic in the chain.
+  ``(T + 1, P, 2)`` differences with P = R (R − 1) / 2 pairs: the one term quadratic in the chain
+  (a task's: :meth:`~evaluation.tasks.TaskScoring.scoring_bytes_per_entry`).
 
 :func:`episode_bytes` adds the three (scoring's constants measured with ``tracemalloc``, rounded
 up); the evaluation's batch budget (:data:`evaluation.runner.MEMORY_BUDGET`) sums it over a batch,
@@ -26,23 +27,20 @@ from __future__ import annotations
 from typing import Any
 
 from envs import kernel
-from envs.formation_sensor import FORMATION_OBS_FIELDS, FORMATION_TRUTH_FIELDS, SCHEDULE_COLUMNS
-from evaluation.rollout import FORMATION_FLOATS_PER_ROBOT, LOGGED_FLOATS_PER_ROBOT
+from envs.tasks import get_task
+from evaluation.rollout import LOGGED_FLOATS_PER_ROBOT
+from evaluation.tasks import get_scoring
+from evaluation.tasks.formation import SCORING_BYTES_PER_PAIR
+
+__all__ = ["SCORING_BYTES_PER_PAIR", "SCORING_BYTES_PER_ROBOT", "check_episode", "core_bytes", "episode_bytes",
+           "log_bytes", "scoring_bytes"]
 
 #: Bytes of scoring's scratch per robot and logged entry (float64 copies of the log; measured about 150).
 SCORING_BYTES_PER_ROBOT = 160
 
-#: Bytes of the formation metrics' scratch per pair of robots and logged entry (the float64 pair
-#: differences, their squares and the distances; measured about 54).
-SCORING_BYTES_PER_PAIR = 56
-
 #: float64 values the core keeps per robot of an episode, besides events and the delay buffer: state,
 #: base (5 each), filters (4), action (2), reward (1), truth, and float32 observations counted as half.
 _CORE_FLOATS_PER_ROBOT = 5 + 5 + 4 + 2 + 1 + len(kernel.TRUTH_FIELDS) + len(kernel.OBS_FIELDS) // 2 + 1
-
-#: The formation sensor's values per robot (its float32 observations, and the joint float32 view, count half).
-_FORMATION_FLOATS_PER_ROBOT = len(FORMATION_OBS_FIELDS) + len(FORMATION_TRUTH_FIELDS) + \
-    (len(kernel.OBS_FIELDS) + 2 * len(FORMATION_OBS_FIELDS)) // 2 + 1
 
 #: The core's values per episode whatever its size: the reference curve (12), the configuration (5), the
 #: noise key, step counts, status, the formation sensor's constants and bookkeeping, rounded up.
@@ -51,7 +49,7 @@ _CORE_FLOATS_PER_EPISODE = 32
 
 def log_bytes(scenario: Any) -> int:
     """Bytes the rollout logs for one episode of ``scenario``: float32 ``(T + 1, R, k)`` (module docstring)."""
-    floats = LOGGED_FLOATS_PER_ROBOT + (FORMATION_FLOATS_PER_ROBOT if scenario.task == "formation" else 0)
+    floats = LOGGED_FLOATS_PER_ROBOT + get_scoring(scenario.task).log_fields
     return (scenario.num_steps + 1) * (scenario.followers + 1) * floats * 4
 
 
@@ -61,18 +59,13 @@ def core_bytes(scenario: Any) -> int:
     events = max(1, len(scenario.events))
     floats = _CORE_FLOATS_PER_EPISODE + robots * _CORE_FLOATS_PER_ROBOT + events * (kernel.EVENT_COLUMNS + robots) \
         + delay * robots * 2
-    if scenario.task == "formation":
-        changes = 1 + sum(e.formation is not None for e in scenario.events)
-        floats += changes * (SCHEDULE_COLUMNS + 4 * robots) + delay * robots * 3 + robots * _FORMATION_FLOATS_PER_ROBOT
-    return 8 * floats
+    return 8 * (floats + get_task(scenario.task).state_floats(scenario))
 
 
 def scoring_bytes(scenario: Any) -> int:
     """Bytes scoring one episode of ``scenario`` allocates at its peak (for the formation task: every pair)."""
     robots = scenario.followers + 1
-    per_entry = SCORING_BYTES_PER_ROBOT * robots
-    if scenario.task == "formation":
-        per_entry += SCORING_BYTES_PER_PAIR * (robots * (robots - 1) // 2)
+    per_entry = SCORING_BYTES_PER_ROBOT * robots + get_scoring(scenario.task).scoring_bytes_per_entry(robots)
     return (scenario.num_steps + 1) * per_entry
 
 

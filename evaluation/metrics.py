@@ -18,6 +18,9 @@ RECOVERY_BAND = 0.05
 #: Errors in the first second are the start transient; ``peak_error`` skips them.
 PEAK_SKIP = 1.0
 
+#: After an event ends, recovery is measured over this long [s] (or until the next event or the end).
+RELEASE_WINDOW = 5.0
+
 
 def window_mask(time: np.ndarray, t0: float, t1: float) -> np.ndarray:
     """Boolean mask ``(T + 1,)`` of t0 ≤ t_k < t1."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -15,6 +16,14 @@ COMMITTED = Path(__file__).resolve().parents[1] / "docs" / "results"
 #: Most episodes of a run that :func:`for_scale` runs the reference on (it is a one-line aside, not a run).
 SCALE_EPISODES = 4
 
+#: A task's own per-agent table by task name (:func:`register_agent_table`); a task not here gets the wheel table.
+AGENT_TABLES: dict[str, Callable[[list[dict[str, Any]], str], Any]] = {}
+
+
+def register_agent_table(task: str, make: Callable[[list[dict[str, Any]], str], Any]) -> None:
+    """Make ``make(records, suite)`` the per-agent table of ``task``'s suites (instead of the wheel table)."""
+    AGENT_TABLES[task] = make
+
 
 def _cell(value: float, spec: str) -> str:
     """``value`` formatted by ``spec``; ``–`` where there is none (NaN: no episode had it), as the leaderboard."""
@@ -24,10 +33,13 @@ def _cell(value: float, spec: str) -> str:
 def agent_table(records: list[dict[str, Any]], suite: str) -> Any:
     """Rich table: per policy × scenario × agent, RMSE per wheel, peak error, effort, chattering, b̂ error.
 
-    For the formation task: slot, separation and bearing errors, the closest distance and collisions instead.
+    A task with a table of its own (:data:`AGENT_TABLES`) gets it instead: for the formation task slot,
+    separation and bearing errors, the closest distance and collisions.
     """
-    if any(r["suite"] == suite and r.get("task") == "formation" for r in records):
-        return _formation_table(records, suite)
+    own = next((AGENT_TABLES[t] for r in records if r["suite"] == suite and (t := r.get("task")) in AGENT_TABLES),
+               None)
+    if own is not None:
+        return own(records, suite)
 
     t = _table(suite, "RMSE, peak |e| in rad/s; ∫τᵀτ dt in N²·m²·s; TV(τ) in N·m; b̂ RMSE in rad/s²; "
                       "follower 'vs ref' is its error against the chain's original reference",
@@ -66,6 +78,9 @@ def _formation_table(records: list[dict[str, Any]], suite: str) -> Any:
         wheel = cell("rmse_mean") if agent == "leader" else ""
         t.add_row(policy, scenario, agent, wheel, *(cell(k) for _, k in columns), f"{len(rs) - len(ok)}/{len(rs)}")
     return t
+
+
+register_agent_table("formation", _formation_table)
 
 
 def _table(suite: str, caption: str, columns: tuple[str, ...]) -> Any:

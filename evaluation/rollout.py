@@ -15,15 +15,17 @@ scenarios of different durations, each logged up to its own end.  Logged arrays 
 ``lumped``   the true mean lumped uncertainty over that step [rad/s²]
 ``pose``     (x, y, θ) ``(T + 1, B, N, 3)``
 ``identifier`` the policy's identifier state at each entry (the RHONN's x̂ ≈ ω) [rad/s], NaN if none
-``formation`` (formation task only, else None) ``(T + 1, B, N, 4)``: the true separation error l − l_d [m],
-             bearing error ψ − ψ_d wrapped [rad] and slot error q_i − s_i (x, y) [m] (zeros for the leader)
+``task_log`` what the scenario's task logs of its truth (:meth:`evaluation.tasks.TaskScoring.log`), None if
+             nothing: for the formation task (also named ``formation``) ``(T + 1, B, N, 4)``, the true separation
+             error l − l_d [m], bearing error ψ − ψ_d wrapped [rad] and slot error q_i − s_i (x, y) [m] (zeros
+             for the leader)
 
 ``failed`` (B,) marks episodes that diverged (or whose policy raised, returned anything but finite
 actions ``(B, n, 2)`` or an ``estimate`` other than None or ``(B, n, 2)``), with ``reason`` (B,) and
 ``valid_steps`` (B,): entries past an episode's end or failure are NaN.
 
 :func:`check_policies` is what the evaluation runs before anything is simulated: a policy made for
-the formation task on a wheel-speed scenario is refused, and every plug-in is built and asked for one
+another task (the formation task) on a wheel-speed scenario is refused, and every plug-in is built and asked for one
 action on a real observation batch, so that one that cannot act is a one-line error naming it.
 """
 
@@ -37,15 +39,14 @@ import numpy as np
 
 from controllers.base import Controller, observation_for
 from envs.core import LeaderFollowerCore
-from envs.fields import CONFIG, FORMATION_TRUTH, OBS, TRUTH
-from envs.formation import wrap
+from envs.fields import CONFIG, OBS, TRUTH
 from envs.scenarios import Scenario
+from evaluation.tasks import get_scoring
 
 _PAIRS = ("omega", "target", "ref", "curve", "tau", "estimate", "lumped", "identifier")
-#: float32 values logged per robot and control step: the (R, L) pairs above and the pose (x, y, θ).
+#: float32 values logged per robot and control step: the (R, L) pairs above and the pose (x, y, θ) (a task
+#: logs :attr:`evaluation.tasks.TaskScoring.log_fields` more).
 LOGGED_FLOATS_PER_ROBOT = 2 * len(_PAIRS) + 3
-#: More float32 values per robot and step for the formation task (``formation``).
-FORMATION_FLOATS_PER_ROBOT = 4
 
 
 @dataclasses.dataclass
@@ -68,7 +69,12 @@ class Trajectory:
     failed: np.ndarray
     reason: list[str]
     valid_steps: np.ndarray
-    formation: np.ndarray | None = None
+    task_log: np.ndarray | None = None
+
+    @property
+    def formation(self) -> np.ndarray | None:
+        """:attr:`task_log` by the formation task's name (``(T + 1, B, N, 4)``, module docstring)."""
+        return self.task_log
 
 
 class _Log:
@@ -79,7 +85,8 @@ class _Log:
         T, B, N = int(core.num_steps.max()), core.num_envs, core.num_robots
         self.arrays = {k: np.full((T + 1, B, N, 2), np.nan, np.float32) for k in _PAIRS}
         self.pose = np.full((T + 1, B, N, 3), np.nan, np.float32)
-        self.formation = np.full((T + 1, B, N, 4), np.nan, np.float32) if core.formation else None
+        self.scoring = get_scoring(core.task)
+        self.task_log = self.scoring.new_log(T, B, N)
         self.failed = np.zeros(B, dtype=bool)
         self.reason = [""] * B
         self.valid = np.zeros(B, dtype=np.int64)
@@ -93,11 +100,8 @@ class _Log:
         log["curve"][k, live] = truth[:, :1, TRUTH.curve]  # the chain's reference, as the leader tracks it
         log["ref"][k, live] = self.core.obs[live][..., OBS.ref]
         self.pose[k, live] = truth[..., TRUTH.pose]
-        if self.formation is not None:
-            f, F = self.core.formation_truth[live], FORMATION_TRUTH
-            self.formation[k, live, ..., 0] = f[..., F.separation] - f[..., F.separation_ref]
-            self.formation[k, live, ..., 1] = wrap(f[..., F.bearing] - f[..., F.bearing_ref])
-            self.formation[k, live, ..., 2:4] = f[..., F.slot_error]
+        if self.task_log is not None:
+            self.scoring.log(self.task_log, k, live, self.core.task_truth)
         if k > 0:
             log["lumped"][k, live] = truth[..., TRUTH.lumped]
 
@@ -121,7 +125,7 @@ class _Log:
         return Trajectory(scenarios, seeds, list(self.core.agents), np.arange(T + 1) * self.core.control_dt,
                           log["omega"], log["target"], log["ref"], log["curve"], log["tau"], log["estimate"],
                           log["lumped"], self.pose, log["identifier"], self.failed, self.reason, self.valid,
-                          self.formation)
+                          self.task_log)
 
 
 def as_action(raw: Any, shape: tuple[int, ...]) -> np.ndarray:
@@ -225,8 +229,9 @@ def rollout(policy: Controller, scenarios: Sequence[Scenario], seeds: Sequence[i
 def check_policies(names: Sequence[str], scenarios: Sequence[Scenario]) -> None:
     """Refuse, before anything is simulated, a policy that cannot run on ``scenarios``: ``ValueError`` naming it.
 
-    A policy made for the formation task (``formation:NAME``, a model trained for it) has no formation
-    to keep in a wheel-speed scenario and would fail every episode: refused.  (A wheel controller on a
+    A policy made for a task other than the wheel-speed one (``formation:NAME``, a model trained for the
+    formation task) has nothing of its task in a scenario of another task (no formation to keep in a
+    wheel-speed scenario) and would fail every episode: refused.  (A wheel controller on a
     formation scenario is the wheel-replay baseline of the README, and runs.)  Every plug-in
     (:func:`controllers.registry.is_plugin`) is built for each distinct context of ``scenarios``
     (control period, torque limit, chain length, task, formation offset), reset, and asked for one
@@ -236,16 +241,18 @@ def check_policies(names: Sequence[str], scenarios: Sequence[Scenario]) -> None:
     from controllers import registry
     from controllers.base import ControlContext
 
-    wheel = next((s for s in scenarios if s.task == "wheel_speed"), None)
     contexts: dict[tuple[Any, ...], Scenario] = {}
     for s in scenarios:
-        offset = s.formation.offset if s.formation is not None else None
-        contexts.setdefault((s.control_dt, s.torque_limit, s.followers, s.task, offset), s)
+        contexts.setdefault((s.control_dt, s.torque_limit, s.followers, s.task,
+                             ControlContext.from_scenario(s).formation_offset), s)
     for name in map(registry.resolve, names):
-        if wheel is not None and registry.task(name) == "formation":
-            raise ValueError(f"policy {name!r} is made for the formation task; scenario {wheel.name!r} is a "
-                             f"wheel-speed scenario (task: wheel_speed), where it would fail every episode: evaluate "
-                             f"it on formation scenarios (--suite formation) or use the wheel controller alone")
+        made_for = registry.task(name)
+        other = next((s for s in scenarios if made_for != "wheel_speed" and s.task != made_for), None)
+        if other is not None:
+            kind = other.task.replace("_", "-")
+            raise ValueError(f"policy {name!r} is made for the {made_for} task; scenario {other.name!r} is a "
+                             f"{kind} scenario (task: {other.task}), where it would fail every episode: evaluate "
+                             f"it on {made_for} scenarios (--suite {made_for}) or use the wheel controller alone")
         if not registry.is_plugin(name):
             continue
         for scenario in contexts.values():

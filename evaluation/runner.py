@@ -41,6 +41,7 @@ from controllers.registry import kind, training_budget
 from envs.scenarios import Scenario
 from evaluation import analysis, figures, outfolder
 from evaluation import cells as cellfiles
+from evaluation.episode_figures import episode_figures
 from evaluation.io import atomic_write_text, dump_json, provenance, scenario_hash
 from evaluation.leaderboard import csv_text, episode_sets, markdown, table
 from evaluation.rollout import rollout
@@ -183,7 +184,7 @@ def _batches(cells: list[_Cell], chunk: int) -> list[list[_Cell]]:
     groups: dict[tuple[Any, ...], list[_Cell]] = {}
     for c in cells:
         s = c.entry.scenario
-        offset = s.formation.offset if s.formation is not None else None
+        offset = ControlContext.from_scenario(s).formation_offset  # the task's offset (formation: d)
         groups.setdefault((s.control_dt, s.torque_limit, s.followers, s.task, offset), []).append(c)
     out: list[list[_Cell]] = []
     for group in groups.values():
@@ -410,12 +411,7 @@ class Runner:
             first = suite.entries[0].scenario
             traj = rollout(self._controller(policy, first), [first], [0])
             folder = self.config.out / "figures" / suite.name / registry.folder_name(policy)
-            if first.task == "formation":
-                from evaluation.formation_figures import formation_figures
-
-                self._wrote(formation_figures(traj, 0, folder, policy))
-            else:
-                self._wrote(figures.paper_figures(traj, 0, folder, policy))
+            self._wrote(episode_figures(traj, 0, folder, policy))
 
     def leaderboards(self, records: list[dict[str, Any]] | None = None) -> dict[str, list[dict[str, Any]]]:
         """Leaderboard rows per suite and set of episodes (of ``records``: the merged cells unless given).

@@ -13,19 +13,15 @@ from typing import Any
 
 import numpy as np
 
-from evaluation import formation_metrics as fm
 from evaluation import metrics as m
+from evaluation.metrics import RELEASE_WINDOW
 from evaluation.rollout import Trajectory
+from evaluation.tasks import PRIMARY_SCORE_TEXT, get_scoring
+from evaluation.tasks.formation import FORMATION_SCORE_TEXT
+
+__all__ = ["FORMATION_SCORE_TEXT", "PRIMARY_SCORE", "PRIMARY_SCORE_TEXT", "RELEASE_WINDOW", "episode_metrics"]
 
 PRIMARY_SCORE = "score"
-PRIMARY_SCORE_TEXT = ("mean tracking RMSE [rad/s] over all robots and both wheels, each robot against its target "
-                      "(reference for the leader, robot ahead for followers); lower is better")
-#: The primary score of a formation-task episode (``task: formation``).
-FORMATION_SCORE_TEXT = ("mean slot position error [m] over the followers (RMS of ‖q_i − s_i‖ after the first 5 s, "
-                        "less the 5 s after each formation change); lower is better")
-
-#: After an event ends, recovery is measured over this long [s] (or until the next event or the end).
-RELEASE_WINDOW = 5.0
 
 
 def _pair(x: np.ndarray) -> list[float]:
@@ -38,7 +34,9 @@ def episode_metrics(traj: Trajectory, b: int) -> dict[str, Any]:
     ``reference_rms`` is the RMS of the leader's reference wheel speeds over the episode [rad/s] (the
     scale of the success rule, :mod:`evaluation.success`); ``collisions`` the entries into contact of
     the whole chain (formation task; 0 otherwise); ``agents`` maps each robot to its metrics and
-    ``events`` lists each event's windowed metrics.
+    ``events`` lists each event's windowed metrics.  The scenario's task may replace the score and the
+    string stability and add its metrics (:meth:`evaluation.tasks.TaskScoring.episode_score`: the formation
+    task's slot errors, :mod:`evaluation.tasks.formation`).
     """
     scenario = traj.scenarios[b]
     dt = scenario.control_dt
@@ -91,10 +89,12 @@ def episode_metrics(traj: Trajectory, b: int) -> dict[str, Any]:
     score = float("nan") if failed else float(np.mean(rmse_all))
     stability = _pair(m.string_stability(norms))
     collisions = 0
-    if traj.formation is not None:
-        score, stability = _formation(traj, b, agents, events)
+    task_log = None if traj.task_log is None else traj.task_log[:, b]
+    own = get_scoring(scenario.task).episode_score(scenario, time, task_log, traj.pose[:, b], traj.agents, agents,
+                                                   events)
+    if own is not None:
+        score, stability, collisions = own
         score = float("nan") if failed else score
-        collisions = sum(a["collisions"] for a in agents.values()) // 2  # each pair's entries, counted once
     return {
         "failed": failed,
         "reason": traj.reason[b],
@@ -106,45 +106,3 @@ def episode_metrics(traj: Trajectory, b: int) -> dict[str, Any]:
         "events": events,
     }
 
-
-def _formation(traj: Trajectory, b: int, agents: dict[str, Any],
-               events: list[dict[str, Any]]) -> tuple[float, list[float]]:
-    """Add the formation metrics (:mod:`evaluation.formation_metrics`) to ``agents`` and ``events``.
-
-    Returns the episode's score (mean ``formation_rmse`` over the followers [m]) and the
-    string-stability ratios of the followers' slot-error norms along the chain.
-    """
-    assert traj.formation is not None
-    scenario = traj.scenarios[b]
-    time, end = traj.time, scenario.duration + 0.5 * scenario.control_dt
-    err = traj.formation[:, b].astype(float)
-    changes = [t for e in scenario.events if e.formation is not None for t in (e.start, e.end)]
-    scored = fm.scored_mask(time, end, changes)
-    slot = fm.slot_distance(err)
-    pairs = fm.pair_distances(traj.pose[:, b])
-    n = len(traj.agents)
-    first, second = np.triu_indices(n, k=1)
-    radius = float(scenario.params.L)
-    for i, name in enumerate(traj.agents):
-        mine = (first == i) | (second == i)
-        rec = agents[name]
-        rec["min_distance"] = float(np.nanmin(pairs[:, mine])) if np.isfinite(pairs[:, mine]).any() else float("nan")
-        rec["collisions"] = fm.collisions(pairs[:, mine], radius)
-        if i == 0:
-            continue
-        rec["formation_rmse"] = float(m.rmse(slot[:, i], scored))
-        rec["separation_rmse"] = float(m.rmse(err[:, i, 0], scored))
-        rec["bearing_rmse"] = float(m.rmse(err[:, i, 1], scored))
-        rec["peak_slot_error"] = float(m.peak_error(slot[:, i], scored))
-        rec["peak_separation_error"] = float(m.peak_error(err[:, i, 0], scored))
-        rec["peak_bearing_error"] = float(m.peak_error(err[:, i, 1], scored))
-    for ev, event in zip(events, scenario.events, strict=True):
-        nxt = min([e.start for e in scenario.events if e.start >= event.end] + [event.end + RELEASE_WINDOW, end])
-        start = fm.settling_time(err, time, event.start, min(event.end, end))
-        release = fm.settling_time(err, time, event.end, nxt) if event.end < end else np.full(n, np.nan)
-        for i, name in enumerate(traj.agents[1:], start=1):
-            ev["agents"][name]["formation_settling_time"] = float(start[i])
-            ev["agents"][name]["formation_release_settling_time"] = float(release[i])
-    per_follower = np.array([agents[a]["formation_rmse"] for a in traj.agents[1:]])
-    norms = np.sqrt(np.nansum(slot[scored, 1:] ** 2, axis=0))
-    return float(np.mean(per_follower)), _pair(m.string_stability(norms))

@@ -22,6 +22,10 @@ mean, CVaR, paired comparisons, profiles) counts it at the cap (:func:`capped_sc
 bound ω_max of its scenario (100 rad/s by default: worse than any episode that ran to its end tracks)
 for the wheel task, :data:`FORMATION_CAP` for the formation task.  So a policy's numbers describe all
 its episodes, not only those it survived.
+
+Each task's numbers (tolerance, scale, constraint, cap) are its :class:`evaluation.tasks.TaskScoring`'s
+(:mod:`evaluation.tasks.wheel_speed`, :mod:`evaluation.tasks.formation`); the functions here ask the
+record's task.
 """
 
 from __future__ import annotations
@@ -29,14 +33,12 @@ from __future__ import annotations
 import math
 from typing import Any
 
-#: Default success tolerance of the wheel-speed task: the fraction of the reference's RMS wheel speed.
-WHEEL_TOLERANCE = 0.02
+from evaluation.tasks import get_scoring
+from evaluation.tasks.formation import FORMATION_CAP, FORMATION_TOLERANCE
+from evaluation.tasks.wheel_speed import WHEEL_TOLERANCE
 
-#: Default success tolerance of the formation task: the fraction of the robot's width ℓ = 2L.
-FORMATION_TOLERANCE = 0.25
-
-#: The score a diverged formation episode counts as [m] (far beyond any formation's size).
-FORMATION_CAP = 10.0
+__all__ = ["CVAR_FRACTION", "FORMATION_CAP", "FORMATION_TOLERANCE", "WHEEL_TOLERANCE", "cap_text", "capped_score",
+           "default_tolerance", "succeeded", "threshold"]
 
 #: The worst fraction of episodes CVaR averages (safe-control-gym's worst-case RMSE).
 CVAR_FRACTION = 0.10
@@ -44,42 +46,35 @@ CVAR_FRACTION = 0.10
 
 def default_tolerance(task: str) -> float:
     """The default success tolerance of ``task`` (a fraction: module docstring)."""
-    return FORMATION_TOLERANCE if task == "formation" else WHEEL_TOLERANCE
+    return get_scoring(task).default_tolerance
 
 
 def threshold(record: dict[str, Any], tolerance: float | None = None) -> float:
     """The largest score of ``record``'s episode that counts as tracking (rad/s, or m for the formation task)."""
-    formation = record.get("task") == "formation"
-    tol = default_tolerance(record.get("task", "wheel_speed")) if tolerance is None else tolerance
-    if formation:
-        return tol * 2.0 * float(record["scenario_spec"]["params"]["L"])
-    return tol * float(record["reference_rms"])
+    return get_scoring(record.get("task", "wheel_speed")).threshold(record, tolerance)
 
 
 def succeeded(record: dict[str, Any], tolerance: float | None = None) -> bool:
     """Whether ``record``'s episode succeeded (module docstring); every record of an episode gives the same answer.
 
     For the formation task ``record["episode_collisions"]`` (collisions over the whole chain) decides the
-    collision part.
+    collision part (:meth:`evaluation.tasks.TaskScoring.violates`).
     """
     if record["failed"] or not math.isfinite(record["score"]):
         return False
-    if record.get("task") == "formation" and record.get("episode_collisions", 0) > 0:
+    scoring = get_scoring(record.get("task", "wheel_speed"))
+    if scoring.violates(record):
         return False
-    return bool(record["score"] <= threshold(record, tolerance))
+    return bool(record["score"] <= scoring.threshold(record, tolerance))
 
 
 def capped_score(record: dict[str, Any]) -> float:
     """The score the statistics use: the episode's own, or the cap for a diverged one (module docstring)."""
     if not record["failed"] and math.isfinite(record["score"]):
         return float(record["score"])
-    if record.get("task") == "formation":
-        return FORMATION_CAP
-    return float(record.get("scenario_spec", {}).get("omega_max", 100.0))
+    return get_scoring(record.get("task", "wheel_speed")).cap(record)
 
 
 def cap_text(task: str) -> str:
     """How a diverged episode is counted, for the tables' notes."""
-    if task == "formation":
-        return f"a diverged episode counts as {FORMATION_CAP:g} m"
-    return "a diverged episode counts as its scenario's divergence bound ω_max (100 rad/s)"
+    return get_scoring(task).cap_text()

@@ -21,6 +21,13 @@ from envs.scenarios import Scenario
 PRIMARY_SCORE_TEXT = ("mean tracking RMSE [rad/s] over all robots and both wheels, each robot against its target "
                       "(reference for the leader, robot ahead for followers); lower is better")
 
+#: The units note under the wheel-speed task's full leaderboard (:mod:`evaluation.leaderboard`).
+UNITS_TEXT = ("Scores and RMSE in rad/s, peak |e| in rad/s (after the first second), ∫τᵀτ dt in N²·m²·s, "
+              "TV(τ) (total variation of the torque, chattering) in N·m, b̂ RMSE (estimate of the lumped "
+              "uncertainty against the truth) in rad/s².  * the oracle reads ground truth: a bound, not a competitor.  "
+              "A learned policy trained with several seeds is scored over seeds × episodes; its CIs resample the "
+              "seeds, then the episodes (two-level bootstrap).")
+
 
 class TaskScoring:
     """The scoring side of one task (module docstring); subclass it and override what the task changes."""
@@ -35,6 +42,8 @@ class TaskScoring:
     """The default success tolerance, a fraction of :meth:`scale` (:mod:`evaluation.success`)."""
     log_fields: int = 0
     """float32 values the rollout logs per robot and control step of the task's truth (:meth:`log`)."""
+    units_text: str = UNITS_TEXT
+    """The units note under the task's full leaderboard."""
 
     def new_log(self, steps: int, num_envs: int, num_robots: int) -> np.ndarray | None:
         """The task's log ``(steps + 1, B, N, log_fields)`` float32 of NaN, or None when it logs nothing."""
@@ -67,6 +76,21 @@ class TaskScoring:
     def violates(self, record: dict[str, Any]) -> bool:
         """Whether ``record``'s episode broke a constraint of the task (a collision), whatever its score."""
         return False
+
+    def rule_text(self, tolerance: float) -> str:
+        """The success rule in words, for the note under every table (``tolerance`` a fraction)."""
+        return f"a score of at most {100 * tolerance:g} % of the RMS of the leader's reference wheel speeds"
+
+    def peak_error(self, metrics: dict[str, Any]) -> float | None:
+        """A robot's ``peak |e|`` of the leaderboard from its record's metrics (None: none to count)."""
+        return float(max(metrics["peak_error"]))
+
+    def table_columns(self, acc: dict[str, list[float]], members: int) -> dict[str, Any]:
+        """Columns of a leaderboard row the task fills (or blanks) from ``acc``, its robots' metrics by key.
+
+        ``members`` is the number of models of the policy (per training seed).  The default fills none.
+        """
+        return {}
 
     def cap(self, record: dict[str, Any]) -> float:
         """The score a diverged episode counts as: its scenario's divergence bound ω_max [rad/s]."""

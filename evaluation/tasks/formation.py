@@ -34,6 +34,15 @@ FORMATION_CAP = 10.0
 #: float32 values logged per robot and step (separation, bearing and the slot error's x, y).
 FORMATION_FLOATS_PER_ROBOT = 4
 
+#: The units note under the formation task's full leaderboard.
+FORMATION_UNITS = ("Scores, l RMSE (separation error) and min distance (closest two robots' axle centres) in m, "
+                   "ψ RMSE (bearing error) in rad, over the followers and the scored samples of formation_rmse; "
+                   "collisions: entries into contact (centres closer than ℓ = 2L) summed over the pairs of robots "
+                   "and the episodes (per training seed for a learned policy); peak |e|: the followers' peak slot "
+                   "error [m] over the scored samples; leader RMSE in rad/s; the other columns as in the wheel-speed "
+                   "tables.  * the oracle reads ground truth.  A learned policy trained with several seeds is scored "
+                   "over seeds × episodes (its IQM trims the pooled values).")
+
 #: Bytes of the formation metrics' scratch per pair of robots and logged entry (the float64 pair
 #: differences, their squares and the distances; measured about 54).
 SCORING_BYTES_PER_PAIR = 56
@@ -41,6 +50,12 @@ SCORING_BYTES_PER_PAIR = 56
 
 def _pair(x: np.ndarray) -> list[float]:
     return [float(v) for v in np.asarray(x).ravel()]
+
+
+def _nanmean(values: list[float]) -> float:
+    arr = np.asarray(values, dtype=float)
+    arr = arr[np.isfinite(arr)]
+    return float(arr.mean()) if arr.size else float("nan")
 
 
 class FormationScoring(TaskScoring):
@@ -51,6 +66,7 @@ class FormationScoring(TaskScoring):
     score_text = FORMATION_SCORE_TEXT
     default_tolerance = FORMATION_TOLERANCE
     log_fields = FORMATION_FLOATS_PER_ROBOT
+    units_text = FORMATION_UNITS
 
     def log(self, log: np.ndarray, k: int, live: np.ndarray, task_truth: np.ndarray | None) -> None:
         """Separation error, wrapped bearing error and slot error of entry k (module docstring)."""
@@ -111,6 +127,21 @@ class FormationScoring(TaskScoring):
     def violates(self, record: dict[str, Any]) -> bool:
         """A collision anywhere in the chain (``record["episode_collisions"]``)."""
         return bool(record.get("episode_collisions", 0) > 0)
+
+    def rule_text(self, tolerance: float) -> str:
+        """No collision, and the slot error within a fraction of the robot's width."""
+        return f"no collision and a score of at most {100 * tolerance:g} % of the robot's width ℓ = 2L"
+
+    def peak_error(self, metrics: dict[str, Any]) -> float | None:
+        """A follower's peak slot error [m] (None for the leader, which has no slot)."""
+        return metrics["peak_slot_error"] if "peak_slot_error" in metrics else None
+
+    def table_columns(self, acc: dict[str, list[float]], members: int) -> dict[str, Any]:
+        """Separation and bearing RMSE, the least distance, collisions per model; the follower wheel RMSE blanked."""
+        distances = [d for d in acc["min_distance"] if np.isfinite(d)]
+        return {"follower_rmse": "", "separation_rmse": _nanmean(acc["separation_rmse"]),
+                "bearing_rmse": _nanmean(acc["bearing_rmse"]), "min_distance": min(distances, default=float("nan")),
+                "collisions": sum(acc["collisions"]) / 2 / max(1, members)}
 
     def cap(self, record: dict[str, Any]) -> float:
         """:data:`FORMATION_CAP`."""
