@@ -1,8 +1,8 @@
-"""Evaluate policies: ``python evaluate.py --help`` (the same CLI as ``lf-evaluate``; see evaluation/cli.py)."""
+"""Evaluate policies: ``python evaluate.py --help`` (the same CLI as ``lf-evaluate``; see harness/cli.py)."""
 
 import sys
 
-from evaluation.cli import main
+from harness.cli import main
 
 if __name__ == "__main__":
     sys.exit(main())

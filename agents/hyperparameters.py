@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.algorithms import algo_class
-from envs.safe_yaml import load_yaml
+from common.safe_yaml import load_yaml
 
 FOLDER = Path(__file__).with_name("hyperparams")
 ENV_ID = "LeaderFollower-v0"

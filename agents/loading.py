@@ -24,17 +24,18 @@ import io
 import pickle
 import re
 from collections import OrderedDict
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from agents.catalog import PRETRAINED, budget, shipped
 from agents.inference import torch_threads
 from agents.policy import SB3Policy
 from agents.runs import META, read_meta, read_verified, sha256, sha256_bytes
-from controllers.base import ControlContext
+from controllers import classical
+from controllers.base import ControlContext, Controller
 from envs.interface import Interface
 
-__all__ = ["PRETRAINED", "budget", "load_policy", "resolve_model", "sha256", "shipped"]
+__all__ = ["load_policy", "resolve_model", "sha256"]
 
 _COMPANIONS = {"model.zip": "vecnormalize.pkl", "best_model.zip": "best_vecnormalize.pkl"}
 
@@ -103,11 +104,14 @@ def _loaded(algo: str, model_bytes: bytes, norm_bytes: bytes, load: Any) -> tupl
 
 
 def load_policy(name: str, path: Path, algo: str | None = None, context: ControlContext | None = None,
-                allow_unverified: bool = False) -> SB3Policy:
+                allow_unverified: bool = False,
+                make: Callable[[str, ControlContext], Controller] = classical.make) -> SB3Policy:
     """An :class:`SB3Policy` from a run folder, a shipped folder or a model zip.
 
     ``algo`` (the ``ALGO:`` of ``--policy ALGO:PATH``) must agree with the algorithm meta.json
-    records; it is required when there is no meta.json.
+    records; it is required when there is no meta.json.  ``make(name, context)`` builds the controllers
+    meta.json names (a residual's base, the other robots' driver): the classical ones by default,
+    any policy when :mod:`policies.registry` passes its own ``make``.
     """
     folder, model_rel, meta = resolve_model(path)
     recorded = meta.get("algo")
@@ -130,8 +134,10 @@ def load_policy(name: str, path: Path, algo: str | None = None, context: Control
         model, normalizer = _loaded(algo, model_bytes, norm_bytes, lambda: (
             load_model(algo, model_bytes, folder / model_rel),
             pickle.loads(norm_bytes) if normalized else None))  # noqa: S301 - the verified bytes
-    policy = SB3Policy(name, model, normalizer, meta.get("agent", "shared"), meta.get("driver"),
-                       meta.get("residual"), float(meta.get("residual_scale", 0.0)), context,
+    context = context if context is not None else ControlContext()
+    driver, residual = meta.get("driver"), meta.get("residual")
+    policy = SB3Policy(name, model, normalizer, meta.get("agent", "shared"), make(driver, context) if driver else None,
+                       make(residual, context) if residual else None, float(meta.get("residual_scale", 0.0)), context,
                        Interface.from_mapping(meta.get("interface")), meta.get("task", "wheel_speed"),
                        meta.get("residual_level", "torque"))
     # The model's bytes, and the controllers it acts with (a residual's base, the other robots' driver): a

@@ -3,7 +3,8 @@
 One ``predict`` call serves every learning robot of every episode.  Observation normalization
 (SB3 ``VecNormalize`` statistics saved with the model) is applied exactly as in training, with
 frozen statistics.  Robots the model does not drive are driven by the controller named in its
-metadata; a residual model adds its correction to its base controller's action.  The model's
+metadata; a residual model adds its correction to its base controller's action (both are built by the
+caller, :func:`agents.loading.load_policy`, and handed in as objects).  The model's
 observation and action mapping are its run's :class:`~envs.interface.Interface` (recorded in
 meta.json), applied by the same :class:`~envs.interface.AgentInterface` as in training.  A recurrent
 model (RecurrentPPO) keeps its LSTM state per episode, restarted by :meth:`SB3Policy.reset`.
@@ -20,7 +21,6 @@ from typing import Any
 
 import numpy as np
 
-import controllers
 from agents.inference import NumpyActor, numpy_actor, threads_for, torch_threads
 from agents.residual import residual_action, set_command
 from agents.vec_env import check_residual_level, controlled_robots
@@ -37,7 +37,8 @@ class SB3Policy:
         normalizer: the SB3 ``VecNormalize`` the model was trained with (its ``normalize_obs``
             applies the statistics without updating them), or None.
         agent: ``leader``, ``follower`` or ``shared`` (which robots the model drives).
-        driver: controller of the other robots; residual: base controller (or None);
+        driver: the controller of the other robots (or None); base: a residual's base controller (or None),
+            both built for ``context``;
         residual_scale: β of the residual; context: control period and torque limit.
         interface: the observation and action options the model was trained with.
         task: ``wheel_speed`` or ``formation``, the task it was trained for (a formation model is given
@@ -49,8 +50,8 @@ class SB3Policy:
     fingerprint = ""
     """sha256 prefix of the model's and normalizer's bytes (set by :func:`agents.loading.load_policy`)."""
 
-    def __init__(self, name: str, model: Any, normalizer: Any, agent: str, driver: str | None, residual: str | None,
-                 residual_scale: float,
+    def __init__(self, name: str, model: Any, normalizer: Any, agent: str, driver: Controller | None,
+                 base: Controller | None, residual_scale: float,
                  context: ControlContext | None = None, interface: Interface | None = None,
                  task: str = "wheel_speed", residual_level: str = "torque") -> None:
         self.name = name
@@ -60,8 +61,8 @@ class SB3Policy:
         self.normalizer = normalizer
         self.agent = agent
         context = context if context is not None else ControlContext()
-        self.driver: Controller | None = controllers.make(driver, context) if driver else None
-        self.base: Controller | None = controllers.make(residual, context) if residual else None
+        self.driver = driver
+        self.base = base
         self.residual_scale = residual_scale
         self.residual_level = residual_level
         self.context = context

@@ -35,8 +35,8 @@ import zipfile
 from pathlib import Path, PurePosixPath
 from typing import Any
 
-from envs.safe_yaml import unique_keys
-from evaluation.io import atomic_write_text
+from common.io import atomic_write_text
+from common.safe_yaml import unique_keys
 
 META = "meta.json"
 CHECKPOINTS = "checkpoints"

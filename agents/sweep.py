@@ -40,8 +40,8 @@ from typing import Any
 
 from agents.algorithms import ALGORITHMS
 from agents.runs import CHECKPOINTS
-from envs.safe_yaml import load_yaml
-from evaluation.io import path_component
+from common.io import path_component
+from common.safe_yaml import load_yaml
 
 SWEEP_KEYS = ("name", "algorithms", "seeds", "samples", "timesteps", "chunk", "grid", "config")
 #: TrainConfig fields a sweep sets itself (not in its ``config`` block).
@@ -256,7 +256,7 @@ def run_sweep(file: Path, out: Path = Path("runs"), address: str | None = None, 
 
 def _run(sweep: Sweep, file: Path, root: Path, address: str | None, resume: bool) -> None:
     from agents import tune_state
-    from evaluation.distributed import ray_session
+    from common.ray_session import ray_session
 
     with ray_session(address or "local", "--sweep"):
         from ray import tune

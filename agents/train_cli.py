@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.algorithms import ALGORITHMS
-from evaluation.cli_args import OneLineParser, nonnegative_int, positive_float, positive_int
+from common.cli_args import OneLineParser, nonnegative_int, positive_float, positive_int
 
 #: Flags whose value, when given, becomes a TrainConfig field of the same name.
 _FIELDS = ("algo", "agent", "residual", "residual_scale", "driver", "scenario", "suite", "timesteps", "seed",

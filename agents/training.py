@@ -53,6 +53,7 @@ from agents.runs import (
     write_meta,
 )
 from agents.vec_env import AGENT_MODES, AgentVecEnv
+from common.io import path_component, provenance
 from envs.interface import Interface
 from envs.randomize import (
     FORMATION_FAMILY,
@@ -63,7 +64,6 @@ from envs.randomize import (
     sample_scenario,
 )
 from envs.scenarios import TASKS, Scenario, load_scenario, paper_scenario
-from evaluation.io import path_component, provenance
 
 FORMATION_TRAIN_DURATION = 30.0  # s: formation-task training episodes (25 s scored after the 5 s start)
 TRAIN_DURATION = 20.0  # s: randomized training episodes (events inside), shorter than the paper's 60 s, so

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.runs import sha256
-from evaluation.io import atomic_write_text
+from common.io import atomic_write_text
 
 MANIFEST = "tune_sha256.json"
 TUNE = "tune"

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.training import TrainConfig, policy_kind, train
-from evaluation.io import atomic_write_text, path_component
+from common.io import atomic_write_text, path_component
 
 #: The objective's price of validation failures [rad/s per unit failure rate].
 FAILURE_PENALTY = 10.0

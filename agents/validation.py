@@ -17,10 +17,11 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from agents.runs import record_hashes
+from common.io import atomic_write_text
 from controllers.base import ControlContext
+from controllers.classical import make as make_controller
 from envs.interface import Interface
 from envs.scenarios import Scenario
-from evaluation.io import atomic_write_text
 
 
 def validation_score(policy: Any, scenarios: list[Scenario]) -> tuple[float, float]:
@@ -83,10 +84,12 @@ class ValidationCallback(BaseCallback):
 
         vn = self.model.get_vec_normalize_env()
         interface = Interface.from_mapping(self.meta.get("interface"))
-        policy = SB3Policy("validation", self.model, vn,
-                           self.config.agent, self.config.driver if self.config.agent != "shared" else None,
-                           self.config.residual, self.config.residual_scale,
-                           ControlContext.from_scenario(self.scenarios[0]), interface,
+        context = ControlContext.from_scenario(self.scenarios[0])
+        driver = self.config.driver if self.config.agent != "shared" else None
+        policy = SB3Policy("validation", self.model, vn, self.config.agent,
+                           make_controller(driver, context) if driver else None,
+                           make_controller(self.config.residual, context) if self.config.residual else None,
+                           self.config.residual_scale, context, interface,
                            self.meta.get("task", "wheel_speed"), self.meta.get("residual_level", "torque"))
         score, failed = validation_score(policy, self.scenarios)
         self.logger.record("validation/score", score)

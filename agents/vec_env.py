@@ -36,6 +36,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 
 from agents.residual import RESIDUAL_LEVELS, residual_action, set_command
 from controllers.base import ControlContext, Controller, observation_for
+from controllers.classical import make as make_controller
 from envs.core import LeaderFollowerCore, ScenarioSampler
 from envs.interface import AgentInterface, Interface, core_reward
 from envs.kernel import OBS_BOUND
@@ -100,8 +101,6 @@ class AgentVecEnv(VecEnv):
                  residual_scale: float = 0.05, seed: int = 0, effort_weight: float = 1e-3,
                  divergence_penalty: float = 100.0,
                  interface: Interface | dict[str, Any] | None = None, residual_level: str = "torque") -> None:
-        import controllers
-
         self.core = LeaderFollowerCore(scenario, num_episodes, effort_weight=effort_weight)
         self.robots = controlled_robots(agent, self.core.num_robots)
         self.agent = agent
@@ -112,8 +111,8 @@ class AgentVecEnv(VecEnv):
         context = ControlContext.from_scenario(first)
         if any(s.torque_limit != first.torque_limit for s in self.core.scenarios):
             raise ValueError("training scenarios must share one torque limit (controllers are built for one)")
-        self.driver: Controller | None = controllers.make(driver, context) if needs_driver and driver else None
-        self.base: Controller | None = controllers.make(residual, context) if residual else None
+        self.driver: Controller | None = make_controller(driver, context) if needs_driver and driver else None
+        self.base: Controller | None = make_controller(residual, context) if residual else None
         self.residual = residual
         self.command_level = check_residual_level(residual_level, self.base, self.robots)
         self.residual_scale = float(residual_scale)

@@ -25,8 +25,8 @@ from typing import Any
 import ray
 from machine import write_results
 
-from evaluation.runner import RunConfig, Runner
 from evaluation.suites import load_suite
+from harness.runner import RunConfig, Runner
 
 
 def _timed(config: RunConfig) -> float:

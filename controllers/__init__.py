@@ -1,6 +1,10 @@
-"""Controllers behind one Protocol (:class:`controllers.base.Controller`) and one registry."""
+"""Controllers behind one Protocol (:class:`controllers.base.Controller`) and their name table.
+
+``controllers.make`` builds the classical controllers (:mod:`controllers.classical`); every policy name,
+learned ones and plug-ins included, is built by :func:`policies.make`.
+"""
 
 from controllers.base import ControlContext, Controller
-from controllers.registry import available, make
+from controllers.classical import available, make
 
 __all__ = ["ControlContext", "Controller", "available", "make"]

@@ -1,7 +1,7 @@
 """Plug-ins under guard: the user's code is timed, kept out of the standard library, and never exits the run.
 
 A *plug-in* is a controller this project did not write: a ``package.module:Name`` spec or an entry
-point of the group ``leader_follower.controllers`` (:mod:`controllers.registry`).  The registry
+point of the group ``leader_follower.controllers`` (:mod:`policies.registry`).  The registry
 builds it through :func:`build` and hands out a :class:`Guarded` view of it, so that
 
 * every call into its code (importing it, building it, ``reset``, ``act``) returns within

@@ -38,7 +38,7 @@ angular_rate, phase, center), ``line`` (speed, heading, start) and ``constant`` 
 [ωR, ωL] rad/s, an arc or a line), one dataclass each in :mod:`envs.reference_kinds`.  Unknown keys
 anywhere are refused by name, and every value is checked where it is built (a :class:`Scenario`
 or :class:`Event` made in code is validated as one read from a file).  YAML aliases, repeated keys,
-nesting deeper than 64 levels and files over 16 MiB are refused (:mod:`envs.safe_yaml`).
+nesting deeper than 64 levels and files over 16 MiB are refused (:mod:`common.safe_yaml`).
 
 Limits (each refused with one line naming the scenario): at most :data:`MAX_STEPS` control steps and
 :data:`MAX_PHYSICS_STEPS` RK4 steps (``duration / physics_dt``) per episode, at most
@@ -55,11 +55,11 @@ from typing import Any
 
 import numpy as np
 
+from common.safe_yaml import load_file
 from envs.formation import Formation, FormationTask, formation_from_mapping, task_from_mapping
 from envs.params import PARAM_NAMES, PlantParams
 from envs.reference import min_speed
 from envs.reference_kinds import Lissajous, Reference, as_number, as_pair, reference_from_mapping, short_repr
-from envs.safe_yaml import load_file
 
 DATA_DIR = Path(__file__).with_name("data")
 
@@ -416,9 +416,9 @@ class Scenario:
 def read_data_file(path: Path) -> Any:
     """The document in a ``.json``, ``.yaml`` or ``.yml`` file; ``ValueError`` naming the file if it is not valid.
 
-    Files larger than :data:`~envs.safe_yaml.MAX_FILE_BYTES` (16 MiB), nested deeper than
-    :data:`~envs.safe_yaml.MAX_DEPTH` or repeating a key are refused before a scenario is built
-    (:mod:`envs.safe_yaml`).
+    Files larger than :data:`~common.safe_yaml.MAX_FILE_BYTES` (16 MiB), nested deeper than
+    :data:`~common.safe_yaml.MAX_DEPTH` or repeating a key are refused before a scenario is built
+    (:mod:`common.safe_yaml`).
     """
     return load_file(path)
 

@@ -1,1 +1,1 @@
-"""Running policies on scenarios and scoring them: rollouts, metrics, suites, leaderboards."""
+"""Running policies on scenarios and scoring them: rollouts, metrics, suites, leaderboards, figures."""

@@ -16,8 +16,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from common.io import atomic_write_text
 from evaluation import figures, paired, robustness_scores
-from evaluation.io import atomic_write_text
 from evaluation.suites import ROBUSTNESS_GRID
 
 

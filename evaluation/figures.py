@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from evaluation.io import atomic_write_bytes
+from common.io import atomic_write_bytes
 from evaluation.leaderboard import reads_truth
 from evaluation.rollout import Trajectory
 

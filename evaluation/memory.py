@@ -15,7 +15,7 @@ is scored:
   ``(T + 1, P, 2)`` differences with P = R (R − 1) / 2 pairs: the one term quadratic in the chain.
 
 :func:`episode_bytes` adds the three (scoring's constants measured with ``tracemalloc``, rounded
-up); the evaluation's batch budget (:data:`evaluation.runner.MEMORY_BUDGET`) sums it over a batch,
+up); the evaluation's batch budget (:data:`MEMORY_BUDGET`) sums it over a batch,
 which overcounts the scratch (scored one episode at a time) and so stays on the safe side.  At the
 default 60 s and 100 Hz a wheel-speed chain of 1 000 followers takes 1.3 GiB an episode; the
 formation task reaches 2 GiB at about 107 followers (200 take 6.6 GiB, refused before simulating).
@@ -28,6 +28,10 @@ from typing import Any
 from envs import kernel
 from envs.formation_sensor import FORMATION_OBS_FIELDS, FORMATION_TRUTH_FIELDS, SCHEDULE_COLUMNS
 from evaluation.rollout import FORMATION_FLOATS_PER_ROBOT, LOGGED_FLOATS_PER_ROBOT
+
+#: Memory one evaluation batch may take [bytes] (the batch is split to fit; an episode that alone exceeds it
+#: is refused with its size).
+MEMORY_BUDGET = 2 * 1024**3
 
 #: Bytes of scoring's scratch per robot and logged entry (float64 copies of the log; measured about 150).
 SCORING_BYTES_PER_ROBOT = 160

@@ -95,9 +95,9 @@ def for_scale(config: Any) -> str | None:
     prints a score of 0.0050 with nothing beside it to say whether that is good.  The reference runs on
     the same episodes (scenarios and seeds; the paper's 60 s episode took 1.9 s on a shared 2-core
     machine) and is written nowhere: the line says it is for scale.  ``config`` is the run's
-    :class:`evaluation.runner.RunConfig`.
+    :class:`harness.runner.RunConfig`.
     """
-    from evaluation.runner import RunConfig, Runner
+    from harness.runner import RunConfig, Runner
 
     if REFERENCE in config.policies or len(config.suites) != 1:
         return None

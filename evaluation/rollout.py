@@ -228,13 +228,13 @@ def check_policies(names: Sequence[str], scenarios: Sequence[Scenario]) -> None:
     A policy made for the formation task (``formation:NAME``, a model trained for it) has no formation
     to keep in a wheel-speed scenario and would fail every episode: refused.  (A wheel controller on a
     formation scenario is the wheel-replay baseline of the README, and runs.)  Every plug-in
-    (:func:`controllers.registry.is_plugin`) is built for each distinct context of ``scenarios``
+    (:func:`policies.registry.is_plugin`) is built for each distinct context of ``scenarios``
     (control period, torque limit, chain length, task, formation offset), reset, and asked for one
     action on a real observation batch of two episodes: it must return finite actions ``(2, n, 2)``
     and an ``estimate`` of None or that shape, each call within ``--plugin-timeout``.
     """
-    from controllers import registry
     from controllers.base import ControlContext
+    from policies import registry
 
     wheel = next((s for s in scenarios if s.task == "wheel_speed"), None)
     contexts: dict[tuple[Any, ...], Scenario] = {}

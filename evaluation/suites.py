@@ -46,7 +46,7 @@ class Suite:
     """A named, versioned list of scenarios.
 
     Built, it has checked that every episode fits the evaluation's memory budget alone
-    (:data:`evaluation.runner.MEMORY_BUDGET`, sizes in :mod:`evaluation.memory`): a chain too long
+    (:data:`evaluation.memory.MEMORY_BUDGET`, sizes in :mod:`evaluation.memory`): a chain too long
     for its pair distances is refused here, naming the scenario and its size, before anything runs.
     """
 
@@ -58,11 +58,10 @@ class Suite:
     """The success rule's tolerance (a fraction: :mod:`evaluation.success`); None: the task's default."""
 
     def __post_init__(self) -> None:
-        from evaluation import runner
-        from evaluation.memory import check_episode
+        from evaluation.memory import MEMORY_BUDGET, check_episode
 
         for entry in self.entries:
-            check_episode(entry.scenario, runner.MEMORY_BUDGET)
+            check_episode(entry.scenario, MEMORY_BUDGET)
 
     @property
     def scenarios(self) -> list[Scenario]:

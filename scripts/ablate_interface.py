@@ -71,7 +71,7 @@ def _rows(table: str, timesteps: int) -> list[tuple[str, dict[str, Any]]]:
 def main() -> None:
     """Train and score every row not yet recorded (module docstring)."""
     from agents.training import TrainConfig, train
-    from evaluation.io import atomic_write_text
+    from common.io import atomic_write_text
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--table", choices=["interface", "learners"], default="interface")

@@ -38,13 +38,13 @@ ROWS: list[tuple[str, str, dict[str, float] | None]] = [
 
 def _policy(wheel: str, options: dict[str, float] | None, scenario: Any) -> Any:
     """The wheel controller alone (``options`` None) or ``formation:WHEEL`` with the law's ``options``."""
-    import controllers
+    import policies
     from controllers.base import ControlContext
 
     context = ControlContext.from_scenario(scenario)
     if options is None:
-        return controllers.make(wheel, context)
-    return controllers.make(f"formation:{wheel}", context, **options)
+        return policies.make(wheel, context)
+    return policies.make(f"formation:{wheel}", context, **options)
 
 
 def scores(wheel: str, options: dict[str, float] | None, scenarios: list[Any]) -> dict[str, Any]:
@@ -69,8 +69,8 @@ def scores(wheel: str, options: dict[str, float] | None, scenarios: list[Any]) -
 
 def main() -> None:
     """Run every row on every set and write the JSON and the Markdown table."""
+    from common.io import atomic_write_text
     from envs.scenarios import load_scenario
-    from evaluation.io import atomic_write_text
     from evaluation.suites import load_suite
 
     sets = {"paper wedge": [load_scenario("formation")], "formation": load_suite("formation").scenarios,

@@ -22,15 +22,15 @@ from pathlib import Path
 
 import numpy as np
 
-import controllers
+import policies
+from common.io import atomic_write_text
 from controllers.base import ControlContext
-from controllers.registry import option_defaults
+from controllers.classical import option_defaults
 from controllers.stability import gain_ratio_bound
 from envs.dynamics import input_matrix
 from envs.params import PlantParams
 from envs.reference_kinds import ConstantWheels
 from envs.scenarios import Scenario
-from evaluation.io import atomic_write_text
 from evaluation.rollout import rollout
 from evaluation.suites import load_suite
 
@@ -49,7 +49,7 @@ def tracks(name: str, r: float, delay: int) -> bool:
     context = ControlContext.from_scenario(scenario)
     context = dataclasses.replace(context, torque_limit=context.torque_limit / r)
     with np.errstate(all="ignore"):
-        traj = rollout(controllers.make(name, context), [scenario])
+        traj = rollout(policies.make(name, context), [scenario])
     e = (traj.omega - traj.target)[:, 0, 0].astype(float)
     return not traj.failed[0] and float(np.sqrt(np.mean(e[-200:] ** 2))) < TRACKS
 

@@ -19,20 +19,20 @@ RESULTS = Path("docs/results")
 
 def controller_scores(names: list[str], episodes: int) -> dict[str, float]:
     """Validation score of model-based controllers on the first ``episodes`` validation scenarios."""
-    import controllers
+    import policies
     from agents.training import validation_scenarios
     from agents.validation import validation_score
     from controllers.base import ControlContext
 
     scenarios = validation_scenarios(episodes)
     context = ControlContext.from_scenario(scenarios[0])
-    return {name: validation_score(controllers.make(name, context), scenarios)[0] for name in names}
+    return {name: validation_score(policies.make(name, context), scenarios)[0] for name in names}
 
 
 def main() -> None:
     """Write the three figures (module docstring)."""
-    from agents.catalog import groups, shipped
     from evaluation.figures import learning_curves
+    from policies.catalog import groups, shipped
 
     metas = shipped()
     plain: dict[str, list[list[dict]]] = {}

@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-import controllers
+import policies
+from common.io import atomic_write_bytes
 from controllers.base import ControlContext
 from envs.core import LeaderFollowerCore
 from envs.scenarios import Event, Scenario, paper_scenario
-from evaluation.io import atomic_write_bytes
 
 POLICIES = ("neurorobust", "neurorobust-lp")
 
@@ -33,7 +33,7 @@ def weight_history(name: str, scenario: Scenario, every: int = 10) -> tuple[np.n
     """(time [s], ‖W − W₀‖ of the leader, its constant-term weights (R, L)) every ``every`` control steps."""
     core = LeaderFollowerCore(scenario, 1)
     core.reset(seeds=[0])
-    policy = controllers.make(name, ControlContext.from_scenario(scenario))
+    policy = policies.make(name, ControlContext.from_scenario(scenario))
     times, norms, const = [], [], []
     for k in range(scenario.num_steps):
         core.step(policy.act(core.obs))

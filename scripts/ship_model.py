@@ -15,10 +15,10 @@ import argparse
 import json
 from pathlib import Path
 
-from agents.catalog import PRETRAINED
 from agents.loading import normalizer_file
 from agents.runs import read_meta, read_verified, sha256_bytes, write_meta
-from evaluation.io import atomic_write_bytes
+from common.io import atomic_write_bytes
+from policies.catalog import PRETRAINED
 
 
 def ship(run: Path, name: str, dest: Path = PRETRAINED) -> Path:

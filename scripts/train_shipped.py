@@ -28,7 +28,7 @@ _KEYS = {"algo", "residual", "residual_scale", "timesteps", "n_envs", "hyperpara
 
 def load_configs() -> dict[str, dict[str, Any]]:
     """The shipped configurations by policy name (unknown keys refused by name)."""
-    from envs.safe_yaml import load_yaml
+    from common.safe_yaml import load_yaml
 
     data = load_yaml(CONFIGS.read_text(), str(CONFIGS))
     for name, cfg in data.items():

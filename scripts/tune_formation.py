@@ -28,8 +28,8 @@ def main() -> None:
     from formation_ablation import scores
 
     from agents.training import validation_scenarios
+    from common.io import atomic_write_text
     from envs.scenarios import load_scenario
-    from evaluation.io import atomic_write_text
 
     paper = [load_scenario("formation")]
     validation = validation_scenarios(N_VALIDATION, "formation")

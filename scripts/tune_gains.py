@@ -56,11 +56,12 @@ import numpy as np
 import yaml
 from scipy.stats import trim_mean
 
+from common.io import atomic_write_text
+from common.safe_yaml import load_yaml
 from controllers.base import ControlContext
-from controllers.registry import _CLASSES, GAINS_FILE, option_defaults
-from envs.safe_yaml import load_yaml
+from controllers.classical import CLASSES as _CLASSES
+from controllers.classical import GAINS_FILE, option_defaults
 from envs.scenarios import paper_scenario
-from evaluation.io import atomic_write_text
 from evaluation.rollout import rollout
 from evaluation.scoring import episode_metrics
 

@@ -33,7 +33,7 @@ FILES = {**{s: f"docs/results/{s}/leaderboard.md" for s in SUITES},
 
 def shipped_table() -> str:
     """The shipped learned policies: configuration, seeds, budget and kept checkpoints, from their meta.json."""
-    from agents.catalog import group_budget, groups, shipped
+    from policies.catalog import group_budget, groups, shipped
 
     metas = shipped()
     lines = ["| policy | algorithm | task | interface | residual base, β | seeds | training budget | checkpoint kept "

@@ -4,7 +4,7 @@
 process as ``__main__`` after wrapping the function ``MODULE.ATTRIBUTE`` (``Class.method`` allowed): when
 its ``N``-th call returns, the process ends at once with ``os._exit`` (status :data:`KILLED`), as a
 SIGKILL would end it: no ``finally``, no ``atexit``, no flush.  This is the serial counterpart of the
-Ray tests' hooks (``evaluation.distributed.KILL_ONCE_ENV``, ``agents.sweep.KILL_ONCE_ENV``), which kill a
+Ray tests' hooks (``harness.distributed.KILL_ONCE_ENV``, ``agents.sweep.KILL_ONCE_ENV``), which kill a
 worker at a known point instead of after a sleep that a faster or slower machine reads differently.
 """
 

@@ -12,11 +12,12 @@ import torch
 
 import evaluate
 from agents import settings, train_cli
-from agents.loading import load_policy, sha256, shipped
+from agents.loading import load_policy, sha256
 from agents.training import TrainConfig, resume_config, train
 from agents.vec_env import AgentVecEnv
 from envs.scenarios import load_scenario, paper_scenario
 from evaluation.rollout import rollout
+from policies.catalog import shipped
 
 ROOT = Path(__file__).resolve().parents[1]
 FAST = {"ppo": {"n_steps": 64, "batch_size": 64, "n_epochs": 2},
@@ -166,10 +167,10 @@ def test_shipped_models_load_verified_and_run(name):
     meta = shipped()[name]
     assert set(meta["sha256"]) >= {"model.zip"} and meta["command"].startswith(("python train.py",
                                                                                 "python scripts/train_shipped.py"))
-    import controllers
+    import policies
 
-    assert name in controllers.available()
-    policy = controllers.make(name)
+    assert name in policies.available()
+    policy = policies.make(name)
     # a model runs on the task it was trained for (a formation model observes the formation fields)
     scenario = load_scenario("formation") if meta.get("task") == "formation" else paper_scenario()
     traj = rollout(policy, [scenario.truncate(2.0)])
@@ -231,8 +232,8 @@ def test_a_new_residual_model_scores_exactly_as_its_base(tmp_path, algo, base):
     plan = _plan(config)
     model, env = _new_model(plan, tmp_path / "zero")  # a residual run zeroes its output layer
     scenario = paper_scenario().truncate(0.5)
-    policy = SB3Policy("r", model, env, "shared", None, base, 0.05, ControlContext.from_scenario(scenario),
-                       plan.interface)
+    context = ControlContext.from_scenario(scenario)
+    policy = SB3Policy("r", model, env, "shared", None, controllers.make(base, context), 0.05, context, plan.interface)
     ours = rollout(policy, [scenario])
     theirs = rollout(controllers.make(base, ControlContext.from_scenario(scenario)), [scenario])
     np.testing.assert_array_equal(ours.tau, theirs.tau)
@@ -240,13 +241,12 @@ def test_a_new_residual_model_scores_exactly_as_its_base(tmp_path, algo, base):
 
 
 def test_a_shipped_seed_group_is_one_policy_of_several_models():
-    import controllers
-    from agents.catalog import groups
-    from controllers import registry
+    from policies import registry
+    from policies.catalog import groups
 
     several = {name: members for name, members in groups().items() if len(members) > 1}
     assert several  # the shipped learned policies are trained with several seeds
-    rows = controllers.available(aliases=False)  # what `--policy all` runs: one row per policy
+    rows = registry.available(aliases=False)  # what `--policy all` runs: one row per policy
     for name, members in several.items():
         assert registry.members(name) == members and name in rows and not set(members) & set(rows)
         assert "seeds ×" in registry.training_budget(name)
@@ -272,12 +272,12 @@ def test_a_residual_that_does_not_beat_its_base_on_validation_ships_its_base(tmp
 
 def test_a_residual_policy_fingerprint_names_its_base(monkeypatch):
     """A result cell made over another version of the base controller is not this policy's (cache key)."""
-    from controllers import registry
+    from controllers import classical
 
     folder = Path(__file__).resolve().parents[1] / "agents" / "pretrained" / "pid+ppo" / "seed0"
     before = load_policy("pid+ppo", folder).fingerprint
-    gains = {**registry.tuned_gains(), "pid": {**registry.tuned_gains()["pid"], "kp": 1.0}}
-    monkeypatch.setattr(registry, "tuned_gains", lambda: gains)
+    gains = {**classical.tuned_gains(), "pid": {**classical.tuned_gains()["pid"], "kp": 1.0}}
+    monkeypatch.setattr(classical, "tuned_gains", lambda: gains)
     after = load_policy("pid+ppo", folder)
     assert after.base.options["kp"] == 1.0 and after.fingerprint != before
 
@@ -285,11 +285,12 @@ def test_a_residual_policy_fingerprint_names_its_base(monkeypatch):
 def test_a_zero_residual_under_the_formation_law_is_its_base_bit_for_bit():
     """The law hands its wheel controller float64 references; the residual's base must see them unrounded."""
     import controllers
+    import policies
     from controllers.base import ControlContext
-    from controllers.registry import members
+    from policies.registry import members
 
     scenario = load_scenario("formation").truncate(3.0)
     context = ControlContext.from_scenario(scenario)
     base = rollout(controllers.make("formation:neurorobust-lp", context), [scenario])
-    ours = rollout(controllers.make(members("formation:neurorobust-lp+ppo")[0], context), [scenario])
+    ours = rollout(policies.make(members("formation:neurorobust-lp+ppo")[0], context), [scenario])
     np.testing.assert_array_equal(ours.tau, base.tau)

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 
 from envs.scenarios import load_scenario
-from evaluation import cells
-from evaluation.cli import main
+from harness import cells
+from harness.cli import main
 
 
 def _scenarios(tmp: Path, n: int = 4) -> list[str]:

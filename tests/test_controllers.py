@@ -4,14 +4,14 @@ import numpy as np
 import pytest
 
 import controllers
-from controllers import registry
 from controllers.base import ControlContext, Controller
-from controllers.registry import option_defaults
+from controllers.classical import option_defaults
 from envs.core import PARALLEL_THRESHOLD, LeaderFollowerCore
 from envs.randomize import RandomScenarioSpec, sample_scenario
 from envs.scenarios import paper_scenario
 from evaluation.rollout import rollout
 from evaluation.scoring import episode_metrics
+from policies import registry
 
 PAPER = paper_scenario()
 SPEC = RandomScenarioSpec()  # the default ranges, built once (each build parses paper.yaml)

@@ -15,9 +15,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from agents.catalog import PRETRAINED
 from envs.scenarios import paper_scenario
-from evaluation import cli
+from harness import cli
+from policies.catalog import PRETRAINED
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -14,13 +14,14 @@ from kill_hook import KILLED
 
 import controllers
 import evaluate
-from controllers import registry
+import policies
+from common.io import atomic_write_text
 from envs.scenarios import paper_scenario
 from evaluation import metrics as m
 from evaluation.aggregate import bootstrap_ci, iqm, rank, summarize
-from evaluation.io import atomic_write_text
-from evaluation.runner import RunConfig, Runner
 from evaluation.suites import ROBUSTNESS_GRID, Suite, SuiteEntry, load_suite
+from harness.runner import RunConfig, Runner
+from policies import registry
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -73,7 +74,7 @@ def test_atomic_write_keeps_the_old_file_when_writing_fails(tmp_path, monkeypatc
     def broken_fsync(fd):
         raise OSError("disk full")  # the write dies after the temp file holds half the data
 
-    monkeypatch.setattr("evaluation.io.os.fsync", broken_fsync)
+    monkeypatch.setattr("common.io.os.fsync", broken_fsync)
     with pytest.raises(OSError, match="disk full"):
         atomic_write_text(path, "new" * 1000)
     assert path.read_text() == "old"
@@ -99,7 +100,7 @@ def test_kill_halfway_leaves_valid_files_and_resume_completes(tmp_path):
         cmd += ["--scenario", str(f)]
     # killed when its 3rd episode's cell file is written, before results.json is rewritten (batches of 1
     # episode): at that point on any machine
-    proc = subprocess.run([sys.executable, str(ROOT / "tests" / "kill_hook.py"), "evaluation.runner:Runner.store",
+    proc = subprocess.run([sys.executable, str(ROOT / "tests" / "kill_hook.py"), "harness.runner:Runner.store",
                            "3", *cmd[1:]], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                           timeout=300)
     assert proc.returncode == KILLED, proc.stderr
@@ -247,8 +248,8 @@ def test_big_suites_end_to_end(tmp_path, suite):
 
 
 def test_batches_fit_the_memory_budget_and_an_episode_that_cannot_is_refused(monkeypatch):
-    from evaluation import runner
     from evaluation.suites import Suite, SuiteEntry
+    from harness import runner
 
     short = paper_scenario().truncate(1.0)
     suite = Suite("t", 0, "test", tuple(SuiteEntry(short.replace(name=f"s{i}")) for i in range(10)))
@@ -293,7 +294,7 @@ def test_a_policy_trained_with_several_seeds_runs_every_seed_on_every_episode(tm
     registry.register("test-group", lambda c, **o: controllers.make("nominal-fl", c),
                       members=["test-seed0", "test-seed1"])
     try:
-        assert "test-seed0" not in controllers.available(aliases=False)  # `--policy all` lists the group only
+        assert "test-seed0" not in policies.available(aliases=False)  # `--policy all` lists the group only
         suite = Suite("t", 0, "test", (SuiteEntry(paper_scenario().truncate(2.0)),
                                        SuiteEntry(paper_scenario().truncate(3.0))))
         runner = Runner(RunConfig(["test-group", "nominal-fl", "pid"], [suite], out=tmp_path))

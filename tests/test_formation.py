@@ -299,7 +299,7 @@ def test_views_observe_the_formation_fields_and_reward_formation() -> None:
 
 
 def test_registry_composes_the_law_by_name() -> None:
-    from controllers import registry
+    from policies import registry
 
     name = registry.resolve("formation:pid")
     assert registry.kind(name) == "classical under the l–ψ law"
@@ -317,7 +317,7 @@ def test_evaluate_writes_formation_records_and_leaderboard(tmp_path: object,
                                                         capsys: pytest.CaptureFixture[str]) -> None:
     from pathlib import Path
 
-    from evaluation.cli import main
+    from harness.cli import main
 
     out = Path(str(tmp_path)) / "out"
     spec = load_scenario("formation").truncate(12.0).as_dict()  # the mass event starts at 10 s
@@ -366,8 +366,8 @@ def _formation_figures_are_written(tmp_path: object) -> None:
 
 
 def test_formation_all_is_the_law_over_every_wheel_controller() -> None:
-    from controllers import registry
-    from evaluation.cli import resolve_policies
+    from harness.cli import resolve_policies
+    from policies import registry
 
     names = resolve_policies("formation:all,neurorobust")
     assert "formation:neurorobust" in names and "formation:oracle" in names and names[-1] == "neurorobust"

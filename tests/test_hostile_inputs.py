@@ -13,13 +13,14 @@ import tracemalloc
 import numpy as np
 import pytest
 
+from common.cli_args import MAX_SEEDS
+from common.safe_yaml import MAX_DEPTH, MAX_FILE_BYTES, load_json, load_yaml
 from envs import leader_follower
 from envs.gym_env import LeaderFollowerEnv
-from envs.safe_yaml import MAX_DEPTH, MAX_FILE_BYTES, load_json, load_yaml
 from envs.scenarios import MAX_FOLLOWERS, MAX_PHYSICS_STEPS, Scenario, load_scenario, paper_scenario
 from envs.vector_env import LeaderFollowerVectorEnv
-from evaluation import cli, memory
-from evaluation.cli_args import MAX_SEEDS
+from evaluation import memory
+from harness import cli
 
 DEEP = 100_000
 
@@ -131,7 +132,7 @@ def test_count_flags_are_bounded(capsys, flags, pattern):
 
 def test_a_formation_chain_too_long_for_memory_is_refused_before_anything_is_built(capsys, monkeypatch):
     import evaluation.suites
-    from evaluation import runner
+    from harness import runner
 
     monkeypatch.setattr(runner.Runner, "__init__", lambda *a, **k: pytest.fail("the run started"))
     evaluation.suites.load_suite("formation")  # imports done before measuring

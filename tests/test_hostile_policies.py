@@ -17,14 +17,16 @@ import numpy as np
 import pytest
 
 import controllers
-from agents.catalog import PRETRAINED
-from controllers import plugins, registry
+import policies
+from common.io import path_component
+from controllers import plugins
 from envs.scenarios import load_scenario, paper_scenario
-from evaluation import cli
-from evaluation.io import path_component
 from evaluation.rollout import check_policies, rollout
-from evaluation.runner import RunConfig, Runner
 from evaluation.suites import Suite, SuiteEntry
+from harness import cli
+from harness.runner import RunConfig, Runner
+from policies import registry
+from policies.catalog import PRETRAINED
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = paper_scenario().truncate(0.5, name="short")
@@ -173,7 +175,7 @@ HOSTILE_NAMES = ["ppo:../../../../elsewhere/run", "../../../escape", "..", ".", 
 
 
 def test_every_policy_name_gets_its_own_safe_folder():
-    folders = [registry.folder_name(n) for n in HOSTILE_NAMES + controllers.available()]
+    folders = [registry.folder_name(n) for n in HOSTILE_NAMES + policies.available()]
     for folder in folders:
         assert path_component(folder, "figure folder") == folder and folder not in (".", "..")
     assert len({f.lower() for f in folders}) == len(folders)  # distinct, also on a case-blind disk
@@ -182,7 +184,7 @@ def test_every_policy_name_gets_its_own_safe_folder():
 
 
 def test_figures_of_a_policy_named_like_a_path_stay_inside_out(tmp_path, monkeypatch):
-    from evaluation import runner
+    from harness import runner
 
     drawn = []
     monkeypatch.setattr(runner.figures, "paper_figures", lambda traj, b, folder, title: drawn.append(folder) or [])
@@ -308,20 +310,20 @@ def test_a_plugin_that_hangs_is_stopped_by_the_time_limit(plugin, timeout):
     timeout(0.2)
     before = signal.getsignal(signal.SIGALRM)
     t0 = time.perf_counter()
-    traj = rollout(controllers.make(plugin(Sleeper)), [SHORT])
+    traj = rollout(policies.make(plugin(Sleeper)), [SHORT])
     assert time.perf_counter() - t0 < 5
     assert traj.failed[0] and "act() did not return within 0.2 s (--plugin-timeout)" in traj.reason[0]
     assert traj.valid_steps[0] == 3  # the three steps before it hung are kept
-    traj = rollout(controllers.make(plugin(Stubborn)), [SHORT])
+    traj = rollout(policies.make(plugin(Stubborn)), [SHORT])
     assert traj.failed[0] and "act() did not return within 0.2 s" in traj.reason[0]
     with pytest.raises(ValueError, match=r"building it raised PluginTimeout: .* within 0.2 s"):
-        controllers.make(plugin(SlowInit))
+        policies.make(plugin(SlowInit))
     assert signal.getsignal(signal.SIGALRM) is before and signal.getitimer(signal.ITIMER_REAL)[0] == 0
 
 
 def test_only_plugins_are_timed_and_the_limit_is_checked(plugin, timeout):
-    assert not isinstance(controllers.make("pid"), plugins.Guarded)
-    assert isinstance(controllers.make(plugin(Plain)), plugins.Guarded)
+    assert not isinstance(policies.make("pid"), plugins.Guarded)
+    assert isinstance(policies.make(plugin(Plain)), plugins.Guarded)
     assert cli.parse_args(["--policy", "pid", "--plugin-timeout", "0"]).plugin_timeout == 0
     timeout(0)
     with plugins.deadline("x"):
@@ -407,12 +409,12 @@ def test_a_residual_plugin_that_raises_is_one_line(plugin):
 
     name = plugin(InitRaises)
     with pytest.raises(ValueError, match=f"policy '{name}': building it raised RuntimeError: boom in __init__"):
-        SB3Policy("test-residual", None, None, "shared", None, name, 0.05)
+        SB3Policy("test-residual", None, None, "shared", None, policies.make(name), 0.05)
 
 
 def test_the_shipped_meta_files_still_form_one_configuration_per_policy():
     for name in ("ppo", "pid+ppo"):
         metas = [json.loads((PRETRAINED / name / f"seed{k}" / "meta.json").read_text()) for k in range(3)]
-        from agents.catalog import _same_configuration
+        from policies.catalog import _same_configuration
 
         _same_configuration(name, [PRETRAINED / name / f"seed{k}" for k in range(3)], metas)

@@ -24,8 +24,8 @@ import pytest
 import yaml
 
 from agents import settings
-from agents.catalog import PRETRAINED
-from evaluation.io import PATH_COMPONENT_MAX, path_component
+from common.io import PATH_COMPONENT_MAX, path_component
+from policies.catalog import PRETRAINED
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -73,7 +73,7 @@ def _assert_one_line(code: int, err: str, pattern: str) -> None:
     assert len(lines) == 1 and re.search(pattern, lines[0]), err
 
 
-# -- evaluation.io.path_component (item 7's one helper) -----------------------------------------------------------
+# -- common.io.path_component (item 7's one helper) -----------------------------------------------------------
 
 @pytest.mark.parametrize("bad", ["", ".", "..", "a/b", "../../escaped", "a\\b", "a\x00b",
                                  "x" * (PATH_COMPONENT_MAX + 1)])
@@ -184,7 +184,7 @@ _EVAL_CASES: dict[str, tuple[Callable[[Path], str], str]] = {
 @pytest.mark.parametrize("case", list(_EVAL_CASES))
 def test_edited_run_folders_are_one_line(case: str, tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                          monkeypatch: pytest.MonkeyPatch) -> None:
-    from evaluation.cli import main
+    from harness.cli import main
 
     monkeypatch.setattr(settings, "ALLOW_UNVERIFIED", False)  # the CLI sets it for the process
     build, pattern = _EVAL_CASES[case]
@@ -199,9 +199,9 @@ def test_edited_run_folders_are_one_line(case: str, tmp_path: Path, capsys: pyte
 _SHIPPED = """
 import json, sys
 from pathlib import Path
-import agents.catalog as catalog
+import policies.catalog as catalog
 catalog.PRETRAINED = Path(sys.argv[1])
-from evaluation.cli import main
+from harness.cli import main
 out = {}
 for policy in ("pid", "ppo", "pid+ppo"):
     try:
@@ -335,7 +335,7 @@ def test_hashes_are_streamed_and_meta_json_is_capped(tmp_path: Path, monkeypatch
 def test_an_unreachable_ray_address_fails_fast(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     pytest.importorskip("ray")
     from agents.train_cli import main
-    from evaluation.distributed import ray_session
+    from common.ray_session import ray_session
 
     start = time.perf_counter()
     with pytest.raises(ValueError, match=r"--ray 127\.0\.0\.1:1: no Ray cluster answers there within 5 s"):

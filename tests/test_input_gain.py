@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 import controllers
+import policies.registry
 from controllers.base import ControlContext
+from controllers.classical import option_defaults
 from controllers.input_gain import scale_modes, to_modes, to_wheels
-from controllers.registry import option_defaults
 from controllers.stability import gain_ratio_bound
 from envs.core import LeaderFollowerCore
 from envs.dynamics import input_matrix
@@ -120,4 +121,4 @@ def test_the_fixed_gain_ablation_is_neurorobust_lp_without_the_identifier():
         {k: v for k, v in option_defaults("neurorobust-lp").items() if k != "gain_rate"}
     with pytest.raises(ValueError, match="gain_rate is fixed"):
         controllers.make("neurorobust-lp-fixedgain", gain_rate=0.1)
-    assert controllers.registry.kind("neurorobust-lp-fixedgain") == "neuro-robust (ablation: input gain fixed at An)"
+    assert policies.registry.kind("neurorobust-lp-fixedgain") == "neuro-robust (ablation: input gain fixed at An)"

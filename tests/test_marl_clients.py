@@ -336,12 +336,12 @@ def test_torchrl_example_trains_and_writes_a_policy_per_group(tmp_path):
 
 
 def test_a_missing_or_foreign_policy_file_is_one_value_error(tmp_path, monkeypatch):
-    import controllers
+    import policies
 
     marl = example("marl_policy")
     monkeypatch.setattr(marl.RLlibPPO, "path", tmp_path / "nothing.pt")
     with pytest.raises(ValueError, match="nothing.pt: no such policy file"):
-        controllers.make("marl_policy:RLlibPPO")
+        policies.make("marl_policy:RLlibPPO")
     (tmp_path / "foreign.pt").write_bytes(b"not a torch file")
     with pytest.raises(ValueError, match="foreign.pt: not a policy file"):
         marl.MarlPolicy(None, tmp_path / "foreign.pt")

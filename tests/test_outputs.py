@@ -14,10 +14,10 @@ import pytest
 from filelock import FileLock
 
 from envs.scenarios import load_scenario
-from evaluation import cells, outfolder
-from evaluation.cli import main
-from evaluation.runner import RunConfig, Runner
 from evaluation.suites import Suite, SuiteEntry
+from harness import cells, outfolder
+from harness.cli import main
+from harness.runner import RunConfig, Runner
 
 
 def _scenario(tmp: Path, name: str, duration: float = 1.0, noise: float | None = None) -> str:

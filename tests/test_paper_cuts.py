@@ -9,12 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controllers import registry
 from envs.scenarios import paper_scenario
-from evaluation import cli, report
+from evaluation import report
 from evaluation.leaderboard import rich_table
-from evaluation.runner import RunConfig, Runner
 from evaluation.suites import Suite, SuiteEntry
+from harness import cli
+from harness.runner import RunConfig, Runner
+from policies import registry
 
 ROOT = Path(__file__).resolve().parents[1]
 

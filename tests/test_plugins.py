@@ -47,7 +47,7 @@ def test_an_entry_point_registers_a_controller(tmp_path):
     info.mkdir()
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: myplug\nVersion: 0.1\n")
     (info / "entry_points.txt").write_text("[leader_follower.controllers]\nstiff = myplug:Stiff\n")
-    code = "import controllers; print('stiff' in controllers.available(), controllers.registry.kind('stiff'))"
+    code = "import policies; print('stiff' in policies.available(), policies.registry.kind('stiff'))"
     proc = _run([sys.executable, "-c", code], cwd=tmp_path, env_path=[tmp_path, ROOT / "examples"])
     assert proc.stdout.split() == ["True", "plugin", "(myplug)"], proc.stderr
     proc = _run([LF_EVALUATE, "--policy", "stiff", "--scenario", "paper", "--quiet"], cwd=tmp_path,
@@ -63,7 +63,7 @@ def test_a_class_that_is_not_a_controller_is_a_one_line_error(tmp_path):
 
 
 def test_the_shipped_models_are_registered_whatever_is_imported_first():
-    code = ("import sys, controllers; names = controllers.available(); "
+    code = ("import sys, policies; names = policies.available(); "
             "print('ppo' in names, 'ppo@seed1' in names, 'torch' in sys.modules)")
     proc = _run([sys.executable, "-c", code], cwd=ROOT)
     assert proc.stdout.split() == ["True", "True", "False"], proc.stderr  # listed without importing torch

@@ -12,8 +12,8 @@ ray = pytest.importorskip("ray")
 
 from test_cells import _records, _scenarios  # noqa: E402
 
-from evaluation.cli import main  # noqa: E402
-from evaluation.distributed import KILL_ONCE_ENV  # noqa: E402
+from harness.cli import main  # noqa: E402
+from harness.distributed import KILL_ONCE_ENV  # noqa: E402
 
 
 def _run(out: Path, files: list[str], *extra: str) -> None:

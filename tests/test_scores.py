@@ -13,10 +13,10 @@ from envs.dynamics import input_matrix, wheel_accel
 from envs.scenarios import load_scenario
 from evaluation import paired, robustness_scores
 from evaluation.aggregate import cvar, summarize
-from evaluation.cli import main
 from evaluation.leaderboard import MAIN_COLUMNS, markdown, table
 from evaluation.success import FORMATION_CAP, capped_score, succeeded, threshold
 from evaluation.suites import ROBUSTNESS_GRID, _perturb, load_suite
+from harness.cli import main
 
 SPEC = {"omega_max": 100.0, "params": {"L": 0.0975}}
 
@@ -215,8 +215,8 @@ def test_markdown_states_the_rule_and_how_to_read_ties() -> None:
 
 
 def test_dataclass_suite_tolerance_is_used(tmp_path: Path) -> None:
-    from evaluation.runner import RunConfig, Runner
     from evaluation.suites import Suite, SuiteEntry
+    from harness.runner import RunConfig, Runner
 
     scenario = load_scenario("paper").truncate(1.0, name="short")
     loose = Suite("t", 0, "a loose suite", (SuiteEntry(scenario),), success_tolerance=1e-6)

@@ -18,12 +18,13 @@ import numpy as np
 import pytest
 
 import controllers
+import policies
 from agents import inference, loading
-from agents.catalog import PRETRAINED
 from agents.loading import load_policy
 from controllers.base import ControlContext
 from envs.scenarios import paper_scenario
 from evaluation.rollout import rollout
+from policies.catalog import PRETRAINED
 
 #: How far the numpy actor may be from ``model.predict`` [normalized action units]: float32 round-off of three
 #: 64-wide products (ε₃₂ = 1.2e-7 a rounding, a few dozen roundings, |a| ≤ 1).
@@ -65,8 +66,8 @@ def test_shipped_models_act_as_predict_within_float32_roundoff(name):
 def test_a_shipped_model_scores_as_through_predict():
     """A whole (short) episode: the fast path's torques are predict's to round-off, closed loop."""
     scenario = paper_scenario().truncate(0.5)
-    fast = controllers.make("pid+ppo@seed0", ControlContext.from_scenario(scenario))
-    slow = controllers.make("pid+ppo@seed0", ControlContext.from_scenario(scenario))
+    fast = policies.make("pid+ppo@seed0", ControlContext.from_scenario(scenario))
+    slow = policies.make("pid+ppo@seed0", ControlContext.from_scenario(scenario))
     slow.actor = None
     a, b = rollout(fast, [scenario]), rollout(slow, [scenario])
     np.testing.assert_allclose(a.tau, b.tau, rtol=0, atol=1e-6 * scenario.torque_limit)
@@ -115,7 +116,7 @@ def test_unknown_actors_keep_predict(algo):
 
 
 def test_the_normalization_is_vecnormalize_bit_for_bit():
-    policy = controllers.make("ppo@seed2", ControlContext())
+    policy = policies.make("ppo@seed2", ControlContext())
     x = _observations(policy, rows=0)  # already normalized rows: undo nothing, just use them as raw inputs
     x = np.concatenate([x * 40.0, np.full((1, x.shape[1]), 1e6, np.float32)])  # the ±clip_obs edge too
     np.testing.assert_array_equal(policy.normalize(x), policy.normalizer.normalize_obs(x))
@@ -159,7 +160,7 @@ def _feed(progress, batches, T=1000):
 def test_progress_says_which_policy_how_far_how_fast_and_how_long():
     import io
 
-    from evaluation.progress import EvaluationProgress
+    from harness.progress import EvaluationProgress
 
     now = [0.0]
 
@@ -186,7 +187,7 @@ def test_progress_says_which_policy_how_far_how_fast_and_how_long():
 def test_progress_bar_on_a_terminal_runs_and_goes_away():
     import io
 
-    from evaluation.progress import EvaluationProgress
+    from harness.progress import EvaluationProgress
 
     out = io.StringIO()
     with EvaluationProgress(["pid"], out, interactive=True) as progress:
@@ -200,7 +201,7 @@ def test_lf_evaluate_reports_progress_on_stderr_unless_quiet(tmp_path):
 
     import yaml
 
-    from evaluation import cli
+    from harness import cli
 
     path = tmp_path / "short.yaml"
     path.write_text(yaml.safe_dump(paper_scenario().truncate(0.05, name="short").as_dict()))
@@ -301,7 +302,7 @@ def test_auto_threads_compile_only_once_one_thread_took_as_long(monkeypatch, no_
 
 def test_thread_settings_and_their_one_line_errors(monkeypatch, no_thread_setting, capsys):
     from envs import kernel
-    from evaluation import cli
+    from harness import cli
 
     core = no_thread_setting
     big = [paper_scenario().truncate(0.05)] * core.PARALLEL_THRESHOLD
@@ -367,9 +368,9 @@ def test_the_speed_benchmarks_parse_their_options(script, monkeypatch, capsys):
 def test_a_seed_group_in_one_rollout_records_what_its_members_alone_do(policy):
     """The stacked members' records equal one member at a time's, bit for bit (estimates, the formation task)."""
     from envs.scenarios import load_scenario
-    from evaluation.group import stack_jobs
-    from evaluation.runner import MEMORY_BUDGET, RunConfig, Runner, run_job
     from evaluation.suites import Suite, SuiteEntry
+    from harness.group import stack_jobs
+    from harness.runner import MEMORY_BUDGET, RunConfig, Runner, run_job
 
     base = load_scenario("formation" if policy.startswith("formation") else "paper").truncate(0.3)
     entries = (SuiteEntry(base.replace(name="a")), SuiteEntry(base.replace(name="b", sensor_noise=0.01)),
@@ -395,7 +396,7 @@ def test_a_seed_group_in_one_rollout_records_what_its_members_alone_do(policy):
 def test_stack_jobs_keeps_chunk_and_lone_jobs():
     from types import SimpleNamespace
 
-    from evaluation.group import stack_jobs
+    from harness.group import stack_jobs
 
     scenario = paper_scenario().truncate(0.1)
 

@@ -68,7 +68,7 @@ def _late_error(r, delay, gamma, gain_rate=0.0):
 def test_the_bound_holds_on_the_real_plant(delay):
     """Frozen weights (γ = 0), the loop the analysis models: just inside it tracks, just outside it oscillates
     until the actuator saturates."""
-    from controllers.registry import option_defaults
+    from controllers.classical import option_defaults
 
     g = option_defaults("neurorobust-lp")
     bound = gain_ratio_bound(1 - g["lam"] * DT, g["p"], g["k"], DT, delay)
@@ -78,7 +78,7 @@ def test_the_bound_holds_on_the_real_plant(delay):
 
 def test_the_tuned_design_keeps_its_margins_with_learning_on():
     """The learning law erodes the linear margins by at most 15 % (the fixed-gain loop, identifier off)."""
-    from controllers.registry import option_defaults
+    from controllers.classical import option_defaults
 
     g = option_defaults("neurorobust-lp")
     for delay in (1, 2):
@@ -88,7 +88,7 @@ def test_the_tuned_design_keeps_its_margins_with_learning_on():
 
 def test_the_gain_identifier_carries_the_loop_back_inside_the_region():
     """Two steps of delay at twice the fixed-gain bound: with the identifier on it tracks, frozen it oscillates."""
-    from controllers.registry import option_defaults
+    from controllers.classical import option_defaults
 
     g = option_defaults("neurorobust-lp")
     bound = gain_ratio_bound(1 - g["lam"] * DT, g["p"], g["k"], DT, 2)

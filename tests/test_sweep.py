@@ -28,7 +28,7 @@ def test_a_sweep_runs_a_killed_trial_resumes_and_its_models_score(tmp_path: Path
     import shutil
 
     from agents.train_cli import main as train_main
-    from evaluation.cli import main
+    from harness.cli import main
 
     file = tmp_path / "small.yml"
     file.write_text(SWEEP)

@@ -9,7 +9,7 @@ episode is the one it is alone (the kernel's episodes are independent, and each 
 block), so the records are those of one member at a time.
 
 What differs: a member that *raises* fails the live episodes of the whole group (a member's non-finite actions
-still fail only its own episodes).  Only seed groups (:func:`controllers.registry.members`) are stacked, and
+still fail only its own episodes).  Only seed groups (:func:`policies.registry.members`) are stacked, and
 only up to ``--chunk`` episodes and the batch memory budget together.
 """
 
@@ -80,12 +80,12 @@ def _stack(parts: list[Any], shape: tuple[int, ...]) -> np.ndarray | None:
 
 
 def stack_jobs(jobs: Sequence[Any], chunk: int, budget: int) -> list[list[Any]]:
-    """``jobs`` (:class:`evaluation.runner.Job`) in groups run as one rollout, in their order of first appearance.
+    """``jobs`` (:class:`harness.runner.Job`) in groups run as one rollout, in their order of first appearance.
 
     Jobs of different members of one policy over the same cells (scenario hashes and seeds, in order) are
     grouped, at most ``chunk`` episodes and ``budget`` bytes of logs a group; any other job runs alone.
     """
-    from evaluation.runner import trajectory_bytes
+    from harness.runner import trajectory_bytes
 
     same: dict[tuple[Any, ...], list[Any]] = {}
     for job in jobs:
@@ -102,16 +102,16 @@ def stack_jobs(jobs: Sequence[Any], chunk: int, budget: int) -> list[list[Any]]:
 
 def run_group(jobs: Sequence[Any], progress: Callable[[int, int], None] | None = None) -> list[tuple[dict, list]]:
     """Run jobs of the same cells as one rollout (:class:`Stacked`); their (key, records) as :func:`run_job` gives."""
-    import controllers
+    import policies
     from controllers.base import ControlContext
     from evaluation.rollout import rollout
-    from evaluation.runner import _records_for, run_job
+    from harness.runner import _records_for, run_job
 
     if len(jobs) == 1:
         return run_job(jobs[0], progress)
     cells = jobs[0].cells
     context = ControlContext.from_scenario(cells[0].entry.scenario)
-    group = Stacked([controllers.make(j.member, context) for j in jobs], len(cells))
+    group = Stacked([policies.make(j.member, context) for j in jobs], len(cells))
     traj = rollout(group, [c.entry.scenario for c in cells] * len(jobs), [c.seed for c in cells] * len(jobs),
                    progress)
     return [(key, _records_for(traj, m * len(cells) + b, job.policy, job.member, job.fingerprint, job.suite, c.entry,

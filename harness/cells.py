@@ -19,7 +19,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from evaluation.io import dump_json
+from common.io import dump_json
 
 CELLS_DIR = "cells"
 

@@ -1,6 +1,6 @@
 """An evaluation's progress on stderr: which policy on which suite, episodes done, the rate and the time left.
 
-:class:`EvaluationProgress` is the :class:`~evaluation.runner.Runner`'s ``progress`` callback (``lf-evaluate``
+:class:`EvaluationProgress` is the :class:`~harness.runner.Runner`'s ``progress`` callback (``lf-evaluate``
 without ``--quiet``).  The runner reports every control step of a batch as ``(label, k, T)``, the label
 ``"MEMBER on SUITE (N/TOTAL episodes)"`` with N the episodes of that policy done once this batch ends; the
 episodes of a batch count as done in proportion to its steps, so the figures move inside a long batch.
@@ -102,7 +102,7 @@ class EvaluationProgress:
 
     def __init__(self, policies: Sequence[str], stream: IO[str] | None = None, interactive: bool | None = None,
                  every_s: float = 15.0, clock: Callable[[], float] = time.monotonic) -> None:
-        from controllers import registry
+        from policies import registry
 
         self.policy_of = {m: p for p in policies for m in registry.members(p)}
         self.policy_of.update({p: p for p in policies})

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from typing import NoReturn
 
 #: Most noise seeds per scenario an evaluation runs (``--seeds``): every seed is an episode and a cell file.
@@ -24,11 +25,12 @@ def seed_count(text: str) -> int:
     return _int_at_least(text, 1, MAX_SEEDS)
 
 
-def follower_count(text: str) -> int:
-    """``--followers``: an integer in [0, :data:`envs.scenarios.MAX_FOLLOWERS`]."""
-    from envs.scenarios import MAX_FOLLOWERS
+def int_between(lo: int, hi: int) -> Callable[[str], int]:
+    """An argparse type: an integer in [``lo``, ``hi``] (``--followers``: ``int_between(0, MAX_FOLLOWERS)``)."""
+    def parse(text: str) -> int:
+        return _int_at_least(text, lo, hi)
 
-    return _int_at_least(text, 0, MAX_FOLLOWERS)
+    return parse
 
 
 def _int_at_least(text: str, lo: int, hi: int | None = None) -> int:

@@ -30,7 +30,7 @@ from pathlib import Path
 
 from filelock import FileLock, Timeout
 
-from evaluation.io import atomic_write_text
+from common.io import atomic_write_text
 
 #: The manifest of what evaluations wrote into the folder (relative POSIX paths), hidden beside the results.
 MANIFEST = ".lf-evaluate-manifest.json"

@@ -5,7 +5,7 @@ Where names come from (all of them present whatever was imported first):
 * the classical and neuro-robust controllers of this package (:data:`_CLASSES`), with default
   gains from ``controllers/gains.yaml`` (written by ``scripts/tune_gains.py``);
 * aliases (:data:`ALIASES`): another name for the same policy, never a second leaderboard row;
-* providers loaded on first use: this project's shipped RL models (:mod:`agents.catalog`) and
+* providers loaded on first use: this project's shipped RL models (:mod:`policies.catalog`) and
   every entry point of the group :data:`ENTRY_POINT_GROUP` that an installed package declares
   (``name = "pkg.module:ClassOrFactory"``, imported only when that policy is built);
 * specs resolved on demand (:func:`resolve`): ``ALGO:PATH`` (a trained model),
@@ -31,37 +31,18 @@ import re
 import sys
 from collections.abc import Callable, Sequence
 from importlib import metadata
-from pathlib import Path
 from typing import Any
 
 from controllers import plugins
-from controllers.adrc import ADRC
-from controllers.base import ControlContext, Controller, ControllerBase
-from controllers.dob import DOB
-from controllers.feedback_linearization import NominalFL, Oracle
-from controllers.neurorobust import (
-    NeuroRobust,
-    NeuroRobustLP,
-    NeuroRobustLPFixedGain,
-    NeuroRobustNoLearn,
-    NeuroRobustSP,
-)
-from controllers.pid import PID
-from controllers.sliding_mode import SMC, SuperTwisting
-from envs.safe_yaml import load_yaml
+from controllers.base import ControlContext, Controller
+from controllers.classical import ALIASES, FORMATION_PREFIX, VELOCITY_PREFIX, canonical, formation_of
+from controllers.classical import CLASSES as _CLASSES
+from controllers.classical import make as make_classical
 
-GAINS_FILE = Path(__file__).with_name("gains.yaml")
 ENTRY_POINT_GROUP = "leader_follower.controllers"
 
-_CLASSES: dict[str, type[ControllerBase]] = {c.name: c for c in (
-    NeuroRobust, NeuroRobustLP, NeuroRobustLPFixedGain, NeuroRobustNoLearn, NeuroRobustSP, NominalFL, Oracle, PID,
-    ADRC, DOB, SMC, SuperTwisting)}
-
-#: Other names of the same policy: ``neurorobust`` *is* the paper's form (see controllers/neurorobust.py).
-ALIASES: dict[str, str] = {"neurorobust-paper": "neurorobust"}
-
 #: Modules of this project that register more policies when the registry is first used.
-_PROVIDERS = ("agents.catalog",)
+_PROVIDERS = ("policies.catalog",)
 
 _FACTORIES: dict[str, Callable[..., Controller]] = {}
 _INFO: dict[str, dict[str, Any]] = {}
@@ -76,19 +57,6 @@ _MODULE_SPEC = re.compile(r"[A-Za-z_][\w]*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za
 
 #: A plug-in with options: ``SPEC(key=value, ...)``, SPEC a ``module:Name`` or an entry point's name.
 _WITH_OPTIONS = re.compile(r"(?P<base>[^()\s]+)\((?P<options>.*)\)", re.DOTALL)
-
-
-@functools.cache
-def tuned_gains() -> dict[str, dict[str, Any]]:
-    """Gains from ``gains.yaml`` (empty if the file is absent)."""
-    if not GAINS_FILE.is_file():
-        return {}
-    data = load_yaml(GAINS_FILE.read_text(), str(GAINS_FILE)) or {}
-    gains = data.get("gains", {})
-    unknown = sorted(set(gains) - set(_CLASSES))
-    if unknown:
-        raise ValueError(f"{GAINS_FILE}: gains for unknown controller(s) {unknown}")
-    return {k: dict(v) for k, v in gains.items()}
 
 
 def _load_providers() -> None:
@@ -193,14 +161,6 @@ def unregister(name: str) -> None:
     _INFO.pop(name, None)
 
 
-def canonical(name: str) -> str:
-    """The registered name behind an alias (the name itself otherwise), also inside ``formation:ALIAS``."""
-    prefix, sep, rest = name.partition(":")
-    if sep and prefix in (FORMATION_PREFIX, VELOCITY_PREFIX) and rest in ALIASES:
-        return f"{prefix}:{ALIASES[rest]}"
-    return ALIASES.get(name, name)
-
-
 #: A policy name that is its own folder (``:`` written ``_``): lower case, so no two share one on a case-blind disk.
 _PLAIN_FOLDER = re.compile(r"[a-z0-9][a-z0-9.+@:-]{0,99}")
 
@@ -264,7 +224,7 @@ def resolve(spec: str) -> str:
             _register_formation(spec, spec.partition(":")[2], law=prefix == FORMATION_PREFIX)
         return spec
     if sep and prefix in ALGORITHMS:
-        from agents.catalog import register_path
+        from policies.catalog import register_path
 
         return register_path(spec)
     with_options = parse_options(spec) if "(" in spec or ")" in spec else None
@@ -279,15 +239,7 @@ def resolve(spec: str) -> str:
     raise ValueError(f"unknown policy {spec!r}; available: {', '.join(available())}")
 
 
-#: ``formation:NAME`` composes the l–ψ formation law with wheel controller NAME; ``velocity:NAME`` is NAME
-#: tracking a commanded follower velocity alone (the law off: what a learned formation layer drives).
-FORMATION_PREFIX = "formation"
-VELOCITY_PREFIX = "velocity"
-
-
 def _register_formation(spec: str, wheel: str, law: bool = True) -> None:
-    from controllers.formation import FormationController
-
     if wheel.startswith((FORMATION_PREFIX + ":", VELOCITY_PREFIX + ":")):
         raise ValueError(f"policy {spec!r}: the formation law goes over a wheel controller, not another formation law")
     wheel = canonical(resolve(wheel))
@@ -296,11 +248,7 @@ def _register_formation(spec: str, wheel: str, law: bool = True) -> None:
 
     def factory(name: str, inner: str) -> Callable[..., Controller]:
         def build(context: ControlContext | None = None, **options: Any) -> Controller:
-            # The oracle's followers otherwise track the robot ahead's true speeds, not the law's command.
-            inner_options = {"chain": 0.0} if inner == "oracle" else {}
-            law_options = {} if law else {"law": 0.0}
-            return FormationController(name, make(inner, context, **inner_options), context,
-                                       **{**law_options, **options})
+            return formation_of(name, inner, make, context, law=law, **options)
         return build
 
     label = f"{kind(wheel)} under the l–ψ law" if law else f"{kind(wheel)} tracking a commanded velocity"
@@ -395,23 +343,7 @@ def make(name: str, context: ControlContext | None = None, **options: Any) -> Co
     if name not in _CLASSES and name not in _FACTORIES and (":" in name or "(" in name):
         name = resolve(name)
     if name in _CLASSES:
-        cls = _CLASSES[name]
-        tuned = {k: v for k, v in tuned_gains().get(_gains_of(name), {}).items() if k not in cls.fixed}
-        return cls(context, **{**tuned, **options})
+        return make_classical(name, context, **options)
     if name in _FACTORIES:
         return _FACTORIES[name](context, **options)
     raise ValueError(f"unknown policy {name!r}; available: {', '.join(available())}")
-
-
-def option_defaults(name: str) -> dict[str, Any]:
-    """The options of a classical controller with their effective defaults."""
-    name = canonical(name)
-    if name not in _CLASSES:
-        raise ValueError(f"unknown controller {name!r}")
-    cls = _CLASSES[name]
-    return {**cls.defaults, **tuned_gains().get(_gains_of(name), {}), **cls.fixed}
-
-
-def _gains_of(name: str) -> str:
-    """Whose tuned gains a controller runs with: its own, or (an ablation) those of ``gains_from``."""
-    return _CLASSES[name].gains_from or name

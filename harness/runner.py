@@ -4,14 +4,14 @@
 suite's episodes (scenarios × seeds) as batches through the batched core (one batch per
 control period, torque limit and chain length, since a controller is built for one of each;
 at most ``chunk`` episodes at a time), scores every episode, writes each episode's records as
-its own *cell file* (:mod:`evaluation.cells`), and after every batch rewrites ``results.json``,
+its own *cell file* (:mod:`harness.cells`), and after every batch rewrites ``results.json``,
 ``leaderboard.md`` and ``leaderboard.csv`` atomically from the cell files, so a run killed at any
 moment leaves complete files and ``resume`` skips the cells already written.  ``shard = (i, N)``
 runs only the cells whose digest is i modulo N (batch schedulers); the serial, sharded and Ray
-(:mod:`evaluation.distributed`) paths write the same cell files, and a run with every cell present
+(:mod:`harness.distributed`) paths write the same cell files, and a run with every cell present
 only merges.
 
-An output folder is never silently mixed (:mod:`evaluation.outfolder`): a non-empty folder is refused
+An output folder is never silently mixed (:mod:`harness.outfolder`): a non-empty folder is refused
 unless the run resumes it (``resume``) or replaces what evaluations wrote there (``overwrite``, by the
 folder's manifest: a user's files stay).  A cell is keyed by (policy, member, the policy's fingerprint
 (its gains, or its model's sha256), suite and its version, scenario hash, seed, code version).  On
@@ -34,18 +34,19 @@ from typing import Any
 
 import numpy as np
 
-import controllers
-from controllers import registry
+import policies
+from common.io import atomic_write_text, dump_json, provenance, scenario_hash
 from controllers.base import ControlContext, Controller
-from controllers.registry import kind, training_budget
 from envs.scenarios import Scenario
-from evaluation import analysis, figures, outfolder
-from evaluation import cells as cellfiles
-from evaluation.io import atomic_write_text, dump_json, provenance, scenario_hash
+from evaluation import analysis, figures, memory
 from evaluation.leaderboard import csv_text, episode_sets, markdown, table
 from evaluation.rollout import rollout
 from evaluation.scoring import PRIMARY_SCORE_TEXT, episode_metrics
 from evaluation.suites import ROBUSTNESS_GRID, Suite, SuiteEntry
+from harness import cells as cellfiles
+from harness import outfolder
+from policies import registry
+from policies.registry import kind, training_budget
 
 RESULTS_VERSION = 2
 
@@ -53,9 +54,8 @@ RESULTS_VERSION = 2
 #: another code version is re-run on resume.  Bump it with any change that alters a number in results.json.
 CODE_VERSION = "4"
 
-#: Memory one batch's logged trajectories may take [bytes] (the batch is split to fit; an episode that
-#: alone exceeds it is refused with its size).
-MEMORY_BUDGET = 2 * 1024**3
+#: Memory one batch's logged trajectories may take [bytes] (:data:`evaluation.memory.MEMORY_BUDGET`).
+MEMORY_BUDGET = memory.MEMORY_BUDGET
 
 
 @dataclasses.dataclass
@@ -77,7 +77,7 @@ class RunConfig:
     figures_for: list[str] = dataclasses.field(default_factory=list)
     """Policies whose Figures 3–7 are drawn on each suite's first scenario."""
     overwrite: bool = False
-    """Replace what earlier evaluations wrote into a non-empty ``out`` (its manifest: :mod:`evaluation.outfolder`)."""
+    """Replace what earlier evaluations wrote into a non-empty ``out`` (its manifest: :mod:`harness.outfolder`)."""
     shard: tuple[int, int] | None = None
     """(i, N): run only the cells of shard i of N (their digest modulo N); None: every cell."""
     ray: str | None = None
@@ -89,7 +89,7 @@ class RunConfig:
 
 
 def prepare_out(out: Path, resume: bool, overwrite: bool) -> list[str]:
-    """Check ``out`` before anything is simulated (see :mod:`evaluation.outfolder`); returns notices.
+    """Check ``out`` before anything is simulated (see :mod:`harness.outfolder`); returns notices.
 
     A non-empty folder is refused unless resuming or overwriting; overwriting removes the files that
     evaluations wrote there (its manifest) and nothing else; the folder is proved writable.
@@ -220,7 +220,7 @@ class Job:
 
 def run_job(job: Job, progress: Callable[[int, int], None] | None = None) -> list[tuple[dict[str, Any], list[Any]]]:
     """Run one job: a fresh controller, one batched rollout, the records of every cell; a pure function of ``job``."""
-    controller = controllers.make(job.member, ControlContext.from_scenario(job.cells[0].entry.scenario))
+    controller = policies.make(job.member, ControlContext.from_scenario(job.cells[0].entry.scenario))
     traj = rollout(controller, [c.entry.scenario for c in job.cells], [c.seed for c in job.cells], progress)
     return [(key, _records_for(traj, b, job.policy, job.member, job.fingerprint, job.suite, c.entry, c.seed, c.spec,
                                c.digest)) for b, (key, c) in enumerate(zip(job.keys, job.cells, strict=True))]
@@ -230,9 +230,9 @@ class Runner:
     """Holds the records of one evaluation and writes them (see the module docstring)."""
 
     def __init__(self, config: RunConfig, progress: Callable[[str, int, int], None] | None = None) -> None:
-        unknown = [p for p in config.policies if p not in controllers.available()]
+        unknown = [p for p in config.policies if p not in policies.available()]
         if unknown:
-            raise ValueError(f"unknown policy {unknown}; available: {', '.join(controllers.available())}")
+            raise ValueError(f"unknown policy {unknown}; available: {', '.join(policies.available())}")
         if config.seeds < 1:
             raise ValueError(f"--seeds must be at least 1, got {config.seeds}")
         if config.chunk < 1:
@@ -260,7 +260,7 @@ class Runner:
     def run(self) -> list[dict[str, Any]]:
         """Run everything not yet recorded (serially, or on Ray); returns all records."""
         if self.config.ray is not None:
-            from evaluation.distributed import run_on_ray
+            from harness.distributed import run_on_ray
 
             t0 = time.perf_counter()
             run_on_ray(self, self.config.ray)
@@ -275,13 +275,13 @@ class Runner:
         return self.records
 
     def _controller(self, policy: str, scenario: Scenario) -> Controller:
-        controller = controllers.make(policy, ControlContext.from_scenario(scenario))
+        controller = policies.make(policy, ControlContext.from_scenario(scenario))
         self.fingerprints.setdefault(policy, fingerprint(controller))
         return controller
 
     @property
     def records(self) -> list[dict[str, Any]]:
-        """Every record of every cell, in the deterministic order of :func:`evaluation.cells.merged_records`."""
+        """Every record of every cell, in the deterministic order of :func:`harness.cells.merged_records`."""
         return cellfiles.merged_records(self.cells.values())
 
     def _import(self, records: list[dict[str, Any]]) -> None:
@@ -388,7 +388,7 @@ class Runner:
         return out
 
     def _run_policy(self, suite: Suite, policy: str) -> None:
-        from evaluation.group import run_group, stack_jobs
+        from harness.group import run_group, stack_jobs
 
         jobs = self.jobs(suite, policy)
         total, finished = sum(len(j.cells) for j in jobs), 0
@@ -450,7 +450,7 @@ class Runner:
         """Rewrite the result files atomically from every cell file of the folder (no-op without ``out``).
 
         The merge holds the folder's lock and first reads the cells another writer added
-        (:func:`evaluation.cells.sync`), so two evaluations of one folder lose neither's records.
+        (:func:`harness.cells.sync`), so two evaluations of one folder lose neither's records.
         """
         out = self.config.out
         if out is None:

@@ -26,7 +26,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from evaluation.cli_args import OneLineParser, follower_count, fraction, policy_pair, positive_int, seed_count, shard
+from common.cli_args import OneLineParser, fraction, int_between, policy_pair, positive_int, seed_count, shard
+from envs.scenarios import MAX_FOLLOWERS
 from evaluation.suites import available_suites
 
 PROG = "lf-evaluate"
@@ -47,7 +48,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="a named suite (repeatable)")
     p.add_argument("--seeds", type=seed_count, default=1,
                    help="noise seeds per scenario with sensor noise (default 1; noise-free scenarios run once)")
-    p.add_argument("--followers", type=follower_count, default=None,
+    p.add_argument("--followers", type=int_between(0, MAX_FOLLOWERS), default=None,
                    help="override the chain length of every scenario")
     p.add_argument("--out", type=Path, default=None, help="folder for results.json, leaderboard.md/.csv and figures")
     group = p.add_mutually_exclusive_group()
@@ -91,7 +92,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def resolve_policies(spec: str) -> list[str]:
     """Policy names from ``--policy`` (registering ``ALGO:PATH`` and ``module:Class`` specs)."""
-    from controllers import registry
+    from policies import registry
 
     if spec == "all":
         return [n for n in registry.available(aliases=False) if registry.task(n) == "wheel_speed"]
@@ -142,8 +143,8 @@ def build_suites(args: argparse.Namespace) -> list[Any]:
 
 
 def _run_with_progress(runner: Any, console: Any) -> None:
-    """Run with the progress on stderr (policy, episodes done, rate, time left: :mod:`evaluation.progress`)."""
-    from evaluation.progress import EvaluationProgress
+    """Run with the progress on stderr (policy, episodes done, rate, time left: :mod:`harness.progress`)."""
+    from harness.progress import EvaluationProgress
 
     with EvaluationProgress(runner.config.policies) as progress:
         runner.progress = progress
@@ -155,13 +156,14 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     from agents import settings
-    from controllers import plugins, registry
+    from controllers import plugins
     from envs import core
     from evaluation import paired
     from evaluation.leaderboard import rich_table
     from evaluation.report import agent_table, for_scale, seeds_notes
     from evaluation.rollout import check_policies
-    from evaluation.runner import RunConfig, Runner
+    from harness.runner import RunConfig, Runner
+    from policies import registry
 
     settings.ALLOW_UNVERIFIED = args.allow_unverified_models
     plugins.set_timeout(args.plugin_timeout)

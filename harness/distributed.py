@@ -1,8 +1,8 @@
 """Evaluation cells as Ray tasks: ``evaluate.py --ray [ADDRESS]`` (Ray is imported here only, when asked for).
 
-Every job of the run (one batch of cells of one policy member, :class:`evaluation.runner.Job`) becomes
-one Ray task running :func:`evaluation.runner.run_job`, the function the serial path runs; the
-driver writes each finished cell's file as its task returns (:mod:`evaluation.cells`) and rewrites
+Every job of the run (one batch of cells of one policy member, :class:`harness.runner.Job`) becomes
+one Ray task running :func:`harness.runner.run_job`, the function the serial path runs; the
+driver writes each finished cell's file as its task returns (:mod:`harness.cells`) and rewrites
 ``results.json`` and the leaderboards from them, so the files are those of a serial run and a run
 stopped at any point continues with ``--resume`` (serially, on Ray or by shards).  A task whose worker
 dies is retried up to :data:`MAX_RETRIES` times (Ray's ``max_retries``); a cell is stored once, when its
@@ -13,17 +13,16 @@ cluster this machine is part of) or ``ray://HOST:PORT``; if Ray is already initi
 (a test, a notebook) that instance is used.  Every node must have this project installed (as for the
 driver) and, with Ray >= 2.59, the cluster's authentication token (``RAY_AUTH_TOKEN_PATH``).  A
 ``HOST:PORT`` or ``ray://HOST:PORT`` address is first tried with a plain TCP connection of at most
-:data:`CONNECT_TIMEOUT_S` seconds, so an address where nothing listens fails at once with one line
+:data:`common.ray_session.CONNECT_TIMEOUT_S` seconds, so an address where nothing listens fails at once with one line
 (Ray itself retries such an address for minutes).
 """
 
 from __future__ import annotations
 
-import contextlib
 import os
-import socket
-from collections.abc import Iterator
 from typing import Any
+
+from common.ray_session import ray_session
 
 #: Retries of a task whose worker process died (a node lost, a kill, an out-of-memory kill).
 MAX_RETRIES = 3
@@ -32,31 +31,10 @@ MAX_RETRIES = 3
 #: creates the file and kills its own worker process (the retry then runs normally).
 KILL_ONCE_ENV = "LF_EVALUATE_KILL_ONCE"
 
-#: Seconds the reachability check of a ``HOST:PORT`` address waits for a TCP connection.
-CONNECT_TIMEOUT_S = 5.0
-
-
-def check_reachable(address: str, flag: str = "--ray", timeout: float = CONNECT_TIMEOUT_S) -> None:
-    """``ValueError`` (one line naming ``flag``) unless ``address``, if ``[ray://]HOST:PORT``, accepts a connection.
-
-    ``local`` and ``auto`` are left to Ray (nothing to connect to yet / found from this machine's session).
-    """
-    if address in ("local", "auto"):
-        return
-    host, sep, port = address.removeprefix("ray://").rpartition(":")
-    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise ValueError(f"{flag} {address}: expected local, auto, HOST:PORT or ray://HOST:PORT")
-    try:
-        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout):
-            pass
-    except OSError as err:
-        raise ValueError(f"{flag} {address}: no Ray cluster answers there within {timeout:g} s "
-                         f"({err.strerror or type(err).__name__})") from None
-
 
 def _task(job: Any, allow_unverified: bool) -> list[tuple[dict[str, Any], list[Any]]]:
     from agents import settings
-    from evaluation.runner import run_job
+    from harness.runner import run_job
 
     marker = os.environ.get(KILL_ONCE_ENV)
     if marker and not os.path.exists(marker):
@@ -67,32 +45,8 @@ def _task(job: Any, allow_unverified: bool) -> list[tuple[dict[str, Any], list[A
     return run_job(job)
 
 
-@contextlib.contextmanager
-def ray_session(address: str, flag: str = "--ray") -> Iterator[Any]:
-    """The ``ray`` module, initialized at ``address`` for the block (and shut down after it) unless it already was.
-
-    A missing Ray or an unreachable cluster is a one-line ``ValueError`` naming ``flag``.
-    """
-    try:
-        import ray
-    except ImportError:
-        raise ValueError(f"{flag} needs Ray: pip install -c constraints.txt -e \".[ray]\"") from None
-    started = not ray.is_initialized()
-    if started:
-        check_reachable(address, flag)
-        try:
-            ray.init(address=address, include_dashboard=False, log_to_driver=False)
-        except (ConnectionError, RuntimeError, ValueError) as err:
-            raise ValueError(f"{flag} {address}: cannot start or reach Ray ({err})") from None
-    try:
-        yield ray
-    finally:
-        if started:
-            ray.shutdown()
-
-
 def run_on_ray(runner: Any, address: str) -> None:
-    """Run every job of ``runner`` (an :class:`evaluation.runner.Runner`) as Ray tasks; then its figures."""
+    """Run every job of ``runner`` (an :class:`harness.runner.Runner`) as Ray tasks; then its figures."""
     from agents import settings
 
     with ray_session(address) as ray:

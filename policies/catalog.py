@@ -1,6 +1,6 @@
 """The trained policies the registry offers: the shipped models and ``ALGO:PATH`` specs.
 
-:func:`register_all` is a provider of :mod:`controllers.registry` (called when the registry is
+:func:`register_all` is a provider of :mod:`policies.registry` (called when the registry is
 first used): it reads only the shipped ``meta.json`` files, so listing policies imports neither
 torch nor stable-baselines3; a model is loaded (and its sha256 checked) when it is built.  A shipped
 ``meta.json`` that cannot be read (not JSON, not an object, a key of the wrong type) does not take
@@ -15,10 +15,11 @@ from typing import Any
 
 import numpy as np
 
-from controllers import registry
+import agents
 from envs.interface import Interface
+from policies import registry
 
-PRETRAINED = Path(__file__).with_name("pretrained")
+PRETRAINED = Path(agents.__file__).with_name("pretrained")
 
 
 def _factory(name: str, path: Path, algo: str | None = None) -> Any:
@@ -28,7 +29,7 @@ def _factory(name: str, path: Path, algo: str | None = None) -> Any:
         from agents import settings
         from agents.loading import load_policy
 
-        return load_policy(name, path, algo, context, allow_unverified=settings.ALLOW_UNVERIFIED)
+        return load_policy(name, path, algo, context, allow_unverified=settings.ALLOW_UNVERIFIED, make=registry.make)
 
     return make
 
