@@ -233,13 +233,13 @@ def check_policies(names: Sequence[str], scenarios: Sequence[Scenario]) -> None:
     formation task) has nothing of its task in a scenario of another task (no formation to keep in a
     wheel-speed scenario) and would fail every episode: refused.  (A wheel controller on a
     formation scenario is the wheel-replay baseline of the README, and runs.)  Every plug-in
-    (:func:`controllers.registry.is_plugin`) is built for each distinct context of ``scenarios``
+    (:func:`policies.registry.is_plugin`) is built for each distinct context of ``scenarios``
     (control period, torque limit, chain length, task, formation offset), reset, and asked for one
     action on a real observation batch of two episodes: it must return finite actions ``(2, n, 2)``
     and an ``estimate`` of None or that shape, each call within ``--plugin-timeout``.
     """
-    from controllers import registry
     from controllers.base import ControlContext
+    from policies import registry
 
     contexts: dict[tuple[Any, ...], Scenario] = {}
     for s in scenarios:
