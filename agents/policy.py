@@ -26,6 +26,7 @@ from agents.residual import residual_action, set_command
 from agents.vec_env import check_residual_level, controlled_robots
 from controllers.base import ControlContext, Controller, observation_for
 from envs.interface import AgentInterface, Interface
+from envs.tasks import get_task
 
 
 class SB3Policy:
@@ -56,7 +57,8 @@ class SB3Policy:
                  task: str = "wheel_speed", residual_level: str = "torque") -> None:
         self.name = name
         self.task = task
-        self.observes_formation = task == "formation"
+        self.observes_task = bool(get_task(task).obs_fields)
+        """Given the task's whole observation (:func:`controllers.base.observation_for`): the formation task's."""
         self.model = model
         self.normalizer = normalizer
         self.agent = agent
@@ -92,7 +94,7 @@ class SB3Policy:
         B, n = obs.shape[:2]
         if self.io is None or self.io.previous.shape[:2] != (B, n):
             self.io = AgentInterface(self.interface, B, n, self.context.control_dt, self.context.torque_limit,
-                                     self.context.nominal)
+                                     self.context.nominal, task=self.task)
             self._restart, self._lstm = np.arange(B), None
         starts = self._restart if self._restart is not None else np.zeros(0, dtype=np.int64)
         self._restart = None

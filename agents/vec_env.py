@@ -120,7 +120,7 @@ class AgentVecEnv(VecEnv):
         self.episodes = num_episodes
         self.interface = Interface.from_mapping(interface)
         self.io = AgentInterface(self.interface, num_episodes, self.core.num_robots, first.control_dt,
-                                 first.torque_limit)
+                                 first.torque_limit, task=self.core.task)
         dim = self.interface.obs_dim(self.core.task) + (2 if residual is not None and not self.command_level else 0)
         obs_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (dim,), np.float32)
         act_space = spaces.Box(-1.0, 1.0, (2,), np.float32)

@@ -314,11 +314,6 @@ class LeaderFollowerCore:
         return None if self.task_state is None else self.task_state.truth
 
     @property
-    def formation(self) -> bool:
-        """TEMPORARY: the batch is of the formation task."""
-        return self.task == "formation"
-
-    @property
     def formation_obs(self) -> np.ndarray | None:
         """:attr:`task_obs` by the formation task's name (B, N, 9) float32 (:data:`envs.fields.FORMATION_OBS`)."""
         return self.task_obs

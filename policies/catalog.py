@@ -67,8 +67,9 @@ def kind_of(meta: dict[str, Any]) -> str:
     kind = "RL (residual)" if meta.get("residual") else "RL"
     if Interface.from_mapping(meta.get("interface")).uses_model:
         kind += " + nominal model"
-    if meta.get("task", "wheel_speed") == "formation":
-        kind += ", trained for formation"
+    task = meta.get("task", "wheel_speed")
+    if task != "wheel_speed":
+        kind += f", trained for {task}"
     return kind
 
 

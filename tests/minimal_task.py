@@ -4,6 +4,7 @@ Nothing in the project names it: :func:`register` adds its environment side (:cl
 :class:`envs.tasks.Task`) and its scoring side (:class:`HeadingScoring`, an
 :class:`evaluation.tasks.TaskScoring`) under the name ``heading``, :func:`unregister` removes both.
 
+* placement: every follower starts turned by :data:`START_HEADING`;
 * observation: one field after the 8 wheel fields, ``heading_error`` = wrap(θ_ahead − θ_i) [rad]
   (0 for the leader), measured without noise;
 * truth: the same field (info key ``heading``);
@@ -18,12 +19,16 @@ from typing import Any
 
 import numpy as np
 
+from envs.fields import TRUTH
 from envs.scenarios import Scenario
 from envs.tasks import Task, register_task, unregister_task
 from evaluation import metrics as m
 from evaluation.tasks import TaskScoring, register_scoring, unregister_scoring
 
 NAME = "heading"
+
+#: How far each follower starts turned from the kernel's start pose [rad].
+START_HEADING = 0.1
 
 
 class HeadingState:
@@ -40,7 +45,11 @@ class HeadingState:
         """Nothing of the scenario to write: the task has no section."""
 
     def reset(self, rows: np.ndarray) -> None:
-        """The first observation of episodes ``rows`` (the robots start where the kernel put them)."""
+        """Turn the followers of episodes ``rows`` by :data:`START_HEADING` (placement), then measure them."""
+        core = self.core
+        core.state[rows, 1:, 4] += START_HEADING
+        for b in rows:
+            core.truth[b, :, TRUTH.pose] = core.state[b, :, 2:5]
         self._measure(rows)
 
     def sense(self, rows: np.ndarray) -> None:

@@ -24,10 +24,13 @@ from envs.reference_kinds import Line
 from envs.scenarios import Scenario
 from envs.tasks import Task, get_task, task_names
 from evaluation import memory
+from evaluation.leaderboard import markdown
 from evaluation.rollout import rollout
 from evaluation.scoring import episode_metrics
 from evaluation.success import capped_score, succeeded, threshold
+from evaluation.suites import Suite, SuiteEntry
 from evaluation.tasks import TaskScoring, get_scoring, scored_tasks
+from harness.runner import RunConfig, Runner
 
 
 @pytest.fixture
@@ -107,3 +110,17 @@ def test_a_new_task_through_the_seam_alone() -> None:
     assert capped_score({**record, "failed": True}) == pytest.approx(np.pi)
     wheel = s.replace(task="wheel_speed")
     assert memory.episode_bytes(s) > memory.episode_bytes(wheel)  # its log and its state are counted
+
+
+@pytest.mark.usefixtures("heading")
+def test_a_new_task_runs_through_the_evaluation() -> None:
+    """The harness runs, scores and ranks a suite of the new task, and its tables say its score, with no edit."""
+    s = _scenario(minimal_task.NAME, duration=1.0)
+    suite = Suite(minimal_task.NAME, 1, "the heading task", (SuiteEntry(s), SuiteEntry(s.replace(name="t2", seed=1))))
+    runner = Runner(RunConfig(["pid", "nominal-fl"], [suite]))
+    runner.run()
+    rows = runner.leaderboards()[minimal_task.NAME]
+    assert [r["task"] for r in rows] == [minimal_task.NAME] * 2 and rows[0]["tolerance"] == 0.5
+    assert rows[0]["success_rate"] == 1.0 and 0 < rows[0]["iqm"] < 0.5  # the followers start 0.1 rad off
+    md = markdown(rows, minimal_task.NAME)
+    assert minimal_task.HeadingScoring.score_text in md and "π rad" in md and "peak" in md
