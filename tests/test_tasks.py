@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
+from typing import Any
 
 import minimal_task
 import numpy as np
@@ -41,10 +42,11 @@ def heading() -> Iterator[None]:
     minimal_task.unregister()
 
 
-def _scenario(task: str, **changes: object) -> Scenario:
+def _scenario(task: str, **changes: Any) -> Scenario:
     followers = max(2, get_task(task).min_followers)
-    return Scenario(**{"name": f"t-{task}", "task": task, "followers": followers, "duration": 1.0,
-                       "reference": Line(speed=0.2), **changes})
+    spec: dict[str, Any] = {"name": f"t-{task}", "task": task, "followers": followers, "duration": 1.0,
+                            "reference": Line(speed=0.2), **changes}
+    return Scenario(**spec)
 
 
 @pytest.mark.usefixtures("heading")
@@ -92,7 +94,9 @@ def test_a_new_task_through_the_seam_alone() -> None:
     assert infos["follower_1"]["heading"].shape == (1,)
     zero = {a: np.zeros(2, dtype=np.float32) for a in env.agents}
     obs, rewards, *_ = env.step(zero)
-    e = env.core.task_truth[0, 1:, 0]
+    truth = env.core.task_truth
+    assert truth is not None
+    e = truth[0, 1:, 0]
     np.testing.assert_allclose([rewards[a] for a in env.agents[1:]], -e * e)
     assert obs["follower_2"][8] == np.float32(e[1])
     parallel_api_test(parallel_env(scenario=s), num_cycles=20)

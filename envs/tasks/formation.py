@@ -63,8 +63,8 @@ class FormationKeeping(Task):
             raise ValueError(f"{where}: formation must be a FormationTask, got {formation!r}")
         try:
             resized = formation.resized(scenario.followers)
-            events = tuple(dataclasses.replace(e, formation=e.formation.resized(scenario.followers))
-                           if getattr(e, "formation", None) is not None else e for e in scenario.events)
+            events = tuple(dataclasses.replace(e, formation=f.resized(scenario.followers))
+                           if (f := getattr(e, "formation", None)) is not None else e for e in scenario.events)
         except ValueError as err:
             raise ValueError(f"{where}: {err}") from None
         return {"formation": resized, "events": events}
