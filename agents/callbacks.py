@@ -3,7 +3,7 @@
 * :class:`WallClock`: the wall time of every segment of a run (killed ones included, up to
   their last heartbeat);
 * :class:`Heartbeat`: rewrites ``wall_time_s`` and ``steps_done`` every
-  :data:`agents.training.HEARTBEAT_S` seconds;
+  :data:`HEARTBEAT_S` seconds;
 * :class:`HashedCheckpoints`: SB3's ``CheckpointCallback`` that records the sha256 of every
   file of a checkpoint as soon as it is written (resume loads only verified checkpoints).
 """
@@ -17,6 +17,9 @@ from typing import Any
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
 from agents.runs import CHECKPOINTS, checkpoint_files, record_hashes, write_meta
+
+#: Seconds between the updates of a running run's wall time and step count in meta.json.
+HEARTBEAT_S = 10.0
 
 
 class WallClock:
@@ -36,8 +39,6 @@ class Heartbeat(BaseCallback):
 
     def __init__(self, run: Path, meta: dict[str, Any], clock: WallClock, every: float | None = None) -> None:
         super().__init__(verbose=0)
-        from agents.training import HEARTBEAT_S
-
         self.run, self.meta, self.clock = run, meta, clock
         self.every = HEARTBEAT_S if every is None else every
         self._last = time.monotonic()

@@ -132,9 +132,6 @@ DEFINING = ("algo", "agent", "residual", "residual_scale", "driver", "scenario",
 #: A residual's kept model must beat the one it replaces (first: its base) by this fraction on validation.
 RESIDUAL_MARGIN = 0.02
 
-#: Seconds between the updates of a running run's wall time and step count in meta.json.
-HEARTBEAT_S = 10.0
-
 #: Most learning slots (episodes × learning robots) a run may have: SB3 builds a Python dict per slot per
 #: step, so 10^5 slots already make a step take about a second.
 MAX_SLOTS = 100_000

@@ -27,8 +27,8 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 
 from agents.vec_env import AgentVecEnv
+from envs.sb3_vec_env import LeaderFollowerSB3VecEnv
 from envs.scenarios import paper_scenario
-from envs.vector_env import LeaderFollowerSB3VecEnv
 
 SHIPPED = {"observation": "tracking", "action": "accel", "reward": "log"}
 

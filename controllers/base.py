@@ -69,7 +69,7 @@ class Controller(Protocol):
     Evaluation holds every policy to these shapes: ``act`` returning anything but an array
     ``(B, n, 2)``, or an ``estimate`` other than None or ``(B, n, 2)``, fails the batch's episodes
     with that reason (:func:`evaluation.rollout.rollout`), and a plug-in doing so on its first
-    observation is refused before anything is simulated (:func:`evaluation.rollout.check_policies`).
+    observation is refused before anything is simulated (:func:`policies.checks.check_policies`).
     """
 
     name: str

@@ -11,7 +11,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 from envs.vector_env import LeaderFollowerVectorEnv
 
 
-class SB3VecEnv(VecEnv):
+class LeaderFollowerSB3VecEnv(VecEnv):
     """B episodes as an SB3 ``VecEnv``; arguments as :class:`envs.vector_env.LeaderFollowerVectorEnv`.
 
     ``infos[b]`` is empty except at an episode's end, where it holds ``terminal_observation``,
@@ -40,7 +40,7 @@ class SB3VecEnv(VecEnv):
         n = self.core.num_robots
         from envs.core import check_action
 
-        acts = check_action(self._actions, (self.num_envs, 2 * n), "SB3VecEnv", batch="env")
+        acts = check_action(self._actions, (self.num_envs, 2 * n), "LeaderFollowerSB3VecEnv", batch="env")
         self.venv.apply(acts)
         self.core.advance()
         reward = self.venv.rewards().sum(axis=1).astype(np.float32)

@@ -3,8 +3,9 @@
 * :class:`LeaderFollowerVectorEnv` is a Gymnasium ``VectorEnv`` (autoreset ``NEXT_STEP``, the
   Gymnasium default): the step after an episode ends resets it and returns its first
   observation with reward 0.  It is the ``vector_entry_point`` of ``LeaderFollower-v0``.
-* :class:`LeaderFollowerSB3VecEnv` is a stable-baselines3 ``VecEnv`` (SB3 resets in the same
-  step and puts the last observation in ``info["terminal_observation"]``).
+* :class:`envs.sb3_vec_env.LeaderFollowerSB3VecEnv` is a stable-baselines3 ``VecEnv`` over it (SB3
+  resets in the same step and puts the last observation in ``info["terminal_observation"]``; its own
+  module, as it imports SB3 and torch).
 
 Both observe and act like :class:`envs.gym_env.LeaderFollowerEnv`, one row per episode:
 observations ``(B, 8 N)`` float32, actions ``(B, 2 N)``, reward the sum over agents.
@@ -144,12 +145,3 @@ class LeaderFollowerVectorEnv(gym.vector.VectorEnv):
         obs = self.features(idx)
         self._needs_reset = terminated | truncated
         return obs, reward, terminated, truncated, self._info(rewards)
-
-
-class LeaderFollowerSB3VecEnv:
-    """Factory of the stable-baselines3 ``VecEnv`` over the core (imported lazily: SB3 pulls torch)."""
-
-    def __new__(cls, *args: Any, **kwargs: Any) -> Any:  # noqa: D102
-        from envs.sb3_vec_env import SB3VecEnv
-
-        return SB3VecEnv(*args, **kwargs)

@@ -22,20 +22,21 @@ scenarios of different durations, each logged up to its own end.  Logged arrays 
 actions ``(B, n, 2)`` or an ``estimate`` other than None or ``(B, n, 2)``), with ``reason`` (B,) and
 ``valid_steps`` (B,): entries past an episode's end or failure are NaN.
 
-:func:`check_policies` is what the evaluation runs before anything is simulated: a policy made for
-the formation task on a wheel-speed scenario is refused, and every plug-in is built and asked for one
-action on a real observation batch, so that one that cannot act is a one-line error naming it.
+:func:`check_runnable` is what the evaluation runs before anything is simulated
+(:func:`policies.checks.check_policies` names the policies): a policy made for the formation task on a
+wheel-speed scenario is refused, and every plug-in is built and asked for one action on a real
+observation batch, so that one that cannot act is a one-line error naming it.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 import numpy as np
 
-from controllers.base import Controller, observation_for
+from controllers.base import ControlContext, Controller, observation_for
 from envs.core import LeaderFollowerCore
 from envs.fields import CONFIG, FORMATION_TRUTH, OBS, TRUTH
 from envs.formation import wrap
@@ -222,34 +223,34 @@ def rollout(policy: Controller, scenarios: Sequence[Scenario], seeds: Sequence[i
     return log.trajectory(scenarios, seeds)
 
 
-def check_policies(names: Sequence[str], scenarios: Sequence[Scenario]) -> None:
+def check_runnable(policies: Iterable[tuple[str, str, Callable[[ControlContext], Controller] | None]],
+                   scenarios: Sequence[Scenario]) -> None:
     """Refuse, before anything is simulated, a policy that cannot run on ``scenarios``: ``ValueError`` naming it.
 
+    ``policies``: (name, the task it was made for, a builder ``build(context)`` for a plug-in or None),
+    checked in their order (an iterable: the caller may resolve each name as it comes).
     A policy made for the formation task (``formation:NAME``, a model trained for it) has no formation
     to keep in a wheel-speed scenario and would fail every episode: refused.  (A wheel controller on a
-    formation scenario is the wheel-replay baseline of the README, and runs.)  Every plug-in
-    (:func:`policies.registry.is_plugin`) is built for each distinct context of ``scenarios``
-    (control period, torque limit, chain length, task, formation offset), reset, and asked for one
-    action on a real observation batch of two episodes: it must return finite actions ``(2, n, 2)``
-    and an ``estimate`` of None or that shape, each call within ``--plugin-timeout``.
+    formation scenario is the wheel-replay baseline of the README, and runs.)  Every plug-in (one with a
+    builder) is built for each distinct context of ``scenarios`` (control period, torque limit, chain
+    length, task, formation offset), reset, and asked for one action on a real observation batch of two
+    episodes: it must return finite actions ``(2, n, 2)`` and an ``estimate`` of None or that shape, each
+    call within ``--plugin-timeout``.
     """
-    from controllers.base import ControlContext
-    from policies import registry
-
     wheel = next((s for s in scenarios if s.task == "wheel_speed"), None)
     contexts: dict[tuple[Any, ...], Scenario] = {}
     for s in scenarios:
         offset = s.formation.offset if s.formation is not None else None
         contexts.setdefault((s.control_dt, s.torque_limit, s.followers, s.task, offset), s)
-    for name in map(registry.resolve, names):
-        if wheel is not None and registry.task(name) == "formation":
+    for name, task, build in policies:
+        if wheel is not None and task == "formation":
             raise ValueError(f"policy {name!r} is made for the formation task; scenario {wheel.name!r} is a "
                              f"wheel-speed scenario (task: wheel_speed), where it would fail every episode: evaluate "
                              f"it on formation scenarios (--suite formation) or use the wheel controller alone")
-        if not registry.is_plugin(name):
+        if build is None:
             continue
         for scenario in contexts.values():
-            _probe(name, registry.make(name, ControlContext.from_scenario(scenario)), scenario)
+            _probe(name, build(ControlContext.from_scenario(scenario)), scenario)
 
 
 def _probe(name: str, policy: Controller, scenario: Scenario) -> None:

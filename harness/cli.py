@@ -155,17 +155,16 @@ def run(args: argparse.Namespace) -> int:
     """Evaluate as ``args`` say and print the tables (``ValueError`` for a user mistake)."""
     from rich.console import Console
 
-    from agents import settings
     from controllers import plugins
     from envs import core
     from evaluation import paired
     from evaluation.leaderboard import rich_table
-    from evaluation.report import agent_table, for_scale, seeds_notes
-    from evaluation.rollout import check_policies
+    from evaluation.report import agent_table, seeds_notes
     from harness.runner import RunConfig, Runner
+    from harness.scale import for_scale
     from policies import registry
+    from policies.checks import check_policies
 
-    settings.ALLOW_UNVERIFIED = args.allow_unverified_models
     plugins.set_timeout(args.plugin_timeout)
     core.set_threads(args.threads)  # a bad --threads or LF_THREADS is one line before anything runs
     console = Console(width=None if sys.stdout.isatty() else 200)
@@ -178,7 +177,8 @@ def run(args: argparse.Namespace) -> int:
     config = RunConfig(policies, suites, args.seeds, args.out, args.resume, args.chunk,
                        figure_policies(args.figures, policies), overwrite=args.overwrite, shard=args.shard,
                        ray=args.ray, success_tolerance=args.success_tolerance,
-                       compare=[(registry.canonical(x), registry.canonical(y)) for x, y in args.compare])
+                       compare=[(registry.canonical(x), registry.canonical(y)) for x, y in args.compare],
+                       allow_unverified=args.allow_unverified_models)
     runner = Runner(config)
     if args.quiet or args.ray is not None:
         runner.run()

@@ -1,7 +1,7 @@
 """Evaluation cells as Ray tasks: ``evaluate.py --ray [ADDRESS]`` (Ray is imported here only, when asked for).
 
-Every job of the run (one batch of cells of one policy member, :class:`harness.runner.Job`) becomes
-one Ray task running :func:`harness.runner.run_job`, the function the serial path runs; the
+Every job of the run (one batch of cells of one policy member, :class:`harness.jobs.Job`) becomes
+one Ray task running :func:`harness.jobs.run_job`, the function the serial path runs; the
 driver writes each finished cell's file as its task returns (:mod:`harness.cells`) and rewrites
 ``results.json`` and the leaderboards from them, so the files are those of a serial run and a run
 stopped at any point continues with ``--resume`` (serially, on Ray or by shards).  A task whose worker
@@ -23,6 +23,7 @@ import os
 from typing import Any
 
 from common.ray_session import ray_session
+from harness.jobs import Job, run_job
 
 #: Retries of a task whose worker process died (a node lost, a kill, an out-of-memory kill).
 MAX_RETRIES = 3
@@ -32,35 +33,29 @@ MAX_RETRIES = 3
 KILL_ONCE_ENV = "LF_EVALUATE_KILL_ONCE"
 
 
-def _task(job: Any, allow_unverified: bool) -> list[tuple[dict[str, Any], list[Any]]]:
-    from agents import settings
-    from harness.runner import run_job
-
+def _task(job: Job) -> list[tuple[dict[str, Any], list[Any]]]:
     marker = os.environ.get(KILL_ONCE_ENV)
     if marker and not os.path.exists(marker):
         with open(marker, "w"):
             pass
         os._exit(1)  # the worker dies mid-run, as a killed process would
-    settings.ALLOW_UNVERIFIED = allow_unverified
     return run_job(job)
 
 
 def run_on_ray(runner: Any, address: str) -> None:
     """Run every job of ``runner`` (an :class:`harness.runner.Runner`) as Ray tasks; then its figures."""
-    from agents import settings
-
     with ray_session(address) as ray:
-        _run(ray, runner, settings.ALLOW_UNVERIFIED)
+        _run(ray, runner)
 
 
-def _run(ray: Any, runner: Any, allow_unverified: bool) -> None:
+def _run(ray: Any, runner: Any) -> None:
     """Submit every job, store each cell as its task returns, rewrite the results after each; then the figures."""
     remote = ray.remote(max_retries=MAX_RETRIES)(_task)
     pending: dict[Any, Any] = {}
     plan = [(suite, policy) for suite in runner.config.suites for policy in runner.config.policies]
     for suite, policy in plan:
         for job in runner.jobs(suite, policy):
-            pending[remote.remote(job, allow_unverified)] = job
+            pending[remote.remote(job)] = job
     while pending:
         done, _ = ray.wait(list(pending), num_returns=1)
         for ref in done:

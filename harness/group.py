@@ -20,7 +20,10 @@ from typing import Any
 
 import numpy as np
 
-from controllers.base import Controller, observation_for
+import policies
+from controllers.base import ControlContext, Controller, observation_for
+from evaluation.rollout import rollout
+from harness.jobs import _records_for, run_job, trajectory_bytes
 
 
 class Stacked:
@@ -80,13 +83,11 @@ def _stack(parts: list[Any], shape: tuple[int, ...]) -> np.ndarray | None:
 
 
 def stack_jobs(jobs: Sequence[Any], chunk: int, budget: int) -> list[list[Any]]:
-    """``jobs`` (:class:`harness.runner.Job`) in groups run as one rollout, in their order of first appearance.
+    """``jobs`` (:class:`harness.jobs.Job`) in groups run as one rollout, in their order of first appearance.
 
     Jobs of different members of one policy over the same cells (scenario hashes and seeds, in order) are
     grouped, at most ``chunk`` episodes and ``budget`` bytes of logs a group; any other job runs alone.
     """
-    from harness.runner import trajectory_bytes
-
     same: dict[tuple[Any, ...], list[Any]] = {}
     for job in jobs:
         key = (job.policy, tuple((c.digest, c.seed) for c in job.cells))
@@ -102,16 +103,11 @@ def stack_jobs(jobs: Sequence[Any], chunk: int, budget: int) -> list[list[Any]]:
 
 def run_group(jobs: Sequence[Any], progress: Callable[[int, int], None] | None = None) -> list[tuple[dict, list]]:
     """Run jobs of the same cells as one rollout (:class:`Stacked`); their (key, records) as :func:`run_job` gives."""
-    import policies
-    from controllers.base import ControlContext
-    from evaluation.rollout import rollout
-    from harness.runner import _records_for, run_job
-
     if len(jobs) == 1:
         return run_job(jobs[0], progress)
     cells = jobs[0].cells
     context = ControlContext.from_scenario(cells[0].entry.scenario)
-    group = Stacked([policies.make(j.member, context) for j in jobs], len(cells))
+    group = Stacked([policies.make(j.member, context, allow_unverified=j.allow_unverified) for j in jobs], len(cells))
     traj = rollout(group, [c.entry.scenario for c in cells] * len(jobs), [c.seed for c in cells] * len(jobs),
                    progress)
     return [(key, _records_for(traj, m * len(cells) + b, job.policy, job.member, job.fingerprint, job.suite, c.entry,

@@ -41,18 +41,17 @@ from envs.scenarios import Scenario
 from evaluation import analysis, figures, memory
 from evaluation.leaderboard import csv_text, episode_sets, markdown, table
 from evaluation.rollout import rollout
-from evaluation.scoring import PRIMARY_SCORE_TEXT, episode_metrics
-from evaluation.suites import ROBUSTNESS_GRID, Suite, SuiteEntry
+from evaluation.scoring import PRIMARY_SCORE_TEXT
+from evaluation.suites import ROBUSTNESS_GRID, Suite
 from harness import cells as cellfiles
 from harness import outfolder
+from harness.distributed import run_on_ray
+from harness.group import run_group, stack_jobs
+from harness.jobs import CODE_VERSION, Job, _Cell, trajectory_bytes
 from policies import registry
 from policies.registry import kind, training_budget
 
 RESULTS_VERSION = 2
-
-#: Version of everything that changes a score (physics, scenarios' meaning, metrics); a recorded cell of
-#: another code version is re-run on resume.  Bump it with any change that alters a number in results.json.
-CODE_VERSION = "4"
 
 #: Memory one batch's logged trajectories may take [bytes] (:data:`evaluation.memory.MEMORY_BUDGET`).
 MEMORY_BUDGET = memory.MEMORY_BUDGET
@@ -86,6 +85,8 @@ class RunConfig:
     """Success tolerance for every suite's tables (a fraction, :mod:`evaluation.success`); None: each suite's own."""
     compare: list[tuple[str, str]] = dataclasses.field(default_factory=list)
     """Pairs of policies compared paired on every suite beside the top five (:mod:`evaluation.paired`)."""
+    allow_unverified: bool = False
+    """Load model files whose sha256 is missing or differs (``--allow-unverified-models``)."""
 
 
 def prepare_out(out: Path, resume: bool, overwrite: bool) -> list[str]:
@@ -100,13 +101,6 @@ def prepare_out(out: Path, resume: bool, overwrite: bool) -> list[str]:
 def fingerprint(policy: Any) -> str:
     """What identifies this version of a policy: its ``fingerprint`` attribute, or '' if it has none."""
     return str(getattr(policy, "fingerprint", "") or "")
-
-
-def trajectory_bytes(scenario: Any) -> int:
-    """Bytes one episode of ``scenario`` may hold: log, core arrays, scoring's scratch (:mod:`evaluation.memory`)."""
-    from evaluation.memory import episode_bytes
-
-    return episode_bytes(scenario)
 
 
 def load_records(path: Path) -> list[dict[str, Any]]:
@@ -129,36 +123,6 @@ def load_records(path: Path) -> list[dict[str, Any]]:
             raise ValueError(f"{path}: record {i} has a {' and a '.join(bad)} of the wrong type "
                              f"({', '.join(f'{f}={r[f]!r}' for f in bad)}); move the file away or pass --overwrite")
     return records
-
-
-def _records_for(traj: Any, b: int, policy: str, member: str, version: str, suite: Suite, entry: Any, seed: int,
-                 spec: dict[str, Any], digest: str) -> list[dict[str, Any]]:
-    ep = episode_metrics(traj, b)
-    out = []
-    for name, agent in ep["agents"].items():
-        out.append({
-            "policy": policy, "member": member, "kind": kind(policy), "suite": suite.name,
-            "suite_version": suite.version, "task": entry.scenario.task,
-            "scenario": entry.scenario.name, "scenario_hash": digest, "dimension": entry.dimension,
-            "value": entry.value, "seed": seed, "agent": name, "code_version": CODE_VERSION,
-            "policy_fingerprint": version, "failed": ep["failed"], "reason": ep["reason"],
-            "score": ep["score"], "reference_rms": ep["reference_rms"], "episode_collisions": ep["collisions"],
-            "string_stability": ep["string_stability"], "metrics": agent,
-            "events": [{"index": e["index"], "start": e["start"], "end": e["end"], **e["agents"][name]}
-                       for e in ep["events"]],
-            "scenario_spec": spec,
-        })
-    return out
-
-
-@dataclasses.dataclass(frozen=True)
-class _Cell:
-    """One episode to run: a suite entry with a noise seed."""
-
-    entry: SuiteEntry
-    seed: int
-    spec: dict[str, Any]
-    digest: str
 
 
 def _cells(suite: Suite, seeds: int) -> list[_Cell]:
@@ -206,26 +170,6 @@ def _batches(cells: list[_Cell], chunk: int) -> list[list[_Cell]]:
     return out
 
 
-@dataclasses.dataclass(frozen=True)
-class Job:
-    """One batch of cells of one policy member: what a worker runs (picklable: names, keys and scenarios)."""
-
-    suite: Suite
-    policy: str
-    member: str
-    fingerprint: str
-    keys: list[dict[str, Any]]
-    cells: list[_Cell]
-
-
-def run_job(job: Job, progress: Callable[[int, int], None] | None = None) -> list[tuple[dict[str, Any], list[Any]]]:
-    """Run one job: a fresh controller, one batched rollout, the records of every cell; a pure function of ``job``."""
-    controller = policies.make(job.member, ControlContext.from_scenario(job.cells[0].entry.scenario))
-    traj = rollout(controller, [c.entry.scenario for c in job.cells], [c.seed for c in job.cells], progress)
-    return [(key, _records_for(traj, b, job.policy, job.member, job.fingerprint, job.suite, c.entry, c.seed, c.spec,
-                               c.digest)) for b, (key, c) in enumerate(zip(job.keys, job.cells, strict=True))]
-
-
 class Runner:
     """Holds the records of one evaluation and writes them (see the module docstring)."""
 
@@ -260,8 +204,6 @@ class Runner:
     def run(self) -> list[dict[str, Any]]:
         """Run everything not yet recorded (serially, or on Ray); returns all records."""
         if self.config.ray is not None:
-            from harness.distributed import run_on_ray
-
             t0 = time.perf_counter()
             run_on_ray(self, self.config.ray)
             self.timings["ray"] = time.perf_counter() - t0
@@ -275,7 +217,8 @@ class Runner:
         return self.records
 
     def _controller(self, policy: str, scenario: Scenario) -> Controller:
-        controller = policies.make(policy, ControlContext.from_scenario(scenario))
+        controller = policies.make(policy, ControlContext.from_scenario(scenario),
+                                   allow_unverified=self.config.allow_unverified)
         self.fingerprints.setdefault(policy, fingerprint(controller))
         return controller
 
@@ -384,12 +327,11 @@ class Runner:
             todo = self._todo(suite, policy, member, cells, self.fingerprints[member])
             keys = {id(c): k for k, c in todo}
             for batch in _batches([c for _, c in todo], self.config.chunk):
-                out.append(Job(suite, policy, member, self.fingerprints[member], [keys[id(c)] for c in batch], batch))
+                out.append(Job(suite, policy, member, self.fingerprints[member], [keys[id(c)] for c in batch], batch,
+                               self.config.allow_unverified))
         return out
 
     def _run_policy(self, suite: Suite, policy: str) -> None:
-        from harness.group import run_group, stack_jobs
-
         jobs = self.jobs(suite, policy)
         total, finished = sum(len(j.cells) for j in jobs), 0
         for group in stack_jobs(jobs, self.config.chunk, MEMORY_BUDGET):  # a seed group's members in one loop

@@ -1,7 +1,8 @@
 """The trained policies the registry offers: the shipped models and ``ALGO:PATH`` specs.
 
-:func:`register_all` is a provider of :mod:`policies.registry` (called when the registry is
-first used): it reads only the shipped ``meta.json`` files, so listing policies imports neither
+:func:`shipped_entries` and :func:`path_entries` describe them as :class:`Entry` rows, which
+:mod:`policies.registry` registers (this module knows no registry).  Listing the shipped models
+(when the registry is first used) reads only their ``meta.json`` files, so it imports neither
 torch nor stable-baselines3; a model is loaded (and its sha256 checked) when it is built.  A shipped
 ``meta.json`` that cannot be read (not JSON, not an object, a key of the wrong type) does not take
 the other policies down: that model (with its whole seed group) is registered as broken, and
@@ -10,32 +11,46 @@ building it gives the one-line error naming the file.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 import agents
+from controllers.base import ControlContext, Controller
 from envs.interface import Interface
-from policies import registry
 
 PRETRAINED = Path(agents.__file__).with_name("pretrained")
 
 
-def _factory(name: str, path: Path, algo: str | None = None) -> Any:
-    def make(context: Any = None, **options: Any) -> Any:
+class Entry(NamedTuple):
+    """One trained policy for :func:`policies.registry.register` (its arguments, by the same names)."""
+
+    name: str
+    factory: Callable[..., Controller]
+    kind: str
+    training: str = ""
+    members: Sequence[str] = ()
+    member_of: str | None = None
+    task: str = "wheel_speed"
+
+
+def _factory(name: str, path: Path, algo: str | None = None) -> Callable[..., Controller]:
+    """``factory(context, partners=make, allow_unverified=False)``: the model, its base and driver built by ``make``."""
+    def make(context: ControlContext | None = None, *, partners: Callable[[str, ControlContext], Controller],
+             allow_unverified: bool = False, **options: Any) -> Controller:
         if options:
             raise ValueError(f"{name}: a trained policy takes no options, got {sorted(options)}")
-        from agents import settings
         from agents.loading import load_policy
 
-        return load_policy(name, path, algo, context, allow_unverified=settings.ALLOW_UNVERIFIED, make=registry.make)
+        return load_policy(name, path, algo, context, allow_unverified=allow_unverified, make=partners)
 
     return make
 
 
-def register_all() -> None:
-    """Register every shipped model of ``agents/pretrained``.
+def shipped_entries() -> list[Entry]:
+    """Every shipped model of ``agents/pretrained``.
 
     A folder with ``meta.json`` is one policy under the folder's name.  A folder of per-seed
     folders (``ppo/seed0``, ``ppo/seed1``, …) is one policy trained with several seeds: each seed's
@@ -44,18 +59,17 @@ def register_all() -> None:
     """
     every = shipped()  # read each meta.json once: this runs when the registry is first used
     broken = {member.split("@")[0]: error for member, error in _BROKEN.items()}
-    for name in sorted({*broken, *(m for m in [*every, *_BROKEN] if m.split("@")[0] in broken)}):
-        registry.register(name, _refuse(broken[name.split("@")[0]]), kind="RL (unreadable meta.json)")
+    out = [Entry(name, _refuse(broken[name.split("@")[0]]), kind="RL (unreadable meta.json)")
+           for name in sorted({*broken, *(m for m in [*every, *_BROKEN] if m.split("@")[0] in broken)})]
     for name, group in groups({k: v for k, v in every.items() if k.split("@")[0] not in broken}).items():
         metas = [every[m] for m in group]
         kind = kind_of(metas[0])
         task = metas[0].get("task", "wheel_speed")
-        for member in group:
-            if member != name:
-                registry.register(member, _factory(member, _folder(member)), kind=kind,
-                                  training=budget(every[member]), member_of=name, task=task)
-        registry.register(name, _factory(name, _folder(group[0])), kind=kind, training=group_budget(metas),
-                          members=group if group != [name] else (), task=task)
+        out += [Entry(member, _factory(member, _folder(member)), kind=kind, training=budget(every[member]),
+                      member_of=name, task=task) for member in group if member != name]
+        out.append(Entry(name, _factory(name, _folder(group[0])), kind=kind, training=group_budget(metas),
+                         members=group if group != [name] else (), task=task))
+    return out
 
 
 #: Shipped models whose meta.json could not be read: name -> the one-line error (filled by :func:`shipped`).
@@ -86,8 +100,8 @@ def _run_meta(path: Path) -> dict[str, Any] | None:
         return None
 
 
-def _refuse(error: str) -> Any:
-    def make(context: Any = None, **options: Any) -> Any:
+def _refuse(error: str) -> Callable[..., Controller]:
+    def make(context: Any = None, **options: Any) -> Controller:
         raise ValueError(error)
 
     return make
@@ -97,8 +111,8 @@ def _folder(member: str) -> Path:
     return PRETRAINED / member.replace("@", "/")
 
 
-def register_path(spec: str) -> str:
-    """Register ``ALGO:PATH`` as a policy; returns its registry name.
+def path_entries(spec: str) -> list[Entry]:
+    """``ALGO:PATH`` as policies: the run's (or, for a folder of seeds, each seed's and then the group's).
 
     PATH is a run folder or a model zip, or a folder of ``seed<k>/`` run folders (one configuration
     trained with several seeds, as a sweep writes them): then each seed is a member, as for the
@@ -110,25 +124,21 @@ def register_path(spec: str) -> str:
     algo, _, path = spec.partition(":")
     if algo not in ALGORITHMS or not path:
         raise ValueError(f"policy {spec!r}: expected ALGO:PATH with ALGO one of {', '.join(ALGORITHMS)}")
-    if spec not in registry.available():
-        if not Path(path).exists():
-            raise ValueError(f"policy {spec!r}: {path} does not exist")
-        seeds = sorted(p.parent for p in Path(path).glob("seed*/meta.json")) if Path(path).is_dir() else []
-        if seeds and not (Path(path) / "meta.json").is_file():  # a configuration trained with several seeds
-            metas = [read_meta(s) for s in seeds]
-            _same_configuration(spec, seeds, metas)
-            names = [f"{spec}@{s.name}" for s in seeds]
-            for name, folder, meta in zip(names, seeds, metas, strict=True):
-                registry.register(name, _factory(name, folder, algo), kind=kind_of(meta), training=budget(meta),
-                                  member_of=spec, task=meta.get("task", "wheel_speed"))
-            registry.register(spec, _factory(spec, seeds[0], algo), kind=kind_of(metas[0]),
-                              training=group_budget(metas), members=names, task=metas[0].get("task", "wheel_speed"))
-        else:
-            run_meta = _run_meta(Path(path))
-            registry.register(spec, _factory(spec, Path(path), algo), kind=kind_of(run_meta) if run_meta else "RL",
-                              training=budget(run_meta) if run_meta else "",
-                              task=(run_meta or {}).get("task", "wheel_speed"))
-    return spec
+    if not Path(path).exists():
+        raise ValueError(f"policy {spec!r}: {path} does not exist")
+    seeds = sorted(p.parent for p in Path(path).glob("seed*/meta.json")) if Path(path).is_dir() else []
+    if seeds and not (Path(path) / "meta.json").is_file():  # a configuration trained with several seeds
+        metas = [read_meta(s) for s in seeds]
+        _same_configuration(spec, seeds, metas)
+        names = [f"{spec}@{s.name}" for s in seeds]
+        out = [Entry(name, _factory(name, folder, algo), kind=kind_of(meta), training=budget(meta), member_of=spec,
+                     task=meta.get("task", "wheel_speed"))
+               for name, folder, meta in zip(names, seeds, metas, strict=True)]
+        return [*out, Entry(spec, _factory(spec, seeds[0], algo), kind=kind_of(metas[0]),
+                            training=group_budget(metas), members=names, task=metas[0].get("task", "wheel_speed"))]
+    run_meta = _run_meta(Path(path))
+    return [Entry(spec, _factory(spec, Path(path), algo), kind=kind_of(run_meta) if run_meta else "RL",
+                  training=budget(run_meta) if run_meta else "", task=(run_meta or {}).get("task", "wheel_speed"))]
 
 
 #: What a run's ``meta.json`` records of its configuration (``config`` less its seed): the runs of one

@@ -38,11 +38,12 @@ from controllers.base import ControlContext, Controller
 from controllers.classical import ALIASES, FORMATION_PREFIX, VELOCITY_PREFIX, canonical, formation_of
 from controllers.classical import CLASSES as _CLASSES
 from controllers.classical import make as make_classical
+from policies import catalog
 
 ENTRY_POINT_GROUP = "leader_follower.controllers"
 
-#: Modules of this project that register more policies when the registry is first used.
-_PROVIDERS = ("policies.catalog",)
+#: What this project registers when the registry is first used: functions returning :class:`policies.catalog.Entry`.
+_PROVIDERS: tuple[Callable[[], list[catalog.Entry]], ...] = (catalog.shipped_entries,)
 
 _FACTORIES: dict[str, Callable[..., Controller]] = {}
 _INFO: dict[str, dict[str, Any]] = {}
@@ -64,8 +65,9 @@ def _load_providers() -> None:
     if _loaded:
         return
     _loaded = True
-    for module in _PROVIDERS:
-        importlib.import_module(module).register_all()
+    for provider in _PROVIDERS:
+        for entry in provider():
+            register(*entry, partners=True)
     for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
         if ep.name in _CLASSES or ep.name in _FACTORIES or ep.name in ALIASES:
             continue
@@ -110,7 +112,7 @@ def construct(name: str, obj: Any, context: ControlContext | None, **options: An
 
 def register(name: str, factory: Callable[..., Controller], kind: str = "RL", training: str = "",
              members: Sequence[str] = (), member_of: str | None = None, task: str = "wheel_speed",
-             plugin: bool = False) -> None:
+             plugin: bool = False, partners: bool = False) -> None:
     """Add a policy factory ``factory(context, **options)``, with its kind and training budget.
 
     A learned policy trained with several seeds is one row of the tables: it is registered with
@@ -118,13 +120,16 @@ def register(name: str, factory: Callable[..., Controller], kind: str = "RL", tr
     and evaluation runs every member on every episode (:func:`members`).  ``task`` is what it
     was made for: ``wheel_speed`` (a wheel controller, which ``formation:NAME`` can put under the
     formation law) or ``formation`` (it observes the formation itself).  ``plugin``: it runs the user's
-    code (:func:`is_plugin`).
+    code (:func:`is_plugin`).  ``partners``: it builds other policies by name (a model's residual base and
+    driver, the formation law's wheel controller) or loads model files, and is called as
+    ``factory(context, partners=build, allow_unverified=..., **options)``, ``build(name, context)`` being
+    :func:`make` with the same ``allow_unverified``.
     """
     if name in _CLASSES or name in _FACTORIES or name in ALIASES:
         raise ValueError(f"policy {name!r} is already registered")
     _FACTORIES[name] = factory
     _INFO[name] = {"kind": kind, "training": training, "members": list(members), "member_of": member_of,
-                   "task": task, "plugin": plugin}
+                   "task": task, "plugin": plugin, "partners": partners}
 
 
 def is_plugin(name: str) -> bool:
@@ -224,9 +229,10 @@ def resolve(spec: str) -> str:
             _register_formation(spec, spec.partition(":")[2], law=prefix == FORMATION_PREFIX)
         return spec
     if sep and prefix in ALGORITHMS:
-        from policies.catalog import register_path
-
-        return register_path(spec)
+        if spec not in _FACTORIES:
+            for entry in catalog.path_entries(spec):
+                register(*entry, partners=True)
+        return spec
     with_options = parse_options(spec) if "(" in spec or ")" in spec else None
     if with_options is not None:
         return _register_with_options(spec, *with_options)
@@ -247,8 +253,9 @@ def _register_formation(spec: str, wheel: str, law: bool = True) -> None:
         raise ValueError(f"policy {spec!r}: {wheel} was trained for the formation task; it is not a wheel controller")
 
     def factory(name: str, inner: str) -> Callable[..., Controller]:
-        def build(context: ControlContext | None = None, **options: Any) -> Controller:
-            return formation_of(name, inner, make, context, law=law, **options)
+        def build(context: ControlContext | None = None, *, partners: Callable[..., Controller] = make,
+                  allow_unverified: bool = False, **options: Any) -> Controller:
+            return formation_of(name, inner, partners, context, law=law, **options)
         return build
 
     label = f"{kind(wheel)} under the l–ψ law" if law else f"{kind(wheel)} tracking a commanded velocity"
@@ -259,9 +266,9 @@ def _register_formation(spec: str, wheel: str, law: bool = True) -> None:
     for name, part in zip(names, parts, strict=False):
         if name not in _FACTORIES:
             register(name, factory(name, part), kind=label, training=training_budget(wheel), member_of=spec,
-                     task="formation", plugin=plugin)
+                     task="formation", plugin=plugin, partners=True)
     register(spec, factory(spec, wheel), kind=label, training=training_budget(wheel), members=names, task="formation",
-             plugin=plugin)
+             plugin=plugin, partners=True)
 
 
 def _register_module_spec(spec: str) -> None:
@@ -316,6 +323,11 @@ def parse_options(spec: str) -> tuple[str, dict[str, Any]] | None:
     return base, options
 
 
+def builder(name: str) -> Callable[[ControlContext], Controller]:
+    """``build(context)``: policy ``name`` built by :func:`make` for ``context`` (what a check or a worker calls)."""
+    return functools.partial(make, name)
+
+
 def _register_with_options(spec: str, base: str, options: dict[str, Any]) -> str:
     """Register plug-in ``base`` built with ``options`` as the policy ``base(key=value, ...)``; returns that name."""
     base = canonical(resolve(base))
@@ -336,14 +348,23 @@ def _register_with_options(spec: str, base: str, options: dict[str, Any]) -> str
     return name
 
 
-def make(name: str, context: ControlContext | None = None, **options: Any) -> Controller:
-    """Build policy ``name`` (a :func:`resolve` spec is registered first); unknown names and options: ``ValueError``."""
+def make(name: str, context: ControlContext | None = None, *, allow_unverified: bool = False,
+         **options: Any) -> Controller:
+    """Build policy ``name`` (a :func:`resolve` spec is registered first); unknown names and options: ``ValueError``.
+
+    ``allow_unverified`` (``lf-evaluate --allow-unverified-models``): a trained model, or one this policy is
+    made of, loads files whose sha256 is missing or differs.  The controllers a model acts with (its
+    residual's base, its driver) are built here too, by name.
+    """
     _load_providers()
     name = canonical(name)
     if name not in _CLASSES and name not in _FACTORIES and (":" in name or "(" in name):
         name = resolve(name)
     if name in _CLASSES:
         return make_classical(name, context, **options)
+    if name in _FACTORIES and _INFO[name].get("partners"):
+        partners = functools.partial(make, allow_unverified=allow_unverified)
+        return _FACTORIES[name](context, partners=partners, allow_unverified=allow_unverified, **options)
     if name in _FACTORIES:
         return _FACTORIES[name](context, **options)
     raise ValueError(f"unknown policy {name!r}; available: {', '.join(available())}")

@@ -11,7 +11,7 @@ import pytest
 import torch
 
 import evaluate
-from agents import settings, train_cli
+from agents import train_cli
 from agents.loading import load_policy, sha256
 from agents.training import TrainConfig, resume_config, train
 from agents.vec_env import AgentVecEnv
@@ -175,7 +175,6 @@ def test_shipped_models_load_verified_and_run(name):
     scenario = load_scenario("formation") if meta.get("task") == "formation" else paper_scenario()
     traj = rollout(policy, [scenario.truncate(2.0)])
     assert not traj.failed[0], traj.reason[0]
-    assert settings.ALLOW_UNVERIFIED is False
 
 
 def test_resume_skips_a_checkpoint_cut_short_by_a_kill(tmp_path):

@@ -14,8 +14,9 @@ from envs.core import LeaderFollowerCore
 from envs.gym_env import LeaderFollowerEnv
 from envs.leader_follower import parallel_env, raw_env
 from envs.randomize import RandomScenarioSpec, sample_scenario
+from envs.sb3_vec_env import LeaderFollowerSB3VecEnv
 from envs.scenarios import Event, paper_scenario
-from envs.vector_env import LeaderFollowerSB3VecEnv, LeaderFollowerVectorEnv
+from envs.vector_env import LeaderFollowerVectorEnv
 
 # PettingZoo suggests names like "player_0"; the issue fixes "leader", "follower_1", ...
 pytestmark = pytest.mark.filterwarnings("ignore:We recommend agents to be named")
@@ -230,7 +231,8 @@ def test_parallel_step_takes_a_dict_only():
 
 
 def test_batched_nan_names_the_env_index():
-    from envs.vector_env import LeaderFollowerSB3VecEnv, LeaderFollowerVectorEnv
+    from envs.sb3_vec_env import LeaderFollowerSB3VecEnv
+    from envs.vector_env import LeaderFollowerVectorEnv
 
     venv = LeaderFollowerVectorEnv(4)
     venv.reset(seed=0)

@@ -21,12 +21,13 @@ import policies
 from common.io import path_component
 from controllers import plugins
 from envs.scenarios import load_scenario, paper_scenario
-from evaluation.rollout import check_policies, rollout
+from evaluation.rollout import rollout
 from evaluation.suites import Suite, SuiteEntry
 from harness import cli
 from harness.runner import RunConfig, Runner
 from policies import registry
 from policies.catalog import PRETRAINED
+from policies.checks import check_policies
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = paper_scenario().truncate(0.5, name="short")

@@ -23,7 +23,6 @@ from typing import Any
 import pytest
 import yaml
 
-from agents import settings
 from common.io import PATH_COMPONENT_MAX, path_component
 from policies.catalog import PRETRAINED
 
@@ -186,7 +185,6 @@ def test_edited_run_folders_are_one_line(case: str, tmp_path: Path, capsys: pyte
                                          monkeypatch: pytest.MonkeyPatch) -> None:
     from harness.cli import main
 
-    monkeypatch.setattr(settings, "ALLOW_UNVERIFIED", False)  # the CLI sets it for the process
     build, pattern = _EVAL_CASES[case]
     (tmp_path / "outside").mkdir()
     shutil.copy(PRETRAINED / "ppo" / "seed0" / "model.zip", tmp_path / "outside" / "model.zip")

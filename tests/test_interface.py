@@ -102,7 +102,7 @@ def _run_views(interface, steps=40):
     """The same episode through every view; each returns per-step (obs (N, F), rewards (N,))."""
     from envs.gym_env import LeaderFollowerEnv
     from envs.leader_follower import LeaderFollowerParallelEnv
-    from envs.sb3_vec_env import SB3VecEnv
+    from envs.sb3_vec_env import LeaderFollowerSB3VecEnv
     from envs.vector_env import LeaderFollowerVectorEnv
 
     scenario = paper_scenario().truncate(0.3)  # 30 steps: the vector views restart within the run
@@ -131,7 +131,7 @@ def _run_views(interface, steps=40):
         o, _, _, _, info = vec.step(actions[k].reshape(1, -1))
         rows.append((o.reshape(2, -1), info["rewards"][0]))
     out["vector"] = rows
-    sb3 = SB3VecEnv(1, scenario, interface=interface)
+    sb3 = LeaderFollowerSB3VecEnv(1, scenario, interface=interface)
     sb3.seed(5)
     o = sb3.reset()
     rows = [(o.reshape(2, -1), None)]

@@ -13,7 +13,7 @@ from envs.scenarios import paper_scenario
 from evaluation import report
 from evaluation.leaderboard import rich_table
 from evaluation.suites import Suite, SuiteEntry
-from harness import cli
+from harness import cli, scale
 from harness.runner import RunConfig, Runner
 from policies import registry
 
@@ -143,11 +143,11 @@ def test_the_per_agent_table_writes_a_missing_estimate_as_a_dash(runner):
 
 
 def test_a_small_run_prints_nominal_fl_for_scale():
-    line = report.for_scale(RunConfig(["pid"], [_suite(_short())]))
+    line = scale.for_scale(RunConfig(["pid"], [_suite(_short())]))
     assert line is not None and line.startswith("for scale: nominal-fl") and "not recorded" in line
-    assert report.for_scale(RunConfig(["pid", "nominal-fl"], [_suite(_short())])) is None  # it has its own row
-    many = _suite(*(_short(name=f"s{k}") for k in range(report.SCALE_EPISODES + 1)))
-    assert report.for_scale(RunConfig(["pid"], [many])) is None  # not a small run: no extra simulation
+    assert scale.for_scale(RunConfig(["pid", "nominal-fl"], [_suite(_short())])) is None  # it has its own row
+    many = _suite(*(_short(name=f"s{k}") for k in range(scale.SCALE_EPISODES + 1)))
+    assert scale.for_scale(RunConfig(["pid"], [many])) is None  # not a small run: no extra simulation
 
 
 def test_fewer_seeds_than_the_committed_table_is_said(tmp_path):

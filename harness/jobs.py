@@ -1,0 +1,83 @@
+"""One job of an evaluation: a batch of cells of one policy member, what a worker runs, and its records.
+
+A :class:`Job` holds names, keys and scenarios only (picklable: :mod:`harness.distributed` sends it to Ray
+workers); :func:`run_job` builds the member once from its name, runs the cells as one batched rollout and
+scores every episode into its records.  The serial path (:class:`harness.runner.Runner`), seed groups
+(:mod:`harness.group`) and Ray tasks all run this.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+import policies
+from controllers.base import ControlContext
+from evaluation.rollout import rollout
+from evaluation.scoring import episode_metrics
+from evaluation.suites import Suite, SuiteEntry
+from policies.registry import kind
+
+#: Version of everything that changes a score (physics, scenarios' meaning, metrics); a recorded cell of
+#: another code version is re-run on resume.  Bump it with any change that alters a number in results.json.
+CODE_VERSION = "4"
+
+def trajectory_bytes(scenario: Any) -> int:
+    """Bytes one episode of ``scenario`` may hold: log, core arrays, scoring's scratch (:mod:`evaluation.memory`)."""
+    from evaluation.memory import episode_bytes
+
+    return episode_bytes(scenario)
+
+
+def _records_for(traj: Any, b: int, policy: str, member: str, version: str, suite: Suite, entry: Any, seed: int,
+                 spec: dict[str, Any], digest: str) -> list[dict[str, Any]]:
+    ep = episode_metrics(traj, b)
+    out = []
+    for name, agent in ep["agents"].items():
+        out.append({
+            "policy": policy, "member": member, "kind": kind(policy), "suite": suite.name,
+            "suite_version": suite.version, "task": entry.scenario.task,
+            "scenario": entry.scenario.name, "scenario_hash": digest, "dimension": entry.dimension,
+            "value": entry.value, "seed": seed, "agent": name, "code_version": CODE_VERSION,
+            "policy_fingerprint": version, "failed": ep["failed"], "reason": ep["reason"],
+            "score": ep["score"], "reference_rms": ep["reference_rms"], "episode_collisions": ep["collisions"],
+            "string_stability": ep["string_stability"], "metrics": agent,
+            "events": [{"index": e["index"], "start": e["start"], "end": e["end"], **e["agents"][name]}
+                       for e in ep["events"]],
+            "scenario_spec": spec,
+        })
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class _Cell:
+    """One episode to run: a suite entry with a noise seed."""
+
+    entry: SuiteEntry
+    seed: int
+    spec: dict[str, Any]
+    digest: str
+
+
+@dataclasses.dataclass(frozen=True)
+class Job:
+    """One batch of cells of one policy member: what a worker runs (picklable: names, keys and scenarios)."""
+
+    suite: Suite
+    policy: str
+    member: str
+    fingerprint: str
+    keys: list[dict[str, Any]]
+    cells: list[_Cell]
+    allow_unverified: bool = False
+    """Load model files whose sha256 is missing or differs (``--allow-unverified-models``)."""
+
+
+def run_job(job: Job, progress: Callable[[int, int], None] | None = None) -> list[tuple[dict[str, Any], list[Any]]]:
+    """Run one job: a fresh controller, one batched rollout, the records of every cell; a pure function of ``job``."""
+    controller = policies.make(job.member, ControlContext.from_scenario(job.cells[0].entry.scenario),
+                               allow_unverified=job.allow_unverified)
+    traj = rollout(controller, [c.entry.scenario for c in job.cells], [c.seed for c in job.cells], progress)
+    return [(key, _records_for(traj, b, job.policy, job.member, job.fingerprint, job.suite, c.entry, c.seed, c.spec,
+                               c.digest)) for b, (key, c) in enumerate(zip(job.keys, job.cells, strict=True))]
