@@ -94,7 +94,10 @@ nav:
   - Development: development.md
   - The model: model.md
   - API:
+      - common: api/common.md
       - envs: api/envs.md
       - controllers: api/controllers.md
-      - agents: api/agents.md
       - evaluation: api/evaluation.md
+      - agents: api/agents.md
+      - policies: api/policies.md
+      - harness: api/harness.md

@@ -52,7 +52,7 @@ SUITE_PAGES: dict[str, tuple[str, str]] = {
                           "--out docs/results/formation-heldout --overwrite"),
 }
 FIGURE_SUFFIXES = (".png", ".gif")
-API_PACKAGES = ("envs", "controllers", "agents", "evaluation")
+API_PACKAGES = ("common", "envs", "controllers", "evaluation", "agents", "policies", "harness")
 
 
 @cache
