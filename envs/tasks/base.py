@@ -24,13 +24,14 @@ success test, figures, memory) lives on the evaluation floor, registered under t
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from envs.core import LeaderFollowerCore
-    from envs.scenarios import Scenario
+#: A scenario, :class:`envs.scenarios.Scenario` (named, not imported: the scenarios ask this package).
+ScenarioT = Any
+#: The batched core, :class:`envs.core.LeaderFollowerCore` (named, not imported: the core asks this package).
+Core = Any
 
 
 class TaskState(Protocol):
@@ -45,7 +46,7 @@ class TaskState(Protocol):
     truth: np.ndarray
     observation: np.ndarray
 
-    def pack(self, b: int, scenario: Scenario) -> None:
+    def pack(self, b: int, scenario: ScenarioT) -> None:
         """Write the task's rows of scenario ``scenario`` into episode b (growing arrays if needed)."""
 
     def reset(self, rows: np.ndarray) -> None:
@@ -82,11 +83,11 @@ class Task:
         """The task's scenario section from its schema form (``ValueError`` naming ``where`` if it is not valid)."""
         raise ValueError(f"{where}: task {self.name} has no scenario section")
 
-    def section_as_dict(self, scenario: Scenario) -> dict[str, Any]:
+    def section_as_dict(self, scenario: ScenarioT) -> dict[str, Any]:
         """The scenario keys the task writes back into :meth:`Scenario.as_dict`: ``task`` and its section."""
         return {"task": self.name}
 
-    def check_scenario(self, scenario: Scenario, where: str) -> dict[str, Any]:
+    def check_scenario(self, scenario: ScenarioT, where: str) -> dict[str, Any]:
         """Validate the task's parts of ``scenario``; returns the scenario fields to set (e.g. a resized section)."""
         if self.section != "formation" and (scenario.formation is not None
                                             or any(e.formation is not None for e in scenario.events)):
@@ -95,22 +96,22 @@ class Task:
             raise ValueError(f"{where}: task {self.name} needs at least {self.min_followers} follower(s)")
         return {}
 
-    def event_changes(self, scenario: Scenario) -> int:
+    def event_changes(self, scenario: ScenarioT) -> int:
         """How many of ``scenario``'s events change the task's own set points (memory and schedule rows)."""
         return 0
 
-    def state_floats(self, scenario: Scenario) -> int:
+    def state_floats(self, scenario: ScenarioT) -> int:
         """float64 values the task's state (:meth:`bind`) keeps for one episode of ``scenario`` (float32 count half).
 
         What :func:`evaluation.memory.core_bytes` adds to the core's own arrays; 0 without a state.
         """
         return 0
 
-    def control_offset(self, scenario: Scenario) -> float:
+    def control_offset(self, scenario: ScenarioT) -> float:
         """The reference-point offset d [m] a controller of this task is given (``ControlContext.formation_offset``)."""
         return 0.1
 
-    def bind(self, core: LeaderFollowerCore) -> TaskState | None:
+    def bind(self, core: Core) -> TaskState | None:
         """The task's arrays for ``core`` (None: the task adds nothing, the core's fast path)."""
         return None
 

@@ -10,20 +10,17 @@ records the slot errors and overwrites the followers' reward with the formation 
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from envs import formation_sensor, kernel
 from envs.fields import FORMATION_OBS, FORMATION_TRUTH, TRUTH
 from envs.formation import FormationTask, place, task_from_mapping
-from envs.tasks.base import Task
+from envs.tasks.base import Core, ScenarioT, Task
 from envs.tasks.registry import register_task
-
-if TYPE_CHECKING:
-    from envs.core import LeaderFollowerCore
-    from envs.scenarios import Scenario
 
 #: σ of the log reward of the formation task [m]: the slot error where it is steepest.
 FORMATION_SIGMA = 0.02
@@ -45,15 +42,13 @@ class FormationKeeping(Task):
         """The scenario's :class:`~envs.formation.FormationTask` (:func:`envs.formation.task_from_mapping`)."""
         return task_from_mapping(spec, followers, agents, where)
 
-    def section_as_dict(self, scenario: Scenario) -> dict[str, Any]:
+    def section_as_dict(self, scenario: ScenarioT) -> dict[str, Any]:
         """``task`` and the ``formation`` section's schema form."""
         assert scenario.formation is not None
         return {"task": self.name, "formation": scenario.formation.as_dict(scenario.agents)}
 
-    def check_scenario(self, scenario: Scenario, where: str) -> dict[str, Any]:
+    def check_scenario(self, scenario: ScenarioT, where: str) -> dict[str, Any]:
         """The section (the default wedge if none) and the formation events resized for the chain."""
-        import dataclasses
-
         if scenario.followers < 1:
             raise ValueError(f"{where}: task formation needs at least one follower")
         formation = scenario.formation
@@ -69,11 +64,11 @@ class FormationKeeping(Task):
             raise ValueError(f"{where}: {err}") from None
         return {"formation": resized, "events": events}
 
-    def event_changes(self, scenario: Scenario) -> int:
+    def event_changes(self, scenario: ScenarioT) -> int:
         """The events that change the formation."""
         return sum(e.formation is not None for e in scenario.events)
 
-    def state_floats(self, scenario: Scenario) -> int:
+    def state_floats(self, scenario: ScenarioT) -> int:
         """The schedule rows, the delayed poses, and per robot the sensor's fields and the joint observation."""
         robots, delay = scenario.followers + 1, scenario.measurement_delay + 1
         changes = 1 + self.event_changes(scenario)
@@ -81,11 +76,11 @@ class FormationKeeping(Task):
             (len(kernel.OBS_FIELDS) + 2 * len(self.obs_fields)) // 2 + 1
         return changes * (formation_sensor.SCHEDULE_COLUMNS + 4 * robots) + delay * robots * 3 + robots * per_robot
 
-    def control_offset(self, scenario: Scenario) -> float:
+    def control_offset(self, scenario: ScenarioT) -> float:
         """The section's reference-point offset d [m]."""
         return float(scenario.formation.offset) if scenario.formation is not None else 0.1
 
-    def bind(self, core: LeaderFollowerCore) -> FormationState:
+    def bind(self, core: Core) -> FormationState:
         """The formation sensor's arrays for ``core``."""
         return FormationState(core)
 
@@ -106,7 +101,7 @@ class FormationState:
     ``truth`` (B, N, 8), ``observation`` (B, N, 17) float32.
     """
 
-    def __init__(self, core: LeaderFollowerCore) -> None:
+    def __init__(self, core: Core) -> None:
         self.core = core
         B, N, D = core.num_envs, core.num_robots, core.hist.shape[1] - 1
         K = 1 + max(sum(e.formation is not None for e in s.events) for s in core.scenarios)
@@ -117,7 +112,7 @@ class FormationState:
         self.truth = np.zeros((B, N, len(formation_sensor.FORMATION_TRUTH_FIELDS)))
         self.observation = np.zeros((B, N, core.obs.shape[2] + self.obs.shape[2]), dtype=np.float32)
 
-    def pack(self, b: int, s: Scenario) -> None:
+    def pack(self, b: int, s: ScenarioT) -> None:
         """Write the formation schedule and sensor constants of scenario ``s`` into row b."""
         core, task = self.core, s.formation
         assert task is not None

@@ -6,13 +6,10 @@ scenario has no task section (so its schema form, and its hash, are the first ro
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-from envs.tasks.base import Task
+from envs.tasks.base import ScenarioT, Task
 from envs.tasks.registry import register_task
-
-if TYPE_CHECKING:
-    from envs.scenarios import Scenario
 
 
 class WheelSpeedTask(Task):
@@ -21,7 +18,7 @@ class WheelSpeedTask(Task):
     name = "wheel_speed"
     summary = "track the robot ahead's wheel speeds (the leader: the reference's)"
 
-    def section_as_dict(self, scenario: Scenario) -> dict[str, Any]:
+    def section_as_dict(self, scenario: ScenarioT) -> dict[str, Any]:
         """No task keys: the wheel-speed scenario's schema form (and so its hash) is the first round's."""
         return {}
 
