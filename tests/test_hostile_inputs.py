@@ -252,5 +252,6 @@ def test_core_bytes_bound_the_cores_arrays(name, followers, delay):
     scenario = load_scenario(name).truncate(2.0, followers=followers, measurement_delay=delay)
     core = LeaderFollowerCore(scenario, 1)
     core.reset()
-    held = sum(v.nbytes for v in vars(core).values() if isinstance(v, np.ndarray))
+    owners = [core] + ([core.task_state] if core.task_state is not None else [])  # the task's arrays too
+    held = sum(v.nbytes for o in owners for v in vars(o).values() if isinstance(v, np.ndarray))
     assert held <= memory.core_bytes(scenario) <= 1.25 * held
