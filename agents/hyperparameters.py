@@ -20,8 +20,9 @@ import math
 from pathlib import Path
 from typing import Any
 
-from agents.algorithms import algo_class
+from agents.algorithms import DEFAULT_POLICY, algo_class
 from common.safe_yaml import load_yaml
+from envs.interface import Interface
 
 FOLDER = Path(__file__).with_name("hyperparams")
 ENV_ID = "LeaderFollower-v0"
@@ -111,8 +112,6 @@ def _normalize(v: Any) -> str | None:
 
 
 def _interface(v: Any) -> str | None:
-    from envs.interface import Interface
-
     if not isinstance(v, dict):
         return "a mapping of interface options (envs.interface)"
     try:
@@ -170,8 +169,6 @@ def network_parameters(widths: list[int], inputs: int = _OBS_WIDTH, outputs: int
 
 def check_policy_kwargs(algo: str, kwargs: dict[str, Any], policy: Any = None, where: str = "policy_kwargs") -> None:
     """``ValueError`` naming the first unknown key, bad ``net_arch`` / ``activation_fn`` or oversized network."""
-    from agents.algorithms import DEFAULT_POLICY
-
     name = policy if isinstance(policy, str) else DEFAULT_POLICY.get(algo, "MlpPolicy")
     cls = getattr(algo_class(algo), "policy_aliases", {}).get(name)
     if cls is not None:

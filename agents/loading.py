@@ -28,6 +28,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from agents.algorithms import algo_class
 from agents.inference import torch_threads
 from agents.policy import SB3Policy
 from agents.runs import META, read_meta, read_verified, sha256, sha256_bytes
@@ -75,8 +76,6 @@ def load_model(algo: str, data: bytes, path: Path, **kwargs: Any) -> Any:
 
     A zip of another algorithm, or one SB3 cannot read, is a one-line ``ValueError`` naming the file.
     """
-    from agents.algorithms import algo_class
-
     try:
         return algo_class(algo).load(io.BytesIO(data), device="cpu", **kwargs)
     except Exception as err:  # noqa: BLE001 - SB3's loader raises anything on a foreign zip; one line instead

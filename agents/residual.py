@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from controllers.formation import COMMAND_SCALE
+
 
 def residual_action(base: np.ndarray, correction: np.ndarray, scale: float) -> np.ndarray:
     """``clip(base + scale · clip(correction, −1, 1), −1, 1)``, elementwise on arrays ``(..., 2)``."""
@@ -29,8 +31,6 @@ RESIDUAL_LEVELS = ("torque", "command")
 
 def command_correction(correction: np.ndarray, scale: float) -> np.ndarray:
     """``scale · clip(correction, −1, 1) · COMMAND_SCALE``: the (v [m/s], ω [rad/s]) a command-level residual adds."""
-    from controllers.formation import COMMAND_SCALE
-
     return scale * np.clip(np.asarray(correction, dtype=float), -1.0, 1.0) * np.asarray(COMMAND_SCALE)
 
 

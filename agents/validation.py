@@ -16,12 +16,15 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+from agents.policy import SB3Policy
 from agents.runs import record_hashes
 from common.io import atomic_write_text
 from controllers.base import ControlContext
 from controllers.classical import make as make_controller
 from envs.interface import Interface
 from envs.scenarios import Scenario
+from evaluation.rollout import rollout
+from evaluation.scoring import episode_metrics
 
 
 def validation_score(policy: Any, scenarios: list[Scenario]) -> tuple[float, float]:
@@ -29,9 +32,6 @@ def validation_score(policy: Any, scenarios: list[Scenario]) -> tuple[float, flo
 
     One episode per scenario from reset seed 0, the leaderboard's rollout and score.
     """
-    from evaluation.rollout import rollout
-    from evaluation.scoring import episode_metrics
-
     traj = rollout(policy, scenarios, [0] * len(scenarios))
     recs = [episode_metrics(traj, b) for b in range(len(scenarios))]
     scores = [r["score"] for r in recs if not r["failed"]]
@@ -80,8 +80,6 @@ class ValidationCallback(BaseCallback):
         return self._validate()
 
     def _validate(self) -> bool:
-        from agents.policy import SB3Policy
-
         vn = self.model.get_vec_normalize_env()
         interface = Interface.from_mapping(self.meta.get("interface"))
         context = ControlContext.from_scenario(self.scenarios[0])

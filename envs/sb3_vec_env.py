@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
+from envs.core import check_action
 from envs.vector_env import LeaderFollowerVectorEnv
 
 
@@ -38,8 +39,6 @@ class LeaderFollowerSB3VecEnv(VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         """Step all episodes; finished ones are reset at once (same-step autoreset)."""
         n = self.core.num_robots
-        from envs.core import check_action
-
         acts = check_action(self._actions, (self.num_envs, 2 * n), "LeaderFollowerSB3VecEnv", batch="env")
         self.venv.apply(acts)
         self.core.advance()

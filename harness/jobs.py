@@ -14,6 +14,7 @@ from typing import Any
 
 import policies
 from controllers.base import ControlContext
+from evaluation.memory import episode_bytes
 from evaluation.rollout import rollout
 from evaluation.scoring import episode_metrics
 from evaluation.suites import Suite, SuiteEntry
@@ -25,8 +26,6 @@ CODE_VERSION = "4"
 
 def trajectory_bytes(scenario: Any) -> int:
     """Bytes one episode of ``scenario`` may hold: log, core arrays, scoring's scratch (:mod:`evaluation.memory`)."""
-    from evaluation.memory import episode_bytes
-
     return episode_bytes(scenario)
 
 

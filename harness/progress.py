@@ -24,6 +24,8 @@ import time
 from collections.abc import Callable, Sequence
 from typing import IO, Any
 
+from policies import registry
+
 LABEL = re.compile(r"^(?P<member>.+) on (?P<suite>.+) \((?P<after>\d+)/(?P<total>\d+) episodes\)$")
 #: Steps of a batch between two looks at the clock (the callback runs every control step).
 EVERY_STEPS = 50
@@ -102,8 +104,6 @@ class EvaluationProgress:
 
     def __init__(self, policies: Sequence[str], stream: IO[str] | None = None, interactive: bool | None = None,
                  every_s: float = 15.0, clock: Callable[[], float] = time.monotonic) -> None:
-        from policies import registry
-
         self.policy_of = {m: p for p in policies for m in registry.members(p)}
         self.policy_of.update({p: p for p in policies})
         self.stream = stream if stream is not None else sys.stderr

@@ -18,6 +18,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 import agents
+from agents.algorithms import ALGORITHMS
+from agents.runs import read_meta
 from controllers.base import ControlContext, Controller
 from envs.interface import Interface
 
@@ -91,8 +93,6 @@ def _run_meta(path: Path) -> dict[str, Any] | None:
 
     Only for the tables' kind and budget: loading the model checks the run for real.
     """
-    from agents.runs import read_meta
-
     folder = path if path.is_dir() else path.parent
     try:
         return read_meta(folder) if (folder / "meta.json").is_file() else None
@@ -118,9 +118,6 @@ def path_entries(spec: str) -> list[Entry]:
     trained with several seeds, as a sweep writes them): then each seed is a member, as for the
     shipped seed groups.
     """
-    from agents.algorithms import ALGORITHMS
-    from agents.runs import read_meta
-
     algo, _, path = spec.partition(":")
     if algo not in ALGORITHMS or not path:
         raise ValueError(f"policy {spec!r}: expected ALGO:PATH with ALGO one of {', '.join(ALGORITHMS)}")
@@ -181,8 +178,6 @@ def shipped() -> dict[str, dict[str, Any]]:
 
     An unreadable one is left out and its error kept for the registry (module docstring).
     """
-    from agents.runs import read_meta
-
     out = {}
     for meta_path in sorted(PRETRAINED.glob("*/meta.json")) + sorted(PRETRAINED.glob("*/*/meta.json")):
         rel = meta_path.parent.relative_to(PRETRAINED)

@@ -33,6 +33,7 @@ from collections.abc import Callable, Sequence
 from importlib import metadata
 from typing import Any
 
+from agents.algorithms import ALGORITHMS
 from controllers import plugins
 from controllers.base import ControlContext, Controller
 from controllers.classical import ALIASES, FORMATION_PREFIX, VELOCITY_PREFIX, canonical, formation_of
@@ -220,7 +221,6 @@ def resolve(spec: str) -> str:
         return spec
     if spec in _REFUSED:
         raise ValueError(f"policy {spec!r}: {_REFUSED[spec]}")
-    from agents.algorithms import ALGORITHMS
 
     prefix, sep, rest = spec.partition(":")
     if sep and prefix in (FORMATION_PREFIX, VELOCITY_PREFIX):
