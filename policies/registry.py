@@ -2,10 +2,10 @@
 
 Where names come from (all of them present whatever was imported first):
 
-* the classical and neuro-robust controllers of this package (:data:`_CLASSES`), with default
-  gains from ``controllers/gains.yaml`` (written by ``scripts/tune_gains.py``);
+* the classical and neuro-robust controllers, built by their name table :mod:`controllers.classical`
+  (default gains from ``controllers/gains.yaml``, written by ``scripts/tune_gains.py``);
 * aliases (:data:`ALIASES`): another name for the same policy, never a second leaderboard row;
-* providers loaded on first use: this project's shipped RL models (:mod:`policies.catalog`) and
+* providers loaded on first use: this project's shipped RL models (:func:`policies.catalog.shipped_entries`) and
   every entry point of the group :data:`ENTRY_POINT_GROUP` that an installed package declares
   (``name = "pkg.module:ClassOrFactory"``, imported only when that policy is built);
 * specs resolved on demand (:func:`resolve`): ``ALGO:PATH`` (a trained model),
@@ -14,8 +14,10 @@ Where names come from (all of them present whatever was imported first):
   ``formation:NAME`` (the l–ψ formation law of :mod:`controllers.formation` over the wheel controller
   NAME, itself any of the above; one member per member of NAME).
 
-A factory is called as ``factory(context, **options)``; a class is a factory.  What it returns
-must satisfy :class:`controllers.base.Controller`.  A plug-in (an entry point or a ``module:Name``
+A factory is called as ``factory(context, **options)``; a class is a factory.  A policy is built here
+once from its name and handed down as an object: a trained model's residual base and driver are built by
+this registry too (``partners``), and ``allow_unverified`` is an argument of :func:`make`, not a setting.
+What it returns must satisfy :class:`controllers.base.Controller`.  A plug-in (an entry point or a ``module:Name``
 spec) is built and called through :mod:`controllers.plugins`: timed, never from the standard library;
 an entry point whose name is not a plain name (:data:`PLUGIN_NAME`) is refused when the registry loads.
 Where a name becomes a path (the figure folders), :func:`folder_name` makes it one safe component.
