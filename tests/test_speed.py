@@ -17,7 +17,6 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import controllers
 import policies
 from agents import inference, loading
 from agents.loading import load_policy
@@ -54,7 +53,7 @@ def _observations(policy, rows: int = 64) -> np.ndarray:
 
 @pytest.mark.parametrize("name", ["ppo@seed0", "pid+ppo@seed1"])
 def test_shipped_models_act_as_predict_within_float32_roundoff(name):
-    policy = controllers.make(name, ControlContext())
+    policy = policies.make(name, ControlContext())
     assert policy.actor is not None  # the shipped models take the fast path
     x = _observations(policy)
     ours = policy.actor(x)
@@ -370,7 +369,8 @@ def test_a_seed_group_in_one_rollout_records_what_its_members_alone_do(policy):
     from envs.scenarios import load_scenario
     from evaluation.suites import Suite, SuiteEntry
     from harness.group import stack_jobs
-    from harness.runner import MEMORY_BUDGET, RunConfig, Runner, run_job
+    from harness.jobs import run_job
+    from harness.runner import MEMORY_BUDGET, RunConfig, Runner
 
     base = load_scenario("formation" if policy.startswith("formation") else "paper").truncate(0.3)
     entries = (SuiteEntry(base.replace(name="a")), SuiteEntry(base.replace(name="b", sensor_noise=0.01)),
