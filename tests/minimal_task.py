@@ -15,6 +15,7 @@ Nothing in the project names it: :func:`register` adds its environment side (:cl
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -23,6 +24,7 @@ from envs.fields import TRUTH
 from envs.scenarios import Scenario
 from envs.tasks import Task, register_task, unregister_task
 from evaluation import metrics as m
+from evaluation.episode_figures import EPISODE_FIGURES, register_figures
 from evaluation.tasks import TaskScoring, register_scoring, unregister_scoring
 
 NAME = "heading"
@@ -128,13 +130,23 @@ class HeadingScoring(TaskScoring):
         return "a diverged episode counts as π rad"
 
 
+def heading_figure(traj: Any, b: int, out_dir: Path, policy: str) -> list[Path]:
+    """The task's episode "figure": its followers' heading errors as text (no plotting: the tests stay fast)."""
+    path = Path(out_dir) / "heading.txt"
+    assert traj.task_log is not None
+    path.write_text(" ".join(f"{v:.4f}" for v in traj.task_log[-1, b, :, 0]))
+    return [path]
+
+
 def register() -> None:
-    """Register both sides of the task (``replace``: a test may register it again)."""
+    """Register both sides of the task (``replace``: a test may register it again), and its episode figure."""
     register_task(HeadingTask(), replace=True)
     register_scoring(HeadingScoring(), replace=True)
+    register_figures(NAME, heading_figure)
 
 
 def unregister() -> None:
-    """Remove both sides."""
+    """Remove both sides and the figure."""
     unregister_task(NAME)
     unregister_scoring(NAME)
+    EPISODE_FIGURES.pop(NAME, None)

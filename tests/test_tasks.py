@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import minimal_task
@@ -17,7 +18,7 @@ import pytest
 from pettingzoo.test import parallel_api_test
 
 import controllers
-from controllers.base import ControlContext
+from controllers.base import ControlContext, observation_for
 from envs.core import LeaderFollowerCore
 from envs.interface import Interface
 from envs.leader_follower import parallel_env
@@ -25,6 +26,7 @@ from envs.reference_kinds import Line
 from envs.scenarios import Scenario
 from envs.tasks import Task, get_task, task_names
 from evaluation import memory
+from evaluation.episode_figures import episode_figures
 from evaluation.leaderboard import markdown
 from evaluation.rollout import rollout
 from evaluation.scoring import episode_metrics
@@ -40,6 +42,13 @@ def heading() -> Iterator[None]:
     minimal_task.register()
     yield
     minimal_task.unregister()
+
+
+def traj_core(s: Scenario) -> LeaderFollowerCore:
+    """A reset core of one episode of ``s``."""
+    core = LeaderFollowerCore(s, 1)
+    core.reset(seeds=[0])
+    return core
 
 
 def _scenario(task: str, **changes: Any) -> Scenario:
@@ -84,7 +93,7 @@ def test_an_unknown_task_is_refused_by_name() -> None:
 
 
 @pytest.mark.usefixtures("heading")
-def test_a_new_task_through_the_seam_alone() -> None:
+def test_a_new_task_through_the_seam_alone(tmp_path: Path) -> None:
     s = _scenario(minimal_task.NAME, duration=2.0)
     assert s.as_dict()["task"] == minimal_task.NAME and Scenario.from_dict(s.as_dict()) == s
     # the PettingZoo view: its observation field, its info, its reward
@@ -112,6 +121,9 @@ def test_a_new_task_through_the_seam_alone() -> None:
               "episode_collisions": ep["collisions"], "task": s.task, "scenario_spec": s.as_dict()}
     assert threshold(record) == 0.5 and succeeded(record) == (ep["score"] <= 0.5)
     assert capped_score({**record, "failed": True}) == pytest.approx(np.pi)
+    assert observation_for(type("P", (), {"observes_task": True})(), traj_core(s).observation).shape[-1] == 9
+    assert observation_for(policy, traj_core(s).observation).shape[-1] == 8  # a wheel controller: its 8 fields
+    assert episode_figures(traj, 0, tmp_path, "pid") == [tmp_path / "heading.txt"]  # the task's own figure
     wheel = s.replace(task="wheel_speed")
     assert memory.episode_bytes(s) > memory.episode_bytes(wheel)  # its log and its state are counted
 
