@@ -105,12 +105,21 @@ def suite_page(suite: str, results: Path = RESULTS) -> str:
 
 
 def api_page(package: str, root: Path = ROOT) -> str:
-    """The markdown of ``api/<package>.md``: the package's docstring, then each of its modules' API."""
-    modules = sorted(p.stem for p in (root / package).glob("*.py") if p.stem != "__init__")
+    """The markdown of ``api/<package>.md``: the package's docstring, then each of its modules' API.
+
+    A subpackage (a folder with ``__init__.py``, e.g. ``envs/tasks``) follows its parent's modules: its
+    docstring, then its modules.
+    """
+    folder = root / package
+    modules = sorted(p.stem for p in folder.glob("*.py") if p.stem != "__init__")
     parts = [f"# `{package}`", "", f"::: {package}", "    options:", "      show_root_heading: false",
              "      members: false", ""]
     for module in modules:
         parts += [f"::: {package}.{module}", ""]
+    for sub in sorted(p.parent.name for p in folder.glob("*/__init__.py")):
+        parts += [f"::: {package}.{sub}", "    options:", "      members: false", ""]
+        for module in sorted(p.stem for p in (folder / sub).glob("*.py") if p.stem != "__init__"):
+            parts += [f"::: {package}.{sub}.{module}", ""]
     return "\n".join(parts)
 
 
