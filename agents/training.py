@@ -53,6 +53,7 @@ from agents.runs import (
     write_meta,
 )
 from agents.vec_env import AGENT_MODES, AgentVecEnv
+from common.io import path_component, provenance
 from envs.interface import Interface
 from envs.randomize import (
     FORMATION_FAMILY,
@@ -63,7 +64,6 @@ from envs.randomize import (
     sample_scenario,
 )
 from envs.scenarios import TASKS, Scenario, load_scenario, paper_scenario
-from evaluation.io import path_component, provenance
 
 FORMATION_TRAIN_DURATION = 30.0  # s: formation-task training episodes (25 s scored after the 5 s start)
 TRAIN_DURATION = 20.0  # s: randomized training episodes (events inside), shorter than the paper's 60 s, so
@@ -131,9 +131,6 @@ DEFINING = ("algo", "agent", "residual", "residual_scale", "driver", "scenario",
 
 #: A residual's kept model must beat the one it replaces (first: its base) by this fraction on validation.
 RESIDUAL_MARGIN = 0.02
-
-#: Seconds between the updates of a running run's wall time and step count in meta.json.
-HEARTBEAT_S = 10.0
 
 #: Most learning slots (episodes × learning robots) a run may have: SB3 builds a Python dict per slot per
 #: step, so 10^5 slots already make a step take about a second.

@@ -8,10 +8,11 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
+from envs.core import check_action
 from envs.vector_env import LeaderFollowerVectorEnv
 
 
-class SB3VecEnv(VecEnv):
+class LeaderFollowerSB3VecEnv(VecEnv):
     """B episodes as an SB3 ``VecEnv``; arguments as :class:`envs.vector_env.LeaderFollowerVectorEnv`.
 
     ``infos[b]`` is empty except at an episode's end, where it holds ``terminal_observation``,
@@ -38,9 +39,7 @@ class SB3VecEnv(VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         """Step all episodes; finished ones are reset at once (same-step autoreset)."""
         n = self.core.num_robots
-        from envs.core import check_action
-
-        acts = check_action(self._actions, (self.num_envs, 2 * n), "SB3VecEnv", batch="env")
+        acts = check_action(self._actions, (self.num_envs, 2 * n), "LeaderFollowerSB3VecEnv", batch="env")
         self.venv.apply(acts)
         self.core.advance()
         reward = self.venv.rewards().sum(axis=1).astype(np.float32)

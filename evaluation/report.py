@@ -1,19 +1,24 @@
-"""Per-agent tables for the terminal (what one scenario did to each robot), and a reference score for scale."""
+"""Per-agent tables for the terminal (what one scenario did to each robot), and notes on a run's seeds."""
 
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-#: The row a newcomer reads a score against (:func:`for_scale`): the paper's controller without its estimator.
-REFERENCE = "nominal-fl"
 #: The committed tables (``docs/results/<suite>/leaderboard.md``) that :func:`seeds_notes` compares a run with.
 COMMITTED = Path(__file__).resolve().parents[1] / "docs" / "results"
-#: Most episodes of a run that :func:`for_scale` runs the reference on (it is a one-line aside, not a run).
-SCALE_EPISODES = 4
+
+#: A task's own per-agent table by task name (:func:`register_agent_table`); a task not here gets the wheel table.
+AGENT_TABLES: dict[str, Callable[[list[dict[str, Any]], str], Any]] = {}
+
+
+def register_agent_table(task: str, make: Callable[[list[dict[str, Any]], str], Any]) -> None:
+    """Make ``make(records, suite)`` the per-agent table of ``task``'s suites (instead of the wheel table)."""
+    AGENT_TABLES[task] = make
 
 
 def _cell(value: float, spec: str) -> str:
@@ -24,10 +29,13 @@ def _cell(value: float, spec: str) -> str:
 def agent_table(records: list[dict[str, Any]], suite: str) -> Any:
     """Rich table: per policy × scenario × agent, RMSE per wheel, peak error, effort, chattering, b̂ error.
 
-    For the formation task: slot, separation and bearing errors, the closest distance and collisions instead.
+    A task with a table of its own (:data:`AGENT_TABLES`) gets it instead: for the formation task slot,
+    separation and bearing errors, the closest distance and collisions.
     """
-    if any(r["suite"] == suite and r.get("task") == "formation" for r in records):
-        return _formation_table(records, suite)
+    own = next((AGENT_TABLES[t] for r in records if r["suite"] == suite and (t := r.get("task")) in AGENT_TABLES),
+               None)
+    if own is not None:
+        return own(records, suite)
 
     t = _table(suite, "RMSE, peak |e| in rad/s; ∫τᵀτ dt in N²·m²·s; TV(τ) in N·m; b̂ RMSE in rad/s²; "
                       "follower 'vs ref' is its error against the chain's original reference",
@@ -68,6 +76,9 @@ def _formation_table(records: list[dict[str, Any]], suite: str) -> Any:
     return t
 
 
+register_agent_table("formation", _formation_table)
+
+
 def _table(suite: str, caption: str, columns: tuple[str, ...]) -> Any:
     """An empty per-agent rich table: policy, scenario and agent, then ``columns`` (right-aligned)."""
     from rich.table import Table
@@ -85,37 +96,6 @@ def _groups(records: list[dict[str, Any]], suite: str) -> dict[tuple[str, str, s
         if r["suite"] == suite:
             groups.setdefault((r["policy"], r["scenario"], r["agent"]), []).append(r)
     return groups
-
-
-def for_scale(config: Any) -> str | None:
-    """One line with :data:`REFERENCE`'s score on a small run's episodes, or None where it would not help.
-
-    For a run of one suite of wheel-speed scenarios, at most :data:`SCALE_EPISODES` episodes (each at most
-    10 followers and 120 s), that does not evaluate the reference itself: a newcomer's ``--scenario paper``
-    prints a score of 0.0050 with nothing beside it to say whether that is good.  The reference runs on
-    the same episodes (scenarios and seeds; the paper's 60 s episode took 1.9 s on a shared 2-core
-    machine) and is written nowhere: the line says it is for scale.  ``config`` is the run's
-    :class:`evaluation.runner.RunConfig`.
-    """
-    from evaluation.runner import RunConfig, Runner
-
-    if REFERENCE in config.policies or len(config.suites) != 1:
-        return None
-    suite = config.suites[0]
-    scenarios = [e.scenario for e in suite.entries]
-    episodes = sum(config.seeds if s.sensor_noise > 0 else 1 for s in scenarios)
-    if (not scenarios or episodes > SCALE_EPISODES
-            or any(s.task != "wheel_speed" or s.followers > 10 or s.duration > 120.0 for s in scenarios)):
-        return None
-    runner = Runner(RunConfig([REFERENCE], [suite], config.seeds, success_tolerance=config.success_tolerance))
-    runner.run()
-    rows = [r for rs in runner.leaderboards().values() for r in rs if r["policy"] == REFERENCE]
-    if not rows:
-        return None
-    row = rows[0]
-    where = "this scenario" if len(scenarios) == 1 else "these scenarios"
-    return (f"for scale: {REFERENCE} (Table 1's nominal model, no estimator) scores {row['iqm']:.4f} on {where} "
-            f"(success {100 * row['success_rate']:.0f} %; lower is better); run beside yours, not recorded")
 
 
 def committed_seeds(suite: str, results: Path | None = None) -> int | None:

@@ -4,14 +4,14 @@
 suite's episodes (scenarios × seeds) as batches through the batched core (one batch per
 control period, torque limit and chain length, since a controller is built for one of each;
 at most ``chunk`` episodes at a time), scores every episode, writes each episode's records as
-its own *cell file* (:mod:`evaluation.cells`), and after every batch rewrites ``results.json``,
+its own *cell file* (:mod:`harness.cells`), and after every batch rewrites ``results.json``,
 ``leaderboard.md`` and ``leaderboard.csv`` atomically from the cell files, so a run killed at any
 moment leaves complete files and ``resume`` skips the cells already written.  ``shard = (i, N)``
 runs only the cells whose digest is i modulo N (batch schedulers); the serial, sharded and Ray
-(:mod:`evaluation.distributed`) paths write the same cell files, and a run with every cell present
+(:mod:`harness.distributed`) paths write the same cell files, and a run with every cell present
 only merges.
 
-An output folder is never silently mixed (:mod:`evaluation.outfolder`): a non-empty folder is refused
+An output folder is never silently mixed (:mod:`harness.outfolder`): a non-empty folder is refused
 unless the run resumes it (``resume``) or replaces what evaluations wrote there (``overwrite``, by the
 folder's manifest: a user's files stay).  A cell is keyed by (policy, member, the policy's fingerprint
 (its gains, or its model's sha256), suite and its version, scenario hash, seed, code version).  On
@@ -34,28 +34,28 @@ from typing import Any
 
 import numpy as np
 
-import controllers
-from controllers import registry
+import policies
+from common.io import atomic_write_text, dump_json, provenance, scenario_hash
 from controllers.base import ControlContext, Controller
-from controllers.registry import kind, training_budget
 from envs.scenarios import Scenario
-from evaluation import analysis, figures, outfolder
-from evaluation import cells as cellfiles
-from evaluation.io import atomic_write_text, dump_json, provenance, scenario_hash
+from evaluation import analysis, figures, memory
+from evaluation.episode_figures import episode_figures
 from evaluation.leaderboard import csv_text, episode_sets, markdown, table
 from evaluation.rollout import rollout
-from evaluation.scoring import PRIMARY_SCORE_TEXT, episode_metrics
-from evaluation.suites import ROBUSTNESS_GRID, Suite, SuiteEntry
+from evaluation.scoring import PRIMARY_SCORE_TEXT
+from evaluation.suites import ROBUSTNESS_GRID, Suite
+from harness import cells as cellfiles
+from harness import outfolder
+from harness.distributed import run_on_ray
+from harness.group import run_group, stack_jobs
+from harness.jobs import CODE_VERSION, Job, _Cell, trajectory_bytes
+from policies import registry
+from policies.registry import kind, training_budget
 
 RESULTS_VERSION = 2
 
-#: Version of everything that changes a score (physics, scenarios' meaning, metrics); a recorded cell of
-#: another code version is re-run on resume.  Bump it with any change that alters a number in results.json.
-CODE_VERSION = "4"
-
-#: Memory one batch's logged trajectories may take [bytes] (the batch is split to fit; an episode that
-#: alone exceeds it is refused with its size).
-MEMORY_BUDGET = 2 * 1024**3
+#: Memory one batch's logged trajectories may take [bytes] (:data:`evaluation.memory.MEMORY_BUDGET`).
+MEMORY_BUDGET = memory.MEMORY_BUDGET
 
 
 @dataclasses.dataclass
@@ -77,7 +77,7 @@ class RunConfig:
     figures_for: list[str] = dataclasses.field(default_factory=list)
     """Policies whose Figures 3–7 are drawn on each suite's first scenario."""
     overwrite: bool = False
-    """Replace what earlier evaluations wrote into a non-empty ``out`` (its manifest: :mod:`evaluation.outfolder`)."""
+    """Replace what earlier evaluations wrote into a non-empty ``out`` (its manifest: :mod:`harness.outfolder`)."""
     shard: tuple[int, int] | None = None
     """(i, N): run only the cells of shard i of N (their digest modulo N); None: every cell."""
     ray: str | None = None
@@ -86,10 +86,12 @@ class RunConfig:
     """Success tolerance for every suite's tables (a fraction, :mod:`evaluation.success`); None: each suite's own."""
     compare: list[tuple[str, str]] = dataclasses.field(default_factory=list)
     """Pairs of policies compared paired on every suite beside the top five (:mod:`evaluation.paired`)."""
+    allow_unverified: bool = False
+    """Load model files whose sha256 is missing or differs (``--allow-unverified-models``)."""
 
 
 def prepare_out(out: Path, resume: bool, overwrite: bool) -> list[str]:
-    """Check ``out`` before anything is simulated (see :mod:`evaluation.outfolder`); returns notices.
+    """Check ``out`` before anything is simulated (see :mod:`harness.outfolder`); returns notices.
 
     A non-empty folder is refused unless resuming or overwriting; overwriting removes the files that
     evaluations wrote there (its manifest) and nothing else; the folder is proved writable.
@@ -100,13 +102,6 @@ def prepare_out(out: Path, resume: bool, overwrite: bool) -> list[str]:
 def fingerprint(policy: Any) -> str:
     """What identifies this version of a policy: its ``fingerprint`` attribute, or '' if it has none."""
     return str(getattr(policy, "fingerprint", "") or "")
-
-
-def trajectory_bytes(scenario: Any) -> int:
-    """Bytes one episode of ``scenario`` may hold: log, core arrays, scoring's scratch (:mod:`evaluation.memory`)."""
-    from evaluation.memory import episode_bytes
-
-    return episode_bytes(scenario)
 
 
 def load_records(path: Path) -> list[dict[str, Any]]:
@@ -131,36 +126,6 @@ def load_records(path: Path) -> list[dict[str, Any]]:
     return records
 
 
-def _records_for(traj: Any, b: int, policy: str, member: str, version: str, suite: Suite, entry: Any, seed: int,
-                 spec: dict[str, Any], digest: str) -> list[dict[str, Any]]:
-    ep = episode_metrics(traj, b)
-    out = []
-    for name, agent in ep["agents"].items():
-        out.append({
-            "policy": policy, "member": member, "kind": kind(policy), "suite": suite.name,
-            "suite_version": suite.version, "task": entry.scenario.task,
-            "scenario": entry.scenario.name, "scenario_hash": digest, "dimension": entry.dimension,
-            "value": entry.value, "seed": seed, "agent": name, "code_version": CODE_VERSION,
-            "policy_fingerprint": version, "failed": ep["failed"], "reason": ep["reason"],
-            "score": ep["score"], "reference_rms": ep["reference_rms"], "episode_collisions": ep["collisions"],
-            "string_stability": ep["string_stability"], "metrics": agent,
-            "events": [{"index": e["index"], "start": e["start"], "end": e["end"], **e["agents"][name]}
-                       for e in ep["events"]],
-            "scenario_spec": spec,
-        })
-    return out
-
-
-@dataclasses.dataclass(frozen=True)
-class _Cell:
-    """One episode to run: a suite entry with a noise seed."""
-
-    entry: SuiteEntry
-    seed: int
-    spec: dict[str, Any]
-    digest: str
-
-
 def _cells(suite: Suite, seeds: int) -> list[_Cell]:
     """Every episode of ``suite``: a noise-free scenario once, a noisy one ``seeds`` times."""
     cells = []
@@ -183,7 +148,7 @@ def _batches(cells: list[_Cell], chunk: int) -> list[list[_Cell]]:
     groups: dict[tuple[Any, ...], list[_Cell]] = {}
     for c in cells:
         s = c.entry.scenario
-        offset = s.formation.offset if s.formation is not None else None
+        offset = ControlContext.from_scenario(s).formation_offset  # the task's offset (formation: d)
         groups.setdefault((s.control_dt, s.torque_limit, s.followers, s.task, offset), []).append(c)
     out: list[list[_Cell]] = []
     for group in groups.values():
@@ -206,33 +171,13 @@ def _batches(cells: list[_Cell], chunk: int) -> list[list[_Cell]]:
     return out
 
 
-@dataclasses.dataclass(frozen=True)
-class Job:
-    """One batch of cells of one policy member: what a worker runs (picklable: names, keys and scenarios)."""
-
-    suite: Suite
-    policy: str
-    member: str
-    fingerprint: str
-    keys: list[dict[str, Any]]
-    cells: list[_Cell]
-
-
-def run_job(job: Job, progress: Callable[[int, int], None] | None = None) -> list[tuple[dict[str, Any], list[Any]]]:
-    """Run one job: a fresh controller, one batched rollout, the records of every cell; a pure function of ``job``."""
-    controller = controllers.make(job.member, ControlContext.from_scenario(job.cells[0].entry.scenario))
-    traj = rollout(controller, [c.entry.scenario for c in job.cells], [c.seed for c in job.cells], progress)
-    return [(key, _records_for(traj, b, job.policy, job.member, job.fingerprint, job.suite, c.entry, c.seed, c.spec,
-                               c.digest)) for b, (key, c) in enumerate(zip(job.keys, job.cells, strict=True))]
-
-
 class Runner:
     """Holds the records of one evaluation and writes them (see the module docstring)."""
 
     def __init__(self, config: RunConfig, progress: Callable[[str, int, int], None] | None = None) -> None:
-        unknown = [p for p in config.policies if p not in controllers.available()]
+        unknown = [p for p in config.policies if p not in policies.available()]
         if unknown:
-            raise ValueError(f"unknown policy {unknown}; available: {', '.join(controllers.available())}")
+            raise ValueError(f"unknown policy {unknown}; available: {', '.join(policies.available())}")
         if config.seeds < 1:
             raise ValueError(f"--seeds must be at least 1, got {config.seeds}")
         if config.chunk < 1:
@@ -260,8 +205,6 @@ class Runner:
     def run(self) -> list[dict[str, Any]]:
         """Run everything not yet recorded (serially, or on Ray); returns all records."""
         if self.config.ray is not None:
-            from evaluation.distributed import run_on_ray
-
             t0 = time.perf_counter()
             run_on_ray(self, self.config.ray)
             self.timings["ray"] = time.perf_counter() - t0
@@ -275,13 +218,14 @@ class Runner:
         return self.records
 
     def _controller(self, policy: str, scenario: Scenario) -> Controller:
-        controller = controllers.make(policy, ControlContext.from_scenario(scenario))
+        controller = policies.make(policy, ControlContext.from_scenario(scenario),
+                                   allow_unverified=self.config.allow_unverified)
         self.fingerprints.setdefault(policy, fingerprint(controller))
         return controller
 
     @property
     def records(self) -> list[dict[str, Any]]:
-        """Every record of every cell, in the deterministic order of :func:`evaluation.cells.merged_records`."""
+        """Every record of every cell, in the deterministic order of :func:`harness.cells.merged_records`."""
         return cellfiles.merged_records(self.cells.values())
 
     def _import(self, records: list[dict[str, Any]]) -> None:
@@ -384,12 +328,11 @@ class Runner:
             todo = self._todo(suite, policy, member, cells, self.fingerprints[member])
             keys = {id(c): k for k, c in todo}
             for batch in _batches([c for _, c in todo], self.config.chunk):
-                out.append(Job(suite, policy, member, self.fingerprints[member], [keys[id(c)] for c in batch], batch))
+                out.append(Job(suite, policy, member, self.fingerprints[member], [keys[id(c)] for c in batch], batch,
+                               self.config.allow_unverified))
         return out
 
     def _run_policy(self, suite: Suite, policy: str) -> None:
-        from evaluation.group import run_group, stack_jobs
-
         jobs = self.jobs(suite, policy)
         total, finished = sum(len(j.cells) for j in jobs), 0
         for group in stack_jobs(jobs, self.config.chunk, MEMORY_BUDGET):  # a seed group's members in one loop
@@ -410,12 +353,7 @@ class Runner:
             first = suite.entries[0].scenario
             traj = rollout(self._controller(policy, first), [first], [0])
             folder = self.config.out / "figures" / suite.name / registry.folder_name(policy)
-            if first.task == "formation":
-                from evaluation.formation_figures import formation_figures
-
-                self._wrote(formation_figures(traj, 0, folder, policy))
-            else:
-                self._wrote(figures.paper_figures(traj, 0, folder, policy))
+            self._wrote(episode_figures(traj, 0, folder, policy))
 
     def leaderboards(self, records: list[dict[str, Any]] | None = None) -> dict[str, list[dict[str, Any]]]:
         """Leaderboard rows per suite and set of episodes (of ``records``: the merged cells unless given).
@@ -450,7 +388,7 @@ class Runner:
         """Rewrite the result files atomically from every cell file of the folder (no-op without ``out``).
 
         The merge holds the folder's lock and first reads the cells another writer added
-        (:func:`evaluation.cells.sync`), so two evaluations of one folder lose neither's records.
+        (:func:`harness.cells.sync`), so two evaluations of one folder lose neither's records.
         """
         out = self.config.out
         if out is None:

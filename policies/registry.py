@@ -2,10 +2,10 @@
 
 Where names come from (all of them present whatever was imported first):
 
-* the classical and neuro-robust controllers of this package (:data:`_CLASSES`), with default
-  gains from ``controllers/gains.yaml`` (written by ``scripts/tune_gains.py``);
+* the classical and neuro-robust controllers, built by their name table :mod:`controllers.classical`
+  (default gains from ``controllers/gains.yaml``, written by ``scripts/tune_gains.py``);
 * aliases (:data:`ALIASES`): another name for the same policy, never a second leaderboard row;
-* providers loaded on first use: this project's shipped RL models (:mod:`agents.catalog`) and
+* providers loaded on first use: this project's shipped RL models (:func:`policies.catalog.shipped_entries`) and
   every entry point of the group :data:`ENTRY_POINT_GROUP` that an installed package declares
   (``name = "pkg.module:ClassOrFactory"``, imported only when that policy is built);
 * specs resolved on demand (:func:`resolve`): ``ALGO:PATH`` (a trained model),
@@ -14,8 +14,10 @@ Where names come from (all of them present whatever was imported first):
   ``formation:NAME`` (the l–ψ formation law of :mod:`controllers.formation` over the wheel controller
   NAME, itself any of the above; one member per member of NAME).
 
-A factory is called as ``factory(context, **options)``; a class is a factory.  What it returns
-must satisfy :class:`controllers.base.Controller`.  A plug-in (an entry point or a ``module:Name``
+A factory is called as ``factory(context, **options)``; a class is a factory.  A policy is built here
+once from its name and handed down as an object: a trained model's residual base and driver are built by
+this registry too (``partners``), and ``allow_unverified`` is an argument of :func:`make`, not a setting.
+What it returns must satisfy :class:`controllers.base.Controller`.  A plug-in (an entry point or a ``module:Name``
 spec) is built and called through :mod:`controllers.plugins`: timed, never from the standard library;
 an entry point whose name is not a plain name (:data:`PLUGIN_NAME`) is refused when the registry loads.
 Where a name becomes a path (the figure folders), :func:`folder_name` makes it one safe component.
@@ -31,37 +33,20 @@ import re
 import sys
 from collections.abc import Callable, Sequence
 from importlib import metadata
-from pathlib import Path
 from typing import Any
 
+from agents.algorithms import ALGORITHMS
 from controllers import plugins
-from controllers.adrc import ADRC
-from controllers.base import ControlContext, Controller, ControllerBase
-from controllers.dob import DOB
-from controllers.feedback_linearization import NominalFL, Oracle
-from controllers.neurorobust import (
-    NeuroRobust,
-    NeuroRobustLP,
-    NeuroRobustLPFixedGain,
-    NeuroRobustNoLearn,
-    NeuroRobustSP,
-)
-from controllers.pid import PID
-from controllers.sliding_mode import SMC, SuperTwisting
-from envs.safe_yaml import load_yaml
+from controllers.base import ControlContext, Controller
+from controllers.classical import ALIASES, FORMATION_PREFIX, VELOCITY_PREFIX, canonical, formation_of
+from controllers.classical import CLASSES as _CLASSES
+from controllers.classical import make as make_classical
+from policies import catalog
 
-GAINS_FILE = Path(__file__).with_name("gains.yaml")
 ENTRY_POINT_GROUP = "leader_follower.controllers"
 
-_CLASSES: dict[str, type[ControllerBase]] = {c.name: c for c in (
-    NeuroRobust, NeuroRobustLP, NeuroRobustLPFixedGain, NeuroRobustNoLearn, NeuroRobustSP, NominalFL, Oracle, PID,
-    ADRC, DOB, SMC, SuperTwisting)}
-
-#: Other names of the same policy: ``neurorobust`` *is* the paper's form (see controllers/neurorobust.py).
-ALIASES: dict[str, str] = {"neurorobust-paper": "neurorobust"}
-
-#: Modules of this project that register more policies when the registry is first used.
-_PROVIDERS = ("agents.catalog",)
+#: What this project registers when the registry is first used: functions returning :class:`policies.catalog.Entry`.
+_PROVIDERS: tuple[Callable[[], list[catalog.Entry]], ...] = (catalog.shipped_entries,)
 
 _FACTORIES: dict[str, Callable[..., Controller]] = {}
 _INFO: dict[str, dict[str, Any]] = {}
@@ -78,26 +63,14 @@ _MODULE_SPEC = re.compile(r"[A-Za-z_][\w]*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za
 _WITH_OPTIONS = re.compile(r"(?P<base>[^()\s]+)\((?P<options>.*)\)", re.DOTALL)
 
 
-@functools.cache
-def tuned_gains() -> dict[str, dict[str, Any]]:
-    """Gains from ``gains.yaml`` (empty if the file is absent)."""
-    if not GAINS_FILE.is_file():
-        return {}
-    data = load_yaml(GAINS_FILE.read_text(), str(GAINS_FILE)) or {}
-    gains = data.get("gains", {})
-    unknown = sorted(set(gains) - set(_CLASSES))
-    if unknown:
-        raise ValueError(f"{GAINS_FILE}: gains for unknown controller(s) {unknown}")
-    return {k: dict(v) for k, v in gains.items()}
-
-
 def _load_providers() -> None:
     global _loaded
     if _loaded:
         return
     _loaded = True
-    for module in _PROVIDERS:
-        importlib.import_module(module).register_all()
+    for provider in _PROVIDERS:
+        for entry in provider():
+            register(*entry, partners=True)
     for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
         if ep.name in _CLASSES or ep.name in _FACTORIES or ep.name in ALIASES:
             continue
@@ -142,7 +115,7 @@ def construct(name: str, obj: Any, context: ControlContext | None, **options: An
 
 def register(name: str, factory: Callable[..., Controller], kind: str = "RL", training: str = "",
              members: Sequence[str] = (), member_of: str | None = None, task: str = "wheel_speed",
-             plugin: bool = False) -> None:
+             plugin: bool = False, partners: bool = False) -> None:
     """Add a policy factory ``factory(context, **options)``, with its kind and training budget.
 
     A learned policy trained with several seeds is one row of the tables: it is registered with
@@ -150,13 +123,16 @@ def register(name: str, factory: Callable[..., Controller], kind: str = "RL", tr
     and evaluation runs every member on every episode (:func:`members`).  ``task`` is what it
     was made for: ``wheel_speed`` (a wheel controller, which ``formation:NAME`` can put under the
     formation law) or ``formation`` (it observes the formation itself).  ``plugin``: it runs the user's
-    code (:func:`is_plugin`).
+    code (:func:`is_plugin`).  ``partners``: it builds other policies by name (a model's residual base and
+    driver, the formation law's wheel controller) or loads model files, and is called as
+    ``factory(context, partners=build, allow_unverified=..., **options)``, ``build(name, context)`` being
+    :func:`make` with the same ``allow_unverified``.
     """
     if name in _CLASSES or name in _FACTORIES or name in ALIASES:
         raise ValueError(f"policy {name!r} is already registered")
     _FACTORIES[name] = factory
     _INFO[name] = {"kind": kind, "training": training, "members": list(members), "member_of": member_of,
-                   "task": task, "plugin": plugin}
+                   "task": task, "plugin": plugin, "partners": partners}
 
 
 def is_plugin(name: str) -> bool:
@@ -191,14 +167,6 @@ def unregister(name: str) -> None:
     """Remove a policy added by :func:`register` (tests, interactive sessions)."""
     _FACTORIES.pop(name, None)
     _INFO.pop(name, None)
-
-
-def canonical(name: str) -> str:
-    """The registered name behind an alias (the name itself otherwise), also inside ``formation:ALIAS``."""
-    prefix, sep, rest = name.partition(":")
-    if sep and prefix in (FORMATION_PREFIX, VELOCITY_PREFIX) and rest in ALIASES:
-        return f"{prefix}:{ALIASES[rest]}"
-    return ALIASES.get(name, name)
 
 
 #: A policy name that is its own folder (``:`` written ``_``): lower case, so no two share one on a case-blind disk.
@@ -255,7 +223,6 @@ def resolve(spec: str) -> str:
         return spec
     if spec in _REFUSED:
         raise ValueError(f"policy {spec!r}: {_REFUSED[spec]}")
-    from agents.algorithms import ALGORITHMS
 
     prefix, sep, rest = spec.partition(":")
     if sep and prefix in (FORMATION_PREFIX, VELOCITY_PREFIX):
@@ -264,9 +231,10 @@ def resolve(spec: str) -> str:
             _register_formation(spec, spec.partition(":")[2], law=prefix == FORMATION_PREFIX)
         return spec
     if sep and prefix in ALGORITHMS:
-        from agents.catalog import register_path
-
-        return register_path(spec)
+        if spec not in _FACTORIES:
+            for entry in catalog.path_entries(spec):
+                register(*entry, partners=True)
+        return spec
     with_options = parse_options(spec) if "(" in spec or ")" in spec else None
     if with_options is not None:
         return _register_with_options(spec, *with_options)
@@ -279,15 +247,7 @@ def resolve(spec: str) -> str:
     raise ValueError(f"unknown policy {spec!r}; available: {', '.join(available())}")
 
 
-#: ``formation:NAME`` composes the l–ψ formation law with wheel controller NAME; ``velocity:NAME`` is NAME
-#: tracking a commanded follower velocity alone (the law off: what a learned formation layer drives).
-FORMATION_PREFIX = "formation"
-VELOCITY_PREFIX = "velocity"
-
-
 def _register_formation(spec: str, wheel: str, law: bool = True) -> None:
-    from controllers.formation import FormationController
-
     if wheel.startswith((FORMATION_PREFIX + ":", VELOCITY_PREFIX + ":")):
         raise ValueError(f"policy {spec!r}: the formation law goes over a wheel controller, not another formation law")
     wheel = canonical(resolve(wheel))
@@ -295,12 +255,9 @@ def _register_formation(spec: str, wheel: str, law: bool = True) -> None:
         raise ValueError(f"policy {spec!r}: {wheel} was trained for the formation task; it is not a wheel controller")
 
     def factory(name: str, inner: str) -> Callable[..., Controller]:
-        def build(context: ControlContext | None = None, **options: Any) -> Controller:
-            # The oracle's followers otherwise track the robot ahead's true speeds, not the law's command.
-            inner_options = {"chain": 0.0} if inner == "oracle" else {}
-            law_options = {} if law else {"law": 0.0}
-            return FormationController(name, make(inner, context, **inner_options), context,
-                                       **{**law_options, **options})
+        def build(context: ControlContext | None = None, *, partners: Callable[..., Controller] = make,
+                  allow_unverified: bool = False, **options: Any) -> Controller:
+            return formation_of(name, inner, partners, context, law=law, **options)
         return build
 
     label = f"{kind(wheel)} under the l–ψ law" if law else f"{kind(wheel)} tracking a commanded velocity"
@@ -311,9 +268,9 @@ def _register_formation(spec: str, wheel: str, law: bool = True) -> None:
     for name, part in zip(names, parts, strict=False):
         if name not in _FACTORIES:
             register(name, factory(name, part), kind=label, training=training_budget(wheel), member_of=spec,
-                     task="formation", plugin=plugin)
+                     task="formation", plugin=plugin, partners=True)
     register(spec, factory(spec, wheel), kind=label, training=training_budget(wheel), members=names, task="formation",
-             plugin=plugin)
+             plugin=plugin, partners=True)
 
 
 def _register_module_spec(spec: str) -> None:
@@ -368,6 +325,11 @@ def parse_options(spec: str) -> tuple[str, dict[str, Any]] | None:
     return base, options
 
 
+def builder(name: str) -> Callable[[ControlContext], Controller]:
+    """``build(context)``: policy ``name`` built by :func:`make` for ``context`` (what a check or a worker calls)."""
+    return functools.partial(make, name)
+
+
 def _register_with_options(spec: str, base: str, options: dict[str, Any]) -> str:
     """Register plug-in ``base`` built with ``options`` as the policy ``base(key=value, ...)``; returns that name."""
     base = canonical(resolve(base))
@@ -388,30 +350,23 @@ def _register_with_options(spec: str, base: str, options: dict[str, Any]) -> str
     return name
 
 
-def make(name: str, context: ControlContext | None = None, **options: Any) -> Controller:
-    """Build policy ``name`` (a :func:`resolve` spec is registered first); unknown names and options: ``ValueError``."""
+def make(name: str, context: ControlContext | None = None, *, allow_unverified: bool = False,
+         **options: Any) -> Controller:
+    """Build policy ``name`` (a :func:`resolve` spec is registered first); unknown names and options: ``ValueError``.
+
+    ``allow_unverified`` (``lf-evaluate --allow-unverified-models``): a trained model, or one this policy is
+    made of, loads files whose sha256 is missing or differs.  The controllers a model acts with (its
+    residual's base, its driver) are built here too, by name.
+    """
     _load_providers()
     name = canonical(name)
     if name not in _CLASSES and name not in _FACTORIES and (":" in name or "(" in name):
         name = resolve(name)
     if name in _CLASSES:
-        cls = _CLASSES[name]
-        tuned = {k: v for k, v in tuned_gains().get(_gains_of(name), {}).items() if k not in cls.fixed}
-        return cls(context, **{**tuned, **options})
+        return make_classical(name, context, **options)
+    if name in _FACTORIES and _INFO[name].get("partners"):
+        partners = functools.partial(make, allow_unverified=allow_unverified)
+        return _FACTORIES[name](context, partners=partners, allow_unverified=allow_unverified, **options)
     if name in _FACTORIES:
         return _FACTORIES[name](context, **options)
     raise ValueError(f"unknown policy {name!r}; available: {', '.join(available())}")
-
-
-def option_defaults(name: str) -> dict[str, Any]:
-    """The options of a classical controller with their effective defaults."""
-    name = canonical(name)
-    if name not in _CLASSES:
-        raise ValueError(f"unknown controller {name!r}")
-    cls = _CLASSES[name]
-    return {**cls.defaults, **tuned_gains().get(_gains_of(name), {}), **cls.fixed}
-
-
-def _gains_of(name: str) -> str:
-    """Whose tuned gains a controller runs with: its own, or (an ablation) those of ``gains_from``."""
-    return _CLASSES[name].gains_from or name

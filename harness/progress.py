@@ -1,6 +1,6 @@
 """An evaluation's progress on stderr: which policy on which suite, episodes done, the rate and the time left.
 
-:class:`EvaluationProgress` is the :class:`~evaluation.runner.Runner`'s ``progress`` callback (``lf-evaluate``
+:class:`EvaluationProgress` is the :class:`~harness.runner.Runner`'s ``progress`` callback (``lf-evaluate``
 without ``--quiet``).  The runner reports every control step of a batch as ``(label, k, T)``, the label
 ``"MEMBER on SUITE (N/TOTAL episodes)"`` with N the episodes of that policy done once this batch ends; the
 episodes of a batch count as done in proportion to its steps, so the figures move inside a long batch.
@@ -23,6 +23,8 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from typing import IO, Any
+
+from policies import registry
 
 LABEL = re.compile(r"^(?P<member>.+) on (?P<suite>.+) \((?P<after>\d+)/(?P<total>\d+) episodes\)$")
 #: Steps of a batch between two looks at the clock (the callback runs every control step).
@@ -102,8 +104,6 @@ class EvaluationProgress:
 
     def __init__(self, policies: Sequence[str], stream: IO[str] | None = None, interactive: bool | None = None,
                  every_s: float = 15.0, clock: Callable[[], float] = time.monotonic) -> None:
-        from controllers import registry
-
         self.policy_of = {m: p for p in policies for m in registry.members(p)}
         self.policy_of.update({p: p for p in policies})
         self.stream = stream if stream is not None else sys.stderr
