@@ -1,13 +1,13 @@
-"""``lf-train`` / ``python train.py``: train an RL policy (SB3 PPO, SAC or TD3) on the leader–follower chain.
+r"""``lf-train`` / ``python train.py``: train an RL policy (SB3 or sb3-contrib) on the leader–follower chain.
 
 Examples::
 
-    lf-train --algo sac --agent shared                       # domain randomization (default)
-    lf-train --algo ppo --agent leader --timesteps 200000    # followers driven by neurorobust
+    lf-train --interface observation=tracking action=accel reward=log   # the shipped design (PPO, shared)
+    lf-train --algo sac --agent leader --timesteps 200000    # the leader learns; followers run neurorobust
     lf-train --algo sac --residual neurorobust               # the residual policy neurorobust+sac
-    lf-train --resume runs/sac_shared_random_s0_20261213-150000
-    lf-train --algo ppo --tune 20 --timesteps 300000         # Optuna search, validation seeds only
-    lf-train --algo ppo --agent follower --driver pid --task formation --residual formation:pid \
+    lf-train --resume runs/ppo_shared_random_s0_20261213-150000
+    lf-train --tune 20 --timesteps 300000                    # Optuna search, validation seeds only
+    lf-train --agent follower --driver pid --task formation --residual formation:pid \
              --residual-level command --interface action=torque   # a learned correction of the formation law
     lf-train --sweep sweep.yml --ray auto                    # a sweep as Ray Tune trials (agents/sweep.py)
     lf-train --sweep sweep.yml --resume runs/small           # finish a killed sweep
@@ -15,87 +15,154 @@ Examples::
 Hyperparameters come from ``agents/hyperparams/<algo>.yml``; ``--hyperparams key=value``
 overrides them (unknown keys and bad values are refused).  ``--resume RUN`` continues a killed
 run with the configuration recorded in its meta.json; a flag that would change it is refused.
-Each validation's score is printed as training goes, the final and best ones and the run folder at
-the end; evaluate it with
-``lf-evaluate --policy sac:RUN_FOLDER --suite heldout``.
+Each validation's score (lower is better: the wheel-speed RMSE [rad/s], or the slot error [m] of the
+formation task) is printed as training goes, the final and best ones and the run folder at the end;
+evaluate it with
+``lf-evaluate --policy ALGO:RUN_FOLDER --suite heldout`` (e.g. ``ppo:runs/ppo_shared_random_s0_…``).
+
+The run's options are generated from :class:`agents.train_config.TrainConfig` (:func:`parser`):
+a field is a flag, its docstring the flag's help, so an option is written once.
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
+import dataclasses
+import inspect
+import re
 import shlex
 import sys
+import textwrap
+import types
+import typing
 from pathlib import Path
 from typing import Any
 
-from agents.algorithms import ALGORITHMS
+from agents.train_config import TrainConfig
 from evaluation.cli_args import OneLineParser, nonnegative_int, positive_float, positive_int
 
-#: Flags whose value, when given, becomes a TrainConfig field of the same name.
-_FIELDS = ("algo", "agent", "residual", "residual_scale", "driver", "scenario", "suite", "timesteps", "seed",
-           "n_envs", "out", "name", "eval_freq", "eval_episodes", "checkpoint_freq", "task", "residual_level")
+#: How a number field's ``bound`` reads its value on the command line (one line naming the flag otherwise).
+_READERS: dict[tuple[type, str | None], Any] = {(int, "positive"): positive_int, (int, "nonnegative"): nonnegative_int,
+                                                (float, "positive"): positive_float}
+
+
+def option_fields() -> list[dataclasses.Field[Any]]:
+    """The :class:`~agents.train_config.TrainConfig` fields that are flags (all but ``command``), in order."""
+    return [f for f in dataclasses.fields(TrainConfig) if f.metadata["cli"]]
+
+
+def flag(field: dataclasses.Field[Any]) -> str:
+    """A field's flag: its own spelling, else ``--no-NAME`` for a switch (a bool, default True), else ``--NAME``."""
+    name = field.name.replace("_", "-")
+    return field.metadata.get("flag") or (f"--no-{name}" if field.default is True else f"--{name}")
+
+
+def field_docs(cls: type) -> dict[str, str]:
+    """The docstring of each field of dataclass ``cls`` (the string after its annotation), on one line."""
+    body = ast.parse(textwrap.dedent(inspect.getsource(cls))).body[0]
+    assert isinstance(body, ast.ClassDef)
+    docs = {}
+    for node, after in zip(body.body, body.body[1:], strict=False):
+        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(after, ast.Expr) \
+                and isinstance(after.value, ast.Constant) and isinstance(after.value.value, str):
+            docs[node.target.id] = " ".join(after.value.value.split())
+    return docs
+
+
+def _plain(doc: str) -> str:
+    """A field docstring as a help line: ````field```` as its flag, reST markup removed, argparse's style.
+
+    (First letter lowercase unless the first word is an acronym, no final period, ``%`` escaped.)
+    """
+    flags = {f.name: flag(f) for f in option_fields()}
+    text = re.sub(r"``([^`]*)``", lambda m: flags.get(m[1], m[1]), doc)
+    text = re.sub(r":\w+:`~?([^`]*)`", r"\1", text).rstrip(".")
+    first = text.split(" ", 1)[0]
+    if first[:1].isupper() and not first[1:2].isupper():
+        text = text[0].lower() + text[1:]
+    return text.replace("%", "%%")
+
+
+def _value_type(hint: Any) -> Any:
+    """``X`` of ``X``, ``X | None`` or ``dict[...]`` (then ``dict``)."""
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        (hint,) = [a for a in typing.get_args(hint) if a is not type(None)]
+    return typing.get_origin(hint) or hint
+
+
+def _argument(field: dataclasses.Field[Any], hint: Any, doc: str) -> dict[str, Any]:
+    """``add_argument`` keywords of a field (default None: resume tells a given flag from a default)."""
+    kind, meta = _value_type(hint), field.metadata
+    help_text = _plain(doc)
+    if kind is bool:
+        if field.default is not True:
+            raise TypeError(f"TrainConfig.{field.name}: a bool option must default to True (the flag turns it off)")
+        return dict(dest=field.name, action="store_false", default=None, help="do not " + help_text)
+    kw: dict[str, Any] = dict(dest=field.name, default=None, metavar=meta.get("metavar"))
+    if field.default is not None and field.default is not dataclasses.MISSING:
+        help_text = f"{help_text} (default: {field.default})"
+    if kind is dict:
+        kw.update(nargs="*", metavar=meta.get("metavar") or "KEY=VALUE")
+    elif kind in (int, float):
+        if (kind, meta.get("bound")) not in _READERS:
+            raise TypeError(f"TrainConfig.{field.name}: a {kind.__name__} option needs a bound of "
+                            f"{[b for k, b in _READERS if k is kind]}")
+        kw["type"] = _READERS[kind, meta["bound"]]
+    elif kind is Path:
+        kw["type"] = Path
+    elif kind is not str:
+        raise TypeError(f"TrainConfig.{field.name}: no command-line reading for {hint}")
+    if meta.get("choices") is not None:
+        kw.update(choices=list(meta["choices"]), metavar=None)
+    return dict(kw, help=help_text)
 
 
 def parser() -> argparse.ArgumentParser:
-    """The command line (defaults are None so that resume can tell a given flag from a default)."""
-    p = OneLineParser(prog="lf-train", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--algo", choices=list(ALGORITHMS), help="default sac")
-    p.add_argument("--agent", choices=["leader", "follower", "shared"], help="default shared")
-    p.add_argument("--residual", help="base controller of a residual policy (e.g. neurorobust)")
-    p.add_argument("--residual-scale", type=positive_float, help="largest correction, normalized units (0.05)")
-    p.add_argument("--residual-level", choices=["torque", "command"],
-                   help="torque (default): correct the base's torques; command: correct the follower velocity of "
-                        "a formation layer base (formation:NAME, or velocity:NAME for a learned formation layer)")
-    p.add_argument("--driver", help="controller of the robots that do not learn (neurorobust)")
-    p.add_argument("--scenario", help="'random' (default), a built-in name or a file")
-    p.add_argument("--task", choices=["wheel_speed", "formation"],
-                   help="wheel_speed (default) or formation: the randomized family and validation scenarios")
-    p.add_argument("--suite", help="train on a suite (not heldout)")
-    p.add_argument("--timesteps", type=positive_int)
-    p.add_argument("--seed", type=nonnegative_int, help="default 0")
-    p.add_argument("--n-envs", type=positive_int, help="episodes per batch")
-    p.add_argument("--hyperparams", nargs="*", default=None, metavar="KEY=VALUE")
-    p.add_argument("--interface", nargs="*", default=None, metavar="KEY=VALUE",
-                   help="observation/action/reward options (envs.interface), e.g. observation=tracking reward=log")
-    p.add_argument("--out", type=Path, help="parent folder of run folders (runs)")
-    p.add_argument("--name", help="run folder name")
-    p.add_argument("--eval-freq", type=nonnegative_int, help="default 20000 (0: never)")
-    p.add_argument("--eval-episodes", type=nonnegative_int, help="default 8")
-    p.add_argument("--checkpoint-freq", type=nonnegative_int, help="default 20000 (0: never)")
-    p.add_argument("--resume", type=Path, default=None, help="run folder to continue")
-    p.add_argument("--tune", type=positive_int, default=None, metavar="N",
-                   help="run N Optuna trials (validation seeds only) instead of one run; see agents/tuning.py")
-    p.add_argument("--study", default=None, help="study name for --tune (default tune_<algo>_<agent>)")
-    p.add_argument("--sweep", type=Path, default=None, metavar="FILE",
-                   help="run the sweep of FILE on Ray Tune (agents/sweep.py); with --resume DIR, finish that sweep")
-    p.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
-                   help="the Ray cluster of --sweep: 'local' (default: started for the sweep), 'auto' or ray://HOST:PORT")
-    p.add_argument("--no-progress", action="store_true")
-    p.add_argument("--no-tensorboard", action="store_true")
+    """The command line: one flag per :func:`option_fields` field, then the search and sweep modes."""
+    description = re.sub(r":\w+:`~?([^`]*)`", r"\1", (__doc__ or "").replace("``", ""))
+    p = OneLineParser(prog="lf-train", description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
+    run = p.add_argument_group("options of the run (agents.train_config.TrainConfig)")
+    hints, docs = typing.get_type_hints(TrainConfig), field_docs(TrainConfig)
+    for field in option_fields():
+        run.add_argument(flag(field), **_argument(field, hints[field.name], docs[field.name]))
+    modes = p.add_argument_group("search and sweeps")
+    modes.add_argument("--tune", type=positive_int, default=None, metavar="N",
+                       help="run N Optuna trials (validation seeds only) instead of one run; see agents/tuning.py")
+    modes.add_argument("--study", default=None, metavar="NAME",
+                       help="study name for --tune, its folder under --out (default tune_POLICY_AGENT); a killed "
+                            "search resumes from its journal")
+    modes.add_argument("--sweep", type=Path, default=None, metavar="FILE",
+                       help="run the sweep of FILE on Ray Tune (agents/sweep.py; the run options come from FILE, "
+                            "only --out applies); with --resume DIR, finish that sweep")
+    modes.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                       help="the Ray cluster of --sweep: 'local' (default: started for the sweep), 'auto' or "
+                            "ray://HOST:PORT")
     return p
 
 
-def config_from_args(args: argparse.Namespace, argv: list[str]) -> Any:
+def config_from_args(args: argparse.Namespace, argv: list[str]) -> TrainConfig:
     """The TrainConfig the flags ask for (from the run's meta.json when resuming)."""
     from agents.hyperparameters import parse_override
-    from agents.training import TrainConfig, resume_config
+    from agents.training import resume_config
 
-    given: dict[str, Any] = {k: getattr(args, k) for k in _FIELDS if getattr(args, k) is not None}
-    if args.hyperparams is not None:
-        given["hyperparams"] = dict(parse_override(h) for h in args.hyperparams)
-    if args.interface is not None:
-        given["interface"] = dict(parse_override(h, "--interface") for h in args.interface)
-    command = shlex.join(["python", "train.py", *argv])
-    flags: dict[str, Any] = dict(progress_bar=not args.no_progress, tensorboard=not args.no_tensorboard,
-                                 command=command)
-    if args.resume is not None:
-        return resume_config(args.resume, **given, **flags)
-    return TrainConfig(**given, **flags)
+    hints = typing.get_type_hints(TrainConfig)
+    given: dict[str, Any] = {}
+    for field in option_fields():
+        value = getattr(args, field.name)
+        if value is not None and _value_type(hints[field.name]) is dict:
+            value = dict(parse_override(item, flag(field)) for item in value)  # KEY=VALUE items, YAML values
+        if value is not None:
+            given[field.name] = value
+    given["command"] = shlex.join(["python", "train.py", *argv])
+    resume = given.pop("resume", None)
+    if resume is not None:
+        return resume_config(resume, **given)
+    return TrainConfig(**given)
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: one line on stderr and exit status 2 for a user mistake."""
+    """Entry point: one line on stderr and exit status 1 for a user mistake (2 for a flag argparse refuses)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser().parse_args(argv)
     try:
@@ -104,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.sweep is not None:
             from agents.sweep import run_sweep
 
-            print(run_sweep(args.sweep, args.out or Path("runs"), args.ray, args.resume))
+            print(run_sweep(args.sweep, args.out or TrainConfig.out, args.ray, args.resume))
             return 0
         if args.ray is not None:
             raise ValueError("--ray runs a --sweep; a single run trains in this process")

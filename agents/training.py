@@ -52,7 +52,8 @@ from agents.runs import (
     record_hashes,
     write_meta,
 )
-from agents.vec_env import AGENT_MODES, AgentVecEnv
+from agents.train_config import AGENT_MODES, DEFINING, TrainConfig
+from agents.vec_env import AgentVecEnv
 from envs.interface import Interface
 from envs.randomize import (
     FORMATION_FAMILY,
@@ -69,65 +70,6 @@ FORMATION_TRAIN_DURATION = 30.0  # s: formation-task training episodes (25 s sco
 TRAIN_DURATION = 20.0  # s: randomized training episodes (events inside), shorter than the paper's 60 s, so
 # that a batch of episodes sees many scenarios; the reference, plant and perturbation ranges are the heldout family's
 
-
-@dataclasses.dataclass
-class TrainConfig:
-    """Options of one training run (``train.py`` flags mirror these fields)."""
-
-    algo: str = "sac"
-    """ppo, sac or td3."""
-    agent: str = "shared"
-    """leader, follower or shared (one policy for every robot)."""
-    residual: str | None = None
-    """Base controller of a residual policy (e.g. neurorobust), or None for plain RL."""
-    residual_scale: float = 0.05
-    """β: the residual's largest correction, in normalized action units."""
-    driver: str = "neurorobust"
-    """Controller of the robots that do not learn (agent leader/follower)."""
-    scenario: str = "random"
-    """'random' (domain randomization, the default), a built-in name or a scenario file."""
-    suite: str | None = None
-    """Train on a suite's scenarios instead (never 'heldout')."""
-    timesteps: int | None = None
-    """Environment steps (slot transitions); default from the hyperparameter file."""
-    seed: int = 0
-    """Seeds the model, the environments and the randomized scenarios."""
-    n_envs: int | None = None
-    """Episodes per batch; default from the hyperparameter file."""
-    hyperparams: dict[str, Any] = dataclasses.field(default_factory=dict)
-    """Overrides of agents/hyperparams/<algo>.yml."""
-    interface: dict[str, Any] = dataclasses.field(default_factory=dict)
-    """Overrides of the hyperparameter file's ``interface`` (observation, action, reward; envs.interface)."""
-    out: Path = Path("runs")
-    """Parent folder of run folders."""
-    name: str | None = None
-    """Run folder name (default: algo_agent_scenario_sSEED_TIME)."""
-    eval_freq: int = 20000
-    """Validation every this many steps (0: never)."""
-    eval_episodes: int = 8
-    """Validation scenarios (seeds from envs.randomize.VALIDATION_SEEDS)."""
-    checkpoint_freq: int = 20000
-    """Checkpoint every this many steps (0: never)."""
-    resume: Path | None = None
-    """A run folder to continue from its newest checkpoint."""
-    progress_bar: bool = True
-    """Show SB3's progress bar."""
-    tensorboard: bool = True
-    """Write TensorBoard logs."""
-    command: str = ""
-    """The command line that started the run (recorded)."""
-    task: str = "wheel_speed"
-    """``wheel_speed`` (the paper's) or ``formation``: the randomized family and validation scenarios of that task."""
-    residual_level: str = "torque"
-    """``torque`` or ``command`` (a formation layer's follower velocity; :mod:`agents.residual`)."""
-    print_validation: bool = True
-    """Print each validation's score (and whether it is the best so far) as training goes."""
-
-
-#: The fields that define a run: recorded in meta.json, taken from it on resume, never changed by it.
-DEFINING = ("algo", "agent", "residual", "residual_scale", "driver", "scenario", "suite", "timesteps", "seed",
-            "n_envs", "hyperparams", "interface", "eval_freq", "eval_episodes", "checkpoint_freq", "task",
-            "residual_level")
 
 #: A residual's kept model must beat the one it replaces (first: its base) by this fraction on validation.
 RESIDUAL_MARGIN = 0.02

@@ -35,13 +35,12 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
 from agents.residual import RESIDUAL_LEVELS, residual_action, set_command
+from agents.train_config import AGENT_MODES
 from controllers.base import ControlContext, Controller, observation_for
 from envs.core import LeaderFollowerCore, ScenarioSampler
 from envs.interface import AgentInterface, Interface, core_reward
 from envs.kernel import OBS_BOUND
 from envs.scenarios import Scenario
-
-AGENT_MODES = ("leader", "follower", "shared")
 
 
 def controlled_robots(agent: str, num_robots: int) -> list[int]:
