@@ -39,7 +39,7 @@ import typing
 from pathlib import Path
 from typing import Any
 
-from agents.train_config import TrainConfig
+from agents.train_config import TrainConfig, flag
 from evaluation.cli_args import OneLineParser, nonnegative_int, positive_float, positive_int
 
 #: How a number field's ``bound`` reads its value on the command line (one line naming the flag otherwise).
@@ -47,35 +47,29 @@ _READERS: dict[tuple[type, str | None], Any] = {(int, "positive"): positive_int,
                                                 (float, "positive"): positive_float}
 
 
-def option_fields() -> list[dataclasses.Field[Any]]:
-    """The :class:`~agents.train_config.TrainConfig` fields that are flags (all but ``command``), in order."""
-    return [f for f in dataclasses.fields(TrainConfig) if f.metadata["cli"]]
-
-
-def flag(field: dataclasses.Field[Any]) -> str:
-    """A field's flag: its own spelling, else ``--no-NAME`` for a switch (a bool, default True), else ``--NAME``."""
-    name = field.name.replace("_", "-")
-    return field.metadata.get("flag") or (f"--no-{name}" if field.default is True else f"--{name}")
+def option_fields(config: type = TrainConfig) -> list[dataclasses.Field[Any]]:
+    """The fields of ``config`` that are flags (of :class:`~agents.train_config.TrainConfig`: all but ``command``)."""
+    return [f for f in dataclasses.fields(config) if f.metadata["cli"]]
 
 
 def field_docs(cls: type) -> dict[str, str]:
-    """The docstring of each field of dataclass ``cls`` (the string after its annotation), on one line."""
-    body = ast.parse(textwrap.dedent(inspect.getsource(cls))).body[0]
-    assert isinstance(body, ast.ClassDef)
-    docs = {}
-    for node, after in zip(body.body, body.body[1:], strict=False):
-        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(after, ast.Expr) \
-                and isinstance(after.value, ast.Constant) and isinstance(after.value.value, str):
-            docs[node.target.id] = " ".join(after.value.value.split())
+    """The docstring of each field of dataclass ``cls`` and its bases (the string after its annotation), on one line."""
+    docs: dict[str, str] = {}
+    for klass in reversed([k for k in cls.__mro__ if dataclasses.is_dataclass(k)]):
+        body = ast.parse(textwrap.dedent(inspect.getsource(klass))).body[0]
+        assert isinstance(body, ast.ClassDef)
+        for node, after in zip(body.body, body.body[1:], strict=False):
+            if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(after, ast.Expr) \
+                    and isinstance(after.value, ast.Constant) and isinstance(after.value.value, str):
+                docs[node.target.id] = " ".join(after.value.value.split())
     return docs
 
 
-def _plain(doc: str) -> str:
-    """A field docstring as a help line: ````field```` as its flag, reST markup removed, argparse's style.
+def _plain(doc: str, flags: dict[str, str]) -> str:
+    """A field docstring as a help line: ````field```` as its flag (``flags``), reST markup removed, argparse's style.
 
     (First letter lowercase unless the first word is an acronym, no final period, ``%`` escaped.)
     """
-    flags = {f.name: flag(f) for f in option_fields()}
     text = re.sub(r"``([^`]*)``", lambda m: flags.get(m[1], m[1]), doc)
     text = re.sub(r":\w+:`~?([^`]*)`", r"\1", text).rstrip(".")
     first = text.split(" ", 1)[0]
@@ -91,13 +85,12 @@ def _value_type(hint: Any) -> Any:
     return typing.get_origin(hint) or hint
 
 
-def _argument(field: dataclasses.Field[Any], hint: Any, doc: str) -> dict[str, Any]:
+def _argument(field: dataclasses.Field[Any], hint: Any, help_text: str) -> dict[str, Any]:
     """``add_argument`` keywords of a field (default None: resume tells a given flag from a default)."""
     kind, meta = _value_type(hint), field.metadata
-    help_text = _plain(doc)
     if kind is bool:
         if field.default is not True:
-            raise TypeError(f"TrainConfig.{field.name}: a bool option must default to True (the flag turns it off)")
+            raise TypeError(f"{field.name}: a bool option must default to True (the flag turns it off)")
         return dict(dest=field.name, action="store_false", default=None, help="do not " + help_text)
     kw: dict[str, Any] = dict(dest=field.name, default=None, metavar=meta.get("metavar"))
     if field.default is not None and field.default is not dataclasses.MISSING:
@@ -106,26 +99,38 @@ def _argument(field: dataclasses.Field[Any], hint: Any, doc: str) -> dict[str, A
         kw.update(nargs="*", metavar=meta.get("metavar") or "KEY=VALUE")
     elif kind in (int, float):
         if (kind, meta.get("bound")) not in _READERS:
-            raise TypeError(f"TrainConfig.{field.name}: a {kind.__name__} option needs a bound of "
+            raise TypeError(f"{field.name}: a {kind.__name__} option needs a bound of "
                             f"{[b for k, b in _READERS if k is kind]}")
         kw["type"] = _READERS[kind, meta["bound"]]
     elif kind is Path:
         kw["type"] = Path
     elif kind is not str:
-        raise TypeError(f"TrainConfig.{field.name}: no command-line reading for {hint}")
+        raise TypeError(f"{field.name}: no command-line reading for {hint}")
     if meta.get("choices") is not None:
         kw.update(choices=list(meta["choices"]), metavar=None)
     return dict(kw, help=help_text)
 
 
-def parser() -> argparse.ArgumentParser:
-    """The command line: one flag per :func:`option_fields` field, then the search and sweep modes."""
+def add_options(group: Any, config: type = TrainConfig) -> None:
+    """One flag per :func:`option_fields` field of dataclass ``config`` on ``group`` (a parser or argument group).
+
+    ``TypeError`` naming the field when one has no docstring or no command-line reading (a field type
+    other than str, Path, a bounded int or float, a dict of ``KEY=VALUE`` items, or a bool switch).
+    """
+    hints, docs = typing.get_type_hints(config), field_docs(config)
+    fields = option_fields(config)
+    flags = {f.name: flag(f) for f in fields}
+    for field in fields:
+        if not docs.get(field.name):
+            raise TypeError(f"{config.__name__}.{field.name} has no docstring: it is the help of {flags[field.name]}")
+        group.add_argument(flags[field.name], **_argument(field, hints[field.name], _plain(docs[field.name], flags)))
+
+
+def parser(config: type = TrainConfig) -> argparse.ArgumentParser:
+    """The command line: one flag per :func:`option_fields` field of ``config``, then the search and sweep modes."""
     description = re.sub(r":\w+:`~?([^`]*)`", r"\1", (__doc__ or "").replace("``", ""))
     p = OneLineParser(prog="lf-train", description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
-    run = p.add_argument_group("options of the run (agents.train_config.TrainConfig)")
-    hints, docs = typing.get_type_hints(TrainConfig), field_docs(TrainConfig)
-    for field in option_fields():
-        run.add_argument(flag(field), **_argument(field, hints[field.name], docs[field.name]))
+    add_options(p.add_argument_group("options of the run (agents.train_config.TrainConfig)"), config)
     modes = p.add_argument_group("search and sweeps")
     modes.add_argument("--tune", type=positive_int, default=None, metavar="N",
                        help="run N Optuna trials (validation seeds only) instead of one run; see agents/tuning.py")

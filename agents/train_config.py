@@ -13,6 +13,8 @@ Importing this module imports neither torch nor stable-baselines3 (``lf-train --
 from __future__ import annotations
 
 import dataclasses
+import math
+import typing
 from pathlib import Path
 from typing import Any, Literal
 
@@ -116,3 +118,30 @@ class TrainConfig:
 
 #: The fields that define a run: recorded in meta.json, taken from it on resume, never changed by it.
 DEFINING = tuple(f.name for f in dataclasses.fields(TrainConfig) if f.metadata["defining"])
+
+
+def flag(field: dataclasses.Field[Any]) -> str:
+    """A field's flag: its own spelling, else ``--no-NAME`` for a switch (a bool, default True), else ``--NAME``."""
+    name = field.name.replace("_", "-")
+    return field.metadata.get("flag") or (f"--no-{name}" if field.default is True else f"--{name}")
+
+
+def check_choices_and_bounds(config: TrainConfig) -> None:
+    """``ValueError`` naming the flag of the first field (in field order) outside its choices or its bound.
+
+    For a configuration built in code or from a file (a sweep's): the command line refuses these
+    values as it reads them.  A number field that may be None (``timesteps``, ``n_envs``) may be None.
+    """
+    hints = typing.get_type_hints(TrainConfig)
+    for field in dataclasses.fields(config):
+        value, choices, bound = getattr(config, field.name), field.metadata["choices"], field.metadata["bound"]
+        if choices is not None and value not in choices:
+            raise ValueError(f"{flag(field)} must be one of {', '.join(choices)}, got {value!r}")
+        if bound is None or (value is None and typing.get_origin(hints[field.name]) is not None):
+            continue
+        if hints[field.name] is float:
+            if not (value > 0 and math.isfinite(value)):
+                raise ValueError(f"{flag(field)} must be a positive number, got {value!r}")
+        elif isinstance(value, bool) or not isinstance(value, int) or value < (1 if bound == "positive" else 0):
+            what = "a positive integer" if bound == "positive" else "an integer >= 0"
+            raise ValueError(f"{flag(field)} must be {what}, got {value!r}")

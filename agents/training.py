@@ -38,11 +38,10 @@ from typing import Any
 
 import numpy as np
 
-from agents.algorithms import ALGORITHMS, DEFAULT_POLICY, algo_class
+from agents.algorithms import DEFAULT_POLICY, algo_class
 from agents.hyperparameters import load_hyperparams, sb3_policy_kwargs, schedule
 from agents.initialization import zero_output
 from agents.loading import load_model
-from agents.residual import RESIDUAL_LEVELS
 from agents.runs import (
     OFF_POLICY,
     checkpoint_files,
@@ -52,7 +51,7 @@ from agents.runs import (
     record_hashes,
     write_meta,
 )
-from agents.train_config import AGENT_MODES, DEFINING, TrainConfig
+from agents.train_config import DEFINING, TrainConfig, check_choices_and_bounds
 from agents.vec_env import AgentVecEnv
 from envs.interface import Interface
 from envs.randomize import (
@@ -63,7 +62,7 @@ from envs.randomize import (
     RandomScenarioSpec,
     sample_scenario,
 )
-from envs.scenarios import TASKS, Scenario, load_scenario, paper_scenario
+from envs.scenarios import Scenario, load_scenario, paper_scenario
 from evaluation.io import path_component, provenance
 
 FORMATION_TRAIN_DURATION = 30.0  # s: formation-task training episodes (25 s scored after the 5 s start)
@@ -88,24 +87,7 @@ _ROW = 2 * 64 + 8
 
 def check_config(config: TrainConfig) -> None:
     """``ValueError`` naming the first bad option (before anything is built)."""
-    if config.algo not in ALGORITHMS:
-        raise ValueError(f"--algo must be one of {', '.join(ALGORITHMS)}, got {config.algo!r}")
-    if config.agent not in AGENT_MODES:
-        raise ValueError(f"--agent must be one of {', '.join(AGENT_MODES)}, got {config.agent!r}")
-    for key in ("timesteps", "n_envs"):
-        value = getattr(config, key)
-        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
-            raise ValueError(f"--{key.replace('_', '-')} must be a positive integer, got {value!r}")
-    for key in ("eval_freq", "eval_episodes", "checkpoint_freq"):
-        value = getattr(config, key)
-        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-            raise ValueError(f"--{key.replace('_', '-')} must be an integer >= 0, got {value!r}")
-    if not (config.residual_scale > 0 and np.isfinite(config.residual_scale)):
-        raise ValueError(f"--residual-scale must be a positive number, got {config.residual_scale!r}")
-    if config.residual_level not in RESIDUAL_LEVELS:
-        raise ValueError(f"--residual-level must be one of {', '.join(RESIDUAL_LEVELS)}, got {config.residual_level!r}")
-    if config.task not in TASKS:
-        raise ValueError(f"--task must be one of {', '.join(TASKS)}, got {config.task!r}")
+    check_choices_and_bounds(config)  # the choices and bounds of agents.train_config, in field order
     if not isinstance(config.hyperparams, dict):
         raise ValueError(f"--hyperparams must be KEY=VALUE overrides, got {config.hyperparams!r:.80}")
     if not isinstance(config.interface, dict):
