@@ -94,7 +94,8 @@ class TrainConfig:
     eval_freq: int = defining(20000, bound="nonnegative", metavar="N")
     """Validate every N transitions (0: never)."""
     eval_episodes: int = defining(8, bound="nonnegative", metavar="N")
-    """Validation episodes, one per seed of envs.randomize.VALIDATION_SEEDS (never the heldout ones)."""
+    """Validation episodes, one per seed of envs.randomize.VALIDATION_SEEDS (never the heldout ones; at least 1
+    when validating, at most as many as those seeds)."""
     checkpoint_freq: int = defining(20000, bound="nonnegative", metavar="N")
     """Checkpoint every N transitions (0: never; a killed run resumes from its newest checkpoint)."""
     resume: Path | None = setting(None, metavar="RUN")

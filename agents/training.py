@@ -88,6 +88,9 @@ _ROW = 2 * 64 + 8
 def check_config(config: TrainConfig) -> None:
     """``ValueError`` naming the first bad option (before anything is built)."""
     check_choices_and_bounds(config)  # the choices and bounds of agents.train_config, in field order
+    if config.eval_freq and not 1 <= config.eval_episodes <= len(VALIDATION_SEEDS):
+        raise ValueError(f"--eval-episodes must be in [1, {len(VALIDATION_SEEDS):,}] (the validation seeds) when "
+                         f"--eval-freq is > 0, got {config.eval_episodes:,}; --eval-freq 0 never validates")
     if not isinstance(config.hyperparams, dict):
         raise ValueError(f"--hyperparams must be KEY=VALUE overrides, got {config.hyperparams!r:.80}")
     if not isinstance(config.interface, dict):
