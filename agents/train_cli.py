@@ -149,7 +149,6 @@ def parser(config: type = TrainConfig) -> argparse.ArgumentParser:
 def config_from_args(args: argparse.Namespace, argv: list[str]) -> TrainConfig:
     """The TrainConfig the flags ask for (from the run's meta.json when resuming)."""
     from agents.hyperparameters import parse_override
-    from agents.training import resume_config
 
     hints = typing.get_type_hints(TrainConfig)
     given: dict[str, Any] = {}
@@ -162,6 +161,8 @@ def config_from_args(args: argparse.Namespace, argv: list[str]) -> TrainConfig:
     given["command"] = shlex.join(["python", "train.py", *argv])
     resume = given.pop("resume", None)
     if resume is not None:
+        from agents.training import resume_config
+
         return resume_config(resume, **given)
     return TrainConfig(**given)
 

@@ -84,6 +84,8 @@ def test_a_failed_start_leaves_no_run_folder(tmp_path):
     (["--tune", "0"], "--tune: must be an integer >= 1"),
     (["--hyperparams", "learning_rate=lin_x"], "learning_rate must be a positive number or lin_"),
     (["--tune", "2", "--eval-freq", "0"], "--eval-freq must be > 0"),
+    (["--eval-episodes", "0"], r"--eval-episodes must be in \[1, 1,000\] .* got 0"),  # validated on nothing
+    (["--eval-episodes", "1001"], r"--eval-episodes must be in \[1, 1,000\] .* got 1,001"),
 ])
 def test_bad_training_flags_are_one_line_errors(tmp_path, capsys, flags, message):
     """In this process (a ``train.py`` process costs seconds of imports; the script itself is checked below)."""
