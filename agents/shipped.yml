@@ -1,5 +1,5 @@
 # The learned policies shipped in agents/pretrained/, each trained with seeds 0, 1 and 2 by
-# `python scripts/train_shipped.py` (keys: agents.training.TrainConfig fields).  The interface is the one
+# `python scripts/train_shipped.py` (keys: agents.train_config.TrainConfig fields).  The interface is the one
 # the ablation in docs/results/interface_ablation.md chose (tracking observation, accelerations through
 # the nominal An⁻¹, log reward); residuals start at their base (zeroed output layer, see agents/initialization.py).
 ppo:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import subprocess
 import sys
@@ -29,7 +30,7 @@ def _help() -> str:
     return train_cli.parser().format_help()
 
 
-def _actions() -> dict[str, object]:
+def _actions() -> dict[str, argparse.Action]:
     return {a.dest: a for a in train_cli.parser()._actions}
 
 
@@ -53,17 +54,17 @@ def test_choices_come_from_the_constants() -> None:
     actions = _actions()
     for dest, constant in (("algo", ALGORITHMS), ("agent", AGENT_MODES), ("task", TASKS),
                            ("residual_level", RESIDUAL_LEVELS)):
-        assert actions[dest].choices == list(constant), dest  # type: ignore[attr-defined]
+        assert actions[dest].choices == list(constant), dest
 
 
 def test_help_lines_are_the_field_docstrings_with_their_defaults() -> None:
     actions = _actions()
     docs = train_cli.field_docs(TrainConfig)
     assert set(docs) == {f.name for f in dataclasses.fields(TrainConfig)}  # every field has a docstring
-    assert "the RL algorithm" in actions["algo"].help and "(default: ppo)" in actions["algo"].help  # type: ignore
-    assert actions["out"].help.endswith("(default: runs)")  # type: ignore[attr-defined]
-    assert actions["progress_bar"].help == "do not show SB3's progress bar"  # type: ignore[attr-defined]
-    assert "--driver" in actions["agent"].help  # a ``field`` in a docstring is its flag in --help  # type: ignore
+    assert "the RL algorithm" in str(actions["algo"].help) and "(default: ppo)" in str(actions["algo"].help)
+    assert str(actions["out"].help).endswith("(default: runs)")
+    assert actions["progress_bar"].help == "do not show SB3's progress bar"
+    assert "--driver" in str(actions["agent"].help)  # a ``field`` in a docstring is its flag in --help
     text = _help()
     assert "``" not in text and ":mod:" not in text and ":class:" not in text  # no reST in --help
 
@@ -161,7 +162,7 @@ def test_a_field_without_a_docstring_or_a_reading_fails_the_parser_by_name() -> 
 
     @dataclasses.dataclass
     class Listed(TrainConfig):
-        knob: list = defining(None)  # type: ignore[type-arg]
+        knob: list = defining(None)
         """Several things."""
 
     with pytest.raises(TypeError, match="knob: no command-line reading"):
