@@ -66,7 +66,7 @@ def field_docs(cls: type) -> dict[str, str]:
 
 
 def _plain(doc: str, flags: dict[str, str]) -> str:
-    """A field docstring as a help line: ````field```` as its flag (``flags``), reST markup removed, argparse's style.
+    """A field docstring as a help line: a quoted field name becomes its flag (``flags``), reST markup goes.
 
     (First letter lowercase unless the first word is an acronym, no final period, ``%`` escaped.)
     """
@@ -138,8 +138,8 @@ def parser(config: type = TrainConfig) -> argparse.ArgumentParser:
                        help="study name for --tune, its folder under --out (default tune_POLICY_AGENT); a killed "
                             "search resumes from its journal")
     modes.add_argument("--sweep", type=Path, default=None, metavar="FILE",
-                       help="run the sweep of FILE on Ray Tune (agents/sweep.py; the run options come from FILE, "
-                            "only --out applies); with --resume DIR, finish that sweep")
+                       help="run the sweep of FILE on Ray Tune (agents/sweep.py; FILE sets the run options: of the "
+                            "flags above only --out and --resume apply); with --resume DIR, finish that sweep")
     modes.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
                        help="the Ray cluster of --sweep: 'local' (default: started for the sweep), 'auto' or "
                             "ray://HOST:PORT")

@@ -69,7 +69,7 @@ class TrainConfig:
     residual's 1 is (0.6 m/s, 3 rad/s))."""
     driver: str = defining("neurorobust", metavar="NAME")
     """Controller of the robots that do not learn (``agent`` leader or follower)."""
-    scenario: str = defining("random", metavar="NAME")
+    scenario: str = defining("random", metavar="SCENARIO")
     """Training scenarios: random (domain randomization over the task's heldout family, other seeds), a built-in
     scenario name or a scenario file."""
     suite: str | None = defining(None, metavar="NAME")
