@@ -38,11 +38,10 @@ from typing import Any
 
 import numpy as np
 
-from agents.algorithms import ALGORITHMS, DEFAULT_POLICY, algo_class
+from agents.algorithms import DEFAULT_POLICY, algo_class
 from agents.hyperparameters import load_hyperparams, sb3_policy_kwargs, schedule
 from agents.initialization import zero_output
 from agents.loading import load_model
-from agents.residual import RESIDUAL_LEVELS
 from agents.runs import (
     OFF_POLICY,
     checkpoint_files,
@@ -52,7 +51,8 @@ from agents.runs import (
     record_hashes,
     write_meta,
 )
-from agents.vec_env import AGENT_MODES, AgentVecEnv
+from agents.train_config import DEFINING, TrainConfig, check_choices_and_bounds
+from agents.vec_env import AgentVecEnv
 from common.io import path_component, provenance
 from envs.interface import Interface
 from envs.randomize import (
@@ -63,71 +63,12 @@ from envs.randomize import (
     RandomScenarioSpec,
     sample_scenario,
 )
-from envs.scenarios import TASKS, Scenario, load_scenario, paper_scenario
+from envs.scenarios import Scenario, load_scenario, paper_scenario
 
 FORMATION_TRAIN_DURATION = 30.0  # s: formation-task training episodes (25 s scored after the 5 s start)
 TRAIN_DURATION = 20.0  # s: randomized training episodes (events inside), shorter than the paper's 60 s, so
 # that a batch of episodes sees many scenarios; the reference, plant and perturbation ranges are the heldout family's
 
-
-@dataclasses.dataclass
-class TrainConfig:
-    """Options of one training run (``train.py`` flags mirror these fields)."""
-
-    algo: str = "sac"
-    """ppo, sac or td3."""
-    agent: str = "shared"
-    """leader, follower or shared (one policy for every robot)."""
-    residual: str | None = None
-    """Base controller of a residual policy (e.g. neurorobust), or None for plain RL."""
-    residual_scale: float = 0.05
-    """β: the residual's largest correction, in normalized action units."""
-    driver: str = "neurorobust"
-    """Controller of the robots that do not learn (agent leader/follower)."""
-    scenario: str = "random"
-    """'random' (domain randomization, the default), a built-in name or a scenario file."""
-    suite: str | None = None
-    """Train on a suite's scenarios instead (never 'heldout')."""
-    timesteps: int | None = None
-    """Environment steps (slot transitions); default from the hyperparameter file."""
-    seed: int = 0
-    """Seeds the model, the environments and the randomized scenarios."""
-    n_envs: int | None = None
-    """Episodes per batch; default from the hyperparameter file."""
-    hyperparams: dict[str, Any] = dataclasses.field(default_factory=dict)
-    """Overrides of agents/hyperparams/<algo>.yml."""
-    interface: dict[str, Any] = dataclasses.field(default_factory=dict)
-    """Overrides of the hyperparameter file's ``interface`` (observation, action, reward; envs.interface)."""
-    out: Path = Path("runs")
-    """Parent folder of run folders."""
-    name: str | None = None
-    """Run folder name (default: algo_agent_scenario_sSEED_TIME)."""
-    eval_freq: int = 20000
-    """Validation every this many steps (0: never)."""
-    eval_episodes: int = 8
-    """Validation scenarios (seeds from envs.randomize.VALIDATION_SEEDS)."""
-    checkpoint_freq: int = 20000
-    """Checkpoint every this many steps (0: never)."""
-    resume: Path | None = None
-    """A run folder to continue from its newest checkpoint."""
-    progress_bar: bool = True
-    """Show SB3's progress bar."""
-    tensorboard: bool = True
-    """Write TensorBoard logs."""
-    command: str = ""
-    """The command line that started the run (recorded)."""
-    task: str = "wheel_speed"
-    """``wheel_speed`` (the paper's) or ``formation``: the randomized family and validation scenarios of that task."""
-    residual_level: str = "torque"
-    """``torque`` or ``command`` (a formation layer's follower velocity; :mod:`agents.residual`)."""
-    print_validation: bool = True
-    """Print each validation's score (and whether it is the best so far) as training goes."""
-
-
-#: The fields that define a run: recorded in meta.json, taken from it on resume, never changed by it.
-DEFINING = ("algo", "agent", "residual", "residual_scale", "driver", "scenario", "suite", "timesteps", "seed",
-            "n_envs", "hyperparams", "interface", "eval_freq", "eval_episodes", "checkpoint_freq", "task",
-            "residual_level")
 
 #: A residual's kept model must beat the one it replaces (first: its base) by this fraction on validation.
 RESIDUAL_MARGIN = 0.02
@@ -143,24 +84,10 @@ _ROW = 2 * 64 + 8
 
 def check_config(config: TrainConfig) -> None:
     """``ValueError`` naming the first bad option (before anything is built)."""
-    if config.algo not in ALGORITHMS:
-        raise ValueError(f"--algo must be one of {', '.join(ALGORITHMS)}, got {config.algo!r}")
-    if config.agent not in AGENT_MODES:
-        raise ValueError(f"--agent must be one of {', '.join(AGENT_MODES)}, got {config.agent!r}")
-    for key in ("timesteps", "n_envs"):
-        value = getattr(config, key)
-        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
-            raise ValueError(f"--{key.replace('_', '-')} must be a positive integer, got {value!r}")
-    for key in ("eval_freq", "eval_episodes", "checkpoint_freq"):
-        value = getattr(config, key)
-        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-            raise ValueError(f"--{key.replace('_', '-')} must be an integer >= 0, got {value!r}")
-    if not (config.residual_scale > 0 and np.isfinite(config.residual_scale)):
-        raise ValueError(f"--residual-scale must be a positive number, got {config.residual_scale!r}")
-    if config.residual_level not in RESIDUAL_LEVELS:
-        raise ValueError(f"--residual-level must be one of {', '.join(RESIDUAL_LEVELS)}, got {config.residual_level!r}")
-    if config.task not in TASKS:
-        raise ValueError(f"--task must be one of {', '.join(TASKS)}, got {config.task!r}")
+    check_choices_and_bounds(config)  # the choices and bounds of agents.train_config, in field order
+    if config.eval_freq and not 1 <= config.eval_episodes <= len(VALIDATION_SEEDS):
+        raise ValueError(f"--eval-episodes must be in [1, {len(VALIDATION_SEEDS):,}] (the validation seeds) when "
+                         f"--eval-freq is > 0, got {config.eval_episodes:,}; --eval-freq 0 never validates")
     if not isinstance(config.hyperparams, dict):
         raise ValueError(f"--hyperparams must be KEY=VALUE overrides, got {config.hyperparams!r:.80}")
     if not isinstance(config.interface, dict):
