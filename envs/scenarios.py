@@ -241,6 +241,9 @@ class Scenario:
     omega_max: float = 100.0
     task: str = "wheel_speed"
     formation: FormationTask | None = None
+    task_options: Any = None
+    """The scenario section of a registered task other than the built-ins (its :attr:`envs.tasks.Task.section`
+    key in the schema; parsed, validated and written back by the task), None otherwise."""
 
     def __post_init__(self) -> None:
         where = f"scenario {self.name!r}"
@@ -332,10 +335,12 @@ class Scenario:
         """Build from the schema; unknown keys (at any level) and wrong types raise ``ValueError`` naming them."""
         if not isinstance(spec, Mapping):
             raise ValueError(f"a scenario must be a mapping, got {type(spec).__name__}")
-        _refuse_unknown("scenario", spec, _SCENARIO_KEYS)
+        sections = _task_sections()
+        _refuse_unknown("scenario", spec, _SCENARIO_KEYS + sorted(sections))
         if "name" not in spec:
             raise ValueError("scenario: 'name' is required (a non-empty string naming the scenario in results)")
-        kw: dict[str, Any] = {k: v for k, v in spec.items() if k not in ("reference", "params", "events", "formation")}
+        kw: dict[str, Any] = {k: v for k, v in spec.items()
+                              if k not in ("reference", "params", "events", "formation", *sections)}
         name = kw["name"]
         if not isinstance(name, str) or not name:
             raise ValueError(f"scenario name must be a non-empty string, got {name!r}")
@@ -368,6 +373,11 @@ class Scenario:
             if task.section != "formation":
                 raise ValueError(f"{where}: a formation section needs task: formation")
             kw["formation"] = task.section_from_mapping(spec["formation"], followers, agents, f"{where}: formation")
+        for key, owner in sections.items():
+            if spec.get(key) is not None:
+                if task.section != key:
+                    raise ValueError(f"{where}: a {key} section needs task: {owner}")
+                kw["task_options"] = task.section_from_mapping(spec[key], followers, agents, f"{where}: {key}")
         return cls(**kw)
 
     def as_dict(self) -> dict[str, Any]:
@@ -394,6 +404,16 @@ class Scenario:
         """
         events = tuple(e for e in self.events if e.start < duration)
         return dataclasses.replace(self, duration=duration, events=events, **changes)
+
+
+def _task_sections() -> dict[str, str]:
+    """The scenario sections of the registered tasks other than ``formation`` (a field of its own): key -> task."""
+    out = {}
+    for name in task_names():
+        section = get_task(name).section
+        if section is not None and section != "formation":
+            out[section] = name
+    return out
 
 
 def read_data_file(path: Path) -> Any:

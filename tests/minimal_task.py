@@ -4,7 +4,8 @@ Nothing in the project names it: :func:`register` adds its environment side (:cl
 :class:`envs.tasks.Task`) and its scoring side (:class:`HeadingScoring`, an
 :class:`evaluation.tasks.TaskScoring`) under the name ``heading``, :func:`unregister` removes both.
 
-* placement: every follower starts turned by :data:`START_HEADING`;
+* scenario section ``heading: {start: RAD}`` (the scenario's ``task_options``, a :class:`HeadingSection`);
+* placement: every follower starts turned by the section's ``start`` (default :data:`START_HEADING`);
 * observation: one field after the 8 wheel fields, ``heading_error`` = wrap(θ_ahead − θ_i) [rad]
   (0 for the leader), measured without noise;
 * truth: the same field (info key ``heading``);
@@ -15,6 +16,8 @@ Nothing in the project names it: :func:`register` adds its environment side (:cl
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +36,14 @@ NAME = "heading"
 START_HEADING = 0.1
 
 
+@dataclasses.dataclass(frozen=True)
+class HeadingSection:
+    """The task's scenario section."""
+
+    start: float = START_HEADING
+    """How far each follower starts turned from the kernel's start pose [rad]."""
+
+
 class HeadingState:
     """The task's arrays for one core: ``obs`` (B, N, 1) float32, ``truth`` (B, N, 1), ``observation`` (B, N, 9)."""
 
@@ -42,14 +53,16 @@ class HeadingState:
         self.obs = np.zeros((B, N, 1), dtype=np.float32)
         self.truth = np.zeros((B, N, 1))
         self.observation = np.zeros((B, N, core.obs.shape[2] + 1), dtype=np.float32)
+        self.start = np.zeros(B)
 
     def pack(self, b: int, scenario: Scenario) -> None:
-        """Nothing of the scenario to write: the task has no section."""
+        """Keep the section's start heading of episode b."""
+        self.start[b] = scenario.task_options.start
 
     def reset(self, rows: np.ndarray) -> None:
-        """Turn the followers of episodes ``rows`` by :data:`START_HEADING` (placement), then measure them."""
+        """Turn the followers of episodes ``rows`` by their section's ``start`` (placement), then measure them."""
         core = self.core
-        core.state[rows, 1:, 4] += START_HEADING
+        core.state[rows, 1:, 4] += self.start[rows, None]
         for b in rows:
             core.truth[b, :, TRUTH.pose] = core.state[b, :, 2:5]
         self._measure(rows)
@@ -80,6 +93,25 @@ class HeadingTask(Task):
     truth_fields = ("heading_error",)
     info_key = "heading"
     min_followers = 1
+    section = NAME
+
+    def section_from_mapping(self, spec: Any, followers: int, agents: Sequence[str], where: str) -> HeadingSection:
+        """``{start: RAD}`` (unknown keys refused by name)."""
+        if not isinstance(spec, Mapping) or set(spec) - {"start"}:
+            raise ValueError(f"{where} must be a mapping with the key 'start' [rad], got {spec!r}")
+        return HeadingSection(float(spec.get("start", START_HEADING)))
+
+    def section_as_dict(self, scenario: Scenario) -> dict[str, Any]:
+        """``task`` and the section."""
+        return {"task": NAME, NAME: {"start": scenario.task_options.start}}
+
+    def check_scenario(self, scenario: Scenario, where: str) -> dict[str, Any]:
+        """The default section if none is given."""
+        super().check_scenario(scenario, where)
+        options = scenario.task_options if scenario.task_options is not None else HeadingSection()
+        if not isinstance(options, HeadingSection):
+            raise ValueError(f"{where}: task_options must be a HeadingSection, got {options!r}")
+        return {"task_options": options}
 
     def bind(self, core: Any) -> HeadingState:
         """The task's arrays for ``core``."""

@@ -96,6 +96,14 @@ def test_an_unknown_task_is_refused_by_name() -> None:
 def test_a_new_task_through_the_seam_alone(tmp_path: Path) -> None:
     s = _scenario(minimal_task.NAME, duration=2.0)
     assert s.as_dict()["task"] == minimal_task.NAME and Scenario.from_dict(s.as_dict()) == s
+    # its scenario section: parsed, written back, refused elsewhere
+    spec = {**s.as_dict(), "heading": {"start": 0.2}}
+    assert Scenario.from_dict(spec).task_options == minimal_task.HeadingSection(0.2)
+    assert Scenario.from_dict(spec).as_dict()["heading"] == {"start": 0.2}
+    with pytest.raises(ValueError, match="a heading section needs task: heading"):
+        Scenario.from_dict({**spec, "task": "wheel_speed"})
+    with pytest.raises(ValueError, match=r"heading must be a mapping with the key 'start'"):
+        Scenario.from_dict({**spec, "heading": {"begin": 1.0}})
     # the PettingZoo view: its observation field, its info, its reward
     env = parallel_env(scenario=s)
     obs, infos = env.reset(seed=0)
@@ -124,7 +132,7 @@ def test_a_new_task_through_the_seam_alone(tmp_path: Path) -> None:
     assert observation_for(type("P", (), {"observes_task": True})(), traj_core(s).observation).shape[-1] == 9
     assert observation_for(policy, traj_core(s).observation).shape[-1] == 8  # a wheel controller: its 8 fields
     assert episode_figures(traj, 0, tmp_path, "pid") == [tmp_path / "heading.txt"]  # the task's own figure
-    wheel = s.replace(task="wheel_speed")
+    wheel = s.replace(task="wheel_speed", task_options=None)
     assert memory.episode_bytes(s) > memory.episode_bytes(wheel)  # its log and its state are counted
 
 

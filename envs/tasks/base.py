@@ -67,7 +67,8 @@ class Task:
     summary: str = ""
     """One line: what the followers do."""
     section: str | None = None
-    """The scenario key (and event key) this task owns, or None."""
+    """The scenario key this task owns, or None: ``formation`` (the scenario's ``formation`` field, and its
+    events'), or any other key, whose parsed value is the scenario's ``task_options``."""
     obs_fields: tuple[str, ...] = ()
     """The observation fields the task appends after the core's 8, per robot."""
     truth_fields: tuple[str, ...] = ()
@@ -92,6 +93,8 @@ class Task:
         if self.section != "formation" and (scenario.formation is not None
                                             or any(e.formation is not None for e in scenario.events)):
             raise ValueError(f"{where}: a formation section or formation event needs task: formation")
+        if self.section in (None, "formation") and scenario.task_options is not None:
+            raise ValueError(f"{where}: task {self.name} takes no task_options (it has no section of its own)")
         if scenario.followers < self.min_followers:
             raise ValueError(f"{where}: task {self.name} needs at least {self.min_followers} follower(s)")
         return {}
