@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-from evaluation.figures import paper_figures
+from evaluation import figures
 from evaluation.formation_figures import formation_figures
 from evaluation.rollout import Trajectory
 
@@ -25,4 +25,5 @@ def register_figures(task: str, figures: Callable[[Trajectory, int, Path, str], 
 
 def episode_figures(traj: Trajectory, b: int, out_dir: Path, policy: str) -> list[Path]:
     """The figures of episode b of ``traj`` (policy ``policy``) as PNG/GIF files in ``out_dir``: the task's own."""
-    return EPISODE_FIGURES.get(traj.scenarios[b].task, paper_figures)(traj, b, out_dir, policy)
+    own = EPISODE_FIGURES.get(traj.scenarios[b].task)
+    return (own or figures.paper_figures)(traj, b, out_dir, policy)  # looked up now: a test may replace it
