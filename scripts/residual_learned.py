@@ -25,11 +25,11 @@ from typing import Any
 
 import numpy as np
 
-import controllers
 from envs.dynamics import input_matrix
 from envs.params import PlantParams
 from envs.scenarios import Scenario, paper_scenario
 from evaluation.rollout import Trajectory, rollout
+from policies import registry
 
 
 class ImpliedEstimate:
@@ -77,7 +77,7 @@ def run(name: str, scenario: Scenario) -> tuple[Trajectory, float, float]:
     """(trajectory, tracking score, b̂ RMSE) of policy ``name`` on ``scenario`` (reset seed 0)."""
     from evaluation.scoring import episode_metrics
 
-    policy: Any = controllers.make(controllers.registry.resolve(name))
+    policy: Any = registry.make(registry.resolve(name))
     if getattr(policy, "base", None) is not None:
         policy = ImpliedEstimate(policy, scenario.torque_limit)
     traj = rollout(policy, [scenario], [0])
@@ -122,8 +122,8 @@ def main() -> None:
     p.add_argument("--figure", type=Path, default=None)
     args = p.parse_args()
     name = args.policy
-    if "@" not in name and ":" not in name and controllers.registry.members(name):
-        name = controllers.registry.members(name)[0]
+    if "@" not in name and ":" not in name and registry.members(name):
+        name = registry.members(name)[0]
     scenarios = {"paper": paper_scenario(),
                  f"validation {args.validation}": validation_scenarios(args.validation + 1)[args.validation]}
     runs: dict[str, dict[str, tuple[Trajectory, float, float]]] = {}

@@ -1,7 +1,8 @@
 """Copy the committed result tables into the README's table markers.
 
 The leaderboards (docs/results/<suite>/leaderboard.md, the formation suites' too, and the formation task
-on the paper's scenario), their paired comparisons (paired_<suite>.md), the per-axis robustness scores, the formation law's ablation and gain search, the learned policies' ablations
+on the paper's scenario), their paired comparisons (paired_<suite>.md), the per-axis robustness scores, the
+formation law's ablation and gain search, the learned policies' ablations
 (docs/results/{interface,learners}_ablation.md), the hyperparameter search
 (docs/results/tuning/ppo_trials.md), the table of shipped models (made here from their meta.json) and the
 headline table (``headline``: the best policy of each kind on each suite, from the suites' leaderboard.csv).

@@ -124,7 +124,8 @@ def test_input_gain_axis_is_a_pure_input_gain_mismatch() -> None:
         np.testing.assert_allclose(input_matrix(s.params), r * input_matrix(base.params), rtol=1e-12)
         omega = np.array([5.0, 3.0])
         zero = np.zeros(2)
-        np.testing.assert_allclose(wheel_accel(omega, zero, s.params, zero), wheel_accel(omega, zero, base.params, zero),
+        np.testing.assert_allclose(wheel_accel(omega, zero, s.params, zero),
+                                   wheel_accel(omega, zero, base.params, zero),
                                    rtol=1e-12)  # b(ω) unchanged
 
 
@@ -187,7 +188,8 @@ def test_main_table_is_compact_and_full_table_and_csv_keep_everything(tmp_path: 
     assert "episodes" not in main_header and "peak" not in main_header  # the compact table
     assert "All metrics of **scenarios**" in md and "peak" in md
     header = (out / "leaderboard.csv").read_text().split("\n")[0].split(",")
-    assert {"success_rate", "success_ci_low", "cvar", "cvar_ci_high", "divergence_rate", "control_energy"} <= set(header)
+    expected = {"success_rate", "success_ci_low", "cvar", "cvar_ci_high", "divergence_rate", "control_energy"}
+    assert expected <= set(header)
     for name in ("paired_scenarios.md", "paired_scenarios.png", "profile_scenarios.png", "leaderboard_scenarios.png"):
         assert (out / name).is_file(), name
 
