@@ -67,6 +67,7 @@ def test_training_is_deterministic(tmp_path, algo):
     assert any(not torch.equal(a[k], c[k]) for k in a)
 
 
+@pytest.mark.slow  # a killed training run and its resume, end to end (5.5 s); the default suite keeps its 4 minutes
 def test_killed_run_resumes_from_its_checkpoint(tmp_path):
     from kill_hook import KILLED
 

@@ -91,6 +91,7 @@ def _short_scenarios(tmp_path, n=4):
     return files
 
 
+@pytest.mark.slow  # a killed suite run and its resume, end to end (7.7 s); the default suite keeps its 4 minutes
 def test_kill_halfway_leaves_valid_files_and_resume_completes(tmp_path):
     files = _short_scenarios(tmp_path)
     out = tmp_path / "run"
@@ -189,6 +190,7 @@ def test_scenario_file_by_hand_is_accepted_and_unknown_key_refused(tmp_path, cap
         evaluate.main(["--policy", "dob", "--scenario", str(bad), "--quiet"])
 
 
+@pytest.mark.slow  # every policy on the paper suite through the CLI, end to end (7.3 s): default suite ≤ 4 min
 def test_evaluate_paper_suite_end_to_end(tmp_path, capsys):
     out = tmp_path / "paper"
     evaluate.main(["--policy", "neurorobust,nominal-fl,oracle", "--suite", "paper", "--out", str(out), "--quiet"])
