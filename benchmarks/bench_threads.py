@@ -6,9 +6,10 @@ numba's ``NUMBA_NUM_THREADS``) threads, in alternating rounds; the median round 
 ``auto`` (:class:`envs.core.ThreadChoice`: what ``lf-evaluate`` uses by default) beside them and the load
 average before and after (``os.getloadavg``, what ``uptime`` prints).  Target (issue 21): two threads at
 least 1.6× one thread on an idle machine; on a shared one a second thread can lose, which is why ``auto``
-measures.  "one thread" is the multi-threaded build on one thread, what ``auto`` runs on one thread once that
-build is compiled (it is about twice as fast as the serial build, which is reported beside it as ``serial``).
-The multi-threaded kernel is compiled first (about 30 s of CPU, not timed).
+measures.  "one thread" is the multi-threaded build on one thread, what large batches run on one thread once
+that build is ready (it is about twice as fast as the serial build, which is reported beside it as ``serial``).
+The multi-threaded build is compiled first, or loaded from numba's disk cache (not timed; its CPU seconds are
+recorded as ``compile_cpu_s``).
 
 Usage: ``python benchmarks/bench_threads.py [--episodes 10000] [--steps 40] [--rounds 7] [--out FILE]``
 (``--steps 5 --rounds 1`` for a quick check).

@@ -70,16 +70,25 @@ def info_shapes(core: LeaderFollowerCore, mode: str) -> dict[str, tuple[int, ...
     return shapes
 
 
+def minimal_infos(diverged: bool, truncated: bool, agents: list[str]) -> dict[str, dict[str, Any]]:
+    """The ``infos="minimal"`` dicts by agent name: ``diverged`` and ``TimeLimit.truncated`` as float32 0/1.
+
+    Built in one comprehension: the single env's lean step (issue 21's ≤ 0.6 × a Pendulum-v1 step).
+    """
+    d, c = (_ONE if diverged else _ZERO), (_ONE if truncated else _ZERO)  # immutable numpy scalars, shared
+    return {agent: {"diverged": d, "TimeLimit.truncated": c} for agent in agents}
+
+
 def agent_infos(core: LeaderFollowerCore, mode: str, truncated: bool, agents: list[str]) -> dict[str, dict[str, Any]]:
     """The infos of episode 0 of ``core`` by agent name (``agents``: the robots' names in order), one fresh dict each.
 
-    ``truncated`` is the value of ``TimeLimit.truncated`` (the env's last step's flag).  The minimal dicts are
-    built in one comprehension: the single env's lean step (issue 21's ≤ 0.6 × a Pendulum-v1 step).
+    ``truncated`` is the value of ``TimeLimit.truncated`` (the env's last step's flag); ``mode="minimal"``:
+    :func:`minimal_infos`.
     """
+    if mode == "minimal":
+        return minimal_infos(core.status.item(0) != 0, truncated, agents)
     diverged = _ONE if core.status.item(0) else _ZERO  # numpy scalars are immutable: shared, not copied
     cut = _ONE if truncated else _ZERO
-    if mode == "minimal":
-        return {agent: {"diverged": diverged, "TimeLimit.truncated": cut} for agent in agents}
     t = np.float32(core.step_count.item(0) * core.control_dt)
     rows = core.truth[0].astype(np.float32)
     om, po, dr, lu, di, pa, ta = _INFO_SLICES

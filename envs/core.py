@@ -89,42 +89,52 @@ def threads_setting() -> int | None:
 class ThreadChoice:
     """The kernel and thread count that step a batch: bit for bit the same episodes whichever is used.
 
-    Below :data:`PARALLEL_THRESHOLD` episodes, or with one thread set, the single-threaded kernel; with N
-    threads set, the multi-threaded one on N threads.  ``auto`` measures: it times :data:`PROBE` steps of the
-    single-threaded kernel and of the multi-threaded one at each candidate count (2, 4, … and the most numba
-    allows), keeps the fastest, and measures again every :data:`REPROBE` steps, so that a machine whose cores
-    are taken by other processes falls back to one thread (never below its rate but for the probes).  The
-    multi-threaded kernel is compiled on its first call (about 30 s of CPU, :mod:`envs.kernel` does not cache
-    it), so ``auto`` first steps on one thread and tries the others only once this process has spent
-    :data:`JIT_PAYBACK_S` stepping large batches on one thread (a ski-rental rule: a short evaluation never pays
-    the compilation, a long run at most twice the best).  The episodes are independent chunks
-    (:func:`envs.kernel._step_impl`): how many threads step them changes no bit.
+    Below :data:`PARALLEL_THRESHOLD` episodes, the single-threaded (serial) build of the kernel.  From it on,
+    numba's multi-threaded (``parallel=True``) build, on N threads when N is set and on the count ``auto``
+    measures fastest otherwise: it times :data:`PROBE` steps at each candidate count (1, 2, 4, … and the most
+    numba allows), keeps the fastest, and measures again every :data:`REPROBE` steps, so that a machine whose
+    cores are taken by other processes falls back to one thread (never below its rate but for the probes).
+    On one thread the multi-threaded build steps about twice as fast as the serial one (10 000 episodes:
+    ``benchmarks/bench_threads.py``), so it is the one-thread kernel of large batches too.
+
+    Both builds are kept in numba's disk cache; only the first process after a change of :mod:`envs.kernel`
+    compiles the multi-threaded one (about 30 s of CPU).  Until it is compiled or found on disk a large batch
+    steps the serial build, and (unless a count above one was set) this process compiles it only once it has
+    spent :data:`JIT_PAYBACK_S` stepping large batches that way (a ski-rental rule: a short evaluation never
+    pays the compilation, a long run at most twice the best).  The episodes are independent chunks
+    (:func:`envs.kernel._step_impl`): which build and how many threads step them changes no bit.
     """
 
     PROBE = 3
-    """Timed steps per candidate (after one untimed step: a first call may compile)."""
+    """Timed steps per candidate (after one untimed step)."""
     REPROBE = 500
     """Steps between two measurements."""
     JIT_PAYBACK_S = 30.0
-    """Seconds of one-thread stepping (this process, every large batch) before ``auto`` compiles the threads."""
+    """Seconds of serial stepping (this process, every large batch) before the multi-threaded build is compiled."""
     serial_seconds = 0.0
-    """Seconds this process's ``auto`` batches stepped on one thread while the threads were not compiled."""
+    """Seconds this process's large batches stepped the serial build while the multi-threaded one was not ready."""
+    _ready: bool = False
+    """Whether the multi-threaded build is ready in this process (compiled, or loaded from numba's disk cache)."""
+    _looked_on_disk: bool = False
+    """Whether this process looked for it in numba's disk cache (once: a miss stays a miss until it compiles)."""
 
     def __init__(self, num_envs: int, setting: int | None = None) -> None:
         from envs import kernel
 
         self.serial, self.parallel = kernel.step_serial, kernel.step_parallel
-        most = max_threads() if num_envs >= PARALLEL_THRESHOLD else 1
+        self.large = num_envs >= PARALLEL_THRESHOLD
+        """Whether this batch is stepped by the multi-threaded build (once it is ready)."""
+        most = max_threads() if self.large else 1
         if setting is not None:
             most = min(most, setting)
         counts = sorted({1, most} | {t for t in (2, 4, 8, 16, 32, 64) if t < most})
         self.candidates = counts if setting is None else [most]
-        """Thread counts tried (1: the single-threaded kernel)."""
+        """Thread counts tried."""
         self.threads = self.candidates[-1] if len(self.candidates) == 1 else 1
         """The count used now."""
-        self._plan: list[int] = self._probe_plan() if len(self.candidates) > 1 and self.compiled else []
+        self._plan: list[int] = []
         self._times: dict[int, list[float]] = {}
-        self._until_probe = self.REPROBE
+        self._until_probe = 0  # measure at the first step on the multi-threaded build
         self.history: list[tuple[int, dict[int, float]]] = []
         """(chosen count, {count: median step time [s]}) of every measurement."""
 
@@ -133,39 +143,48 @@ class ThreadChoice:
 
     @property
     def compiled(self) -> bool:
-        """Whether the multi-threaded kernel is compiled in this process (what its first call would cost)."""
-        return bool(getattr(self.parallel, "signatures", True))
+        """Whether the multi-threaded build is compiled (or loaded from disk) in this process."""
+        return ThreadChoice._ready or bool(getattr(self.parallel, "signatures", True))
+
+    def ready(self, args: tuple[np.ndarray, ...]) -> bool:
+        """Whether a call of the multi-threaded build with ``args`` compiles nothing (it loads from disk if it can)."""
+        if self.compiled:
+            return True
+        if not ThreadChoice._looked_on_disk:
+            from envs import kernel
+
+            ThreadChoice._looked_on_disk = True
+            ThreadChoice._ready = kernel.on_disk(self.parallel, args)
+        return ThreadChoice._ready
 
     def _call(self, threads: int, args: tuple[np.ndarray, ...]) -> int:
-        """One step on ``threads`` threads.
-
-        One thread runs the multi-threaded kernel once it is compiled: numba's ``parallel=True`` build of the
-        same code steps about twice as fast on one thread as the serial build (10 000 episodes, this machine:
-        ``benchmarks/bench_threads.py``, ``benchmarks/results/threads.json``), bit for bit the same episodes.
-        Before it is compiled, the serial build (cached on disk: no JIT to pay).
-        """
-        if threads == 1 and not self.compiled:
-            return self.serial(*args)  # type: ignore[no-any-return]
+        """One step of the multi-threaded build on ``threads`` threads (compiled on its first call)."""
         import numba
 
         numba.set_num_threads(threads)
-        return self.parallel(*args)  # type: ignore[no-any-return]
+        bad = self.parallel(*args)
+        ThreadChoice._ready = True
+        return bad  # type: ignore[no-any-return]
 
     def step(self, *args: np.ndarray) -> int:
         """One step with the kernel's arguments (the kernel's return value)."""
+        if not self.large:
+            return self.serial(*args)  # type: ignore[no-any-return]
+        explicit = len(self.candidates) == 1 and self.threads > 1  # a count above one was set: compile at once
+        if not explicit and not self.ready(args):
+            t0 = time.perf_counter()
+            bad = self.serial(*args)
+            ThreadChoice.serial_seconds += time.perf_counter() - t0
+            if ThreadChoice.serial_seconds >= self.JIT_PAYBACK_S:
+                ThreadChoice._ready = True  # paid: the next step compiles it
+            return bad  # type: ignore[no-any-return]
         if not self._plan:
-            if len(self.candidates) > 1 and self.threads == 1 and not self.compiled:
-                t0 = time.perf_counter()
-                bad = self.serial(*args)
-                ThreadChoice.serial_seconds += time.perf_counter() - t0
-                if ThreadChoice.serial_seconds >= self.JIT_PAYBACK_S:
-                    self._plan = self._probe_plan()
-                return bad  # type: ignore[no-any-return]
-            if len(self.candidates) > 1:
-                self._until_probe -= 1
-                if self._until_probe <= 0:
-                    self._plan = self._probe_plan()
-            return self._call(self.threads, args)
+            if len(self.candidates) == 1:
+                return self._call(self.threads, args)
+            self._until_probe -= 1
+            if self._until_probe > 0:
+                return self._call(self.threads, args)
+            self._plan = self._probe_plan()
         threads = self._plan.pop(0)
         t0 = time.perf_counter()
         bad = self._call(threads, args)
@@ -287,8 +306,9 @@ class LeaderFollowerCore:
         self._reset_kernel = kernel.reset_serial
         self.threads = ThreadChoice(B, threads_setting())
         """Which kernel and how many threads step this batch (:class:`ThreadChoice`)."""
-        self._step_kernel = kernel.step_serial if self.threads.candidates == [1] else self.threads.step
+        self._step_kernel = self.threads.step if self.threads.large else kernel.step_serial
         self._args: tuple[np.ndarray, ...] | None = None
+        self._bound: Callable[..., int] | None = None  # what advance() calls with _kernel_args
         self.task_def = get_task(self.task)
         """The batch's task (:mod:`envs.tasks`)."""
         self.task_state: TaskState | None = self.task_def.bind(self)
@@ -437,11 +457,16 @@ class LeaderFollowerCore:
         Returns the number of robots whose action is not finite; when it is not 0 the step
         was refused and nothing changed (the caller raises the error naming them).
         """
+        args = self._kernel_args
+        step = self._bound
+        if step is None:  # a small batch calls the serial build's compiled function, past numba's type dispatch
+            step = self._bound = self._step_kernel if self.threads.large else kernel.entry_point(self._step_kernel,
+                                                                                                   args)
         state = self.task_state
         if state is None:
-            return self._step_kernel(*self._kernel_args)  # type: ignore[no-any-return]
+            return step(*args)  # type: ignore[no-any-return]
         self._before[:] = self.step_count
-        bad = self._step_kernel(*self._kernel_args)
+        bad = step(*args)
         if not bad:
             state.sense(np.flatnonzero(self.step_count != self._before))
         return bad  # type: ignore[no-any-return]
@@ -450,6 +475,7 @@ class LeaderFollowerCore:
     def _kernel_args(self) -> tuple[np.ndarray, ...]:
         args = self._args
         if args is None:  # rebuilt only when _pack grew an array
+            self._bound = None  # the entry point is bound to these arrays' types: bound again
             args = self._args = (self.state, self.base, self.events, self.curve, self.config, self.key,
                                  self.step_count, self.status, self.hist, self.filt, self.action, self.obs,
                                  self.reward, self.truth, self._const)

@@ -30,6 +30,8 @@ Array layout (B episodes, N robots, E events padded with never-active rows, D ma
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numba import njit, prange
 
@@ -403,13 +405,65 @@ def _step_impl(state: np.ndarray, base: np.ndarray, events: np.ndarray, curve: n
 
 
 # error_model="numpy": a division by zero gives inf/NaN (caught by the divergence check) instead
-# of a Python exception, and saves a branch per division.  cache=True: the serial kernels are kept
-# on disk (numba's cache, keyed by the source and its inlined functions), so only the first process
-# after a change pays the JIT.  The parallel kernels are not cached: loaded from numba 0.62's cache
-# they ran 2.5x slower here (benchmarks/bench_env.py: 8.6e5 against 2.2-2.4e6 episode-steps/s).
+# of a Python exception, and saves a branch per division.  cache=True: every build is kept on disk
+# (numba's cache, keyed by the source file of its Python function), so only the first process after a
+# change pays the JIT (the multi-threaded build: about 30 s of CPU).  numba's cache index tells builds
+# apart by the Python function and its argument types, not by ``parallel``: a second njit of
+# ``_step_impl`` with parallel=True would load the serial build from disk (one thread, 2.5x slower, the
+# mistake behind "the parallel kernels are not cached" up to issue 21).  So the multi-threaded build is
+# its own function, ``_step_threads``, which inlines ``_step_impl`` (prange included) at numba's IR level.
 _OPTIONS = {"nogil": True, "error_model": "numpy", "cache": True}
-_PARALLEL = {**_OPTIONS, "cache": False}
 reset_serial = njit(_reset_impl, parallel=False, **_OPTIONS)
 step_serial = njit(_step_impl, parallel=False, **_OPTIONS)
-reset_parallel = njit(_reset_impl, parallel=True, **_PARALLEL)
-step_parallel = njit(_step_impl, parallel=True, **_PARALLEL)
+_step_inlined = njit(_step_impl, inline="always")
+
+
+def _step_threads(state: np.ndarray, base: np.ndarray, events: np.ndarray, curve: np.ndarray, config: np.ndarray,
+                  key: np.ndarray, step: np.ndarray, status: np.ndarray, hist: np.ndarray, filt: np.ndarray,
+                  action: np.ndarray, obs: np.ndarray, reward: np.ndarray, truth: np.ndarray,
+                  const: np.ndarray) -> int:
+    """:func:`_step_impl` under its own name, for the multi-threaded build's own entry in numba's disk cache."""
+    return _step_inlined(state, base, events, curve, config, key, step, status, hist, filt, action, obs,  # type: ignore[no-any-return]
+                         reward, truth, const)
+
+
+step_parallel = njit(_step_threads, parallel=True, **_OPTIONS)
+
+
+def entry_point(dispatcher: Any, args: tuple[np.ndarray, ...]) -> Any:
+    """``dispatcher``'s compiled function for the types of ``args``, called past numba's type dispatch.
+
+    Saves about 0.3 µs of a single env's 2.3 µs kernel call (the dispatch of 15 arrays is about 1 µs); compiles
+    or loads from disk if needed.  Every later call must pass arrays of exactly these types (dtype, dimensions,
+    C layout): the core binds it to its own arrays and binds again when it reallocates them.  Anything that is
+    not a numba dispatcher is returned as it is.
+    """
+    if not (hasattr(dispatcher, "compile") and hasattr(dispatcher, "overloads")):
+        return dispatcher
+    import numba
+
+    return dispatcher.compile(tuple(numba.typeof(a) for a in args))
+
+
+def on_disk(dispatcher: Any, args: tuple[np.ndarray, ...]) -> bool:
+    """Whether ``dispatcher``'s build for ``args`` is in this process or loads from numba's disk cache.
+
+    Loads it (a few ms) when it is on disk, so that the next call compiles nothing; False when a call
+    would compile (no cache entry, or one for another source), or for anything that is not a cached
+    numba dispatcher.  Reads numba's cache through ``Dispatcher.compile``'s own first step.
+    """
+    if getattr(dispatcher, "signatures", None):
+        return True
+    cache = getattr(dispatcher, "_cache", None)
+    if cache is None or not hasattr(cache, "load_overload"):
+        return False
+    import numba
+
+    try:
+        sig = tuple(numba.typeof(a) for a in args)
+        if cache.load_overload(sig, dispatcher.targetctx) is None:
+            return False
+        dispatcher.compile(sig)  # found: this loads it again (numba's own path), with no JIT
+    except Exception:  # noqa: BLE001 - numba's cache internals: any surprise means "would compile"
+        return False
+    return bool(dispatcher.signatures)

@@ -75,7 +75,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
-from envs.agent_infos import agent_infos, check_info_mode
+from envs.agent_infos import agent_infos, check_info_mode, minimal_infos
 from envs.core import LeaderFollowerCore, ScenarioSampler, check_action
 from envs.interface import CoreInterface, Interface
 from envs.kernel import OBS_BOUND
@@ -187,6 +187,10 @@ class LeaderFollowerParallelEnv(ParallelEnv):
         self.possible_agents: list[str] = list(self.core.agents)
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        # views of episode 0's action, observation and reward rows (the core never reallocates these arrays)
+        self._rows = (self.core.action[0], self.core.obs[0], self.core.reward[0])
+        self._running = dict.fromkeys(self.possible_agents, False)  # terminations and truncations while it runs
+        self._last_step = 0
 
     @functools.cache  # noqa: B019 - one space object per agent for the env's lifetime (PettingZoo API)
     def observation_space(self, agent: str) -> spaces.Box:
@@ -222,6 +226,8 @@ class LeaderFollowerParallelEnv(ParallelEnv):
         """
         self.core.reset(seeds=[check_seed(seed)])
         self.agents = self.possible_agents[:]
+        last = self.core.num_steps.item(0)
+        self._last_step = last if self.max_cycles is None else min(last, self.max_cycles)
         if self._view is not None:
             self._view.start(self.core)
         rows = self.core.obs[0] if self._io is None else self._io.start()[0]
@@ -246,7 +252,7 @@ class LeaderFollowerParallelEnv(ParallelEnv):
             raise ValueError(f"no action for agent(s) {[a for a in self.possible_agents if a not in actions]}")
         core, agents = self.core, self.possible_agents
         if self._io is None:
-            batch = core.action[0]
+            batch = self._rows[0]
             for agent, i in self._index.items():
                 a = actions[agent]
                 if a.__class__ is np.ndarray and a.shape == (2,) and a.dtype.kind == "f":  # fast path
@@ -256,24 +262,30 @@ class LeaderFollowerParallelEnv(ParallelEnv):
             if core.advance():  # refused: some action is not finite; name the agent
                 for agent in agents:
                     check_action(actions[agent], (2,), agent)
-            obs = dict(zip(agents, core.obs[0].copy()))  # noqa: B905
-            rewards = dict(zip(agents, core.reward[0].tolist()))  # noqa: B905
+            obs = dict(zip(agents, self._rows[1].copy()))  # noqa: B905
+            rewards = dict(zip(agents, self._rows[2].tolist()))  # noqa: B905
         else:
             u = np.stack([check_action(actions[agent], (2,), agent) for agent in agents])
             self._io.apply(u[None])
             core.advance()
             obs = dict(zip(agents, self._io.observe()[0].copy()))  # noqa: B905
             rewards = dict(zip(agents, self._io.reward()[0].tolist()))  # noqa: B905
-        term, trunc = core.ended(0)
-        if not (term or trunc or self.max_cycles is None) and core.step_count.item(0) >= self.max_cycles:
-            trunc = True
+        # (terminated, truncated) as core.ended(0), with the step limit min(duration, max_cycles) read at reset
+        term = core.status.item(0) != 0
+        trunc = not term and core.step_count.item(0) >= self._last_step
         self._truncated = trunc
-        infos = agent_infos(core, self.infos, trunc, agents)
+        if self.infos == "minimal":
+            infos = minimal_infos(term, trunc, agents)
+        else:
+            infos = agent_infos(core, self.infos, trunc, agents)
         if term or trunc:
             self.agents = []
+            terms, truncs = dict.fromkeys(agents, term), dict.fromkeys(agents, trunc)
+        else:
+            terms, truncs = self._running.copy(), self._running.copy()
         if self._view is not None:
             self._view.record(core)
-        return obs, rewards, dict.fromkeys(agents, term), dict.fromkeys(agents, trunc), infos
+        return obs, rewards, terms, truncs, infos
 
     def render(self) -> np.ndarray | None:  # type: ignore[override]
         """Draw robots, their paths and the reference in the plane (the paper's Figure 7)."""

@@ -92,7 +92,7 @@ def test_batch_equals_single_episodes():
             assert np.array_equal(single.core.state[0], states[k][b])
 
 
-@pytest.mark.slow  # the multi-threaded kernel's JIT costs about 30 s of CPU in each process using it (not cached)
+@pytest.mark.slow  # the multi-threaded kernel's JIT: about 30 s of CPU in the first process after a change
 def test_parallel_kernel_equals_serial_kernel():
     spec = RandomScenarioSpec()  # the default ranges, built once (each build parses paper.yaml)
     scenarios = [sample_scenario(s, spec).truncate(1.0) for s in range(300)]

@@ -10,8 +10,12 @@
 from __future__ import annotations
 
 import json
+import os
 import re
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -24,6 +28,8 @@ from controllers.base import ControlContext
 from envs.scenarios import paper_scenario
 from evaluation.rollout import rollout
 from policies.catalog import PRETRAINED
+
+ROOT = Path(__file__).resolve().parents[1]
 
 #: How far the numpy actor may be from ``model.predict`` [normalized action units]: float32 round-off of three
 #: 64-wide products (ε₃₂ = 1.2e-7 a rounding, a few dozen roundings, |a| ≤ 1).
@@ -224,6 +230,9 @@ def no_thread_setting(monkeypatch):
     from envs import core
 
     monkeypatch.delenv(core.THREADS_ENV, raising=False)
+    monkeypatch.setattr(core.ThreadChoice, "_ready", False)  # this process's view of the multi-threaded build
+    monkeypatch.setattr(core.ThreadChoice, "_looked_on_disk", False)
+    monkeypatch.setattr(core.ThreadChoice, "serial_seconds", 0.0)
     core.set_threads(None)
     yield core
     core.set_threads(None)
@@ -306,11 +315,14 @@ def test_thread_settings_and_their_one_line_errors(monkeypatch, no_thread_settin
     core = no_thread_setting
     big = [paper_scenario().truncate(0.05)] * core.PARALLEL_THRESHOLD
     monkeypatch.setenv(core.THREADS_ENV, "1")
-    assert core.LeaderFollowerCore(big, len(big))._step_kernel is kernel.step_serial
+    assert core.LeaderFollowerCore(big, len(big)).threads.candidates == [1]
     core.set_threads("auto")  # the flag wins over the variable
-    assert (core.LeaderFollowerCore(big, len(big))._step_kernel is not kernel.step_serial) == (core.max_threads() > 1)
+    assert core.LeaderFollowerCore(big, len(big)).threads.candidates[-1] == core.max_threads()
     core.set_threads(None)
-    assert core.LeaderFollowerCore(big, len(big))._step_kernel is kernel.step_serial
+    assert core.LeaderFollowerCore(big, len(big)).threads.candidates == [1]
+    small = core.LeaderFollowerCore(big[:-1], len(big) - 1)
+    assert not small.threads.large and small._step_kernel is kernel.step_serial
+    assert core.LeaderFollowerCore(big, len(big)).threads.large
     for value, pattern in (("0", "positive number"), ("x", "positive number"), ("9999", "at most")):
         monkeypatch.setenv(core.THREADS_ENV, value)
         with pytest.raises(ValueError, match=f"LF_THREADS='{value}': .*{pattern}"):
@@ -322,8 +334,9 @@ def test_thread_settings_and_their_one_line_errors(monkeypatch, no_thread_settin
         cli.main(["--policy", "pid", "--scenario", "paper", "--quiet", "--threads", "two"])
 
 
-def test_one_thread_runs_the_multi_threaded_kernel_once_it_is_compiled(monkeypatch, no_thread_setting):
-    """Its one-thread build is the faster one (core.ThreadChoice._call); before its JIT, the serial one."""
+def test_one_thread_runs_the_multi_threaded_kernel_once_it_is_ready(monkeypatch, no_thread_setting):
+    """A large batch on one thread runs the multi-threaded build (the faster one) once it is compiled or on disk;
+    before, the serial build; a small batch always the serial one; a set count above one compiles at once."""
     core = no_thread_setting
     monkeypatch.setattr(core, "max_threads", lambda: 2)
     calls: list[tuple[str, int]] = []
@@ -334,27 +347,56 @@ def test_one_thread_runs_the_multi_threaded_kernel_once_it_is_compiled(monkeypat
 
     monkeypatch.setattr(numba, "set_num_threads", threads.append)
     monkeypatch.setattr(kernel, "step_serial", lambda *a: calls.append(("serial", 1)) or 0)
-    parallel = lambda *a: calls.append(("parallel", threads[-1])) or 0  # noqa: E731 - a plain function: compiled
-    monkeypatch.setattr(kernel, "step_parallel", parallel)
-    choice = core.ThreadChoice(10_000)
-    assert choice.compiled
-    choice._call(1, ())
-    choice._call(2, ())
-    assert calls == [("parallel", 1), ("parallel", 2)]
 
     class Uncompiled:
         signatures: list = []
 
         def __call__(self, *args):
-            raise AssertionError("compiled for one thread")
+            calls.append(("parallel", threads[-1]))
+            return 0
 
     monkeypatch.setattr(kernel, "step_parallel", Uncompiled())
-    choice = core.ThreadChoice(10_000)
-    choice._call(1, ())
-    assert calls[-1] == ("serial", 1)
+    looked: list[int] = []
+    monkeypatch.setattr(kernel, "on_disk", lambda f, a: looked.append(1) or False)
+    core.ThreadChoice(10_000, setting=1).step()
+    core.ThreadChoice(100, setting=2).step()
+    assert calls == [("serial", 1)] * 2 and looked == [1]  # not on disk: serial (looked for once)
+    core.ThreadChoice(10_000, setting=2).step()
+    assert calls[-1] == ("parallel", 2)  # asked for: compiled at once, and ready from now on
+    core.ThreadChoice(10_000, setting=1).step()
+    core.ThreadChoice(100, setting=1).step()
+    assert calls[-2:] == [("parallel", 1), ("serial", 1)] and looked == [1]
+    monkeypatch.setattr(core.ThreadChoice, "_ready", False)
+    monkeypatch.setattr(core.ThreadChoice, "_looked_on_disk", False)
+    monkeypatch.setattr(kernel, "on_disk", lambda f, a: True)  # found in numba's disk cache
+    core.ThreadChoice(10_000, setting=1).step()
+    assert calls[-1] == ("parallel", 1)
 
 
-@pytest.mark.slow  # the multi-threaded kernel's JIT: about 30 s of CPU in each process using it (not cached)
+def test_each_build_of_the_kernel_has_its_own_entry_in_numbas_disk_cache():
+    """numba's cache index tells builds apart by Python function, not by ``parallel``: the same function under
+    both would load the serial build for the multi-threaded one (one thread, the "not cached" mistake)."""
+    from envs import kernel
+
+    builds = (kernel.step_serial, kernel.step_parallel, kernel.reset_serial)
+    assert len({b.py_func for b in builds}) == len(builds)
+    assert len({b._cache._cache_file._index_name for b in builds}) == len(builds)
+    assert all(b.targetoptions.get("parallel") == (b is kernel.step_parallel) for b in builds)
+
+
+def test_on_disk_finds_a_cached_build_and_loads_it(tmp_path):
+    """kernel.on_disk: False before the first compilation, then True in a new process, with nothing compiled."""
+    (tmp_path / "tiny.py").write_text("from numba import njit\n\n@njit(cache=True)\ndef f(x):\n    return x + 1\n")
+    code = ("import sys, numpy as np; sys.path.insert(0, sys.argv[1]); from tiny import f; from envs import kernel\n"
+            "x = np.ones(3); found = kernel.on_disk(f, (x,)); loaded = bool(f.signatures)\n"
+            "f(x); print(found, loaded, f.stats.cache_hits.total() if found else 0)")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    runs = [subprocess.run([sys.executable, "-c", code, str(tmp_path)], capture_output=True, text=True, env=env,
+                           check=True).stdout.split() for _ in range(2)]
+    assert runs == [["False", "False", "0"], ["True", "True", "1"]]
+
+
+@pytest.mark.slow  # the multi-threaded kernel's JIT: about 30 s of CPU in the first process after a change
 def test_any_thread_count_steps_the_same_episodes_bit_for_bit(monkeypatch, no_thread_setting):
     from envs.scenarios import load_scenario
 
