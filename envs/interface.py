@@ -12,7 +12,13 @@ Observation (``observation``):
 * ``raw``: the core's 8 fields (ω, ω_ref, ω̇_ref, last action), see :mod:`envs.leader_follower`;
 * ``tracking``: raw + the measured tracking error e = ω_ref − ω [rad/s] (2), its leaky clipped
   integral z ← clip(z·(1 − dt/T_z) + dt·e, ±z_max) [rad] (2), the errors of the ``history`` previous
-  steps (2·history) and the policy's previous command c (2): 14 + 2·history fields.  The integral
+  steps (2·history) and the policy's previous command c (2): 14 + 2·history fields.  With ``lumped``,
+  2 more: the one-step measured lumped uncertainty β_k = ((ω_k − ω_{k−1})/dt − An τ_{k−1}) / a_max, from
+  the measured speeds and the torque applied over the last step (the raw observation's last action ×
+  τ_max) through the nominal input matrix An: what a disturbance observer reads, unfiltered.  Without
+  noise or delay it is the true mean lumped uncertainty of the step (``truth[..., TRUTH.lumped]``) / a_max;
+  a memoryless policy given only the error history would have to form that difference itself, with
+  weights of order 1/dt on nearly equal inputs.  The integral
   gives a memoryless policy what PID's I-term gives PID (steady bias is the plateau of plain RL);
   the history gives it the error's rate without differentiating noise.  In the formation task
   ``tracking`` also gives each robot its slot error and its slot's velocity in its own frame
@@ -84,13 +90,18 @@ class Interface:
     """a_max [rad/s²]: the common-mode acceleration the 0.05 N·m limit gives the nominal plant (50.5)."""
     increment: float = 0.05
     """δ, the largest change of the command per control step (20 steps from 0 to full)."""
+    lumped: bool = False
+    """``tracking`` only: add the one-step measured lumped uncertainty β_k / a_max (2 fields; module docstring)."""
 
     def __post_init__(self) -> None:
         for key, choices in (("observation", OBSERVATIONS), ("action", ACTIONS), ("reward", REWARDS)):
             if getattr(self, key) not in choices:
                 raise ValueError(f"interface {key} must be one of {', '.join(choices)}, got {getattr(self, key)!r}")
-        if not isinstance(self.incremental, bool):
-            raise ValueError(f"interface incremental must be true or false, got {self.incremental!r}")
+        for key in ("incremental", "lumped"):
+            if not isinstance(getattr(self, key), bool):
+                raise ValueError(f"interface {key} must be true or false, got {short_repr(getattr(self, key))}")
+        if self.lumped and self.observation != "tracking":
+            raise ValueError("interface lumped needs observation: tracking (it is one of the tracking fields)")
         if isinstance(self.history, bool) or not isinstance(self.history, int) or not 0 <= self.history <= 100:
             raise ValueError(f"interface history must be an integer in [0, 100], got {self.history!r}")
         for key in ("sigma", "integral_time", "integral_limit", "accel_scale", "increment"):
@@ -137,7 +148,7 @@ class Interface:
         """Observation fields per robot (the task's follow: formation adds 9, and 4 more in ``tracking``)."""
         t = get_task(task)
         extra = len(t.obs_fields) + (t.tracking_fields if self.observation == "tracking" else 0)
-        return extra + (OBS.size if self.observation == "raw" else OBS.size + 6 + 2 * self.history)
+        return extra + (OBS.size if self.observation == "raw" else OBS.size + 6 + 2 * self.history + 2 * self.lumped)
 
 
 class AgentInterface:
@@ -162,7 +173,7 @@ class AgentInterface:
         self.interface = interface
         self.task: Task | None = None if task is None else get_task(task)
         self.dt = float(control_dt)
-        An = input_matrix(nominal if nominal is not None else PlantParams.paper_nominal())
+        An = self.An = input_matrix(nominal if nominal is not None else PlantParams.paper_nominal())
         # torque per unit command [N·m]: τ = An⁻¹ (a_max c); normalized: a = τ / τ_max
         self.gain = np.linalg.inv(An) * interface.accel_scale if interface.action == "accel" else None
         self.limit = np.broadcast_to(np.asarray(torque_limit, dtype=float), (num_envs,)).copy()
@@ -172,6 +183,10 @@ class AgentInterface:
         """The current error (index 0) and the ``history`` previous ones [rad/s]."""
         self.previous = np.zeros(shape)
         """The policy's last command c (in its own units)."""
+        self.omega = np.zeros(shape)
+        """The last measured wheel speeds [rad/s] (``lumped``)."""
+        self.lumped = np.zeros(shape)
+        """The one-step measured lumped uncertainty / a_max of the last step (``lumped``; 0 at an episode's start)."""
         self.decay = 1.0 - self.dt / interface.integral_time
 
     def features(self, obs: np.ndarray) -> np.ndarray:
@@ -186,6 +201,8 @@ class AgentInterface:
         B, N = obs.shape[:2]
         parts = [np.asarray(obs[..., :OBS.size], dtype=float), self.errors[:, :, 0], self.integral,
                  self.errors[:, :, 1:].reshape(B, N, -1), self.previous]
+        if self.interface.lumped:
+            parts.append(self.lumped)
         if obs.shape[-1] > OBS.size:  # the task's fields, then its features (formation: the follower frame)
             fields = np.asarray(obs[..., OBS.size:], dtype=float)
             parts += [fields, *self._task_of(obs).tracking_features(fields)]
@@ -212,6 +229,11 @@ class AgentInterface:
                                     -self.interface.integral_limit, self.interface.integral_limit)
             self.errors[:, :, 1:] = self.errors[:, :, :-1].copy()
             self.errors[:, :, 0] = e
+            if self.interface.lumped:
+                omega = np.asarray(obs[..., OBS.omega], dtype=float)
+                tau = np.asarray(obs[..., OBS.last_action], dtype=float) * self.limit[:, None, None]
+                self.lumped = ((omega - self.omega) / self.dt - tau @ self.An.T) / self.interface.accel_scale
+                self.omega = omega
         if restart is not None and len(restart):
             self.restart(restart, obs)
         return self.features(obs)
@@ -219,12 +241,14 @@ class AgentInterface:
     def restart(self, rows: np.ndarray, obs: np.ndarray) -> None:
         """Start episodes ``rows`` over at their first observation ``obs`` (B, N, 8), leaving the others as they are.
 
-        Integral and command become zero, every history slot the current error.
+        Integral, command and measured lumped uncertainty become zero, every history slot the current error.
         """
         rows = np.asarray(rows)
         self.errors[rows] = _error(obs[rows])[:, :, None, :]
         self.integral[rows] = 0.0
         self.previous[rows] = 0.0
+        self.omega[rows] = obs[rows][..., OBS.omega]
+        self.lumped[rows] = 0.0
 
     def command(self, u: np.ndarray, rows: np.ndarray | slice | list[int] = slice(None)) -> np.ndarray:
         """Normalized torques (…, 2) for the policy outputs ``u`` of robots ``rows`` (updates the command).

@@ -1,6 +1,12 @@
-"""The plain policy's error floor: cheap levers, one at a time, seed 0, the shipped budget, recorded.
+"""A learned policy's error floor: cheap levers, one at a time, seed 0, the shipped budget, recorded.
 
-    python scripts/ppo_floor.py [--timesteps 1500000] [--rows NAME ...]
+    python scripts/ppo_floor.py [--design ppo|nominal-fl+ppo] [--timesteps 1500000] [--rows NAME ...]
+
+``--design ppo`` (the default): plain PPO, results in ``docs/results/ppo_floor.{json,md}``.
+``--design nominal-fl+ppo``: the residual over nominal feedback linearization, its shipped configuration
+(agents/shipped.yml: residual scale 0.5, initial log σ −1, 16 validation episodes) and one change at a time,
+results in ``docs/results/residual_floor.{json,md}``; every score is also split by the paper scenario's
+windows (nominal, mass change 10–20 s, after it, disturbance 30–40 s, after it).
 
 Each row trains plain PPO with the shipped ``ppo`` configuration (agents/shipped.yml: tracking
 observation, accelerations, log reward, learning rate 3e-4 annealed to 0) and one change of its
@@ -16,27 +22,72 @@ Results go to ``docs/results/ppo_floor.{json,md}`` after every row.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from filelock import FileLock
+
+from common.io import atomic_write_text
 
 ROOT = Path(__file__).resolve().parents[1]
-RUNS = ROOT / "runs" / "ppo_floor"
-OUT = ROOT / "docs" / "results" / "ppo_floor"
-SHIPPED = {"learning_rate": "lin_3e-4"}
 INTERFACE = {"observation": "tracking", "action": "accel", "reward": "log"}
-#: (row, hyperparameter overrides on top of the shipped ones, n_envs or None[, steps: the default --timesteps]).
-ROWS: list[tuple[Any, ...]] = [
+#: The paper scenario's windows [s]: nominal, the mass change, after it, the disturbance, after it.
+WINDOWS = ((1.0, 10.0), (10.0, 20.0), (20.0, 30.0), (30.0, 40.0), (40.0, 60.0))
+
+
+@dataclasses.dataclass(frozen=True)
+class Design:
+    """A shipped learned design and the levers tried on it."""
+
+    name: str
+    """Its ``--policy`` name (its seed 0 is the first row, not retrained)."""
+    results: str
+    """The stem of its results in docs/results."""
+    config: dict[str, Any]
+    """TrainConfig fields of the shipped design (agents/shipped.yml)."""
+    rows: list[tuple[Any, ...]]
+    """(row, hyperparameter overrides, n_envs or None[, a dict of other TrainConfig changes (``interface``
+    entries are merged), or the steps of the row]); the first row is the shipped design."""
+
+
+#: Plain PPO's rows (run 2026-12-16 before the residual design's were added).
+PPO_ROWS: list[tuple[Any, ...]] = [
     ("shipped ppo (log σ₀ = −2, γ = 0.98, 64×64, 16 envs)", {}, None),
     ("log σ₀ = −3 (less initial noise)", {"policy_kwargs": {"net_arch": [64, 64], "log_std_init": -3.0}}, None),
     ("gSDE (use_sde, state-dependent noise)", {"use_sde": True}, None),
     ("64 envs, batch 2048 (4× samples per update)", {"batch_size": 2048}, 64),
     ("γ = 0.99", {"gamma": 0.99}, None),
     ("256×256 network", {"policy_kwargs": {"net_arch": [256, 256], "log_std_init": -2.0}}, None),
+    ("64 envs, batch 2048, 6 M steps (the shipped number of updates, 4× the samples)", {"batch_size": 2048}, 64,
+     6_000_000),
+    ("lumped (the one-step measured lumped uncertainty in the observation)", {}, None,
+     {"interface": {"lumped": True}}),
 ]
+#: The residual's rows: what it sees of the past (error history, the error integral's leak), its budget.
+RESIDUAL_ROWS: list[tuple[Any, ...]] = [
+    ("shipped nominal-fl+ppo (β 0.5, log σ₀ −1, history 3, T_z 2 s, 16 envs)", {}, None),
+    ("history 10 (the last 0.1 s of errors)", {}, None, {"interface": {"history": 10}}),
+    ("T_z 20 s (an error integral that leaks 10× slower)", {}, None, {"interface": {"integral_time": 20.0}}),
+    ("3 M steps (2× the budget)", {}, None, 3_000_000),
+    ("σ 0.02 rad/s (the log reward steepest nearer the errors left)", {}, None, {"interface": {"sigma": 0.02}}),
+    ("lumped (the one-step measured lumped uncertainty in the observation)", {}, None,
+     {"interface": {"lumped": True}}),
+    ("critic 256×256 (the actor 64×64: a more precise value, lower-variance advantages)",
+     {"policy_kwargs": {"net_arch": {"pi": [64, 64], "vf": [256, 256]}, "log_std_init": -1.0}}, None),
+    ("RecurrentPPO (an LSTM of 64: its own memory of the past)", {}, None, {"algo": "recurrentppo"}),
+    ("64 envs, batch 2048, 6 M steps (the shipped number of updates, 4× the samples)", {"batch_size": 2048}, 64,
+     6_000_000),
+]
+DESIGNS = {
+    "ppo": Design("ppo", "ppo_floor", {"hyperparams": {"learning_rate": "lin_3e-4"}}, PPO_ROWS),
+    "nominal-fl+ppo": Design("nominal-fl+ppo", "residual_floor",
+                             {"residual": "nominal-fl", "residual_scale": 0.5, "eval_episodes": 16,
+                              "hyperparams": {"learning_rate": "lin_3e-4", "init_log_std": -1.0}}, RESIDUAL_ROWS),
+}
 
 
 def slug(row: str) -> str:
@@ -44,21 +95,25 @@ def slug(row: str) -> str:
     return "".join(c if c.isalnum() else "_" for c in row.split("(")[0].strip()).strip("_")[:40]
 
 
-def train_row(row: str, overrides: dict[str, Any], n_envs: int | None, timesteps: int) -> Path:
+def train_row(design: Design, row: str, overrides: dict[str, Any], n_envs: int | None,
+              changes: dict[str, Any], timesteps: int) -> Path:
     """The run folder of ``row`` (trained here unless finished; the first row is the shipped seed 0)."""
-    if not overrides and n_envs is None:
-        return ROOT / "agents" / "pretrained" / "ppo" / "seed0"
+    if row == design.rows[0][0]:
+        return ROOT / "agents" / "pretrained" / design.name / "seed0"
     from agents.runs import read_meta
     from agents.training import TrainConfig, resume_config, train
 
-    run = RUNS / slug(row)
+    run = ROOT / "runs" / design.results / slug(row)
     if run.is_dir() and (run / "meta.json").is_file():
         if read_meta(run).get("status") == "done":
             return run
         return train(resume_config(run, progress_bar=False, tensorboard=False, print_validation=False))
-    config = TrainConfig(algo="ppo", timesteps=timesteps, seed=0, n_envs=n_envs, hyperparams={**SHIPPED, **overrides},
-                         interface=dict(INTERFACE), out=RUNS, name=run.name, progress_bar=False, tensorboard=False,
-                         print_validation=False, command=f"python scripts/ppo_floor.py  # row {row!r}")
+    fields = {"algo": "ppo", **design.config, **{k: v for k, v in changes.items() if k != "interface"}}
+    fields["hyperparams"] = {**design.config.get("hyperparams", {}), **overrides}
+    config = TrainConfig(timesteps=timesteps, seed=0, n_envs=n_envs,
+                         interface={**INTERFACE, **changes.get("interface", {})}, out=run.parent, name=run.name,
+                         progress_bar=False, tensorboard=False, print_validation=False,
+                         command=f"python scripts/ppo_floor.py --design {design.name}  # row {row!r}", **fields)
     return train(config)
 
 
@@ -70,6 +125,29 @@ def error_split(traj: Any, dt: float, cutoff_hz: float = 1.0) -> tuple[float, fl
     slow = np.fft.irfft(np.where((freq <= cutoff_hz)[:, None, None], spec, 0), n=e.shape[0], axis=0)
     fast = e - slow
     return float(np.sqrt(np.mean(slow**2))), float(np.sqrt(np.mean(fast**2)))
+
+
+def print_windows(names: list[str]) -> None:
+    """Print each policy's paper score and its RMS error by window (:data:`WINDOWS`) as a markdown table."""
+    import policies
+    from envs.scenarios import paper_scenario
+    from evaluation.rollout import rollout
+    from evaluation.scoring import episode_metrics
+
+    scenario = paper_scenario()
+    print("| policy | paper [rad/s] | " + " | ".join(f"{a:g}–{b:g} s" for a, b in WINDOWS) + " |")
+    print("|---|---|" + "---|" * len(WINDOWS))
+    for name in names:
+        traj = rollout(policies.make(name), [scenario], [scenario.seed])
+        windows = " | ".join(f"{w:.4f}" for w in window_rms(traj, scenario.control_dt))
+        print(f"| `{name}` | {episode_metrics(traj, 0)['score']:.4f} | {windows} |", flush=True)
+
+
+def window_rms(traj: Any, dt: float) -> list[float]:
+    """RMS tracking error [rad/s] over each of :data:`WINDOWS`, every robot and wheel."""
+    e = (traj.omega[:, 0] - traj.target[:, 0]).astype(float)
+    t = np.arange(e.shape[0]) * dt
+    return [float(np.sqrt(np.mean(e[(t >= a) & (t < b)] ** 2))) for a, b in WINDOWS]
 
 
 def score(run: Path) -> dict[str, float]:
@@ -87,6 +165,8 @@ def score(run: Path) -> dict[str, float]:
         traj = rollout(load_policy("floor", run), [scenario], [scenario.seed])
         rec = episode_metrics(traj, 0)
         out[name] = float("inf") if rec["failed"] else float(rec["score"])
+        if name == "paper":
+            out["paper_windows"] = window_rms(traj, scenario.control_dt)
         if name == "nominal":
             out["nominal_slow"], out["nominal_fast"] = error_split(traj, scenario.control_dt)
     return out
@@ -94,10 +174,15 @@ def score(run: Path) -> dict[str, float]:
 
 def table(results: dict[str, dict[str, float]]) -> str:
     """The markdown table of ``results``."""
-    lines = ["| change (one at a time, seed 0) | validation [rad/s] | paper [rad/s] | nominal [rad/s] | "
-             "nominal error < 1 Hz / > 1 Hz [rad/s] | steps | wall |", "|---|---|---|---|---|---|---|"]
+    windowed = any("paper_windows" in r for r in results.values())
+    extra = " paper by window: " + ", ".join(f"{a:g}–{b:g} s" for a, b in WINDOWS) + " [rad/s] |" if windowed else ""
+    lines = ["| change (one at a time, seed 0) | validation [rad/s] | paper [rad/s] |" + extra + " nominal [rad/s] | "
+             "nominal error < 1 Hz / > 1 Hz [rad/s] | steps | wall |",
+             "|---|---|---|" + "---|" * windowed + "---|---|---|---|"]
     for row, r in results.items():
-        lines.append(f"| {row} | {r['validation']:.4f} | {r['paper']:.4f} | {r['nominal']:.4f} | "
+        by_window = " / ".join(f"{w:.4f}" for w in r["paper_windows"]) if "paper_windows" in r else "—"
+        windows = f" {by_window} |" if windowed else ""
+        lines.append(f"| {row} | {r['validation']:.4f} | {r['paper']:.4f} |{windows} {r['nominal']:.4f} | "
                      f"{r['nominal_slow']:.4f} / {r['nominal_fast']:.4f} | {r['steps']:,} | "
                      f"{r['wall_time_s'] / 60:.1f} min |")
     return "\n".join(lines)
@@ -106,24 +191,39 @@ def table(results: dict[str, dict[str, float]]) -> str:
 def main() -> None:
     """Train and score every row, writing the results after each (module docstring)."""
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--design", choices=sorted(DESIGNS), default="ppo", help="the shipped design (default ppo)")
     p.add_argument("--timesteps", type=int, default=1_500_000)
     p.add_argument("--rows", nargs="*", default=None, help="row slugs to run (default: all)")
+    p.add_argument("--windows", default=None, metavar="NAMES",
+                   help="instead: print the paper scenario's error by window of these --policy names (a,b,...)")
     args = p.parse_args()
-    path = OUT.with_suffix(".json")
+    if args.windows:
+        print_windows(args.windows.split(","))
+        return
+    design = DESIGNS[args.design]
+    out = ROOT / "docs" / "results" / design.results
+    path = out.with_suffix(".json")
     results: dict[str, dict[str, float]] = json.loads(path.read_text()) if path.is_file() else {}
-    for row, overrides, n_envs, *steps in ROWS:
+    for row, overrides, n_envs, *more in design.rows:
         if row in results or (args.rows and slug(row) not in args.rows):
             continue
         start = time.time()
-        run = train_row(row, overrides, n_envs, steps[0] if steps else args.timesteps)
-        results[row] = score(run)
-        print(f"{row}: {results[row]} ({time.time() - start:.0f} s)", flush=True)
-        path.write_text(json.dumps(results, indent=1) + "\n")
-        head = ("# The plain policy's floor: one lever at a time\n\nCommand: `python scripts/ppo_floor.py` "
-                "(rows in the script; each trains plain PPO, seed 0, 1.5 M steps unless its row says otherwise, "
-                "on a 2-core machine shared with other jobs).\n\n")
-        OUT.with_suffix(".md").write_text(head + table(results) + "\n")
-
+        changes = next((m for m in more if isinstance(m, dict)), {})
+        steps = next((m for m in more if isinstance(m, int)), args.timesteps)
+        run = train_row(design, row, overrides, n_envs, changes, steps)
+        scored = score(run)
+        print(f"{row}: {scored} ({time.time() - start:.0f} s)", flush=True)
+        what = "the plain policy" if design.name == "ppo" else f"`{design.name}`"
+        head = (f"# The floor of {what}: one lever at a time\n\nCommand: `python scripts/ppo_floor.py --design "
+                f"{design.name}` (rows in the script; each trains PPO, seed 0, 1.5 M steps unless its row says "
+                "otherwise, on a 2-core machine shared with other jobs).\n\n")
+        lock = ROOT / "runs" / f"{design.results}.lock"
+        lock.parent.mkdir(exist_ok=True)
+        with FileLock(str(lock)):  # rows may run in parallel processes (--rows): merge with the file
+            results = {**(json.loads(path.read_text()) if path.is_file() else {}), row: scored}
+            results = {r[0]: results[r[0]] for r in design.rows if r[0] in results}  # in the script's order
+            atomic_write_text(path, json.dumps(results, indent=1) + "\n")
+            atomic_write_text(out.with_suffix(".md"), head + table(results) + "\n")
 
 if __name__ == "__main__":
     main()

@@ -96,6 +96,36 @@ def test_bad_options_are_refused_by_name():
         Interface(sigma=0.0)
     with pytest.raises(ValueError, match="history must be an integer"):
         Interface(history=-1)
+    with pytest.raises(ValueError, match="lumped needs observation: tracking"):
+        Interface(lumped=True)
+    with pytest.raises(ValueError, match="lumped must be true or false, got 'yes'"):
+        Interface(observation="tracking", lumped="yes")
+
+
+def test_the_measured_lumped_uncertainty_is_the_true_one_without_noise_or_delay():
+    """β_k a_max = (ω_k − ω_{k−1})/dt − An τ_{k−1} equals the kernel's truth (float32 observations), through
+    the paper's mass change and disturbance; 0 at an episode's start and after a restart."""
+    from envs.core import LeaderFollowerCore
+    from envs.interface import CoreInterface
+
+    it = Interface(observation="tracking", action="accel", lumped=True)
+    assert it.obs_dim() == Interface(observation="tracking").obs_dim() + 2
+    core = LeaderFollowerCore(paper_scenario().truncate(40.0), 2)
+    core.reset(seeds=[0, 1])
+    io = CoreInterface(it, core)
+    where = slice(OBS.size + 6 + 2 * it.history, OBS.size + 8 + 2 * it.history)
+    np.testing.assert_array_equal(io.start()[..., where], 0.0)
+    rng = np.random.default_rng(0)
+    for k in range(4000):  # 40 s: both events of the paper's schedule
+        io.apply(rng.uniform(-0.3, 0.3, (2, 2, 2)))
+        core.advance()
+        beta = io.observe()[..., where].astype(float) * it.accel_scale
+        np.testing.assert_allclose(beta, core.truth[..., TRUTH.lumped], rtol=0, atol=2e-3, err_msg=f"step {k}")
+    assert np.abs(core.truth[..., TRUTH.lumped]).max() > 1.0  # not a trivial agreement
+    core.reset(indices=[1])
+    out = io.restart(np.array([1]))
+    np.testing.assert_array_equal(out[1, :, where], 0.0)
+    assert np.all(out[0, :, where] != 0.0)
 
 
 def _run_views(interface, steps=40):
@@ -143,7 +173,7 @@ def _run_views(interface, steps=40):
     return out
 
 
-@pytest.mark.parametrize("interface", [None, TRACKING, {**TRACKING, "incremental": True}])
+@pytest.mark.parametrize("interface", [None, TRACKING, {**TRACKING, "incremental": True}, {**TRACKING, "lumped": True}])
 def test_every_view_gives_the_same_observations_and_rewards(interface):
     out = _run_views(interface)
     ref = out["pettingzoo"]
