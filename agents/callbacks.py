@@ -34,6 +34,43 @@ class WallClock:
         return self.before + time.monotonic() - self.start
 
 
+class LogStdSchedule(BaseCallback):
+    """The exploration noise on a schedule: log σ from its value at the start to ``final`` linearly in timesteps.
+
+    For Gaussian policies with a state-independent log σ (PPO, A2C, RecurrentPPO without gSDE): the parameter
+    is taken from the optimizer's hands (``requires_grad`` off) and set before every rollout to
+    ``start + (final − start) · t / total``, t the model's timesteps (so a resumed run continues the same line).
+    ``start`` is the log σ the model starts with (``init_log_std`` where it is set).  Why: PPO's learned σ ends
+    near 0.1 of the action range, several times the precision a tracking controller needs (docs/results).
+    """
+
+    def __init__(self, start: float, final: float, total_timesteps: int) -> None:
+        super().__init__()
+        self.start, self.final, self.total = float(start), float(final), int(total_timesteps)
+
+    def _on_training_start(self) -> None:
+        log_std: Any = getattr(self.model.policy, "log_std", None)
+        if log_std is None or getattr(self.model.policy, "use_sde", False):
+            raise ValueError("final_log_std needs a Gaussian policy with a state-independent log σ (PPO, A2C or "
+                             "RecurrentPPO, without use_sde)")
+        log_std.requires_grad_(False)
+        self._set()
+
+    def _on_rollout_start(self) -> None:
+        self._set()
+
+    def _set(self) -> None:
+        import torch
+
+        progress = min(1.0, self.model.num_timesteps / max(1, self.total))
+        log_std: Any = self.model.policy.log_std
+        with torch.no_grad():
+            log_std.fill_(self.start + (self.final - self.start) * progress)
+
+    def _on_step(self) -> bool:
+        return True
+
+
 class Heartbeat(BaseCallback):
     """Rewrite meta.json's ``wall_time_s`` and ``steps_done`` every ``every`` seconds."""
 

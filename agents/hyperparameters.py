@@ -29,7 +29,7 @@ ENV_ID = "LeaderFollower-v0"
 
 #: Keys of the hyperparameter files that are not constructor arguments of the algorithm.
 PROJECT_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "action_noise_std", "interface", "zero_init",
-                "init_log_std")
+                "init_log_std", "final_log_std")
 
 #: Constructor arguments that training sets itself (seeded, CPU, logged to the run folder).
 _SET_BY_TRAINING = ("self", "env", "policy", "kwargs", "seed", "device", "verbose", "tensorboard_log",
@@ -133,6 +133,7 @@ _CHECKS: dict[str, Any] = {
     "policy_kwargs": lambda v: None if isinstance(v, dict) else "a mapping",  # its keys: check_policy_kwargs
     "interface": _interface, "zero_init": lambda v: None if isinstance(v, bool) else "true or false",
     "init_log_std": _number(-20.0, 2.0),
+    "final_log_std": _number(-20.0, 2.0),
 }
 
 

@@ -220,6 +220,8 @@ class _Plan:
     interface: Interface
     zero_init: bool
     init_log_std: float | None
+    final_log_std: float | None
+    """log σ at the end of training, reached linearly (:class:`agents.callbacks.LogStdSchedule`); None: learned."""
 
 
 def _plan(config: TrainConfig) -> _Plan:
@@ -240,10 +242,12 @@ def _plan(config: TrainConfig) -> _Plan:
     zero_init = bool(hp.pop("zero_init", config.residual is not None))
     # a residual starts exploring small: log σ = −2 (σ ≈ 0.14 of β) unless the file says otherwise
     init_log_std = hp.pop("init_log_std", -2.0 if config.residual is not None else None)
+    final_log_std = hp.pop("final_log_std", None)
     return _Plan(dataclasses.replace(config, timesteps=timesteps, n_envs=n_envs), hyperparams, hp, n_envs, timesteps,
                  normalize if normalize is not False else None, hp.pop("action_noise_std", None),
                  hp.pop("policy", DEFAULT_POLICY.get(config.algo, "MlpPolicy")), interface, zero_init,
-                 None if init_log_std is None else float(init_log_std))
+                 None if init_log_std is None else float(init_log_std),
+                 None if final_log_std is None else float(final_log_std))
 
 
 def make_env(config: TrainConfig, n_envs: int, seed: int, interface: Interface) -> AgentVecEnv:
@@ -319,10 +323,13 @@ def _meta(plan: _Plan, slots: int, previous: dict[str, Any], resumed_at: int | N
 
 def _callbacks(plan: _Plan, run: Path, meta: dict[str, Any], clock: Any, slots: int,
                report: Any = None) -> list[Any]:
-    from agents.callbacks import HashedCheckpoints, Heartbeat
+    from agents.callbacks import HashedCheckpoints, Heartbeat, LogStdSchedule
 
     config = plan.config
     callbacks: list[Any] = [Heartbeat(run, meta, clock)]
+    if plan.final_log_std is not None:
+        start = plan.init_log_std if plan.init_log_std is not None else _initial_log_std(plan.algo_kwargs)
+        callbacks.append(LogStdSchedule(start, plan.final_log_std, plan.timesteps))
     if config.checkpoint_freq:
         callbacks.append(HashedCheckpoints(run, meta, clock, max(1, config.checkpoint_freq // slots),
                                            save_replay_buffer=config.algo in OFF_POLICY,
@@ -335,6 +342,11 @@ def _callbacks(plan: _Plan, run: Path, meta: dict[str, Any], clock: Any, slots: 
                                             RESIDUAL_MARGIN if config.residual is not None else 0.0,
                                             echo=print if config.print_validation else None))
     return callbacks
+
+
+def _initial_log_std(algo_kwargs: dict[str, Any]) -> float:
+    """The log σ a Gaussian policy starts with: ``policy_kwargs.log_std_init``, else SB3's default 0."""
+    return float((algo_kwargs.get("policy_kwargs") or {}).get("log_std_init", 0.0))
 
 
 def train(config: TrainConfig, report: Any = None) -> Path:

@@ -66,6 +66,7 @@ PPO_ROWS: list[tuple[Any, ...]] = [
      6_000_000),
     ("lumped (the one-step measured lumped uncertainty in the observation)", {}, None,
      {"interface": {"lumped": True}}),
+    ("log σ −2 → −4.5 linearly (the noise on a schedule; learned: 0.06 at the end)", {"final_log_std": -4.5}, None),
 ]
 #: The residual's rows: what it sees of the past (error history, the error integral's leak), its budget.
 RESIDUAL_ROWS: list[tuple[Any, ...]] = [
@@ -76,6 +77,8 @@ RESIDUAL_ROWS: list[tuple[Any, ...]] = [
     ("σ 0.02 rad/s (the log reward steepest nearer the errors left)", {}, None, {"interface": {"sigma": 0.02}}),
     ("lumped (the one-step measured lumped uncertainty in the observation)", {}, None,
      {"interface": {"lumped": True}}),
+    ("log σ −1 → −4 linearly (the noise on a schedule, σ 0.37 → 0.018 of β; learned: 0.09 at the end)",
+     {"final_log_std": -4.0}, None),
     ("critic 256×256 (the actor 64×64: a more precise value, lower-variance advantages)",
      {"policy_kwargs": {"net_arch": {"pi": [64, 64], "vf": [256, 256]}, "log_std_init": -1.0}}, None),
     ("RecurrentPPO (an LSTM of 64: its own memory of the past)", {}, None, {"algo": "recurrentppo"}),

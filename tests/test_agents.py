@@ -294,3 +294,30 @@ def test_a_zero_residual_under_the_formation_law_is_its_base_bit_for_bit():
     base = rollout(controllers.make("formation:neurorobust-lp", context), [scenario])
     ours = rollout(policies.make(members("formation:neurorobust-lp+ppo")[0], context), [scenario])
     np.testing.assert_array_equal(ours.tau, base.tau)
+
+
+def test_final_log_std_puts_the_exploration_noise_on_a_linear_schedule(tmp_path):
+    """log σ goes from its start (init_log_std for a residual, else policy_kwargs.log_std_init) to final_log_std
+    linearly in timesteps, set before each rollout and not learned; a policy without that parameter is refused."""
+    from agents import callbacks
+
+    seen: list[tuple[int, float]] = []
+    original = callbacks.LogStdSchedule._set
+
+    def record(self):
+        original(self)
+        seen.append((self.model.num_timesteps, float(self.model.policy.log_std[0])))
+        assert not self.model.policy.log_std.requires_grad
+
+    hp = {**FAST["ppo"], "policy_kwargs": {"net_arch": [16], "log_std_init": -1.0}, "final_log_std": -3.0}
+    from unittest import mock
+
+    with mock.patch.object(callbacks.LogStdSchedule, "_set", record):
+        run = train(_config(tmp_path, "ppo", "sched", timesteps=512, hyperparams=hp))
+    assert [t for t, _ in seen] == [0, 0, 256]  # at the start, then before each rollout (256 slot-steps each)
+    for t, value in seen:
+        assert value == pytest.approx(-1.0 - 2.0 * t / 512, abs=1e-6)
+    final = _params(run)["log_std"]
+    assert torch.allclose(final, torch.full_like(final, -1.0 - 2.0 * seen[-1][0] / 512))  # not moved by Adam
+    with pytest.raises(ValueError, match="final_log_std needs a Gaussian policy"):
+        train(_config(tmp_path, "sac", "sched_sac", timesteps=64, hyperparams={**FAST["sac"], "final_log_std": -3.0}))
