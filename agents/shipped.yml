@@ -13,18 +13,19 @@ neurorobust-lp+ppo:
   timesteps: 1500000
   eval_episodes: 16
   interface: {observation: tracking, action: accel, reward: log}
-# The paper's structure with an offline learner in place of the RHONN: a residual over nominal FL.  β = 0.5
-# because what nominal FL misses, −An⁻¹(ξ − b_n)/τ_max, reaches 0.45 (99 % of the steps) and 0.50 (max) on the
-# 16 validation episodes, of which β = 0.05 covers 63 % and 0.25 88 % (scripts/residual_need.py); the pilots
-# (seed 0, 1.5 M steps, validation): β = 0.25 0.116, β = 0.5 0.077 with log σ₀ = −1 (0.086 with −2, 0.077 with −0.5).
+# The paper's structure with an offline learner in place of the RHONN: a residual over nominal FL.  What nominal
+# FL misses, −An⁻¹(ξ − b_n)/τ_max, reaches 0.45 (99 % of the steps) on the 16 validation episodes along nominal FL's
+# own path (scripts/residual_need.py), so β = 0.5 was the first choice; the levers of docs/results/residual_floor.md
+# (python scripts/ppo_floor.py --design nominal-fl+ppo, seed 0, 1.5 M steps) found that it capped the episodes
+# where a large disturbance meets a heavy robot (validation 0.0766 at β 0.5, 0.0528 at β 1.0, 0.0520 with σ 0.02).
 nominal-fl+ppo:
   algo: ppo
   residual: nominal-fl
-  residual_scale: 0.5
+  residual_scale: 1.0
   timesteps: 1500000
   eval_episodes: 16
   hyperparams: {learning_rate: lin_3e-4, init_log_std: -1.0}
-  interface: {observation: tracking, action: accel, reward: log}
+  interface: {observation: tracking, action: accel, reward: log, sigma: 0.02}
 pid+ppo:
   algo: ppo
   residual: pid

@@ -3,10 +3,11 @@
     python scripts/ppo_floor.py [--design ppo|nominal-fl+ppo] [--timesteps 1500000] [--rows NAME ...]
 
 ``--design ppo`` (the default): plain PPO, results in ``docs/results/ppo_floor.{json,md}``.
-``--design nominal-fl+ppo``: the residual over nominal feedback linearization, its shipped configuration
-(agents/shipped.yml: residual scale 0.5, initial log σ −1, 16 validation episodes) and one change at a time,
-results in ``docs/results/residual_floor.{json,md}``; every score is also split by the paper scenario's
-windows (nominal, mass change 10–20 s, after it, disturbance 30–40 s, after it).
+``--design nominal-fl+ppo``: the residual over nominal feedback linearization as first shipped (residual scale
+0.5, initial log σ −1, 16 validation episodes; its first row, trained here) and one change at a time, results in
+``docs/results/residual_floor.{json,md}``; every score is also split by the paper scenario's windows (nominal,
+mass change 10–20 s, after it, disturbance 30–40 s, after it).  The row "β 1.0 and σ 0.02" is the design
+shipped since (agents/shipped.yml).
 
 Each row trains plain PPO with the shipped ``ppo`` configuration (agents/shipped.yml: tracking
 observation, accelerations, log reward, learning rate 3e-4 annealed to 0) and one change of its
@@ -51,7 +52,9 @@ class Design:
     """TrainConfig fields of the shipped design (agents/shipped.yml)."""
     rows: list[tuple[Any, ...]]
     """(row, hyperparameter overrides, n_envs or None[, a dict of other TrainConfig changes (``interface``
-    entries are merged), or the steps of the row]); the first row is the shipped design."""
+    entries are merged), or the steps of the row]); the first row is ``config`` itself."""
+    shipped_first: bool = True
+    """Whether the first row is the shipped seed 0 (not retrained); else it is trained like the others."""
 
 
 #: Plain PPO's rows (run 2026-12-16 before the residual design's were added).
@@ -70,13 +73,16 @@ PPO_ROWS: list[tuple[Any, ...]] = [
 ]
 #: The residual's rows: what it sees of the past (error history, the error integral's leak), its budget.
 RESIDUAL_ROWS: list[tuple[Any, ...]] = [
-    ("shipped nominal-fl+ppo (β 0.5, log σ₀ −1, history 3, T_z 2 s, 16 envs)", {}, None),
+    ("nominal-fl+ppo as first shipped (β 0.5, log σ₀ −1, history 3, T_z 2 s, 16 envs)", {}, None),
     ("history 10 (the last 0.1 s of errors)", {}, None, {"interface": {"history": 10}}),
     ("T_z 20 s (an error integral that leaks 10× slower)", {}, None, {"interface": {"integral_time": 20.0}}),
     ("3 M steps (2× the budget)", {}, None, 3_000_000),
     ("σ 0.02 rad/s (the log reward steepest nearer the errors left)", {}, None, {"interface": {"sigma": 0.02}}),
     ("lumped (the one-step measured lumped uncertainty in the observation)", {}, None,
      {"interface": {"lumped": True}}),
+    ("β 1.0 (corrections as large as the whole torque range)", {}, None, {"residual_scale": 1.0}),
+    ("β 1.0 and lumped", {}, None, {"residual_scale": 1.0, "interface": {"lumped": True}}),
+    ("β 1.0 and σ 0.02 rad/s", {}, None, {"residual_scale": 1.0, "interface": {"sigma": 0.02}}),
     ("log σ −1 → −4 linearly (the noise on a schedule, σ 0.37 → 0.018 of β; learned: 0.09 at the end)",
      {"final_log_std": -4.0}, None),
     ("critic 256×256 (the actor 64×64: a more precise value, lower-variance advantages)",
@@ -89,7 +95,8 @@ DESIGNS = {
     "ppo": Design("ppo", "ppo_floor", {"hyperparams": {"learning_rate": "lin_3e-4"}}, PPO_ROWS),
     "nominal-fl+ppo": Design("nominal-fl+ppo", "residual_floor",
                              {"residual": "nominal-fl", "residual_scale": 0.5, "eval_episodes": 16,
-                              "hyperparams": {"learning_rate": "lin_3e-4", "init_log_std": -1.0}}, RESIDUAL_ROWS),
+                              "hyperparams": {"learning_rate": "lin_3e-4", "init_log_std": -1.0}}, RESIDUAL_ROWS,
+                             shipped_first=False),
 }
 
 
@@ -101,7 +108,7 @@ def slug(row: str) -> str:
 def train_row(design: Design, row: str, overrides: dict[str, Any], n_envs: int | None,
               changes: dict[str, Any], timesteps: int) -> Path:
     """The run folder of ``row`` (trained here unless finished; the first row is the shipped seed 0)."""
-    if row == design.rows[0][0]:
+    if row == design.rows[0][0] and design.shipped_first:
         return ROOT / "agents" / "pretrained" / design.name / "seed0"
     from agents.runs import read_meta
     from agents.training import TrainConfig, resume_config, train
@@ -144,6 +151,27 @@ def print_windows(names: list[str]) -> None:
         traj = rollout(policies.make(name), [scenario], [scenario.seed])
         windows = " | ".join(f"{w:.4f}" for w in window_rms(traj, scenario.control_dt))
         print(f"| `{name}` | {episode_metrics(traj, 0)['score']:.4f} | {windows} |", flush=True)
+
+
+def print_episodes(names: list[str], n: int) -> None:
+    """Print each policy's score on each of the first ``n`` validation episodes (with their noise and delay)."""
+    import policies
+    from agents.training import validation_scenarios
+    from evaluation.rollout import rollout
+    from evaluation.scoring import episode_metrics
+
+    scenarios = validation_scenarios(n)
+    scores = {}
+    for name in names:
+        traj = rollout(policies.make(name), scenarios)
+        records = [episode_metrics(traj, b) for b in range(n)]
+        scores[name] = [float("inf") if r["failed"] else float(r["score"]) for r in records]
+    print("| episode | noise [rad/s] | delay [steps] | " + " | ".join(f"`{m}`" for m in names) + " |")
+    print("|---|---|---|" + "---|" * len(names))
+    for b, s in enumerate(scenarios):
+        print(f"| {b} | {s.sensor_noise:.3f} | {s.measurement_delay} | "
+              + " | ".join(f"{scores[m][b]:.4f}" for m in names) + " |")
+    print("| mean | | | " + " | ".join(f"{np.mean(scores[m]):.4f}" for m in names) + " |")
 
 
 def window_rms(traj: Any, dt: float) -> list[float]:
@@ -199,9 +227,14 @@ def main() -> None:
     p.add_argument("--rows", nargs="*", default=None, help="row slugs to run (default: all)")
     p.add_argument("--windows", default=None, metavar="NAMES",
                    help="instead: print the paper scenario's error by window of these --policy names (a,b,...)")
+    p.add_argument("--episodes", default=None, metavar="NAMES",
+                   help="instead: print the score of these --policy names (a,b,...) on each validation episode")
     args = p.parse_args()
     if args.windows:
         print_windows(args.windows.split(","))
+        return
+    if args.episodes:
+        print_episodes(args.episodes.split(","), 16 if args.design != "ppo" else 8)
         return
     design = DESIGNS[args.design]
     out = ROOT / "docs" / "results" / design.results
@@ -224,7 +257,8 @@ def main() -> None:
         lock.parent.mkdir(exist_ok=True)
         with FileLock(str(lock)):  # rows may run in parallel processes (--rows): merge with the file
             results = {**(json.loads(path.read_text()) if path.is_file() else {}), row: scored}
-            results = {r[0]: results[r[0]] for r in design.rows if r[0] in results}  # in the script's order
+            order = [r[0] for r in design.rows]  # the script's order; rows another version wrote stay, last
+            results = dict(sorted(results.items(), key=lambda kv: order.index(kv[0]) if kv[0] in order else len(order)))
             atomic_write_text(path, json.dumps(results, indent=1) + "\n")
             atomic_write_text(out.with_suffix(".md"), head + table(results) + "\n")
 
