@@ -132,6 +132,7 @@ class ThreadChoice:
         """Thread counts tried."""
         self.threads = self.candidates[-1] if len(self.candidates) == 1 else 1
         """The count used now."""
+        self._compile_at_once = len(self.candidates) == 1 and self.threads > 1  # a count above one was set
         self._plan: list[int] = []
         self._times: dict[int, list[float]] = {}
         self._until_probe = 0  # measure at the first step on the multi-threaded build
@@ -170,8 +171,7 @@ class ThreadChoice:
         """One step with the kernel's arguments (the kernel's return value)."""
         if not self.large:
             return self.serial(*args)  # type: ignore[no-any-return]
-        explicit = len(self.candidates) == 1 and self.threads > 1  # a count above one was set: compile at once
-        if not explicit and not self.ready(args):
+        if not self._compile_at_once and not self.ready(args):
             t0 = time.perf_counter()
             bad = self.serial(*args)
             ThreadChoice.serial_seconds += time.perf_counter() - t0

@@ -430,6 +430,13 @@ def _step_threads(state: np.ndarray, base: np.ndarray, events: np.ndarray, curve
 step_parallel = njit(_step_threads, parallel=True, **_OPTIONS)
 
 
+def _types(args: tuple[np.ndarray, ...]) -> tuple[Any, ...]:
+    """The numba argument types of ``args``: the signature a call with them compiles or finds."""
+    import numba
+
+    return tuple(numba.typeof(a) for a in args)
+
+
 def entry_point(dispatcher: Any, args: tuple[np.ndarray, ...]) -> Any:
     """``dispatcher``'s compiled function for the types of ``args``, called past numba's type dispatch.
 
@@ -440,9 +447,7 @@ def entry_point(dispatcher: Any, args: tuple[np.ndarray, ...]) -> Any:
     """
     if not (hasattr(dispatcher, "compile") and hasattr(dispatcher, "overloads")):
         return dispatcher
-    import numba
-
-    return dispatcher.compile(tuple(numba.typeof(a) for a in args))
+    return dispatcher.compile(_types(args))
 
 
 def on_disk(dispatcher: Any, args: tuple[np.ndarray, ...]) -> bool:
@@ -457,10 +462,8 @@ def on_disk(dispatcher: Any, args: tuple[np.ndarray, ...]) -> bool:
     cache = getattr(dispatcher, "_cache", None)
     if cache is None or not hasattr(cache, "load_overload"):
         return False
-    import numba
-
     try:
-        sig = tuple(numba.typeof(a) for a in args)
+        sig = _types(args)
         if cache.load_overload(sig, dispatcher.targetctx) is None:
             return False
         dispatcher.compile(sig)  # found: this loads it again (numba's own path), with no JIT

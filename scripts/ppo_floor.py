@@ -127,9 +127,14 @@ def train_row(design: Design, row: str, overrides: dict[str, Any], n_envs: int |
     return train(config)
 
 
+def tracking_error(traj: Any) -> np.ndarray:
+    """The true tracking error ω − target (T, N, 2) [rad/s] of a one-episode trajectory."""
+    return (traj.omega[:, 0] - traj.target[:, 0]).astype(float)
+
+
 def error_split(traj: Any, dt: float, cutoff_hz: float = 1.0) -> tuple[float, float]:
     """(RMS of the error's part below ``cutoff_hz``, RMS of the rest) [rad/s], every robot and wheel, after 1 s."""
-    e = (traj.omega[:, 0] - traj.target[:, 0]).astype(float)[int(1.0 / dt):]  # (T, N, 2), the start transient cut
+    e = tracking_error(traj)[int(1.0 / dt):]  # the start transient cut
     spec = np.fft.rfft(e - 0.0, axis=0)
     freq = np.fft.rfftfreq(e.shape[0], dt)
     slow = np.fft.irfft(np.where((freq <= cutoff_hz)[:, None, None], spec, 0), n=e.shape[0], axis=0)
@@ -176,7 +181,7 @@ def print_episodes(names: list[str], n: int) -> None:
 
 def window_rms(traj: Any, dt: float) -> list[float]:
     """RMS tracking error [rad/s] over each of :data:`WINDOWS`, every robot and wheel."""
-    e = (traj.omega[:, 0] - traj.target[:, 0]).astype(float)
+    e = tracking_error(traj)
     t = np.arange(e.shape[0]) * dt
     return [float(np.sqrt(np.mean(e[(t >= a) & (t < b)] ** 2))) for a, b in WINDOWS]
 
