@@ -11,6 +11,7 @@ keeps training is always read as it is now):
 * PPO / A2C (``ActorCriticPolicy``, diagonal Gaussian): ``clip(action_net(policy_net(x)), low, high)``;
 * SAC / TQC (squashed Gaussian, gSDE or not): ``unscale(tanh(mu(latent_pi(x))))``;
 * TD3 (``mu`` ending in tanh): ``unscale(mu(x))``,
+* the asymmetric critic's actor (:mod:`agents.asymmetric`): PPO's, its input's hidden columns zeroed first,
 
 with ``unscale(a) = low + 0.5 (a + 1)(high − low)`` as in SB3, for a flat ``Box`` observation through
 SB3's ``FlattenExtractor`` and hidden layers of ``Linear``, ``Tanh``, ``ReLU`` and ``Identity``.  The
@@ -66,7 +67,8 @@ class NumpyActor:
     """Deterministic actions ``(rows, action_dim)`` float32 of observations ``(rows, obs_dim)`` float32.
 
     Args:
-        layers: ``("linear", W, b)`` (W ``(out, in)``, b ``(out,)``, float32, read at every call) or
+        layers: ``("linear", W, b)`` (W ``(out, in)``, b ``(out,)``, float32, read at every call), ``("mask", m)``
+            (the input times ``m`` (in,) float32) or
             ``(name,)`` with name one of :data:`_ACTIVATIONS`, in order.
         low, high: the action space's bounds ``(action_dim,)`` float32.
         squash: True for actors whose output is in [−1, 1] and is mapped onto [low, high] (SAC, TD3);
@@ -86,6 +88,8 @@ class NumpyActor:
             if layer[0] == "linear":
                 h = h @ layer[1].T
                 h += layer[2]
+            elif layer[0] == "mask":
+                h = h * layer[1]
             elif layer[0] == "Tanh":
                 np.tanh(h, out=h)
             elif layer[0] == "ReLU":
@@ -137,10 +141,16 @@ def numpy_actor(model: Any) -> NumpyActor | None:
             and space.dtype == np.float32):
         return None
     if isinstance(policy, ActorCriticPolicy):
+        from agents.asymmetric import MaskedFlatten
+
+        extractor = type(policy.pi_features_extractor)
         if (type(policy.action_dist) is not DiagGaussianDistribution or policy.squash_output
-                or type(policy.pi_features_extractor) is not FlattenExtractor):
+                or extractor not in (FlattenExtractor, MaskedFlatten)):
             return None
         layers = _layers([policy.mlp_extractor.policy_net, policy.action_net])
+        if layers is not None and extractor is MaskedFlatten:  # the asymmetric critic's actor: hidden columns zero
+            keep: Any = policy.pi_features_extractor.keep
+            layers = [("mask", keep.detach().numpy()), *layers]
         squash = False
     else:
         actor = getattr(policy, "actor", None)

@@ -169,11 +169,10 @@ def training_scenarios(config: TrainConfig) -> Any:
         return load_suite(config.suite).scenarios
     if config.scenario == "random":
         return RandomScenarios(training_spec(config.task))
-    scenarios = [load_scenario(config.scenario)]
-    if scenarios[0].task != config.task:
-        task = scenarios[0].task
-        raise ValueError(f"--scenario {config.scenario} is a {task} scenario; pass --task {task}")
-    return scenarios
+    scenario = load_scenario(config.scenario)  # every episode of the batch runs it, each with its own seed
+    if scenario.task != config.task:
+        raise ValueError(f"--scenario {config.scenario} is a {scenario.task} scenario; pass --task {scenario.task}")
+    return scenario
 
 
 def training_spec(task: str = "wheel_speed") -> RandomScenarioSpec:
@@ -239,6 +238,9 @@ def _plan(config: TrainConfig) -> _Plan:
     if config.residual_level == "command" and interface.action != "torque":
         raise ValueError(f"a command-level residual outputs a velocity correction: it needs --interface action=torque "
                          f"(the action is then the correction itself), not action={interface.action}")
+    if interface.privileged and (config.algo not in ("ppo", "a2c") or hp.get("policy", "MlpPolicy") != "MlpPolicy"):
+        raise ValueError(f"interface privileged trains an asymmetric critic: it needs ppo or a2c with their MlpPolicy, "
+                         f"not {config.algo} {hp.get('policy', 'MlpPolicy')}")
     zero_init = bool(hp.pop("zero_init", config.residual is not None))
     # a residual starts exploring small: log σ = −2 (σ ≈ 0.14 of β) unless the file says otherwise
     init_log_std = hp.pop("init_log_std", -2.0 if config.residual is not None else None)
@@ -272,9 +274,16 @@ def _new_model(plan: _Plan, run: Path) -> tuple[Any, Any]:
         kwargs["learning_rate"] = schedule(kwargs["learning_rate"])
     if "policy_kwargs" in kwargs:
         kwargs["policy_kwargs"] = sb3_policy_kwargs(kwargs["policy_kwargs"])
+    policy: Any = plan.policy
+    if plan.interface.privileged:  # the critic reads the ground-truth fields, the actor's input masks them
+        from agents.asymmetric import AsymmetricActorCriticPolicy
+
+        policy = AsymmetricActorCriticPolicy
+        kwargs["policy_kwargs"] = {**kwargs.get("policy_kwargs", {}),
+                                   "hidden": plan.interface.privileged_columns(config.task)}
     if plan.noise_std:
         kwargs["action_noise"] = NormalActionNoise(np.zeros(2), float(plan.noise_std) * np.ones(2))
-    model = algo_class(config.algo)(plan.policy, env, seed=config.seed, device="cpu", verbose=0,
+    model = algo_class(config.algo)(policy, env, seed=config.seed, device="cpu", verbose=0,
                                     tensorboard_log=str(run / "tb") if config.tensorboard else None, **kwargs)
     if plan.zero_init:
         zero_output(model, plan.init_log_std)

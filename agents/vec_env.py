@@ -162,6 +162,7 @@ class AgentVecEnv(VecEnv):
         self._reset_controllers(None)
         self._reset_seeds()
         self._reset_options()
+        self.io.set_truth(self.core.truth, self.core.config)
         return self._observe(self.io.observe(self.core.observation, np.arange(self.episodes)))
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -191,6 +192,7 @@ class AgentVecEnv(VecEnv):
         done_ep = terminated | truncated
         dones = np.repeat(done_ep, k)
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        self.io.set_truth(self.core.truth, self.core.config)  # the critic's fields (interface privileged)
         features = self.io.observe(self.core.observation)  # every episode's state advances once, the ended ones' too
         if done_ep.any():
             # The base action at the terminal observation, from a copy of the base: the real one must
@@ -207,6 +209,7 @@ class AgentVecEnv(VecEnv):
             self.core.reset(indices=idx)
             self._reset_controllers(idx)
             self.io.restart(idx, self.core.obs)  # the ended episodes start over at their new first observation
+            self.io.set_truth(self.core.truth, self.core.config)
             features = self.io.features(self.core.observation)
         return self._observe(features), reward, dones, infos
 

@@ -23,6 +23,12 @@ Observation (``observation``):
   the history gives it the error's rate without differentiating noise.  In the formation task
   ``tracking`` also gives each robot its slot error and its slot's velocity in its own frame
   (:func:`follower_frame`, 4 fields, zeros for the leader), after the formation fields.
+* ``privileged`` (``tracking``, wheel-speed task): :data:`PRIVILEGED` more fields, last, of the ground truth
+  (:func:`privileged_features`) for an *asymmetric critic* (:mod:`agents.asymmetric`): the value function
+  reads them, the actor's input masks them to zero, so the policy stays a fair contestant that acts on
+  measurements only.  They are filled only where the core's truth is at hand (the training VecEnv and the
+  env views, through :meth:`AgentInterface.set_truth`); an evaluation of a trained model leaves them zero,
+  which the masked actor cannot tell apart from any other value.
 
 Action (``action``, then ``incremental``):
 
@@ -58,12 +64,17 @@ from envs.reference_kinds import short_repr
 from envs.tasks import Task, get_task, task_names
 from envs.tasks.formation import FORMATION_SIGMA, follower_frame
 
-__all__ = ["ACTIONS", "FORMATION_SIGMA", "OBSERVATIONS", "REWARDS", "AgentInterface", "CoreInterface", "Interface",
-           "core_reward", "follower_frame", "reward"]
+__all__ = ["ACTIONS", "FORMATION_SIGMA", "OBSERVATIONS", "PRIVILEGED", "REWARDS", "AgentInterface", "CoreInterface",
+           "Interface", "core_reward", "follower_frame", "privileged_features", "reward"]
 
 OBSERVATIONS = ("raw", "tracking")
 ACTIONS = ("torque", "accel")
 REWARDS = ("quadratic", "log")
+#: Fields of the ``privileged`` observation per robot: the true lumped uncertainty and disturbance / a_max (2 + 2),
+#: the true tracking error [rad/s] (2), log(p / p_nominal) of M, d, R, L, J (5), the sensor noise [rad/s], the
+#: measurement delay [steps] and log(τ_max / 0.05 N·m) (3).
+PRIVILEGED = 14
+_PARAM_FIELDS = ("M", "d", "R", "L", "J")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -92,16 +103,20 @@ class Interface:
     """δ, the largest change of the command per control step (20 steps from 0 to full)."""
     lumped: bool = False
     """``tracking`` only: add the one-step measured lumped uncertainty β_k / a_max (2 fields; module docstring)."""
+    privileged: bool = False
+    """``tracking`` only: add :data:`PRIVILEGED` ground-truth fields for an asymmetric critic (module docstring)."""
 
     def __post_init__(self) -> None:
         for key, choices in (("observation", OBSERVATIONS), ("action", ACTIONS), ("reward", REWARDS)):
             if getattr(self, key) not in choices:
                 raise ValueError(f"interface {key} must be one of {', '.join(choices)}, got {getattr(self, key)!r}")
-        for key in ("incremental", "lumped"):
+        for key in ("incremental", "lumped", "privileged"):
             if not isinstance(getattr(self, key), bool):
                 raise ValueError(f"interface {key} must be true or false, got {short_repr(getattr(self, key))}")
         if self.lumped and self.observation != "tracking":
             raise ValueError("interface lumped needs observation: tracking (it is one of the tracking fields)")
+        if self.privileged and self.observation != "tracking":
+            raise ValueError("interface privileged needs observation: tracking (it is one of the tracking fields)")
         if isinstance(self.history, bool) or not isinstance(self.history, int) or not 0 <= self.history <= 100:
             raise ValueError(f"interface history must be an integer in [0, 100], got {self.history!r}")
         for key in ("sigma", "integral_time", "integral_limit", "accel_scale", "increment"):
@@ -147,8 +162,16 @@ class Interface:
     def obs_dim(self, task: str = "wheel_speed") -> int:
         """Observation fields per robot (the task's follow: formation adds 9, and 4 more in ``tracking``)."""
         t = get_task(task)
+        if self.privileged and t.obs_fields:
+            raise ValueError(f"interface privileged is for the wheel-speed task, not {task!r}")
         extra = len(t.obs_fields) + (t.tracking_fields if self.observation == "tracking" else 0)
-        return extra + (OBS.size if self.observation == "raw" else OBS.size + 6 + 2 * self.history + 2 * self.lumped)
+        return extra + (OBS.size if self.observation == "raw" else
+                        OBS.size + 6 + 2 * self.history + 2 * self.lumped + PRIVILEGED * self.privileged)
+
+    def privileged_columns(self, task: str = "wheel_speed") -> tuple[int, int]:
+        """(start, stop) of the ``privileged`` fields in the observation (an empty range without them)."""
+        stop = self.obs_dim(task)
+        return (stop - PRIVILEGED, stop) if self.privileged else (stop, stop)
 
 
 class AgentInterface:
@@ -187,6 +210,8 @@ class AgentInterface:
         """The last measured wheel speeds [rad/s] (``lumped``)."""
         self.lumped = np.zeros(shape)
         """The one-step measured lumped uncertainty / a_max of the last step (``lumped``; 0 at an episode's start)."""
+        self.truth_features = np.zeros((num_envs, num_robots, PRIVILEGED if interface.privileged else 0))
+        """The ``privileged`` fields (zero unless :meth:`set_truth` is called: what an evaluation's actor gets)."""
         self.decay = 1.0 - self.dt / interface.integral_time
 
     def features(self, obs: np.ndarray) -> np.ndarray:
@@ -203,6 +228,10 @@ class AgentInterface:
                  self.errors[:, :, 1:].reshape(B, N, -1), self.previous]
         if self.interface.lumped:
             parts.append(self.lumped)
+        if self.interface.privileged:
+            if obs.shape[-1] > OBS.size:
+                raise ValueError("interface privileged is for the wheel-speed task (its observation has 8 fields)")
+            parts.append(self.truth_features)
         if obs.shape[-1] > OBS.size:  # the task's fields, then its features (formation: the follower frame)
             fields = np.asarray(obs[..., OBS.size:], dtype=float)
             parts += [fields, *self._task_of(obs).tracking_features(fields)]
@@ -216,6 +245,11 @@ class AgentInterface:
             if len(get_task(name).obs_fields) == width:
                 return get_task(name)
         raise ValueError(f"observations of {obs.shape[-1]} fields match no task's; give the interface its task")
+
+    def set_truth(self, truth: np.ndarray, config: np.ndarray) -> None:
+        """Fill the ``privileged`` fields from the core's ``truth`` (B, N, 20) and ``config`` (B, 5) (no-op without)."""
+        if self.interface.privileged:
+            self.truth_features[...] = privileged_features(truth, config, self.interface.accel_scale)
 
     def observe(self, obs: np.ndarray, restart: np.ndarray | None = None) -> np.ndarray:
         """Advance the state by one step with ``obs`` (B, N, 8) and return :meth:`features`.
@@ -270,6 +304,24 @@ class AgentInterface:
         return np.clip((np.asarray(c, dtype=float) @ self.gain.T) / self.limit[:, None, None], -1.0, 1.0)
 
 
+def privileged_features(truth: np.ndarray, config: np.ndarray, accel_scale: float) -> np.ndarray:
+    """The :data:`PRIVILEGED` ground-truth fields (B, N, 14) of the core's ``truth`` (B, N, 20) and ``config`` (B, 5).
+
+    In order: the true lumped uncertainty ξ and the disturbance d of the last step / a_max (2 + 2), the true
+    tracking error target − ω [rad/s] (2), log(p / p_nominal) for M, d, R, L, J (Table 1's nominal; 5), the
+    sensor noise [rad/s], the measurement delay [control steps] and log(τ_max / 0.05 N·m) (3, the episode's).
+    """
+    nominal = PlantParams.paper_nominal()
+    B, N = truth.shape[:2]
+    params = truth[..., TRUTH.params]
+    logs = np.log(np.maximum(params, 1e-300) / np.array([getattr(nominal, k) for k in _PARAM_FIELDS], dtype=float))
+    episode = np.stack([config[:, CONFIG.sensor_noise], config[:, CONFIG.measurement_delay],
+                        np.log(config[:, CONFIG.torque_limit] / 0.05)], axis=-1)
+    return np.concatenate([truth[..., TRUTH.lumped] / accel_scale, truth[..., TRUTH.disturbance] / accel_scale,
+                           truth[..., TRUTH.target] - truth[..., TRUTH.omega], logs,
+                           np.broadcast_to(episode[:, None, :], (B, N, 3))], axis=-1)
+
+
 def _error(obs: np.ndarray) -> np.ndarray:
     """The measured tracking error ω_ref − ω (…, 2) [rad/s] of observations (…, 8)."""
     return np.asarray(obs[..., OBS.ref], dtype=float) - np.asarray(obs[..., OBS.omega], dtype=float)
@@ -292,12 +344,14 @@ class CoreInterface:
         """Features (B, N, F) once episodes ``rows`` (None: all) were reset."""
         rows = np.arange(self.core.num_envs) if rows is None else np.asarray(rows)
         self.io.limit[rows] = self.core.config[rows, CONFIG.torque_limit]
+        self.io.set_truth(self.core.truth, self.core.config)
         return self.io.observe(self.core.observation, rows)
 
     def restart(self, rows: np.ndarray) -> np.ndarray:
         """Features (B, N, F) once episodes ``rows`` were reset, the others' state not advanced (same-step reset)."""
         self.io.limit[rows] = self.core.config[rows, CONFIG.torque_limit]
         self.io.restart(rows, self.core.obs)
+        self.io.set_truth(self.core.truth, self.core.config)
         return self.io.features(self.core.observation)
 
     def apply(self, u: np.ndarray) -> None:
@@ -306,6 +360,7 @@ class CoreInterface:
 
     def observe(self) -> np.ndarray:
         """Features (B, N, F) after a step."""
+        self.io.set_truth(self.core.truth, self.core.config)
         return self.io.observe(self.core.observation)
 
     def reward(self) -> np.ndarray:

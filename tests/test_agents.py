@@ -14,7 +14,9 @@ import evaluate
 from agents import train_cli
 from agents.loading import load_policy, sha256
 from agents.training import TrainConfig, resume_config, train
+from agents.runs import read_meta
 from agents.vec_env import AgentVecEnv
+from envs.interface import Interface
 from envs.scenarios import load_scenario, paper_scenario
 from evaluation.rollout import rollout
 from policies.catalog import shipped
@@ -321,3 +323,16 @@ def test_final_log_std_puts_the_exploration_noise_on_a_linear_schedule(tmp_path)
     assert torch.allclose(final, torch.full_like(final, -1.0 - 2.0 * seen[-1][0] / 512))  # not moved by Adam
     with pytest.raises(ValueError, match="final_log_std needs a Gaussian policy"):
         train(_config(tmp_path, "sac", "sched_sac", timesteps=64, hyperparams={**FAST["sac"], "final_log_std": -3.0}))
+
+
+def test_training_on_one_named_scenario_runs_it_in_every_episode(tmp_path):
+    """``--scenario nominal`` with several envs: each episode of the batch is that scenario (it raised "got 1
+    scenarios for 2 episodes" before)."""
+    from agents.training import make_env, training_scenarios
+
+    config = _config(tmp_path, "ppo", "one", scenario="nominal", timesteps=128)
+    env = make_env(config, 2, 0, Interface(observation="tracking", action="accel"))
+    assert [s.name for s in env.core.scenarios] == ["nominal", "nominal"]
+    assert training_scenarios(config).name == "nominal"
+    run = train(config)
+    assert read_meta(run)["status"] == "done"
