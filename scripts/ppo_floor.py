@@ -1,6 +1,7 @@
 """A learned policy's error floor: cheap levers, one at a time, seed 0, the shipped budget, recorded.
 
-    python scripts/ppo_floor.py [--design ppo|nominal-fl+ppo] [--timesteps 1500000] [--rows NAME ...]
+    python scripts/ppo_floor.py [--design ppo|nominal-fl+ppo|neurorobust-lp+ppo] [--timesteps 1500000] \
+        [--rows NAME ...] [--refresh]
 
 ``--design ppo`` (the default): plain PPO, results in ``docs/results/ppo_floor.{json,md}``.
 ``--design nominal-fl+ppo``: the residual over nominal feedback linearization as first shipped (residual scale
@@ -8,6 +9,11 @@
 ``docs/results/residual_floor.{json,md}``; every score is also split by the paper scenario's windows (nominal,
 mass change 10–20 s, after it, disturbance 30–40 s, after it).  The row "β 1.0 and σ 0.02" is the design
 shipped since (agents/shipped.yml).
+``--design neurorobust-lp+ppo``: the residual over ``neurorobust-lp`` as shipped (β 0.05), retrained over the
+current base, then its range, exploration and budget, results in ``docs/results/lp_residual_floor.{json,md}``.
+A run keeps the model of its best validation (a new one must beat it by 2 %), which for a residual may be its step 0
+(the base itself); the column "lowest after step 0" (``--refresh`` fills it from the run folders) is the lowest
+validation score the learner reached on its own.
 
 Each row trains plain PPO with the shipped ``ppo`` configuration (agents/shipped.yml: tracking
 observation, accelerations, log reward, learning rate 3e-4 annealed to 0) and one change of its
@@ -70,6 +76,10 @@ PPO_ROWS: list[tuple[Any, ...]] = [
     ("lumped (the one-step measured lumped uncertainty in the observation)", {}, None,
      {"interface": {"lumped": True}}),
     ("log σ −2 → −4.5 linearly (the noise on a schedule; learned: 0.06 at the end)", {"final_log_std": -4.5}, None),
+    ("asymmetric critic (the value function reads the ground truth, the actor the measurements)", {}, None,
+     {"interface": {"privileged": True}}),
+    ("trained on the nominal scenario only (nothing perturbed: the floor without the family)", {}, None,
+     {"scenario": "nominal"}),
 ]
 #: The residual's rows: what it sees of the past (error history, the error integral's leak), its budget.
 RESIDUAL_ROWS: list[tuple[Any, ...]] = [
@@ -90,6 +100,28 @@ RESIDUAL_ROWS: list[tuple[Any, ...]] = [
     ("RecurrentPPO (an LSTM of 64: its own memory of the past)", {}, None, {"algo": "recurrentppo"}),
     ("64 envs, batch 2048, 6 M steps (the shipped number of updates, 4× the samples)", {"batch_size": 2048}, 64,
      6_000_000),
+    ("β 1.0, σ 0.02 and an asymmetric critic (the value function reads the ground truth, the actor the measurements)",
+     {}, None, {"residual_scale": 1.0, "interface": {"sigma": 0.02, "privileged": True}}),
+    ("β 1.0, σ 0.02 and SAC (off-policy, 4 gradient steps per 8 samples, 200 k steps)",
+     {"gradient_steps": 4, "learning_rate": 3e-4}, None,
+     {"algo": "sac", "residual_scale": 1.0, "interface": {"sigma": 0.02}}, 200_000),
+    ("β 1.0, σ 0.02, trained on the nominal scenario only (nothing perturbed: the floor without the family)",
+     {}, None, {"residual_scale": 1.0, "interface": {"sigma": 0.02}, "scenario": "nominal"}),
+    ("β 1.0, σ 0.02, the rate 1e-4 annealed (smaller steps of the mean)", {"learning_rate": "lin_1e-4"}, None,
+     {"residual_scale": 1.0, "interface": {"sigma": 0.02}}),
+    ("β 1.0, σ 0.02, the rate 3e-5 annealed (smaller steps of the mean)", {"learning_rate": "lin_3e-5"}, None,
+     {"residual_scale": 1.0, "interface": {"sigma": 0.02}}),
+]
+#: The residual over ``neurorobust-lp`` (shipped: β 0.05, log σ₀ −2, a constant rate, 1.5 M steps; no seed beat its
+#: base by 2 % on validation): its range, its exploration and its budget.
+LP_ROWS: list[tuple[Any, ...]] = [
+    ("neurorobust-lp+ppo as shipped (β 0.05, log σ₀ −2), over the current base", {}, None),
+    ("β 0.5, log σ₀ −1, the rate annealed (nominal-fl+ppo's first design)",
+     {"learning_rate": "lin_3e-4", "init_log_std": -1.0}, None, {"residual_scale": 0.5}),
+    ("β 1.0, σ 0.02, log σ₀ −1, the rate annealed (nominal-fl+ppo as shipped)",
+     {"learning_rate": "lin_3e-4", "init_log_std": -1.0}, None, {"residual_scale": 1.0, "interface": {"sigma": 0.02}}),
+    ("β 0.5, log σ₀ −1, the rate annealed, 4.5 M steps (3× the budget)",
+     {"learning_rate": "lin_3e-4", "init_log_std": -1.0}, None, {"residual_scale": 0.5}, 4_500_000),
 ]
 DESIGNS = {
     "ppo": Design("ppo", "ppo_floor", {"hyperparams": {"learning_rate": "lin_3e-4"}}, PPO_ROWS),
@@ -97,6 +129,8 @@ DESIGNS = {
                              {"residual": "nominal-fl", "residual_scale": 0.5, "eval_episodes": 16,
                               "hyperparams": {"learning_rate": "lin_3e-4", "init_log_std": -1.0}}, RESIDUAL_ROWS,
                              shipped_first=False),
+    "neurorobust-lp+ppo": Design("neurorobust-lp+ppo", "lp_residual_floor",
+                                 {"residual": "neurorobust-lp", "eval_episodes": 16}, LP_ROWS, shipped_first=False),
 }
 
 
@@ -119,9 +153,10 @@ def train_row(design: Design, row: str, overrides: dict[str, Any], n_envs: int |
             return run
         return train(resume_config(run, progress_bar=False, tensorboard=False, print_validation=False))
     fields = {"algo": "ppo", **design.config, **{k: v for k, v in changes.items() if k != "interface"}}
+    interface = {**INTERFACE, **changes.get("interface", {})}
     fields["hyperparams"] = {**design.config.get("hyperparams", {}), **overrides}
     config = TrainConfig(timesteps=timesteps, seed=0, n_envs=n_envs,
-                         interface={**INTERFACE, **changes.get("interface", {})}, out=run.parent, name=run.name,
+                         interface=interface, out=run.parent, name=run.name,
                          progress_bar=False, tensorboard=False, print_validation=False,
                          command=f"python scripts/ppo_floor.py --design {design.name}  # row {row!r}", **fields)
     return train(config)
@@ -197,6 +232,11 @@ def score(run: Path) -> dict[str, float]:
     best = meta.get("best") or meta["kept"]  # a run folder records ``best``, a shipped model ``kept``
     out: dict[str, float] = {"validation": float(best["score"]), "steps": int(meta.get("steps_done") or 0),
                              "wall_time_s": float(meta["wall_time_s"])}
+    history = run / "validation.json"
+    if history.is_file():  # what the learner reached on its own: a residual's best may be its step 0, the base
+        learned = [float(e["score"]) for e in json.loads(history.read_text()) if e["timesteps"] > 0]
+        if learned:
+            out["validation_learned"] = min(learned)
     for name, scenario in (("paper", paper_scenario()), ("nominal", load_scenario("nominal"))):
         traj = rollout(load_policy("floor", run), [scenario], [scenario.seed])
         rec = episode_metrics(traj, 0)
@@ -212,13 +252,16 @@ def table(results: dict[str, dict[str, float]]) -> str:
     """The markdown table of ``results``."""
     windowed = any("paper_windows" in r for r in results.values())
     extra = " paper by window: " + ", ".join(f"{a:g}–{b:g} s" for a, b in WINDOWS) + " [rad/s] |" if windowed else ""
-    lines = ["| change (one at a time, seed 0) | validation [rad/s] | paper [rad/s] |" + extra + " nominal [rad/s] | "
-             "nominal error < 1 Hz / > 1 Hz [rad/s] | steps | wall |",
-             "|---|---|---|" + "---|" * windowed + "---|---|---|---|"]
+    learned = any("validation_learned" in r for r in results.values())
+    after = " lowest after step 0 [rad/s] |" if learned else ""
+    lines = ["| change (one at a time, seed 0) | validation [rad/s] |" + after + " paper [rad/s] |" + extra +
+             " nominal [rad/s] | nominal error < 1 Hz / > 1 Hz [rad/s] | steps | wall |",
+             "|---|---|---|" + "---|" * (windowed + learned) + "---|---|---|---|"]
     for row, r in results.items():
         by_window = " / ".join(f"{w:.4f}" for w in r["paper_windows"]) if "paper_windows" in r else "—"
         windows = f" {by_window} |" if windowed else ""
-        lines.append(f"| {row} | {r['validation']:.4f} | {r['paper']:.4f} |{windows} {r['nominal']:.4f} | "
+        own = (f" {r['validation_learned']:.4f} |" if "validation_learned" in r else " — |") if learned else ""
+        lines.append(f"| {row} | {r['validation']:.4f} |{own} {r['paper']:.4f} |{windows} {r['nominal']:.4f} | "
                      f"{r['nominal_slow']:.4f} / {r['nominal_fast']:.4f} | {r['steps']:,} | "
                      f"{r['wall_time_s'] / 60:.1f} min |")
     return "\n".join(lines)
@@ -234,6 +277,9 @@ def main() -> None:
                    help="instead: print the paper scenario's error by window of these --policy names (a,b,...)")
     p.add_argument("--episodes", default=None, metavar="NAMES",
                    help="instead: print the score of these --policy names (a,b,...) on each validation episode")
+    p.add_argument("--refresh", action="store_true",
+                   help="instead: add each recorded row's lowest validation after step 0 (from its run folder) and "
+                        "rewrite the table")
     args = p.parse_args()
     if args.windows:
         print_windows(args.windows.split(","))
@@ -242,8 +288,10 @@ def main() -> None:
         print_episodes(args.episodes.split(","), 16 if args.design != "ppo" else 8)
         return
     design = DESIGNS[args.design]
-    out = ROOT / "docs" / "results" / design.results
-    path = out.with_suffix(".json")
+    if args.refresh:
+        refresh(design)
+        return
+    path = (ROOT / "docs" / "results" / design.results).with_suffix(".json")
     results: dict[str, dict[str, float]] = json.loads(path.read_text()) if path.is_file() else {}
     for row, overrides, n_envs, *more in design.rows:
         if row in results or (args.rows and slug(row) not in args.rows):
@@ -254,18 +302,40 @@ def main() -> None:
         run = train_row(design, row, overrides, n_envs, changes, steps)
         scored = score(run)
         print(f"{row}: {scored} ({time.time() - start:.0f} s)", flush=True)
-        what = "the plain policy" if design.name == "ppo" else f"`{design.name}`"
-        head = (f"# The floor of {what}: one lever at a time\n\nCommand: `python scripts/ppo_floor.py --design "
-                f"{design.name}` (rows in the script; each trains PPO, seed 0, 1.5 M steps unless its row says "
-                "otherwise, on a 2-core machine shared with other jobs).\n\n")
-        lock = ROOT / "runs" / f"{design.results}.lock"
-        lock.parent.mkdir(exist_ok=True)
-        with FileLock(str(lock)):  # rows may run in parallel processes (--rows): merge with the file
-            results = {**(json.loads(path.read_text()) if path.is_file() else {}), row: scored}
-            order = [r[0] for r in design.rows]  # the script's order; rows another version wrote stay, last
-            results = dict(sorted(results.items(), key=lambda kv: order.index(kv[0]) if kv[0] in order else len(order)))
-            atomic_write_text(path, json.dumps(results, indent=1) + "\n")
-            atomic_write_text(out.with_suffix(".md"), head + table(results) + "\n")
+        write(design, {row: scored})
+
+
+def write(design: Design, rows: dict[str, dict[str, Any]]) -> None:
+    """Merge ``rows`` into the design's results (docs/results/<stem>.json, under a lock) and write its table."""
+    out = ROOT / "docs" / "results" / design.results
+    path = out.with_suffix(".json")
+    what = "the plain policy" if design.name == "ppo" else f"`{design.name}`"
+    head = (f"# The floor of {what}: one lever at a time\n\nCommand: `python scripts/ppo_floor.py --design "
+            f"{design.name}` (rows in the script; each trains its learner, PPO unless the row says otherwise, seed 0, "
+            "1.5 M steps unless its row says otherwise, on a 2-core machine shared with other jobs).\n\n")
+    lock = ROOT / "runs" / f"{design.results}.lock"
+    lock.parent.mkdir(exist_ok=True)
+    with FileLock(str(lock)):  # rows may run in parallel processes (--rows): merge with the file
+        results = {**(json.loads(path.read_text()) if path.is_file() else {}), **rows}
+        order = [r[0] for r in design.rows]  # the script's order; rows another version wrote stay, last
+        results = dict(sorted(results.items(), key=lambda kv: order.index(kv[0]) if kv[0] in order else len(order)))
+        atomic_write_text(path, json.dumps(results, indent=1) + "\n")
+        atomic_write_text(out.with_suffix(".md"), head + table(results) + "\n")
+
+
+def refresh(design: Design) -> None:
+    """Add the lowest validation after step 0 to recorded rows whose run folder is here, and rewrite the table."""
+    path = (ROOT / "docs" / "results" / design.results).with_suffix(".json")
+    results = json.loads(path.read_text()) if path.is_file() else {}
+    rows = {}
+    for row, r in results.items():
+        history = ROOT / "runs" / design.results / slug(row) / "validation.json"
+        learned = [float(e["score"]) for e in json.loads(history.read_text()) if e["timesteps"] > 0] \
+            if history.is_file() else []
+        if learned:
+            rows[row] = {**r, "validation_learned": min(learned)}
+    write(design, rows)
+
 
 if __name__ == "__main__":
     main()
