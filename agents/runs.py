@@ -60,6 +60,7 @@ META_TYPES: dict[str, tuple[type, ...]] = {
     "resume_commands": (list,), "resumed_from": (list,), "status": (str,), "sha256": (dict,),
     "best": (dict, type(None)), "policy_file": (str,), "wall_time_s": (int, float), "steps_done": (int,),
     "checkpoint": (str,), "kept": (dict, type(None)), "shipped_from": (str,), "validation": (list,),
+    "learner": (str,),
 }
 
 

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from common.io import atomic_write_bytes
+from common.kinds import is_learned
 from evaluation.leaderboard import reads_truth
 from evaluation.rollout import Trajectory
 from evaluation.tasks import get_scoring
@@ -265,7 +266,7 @@ def robustness_curves(records: list[dict[str, Any]], out_dir: Path, units: dict[
         for j, policy in enumerate(sorted(policies)):
             xs = sorted(policies[policy])
             ys = [float(np.median(policies[policy][x])) for x in xs]
-            style = "--" if kinds.get(policy, "").startswith("RL") else "-"  # learned policies dashed
+            style = "--" if is_learned(kinds.get(policy, "")) else "-"  # learned policies dashed
             line = ax.plot(xs, [y if np.isfinite(y) else np.nan for y in ys], "o" + style, ms=3, lw=1,
                            color=palette[j % len(palette)], label=policy)[0]
             fails = [x for x, y in zip(xs, ys, strict=True) if not np.isfinite(y)]

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from common.kinds import is_learned
 from evaluation.leaderboard import episodes_of, reads_truth
 from evaluation.success import succeeded
 
@@ -68,7 +69,7 @@ def table(records: list[dict[str, Any]], kinds: dict[str, str], grid: dict[str, 
     rows: list[dict[str, Any]] = []
     for policy, per in scores.items():
         values = [per[a] for a in axes if a in per]
-        learned = kinds.get(policy, "").startswith("RL")
+        learned = is_learned(kinds.get(policy, ""))
         outside = [a for a in axes if learned and _leaves(a, grid[a][0])]
         rows.append({"policy": policy, "kind": kinds.get(policy, ""), "axes": per, "outside": outside,
                      "overall": float(np.mean(values)) if values else float("nan")})

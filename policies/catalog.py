@@ -80,7 +80,8 @@ _BROKEN: dict[str, str] = {}
 
 def kind_of(meta: dict[str, Any]) -> str:
     """The kind column of a trained policy from its ``meta.json``: RL, residual, nominal model, formation task."""
-    kind = "RL (residual)" if meta.get("residual") else "RL"
+    learned = "imitation" if meta.get("learner") == "dagger" else "RL"  # supervised (distill_oracle.py) or reward
+    kind = f"{learned} (residual)" if meta.get("residual") else learned
     if Interface.from_mapping(meta.get("interface")).uses_model:
         kind += " + nominal model"
     task = meta.get("task", "wheel_speed")

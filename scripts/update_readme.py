@@ -20,6 +20,8 @@ import re
 import sys
 from pathlib import Path
 
+from common.kinds import is_learned
+
 ROOT = Path(__file__).resolve().parents[1]
 SUITES = ("paper", "robustness", "heldout", "formation", "formation-heldout")
 FILES = {**{s: f"docs/results/{s}/leaderboard.md" for s in SUITES},
@@ -59,11 +61,10 @@ def _family(kind: str) -> str | None:
     """The headline column of a leaderboard's ``kind`` (None for ablations, which are not contenders)."""
     if "ablation" in kind:
         return None
-    for prefix, family in (("oracle", "oracle"), ("classical", "classical"), ("neuro-robust", "neuro-robust"),
-                           ("RL", "learned")):
+    for prefix, family in (("oracle", "oracle"), ("classical", "classical"), ("neuro-robust", "neuro-robust")):
         if kind.startswith(prefix):
             return family
-    return None
+    return "learned" if is_learned(kind) else None
 
 
 def _number(x: float) -> str:

@@ -13,8 +13,8 @@ import torch
 import evaluate
 from agents import train_cli
 from agents.loading import load_policy, sha256
-from agents.training import TrainConfig, resume_config, train
 from agents.runs import read_meta
+from agents.training import TrainConfig, resume_config, train
 from agents.vec_env import AgentVecEnv
 from envs.interface import Interface
 from envs.scenarios import load_scenario, paper_scenario
@@ -168,8 +168,9 @@ def test_evaluate_takes_a_run_folder(tmp_path, capsys):
 @pytest.mark.parametrize("name", sorted(shipped()))
 def test_shipped_models_load_verified_and_run(name):
     meta = shipped()[name]
-    assert set(meta["sha256"]) >= {"model.zip"} and meta["command"].startswith(("python train.py",
-                                                                                "python scripts/train_shipped.py"))
+    # the command that made it: a trained model's, or the distillation's (nominal-fl+dagger, learned by supervision)
+    assert set(meta["sha256"]) >= {"model.zip"} and meta["command"].startswith(
+        ("python train.py", "python scripts/train_shipped.py", "python scripts/distill_oracle.py"))
     import policies
 
     assert name in policies.available()
