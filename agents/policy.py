@@ -107,7 +107,9 @@ class SB3Policy:
         normalizer at every call; a normalizer of another shape (dict observations) is asked itself.
         """
         vn = self.normalizer
-        if vn is None:
+        # VecNormalize(norm_obs=False) normalizes only rewards and has no obs_rms: asked for one, an unpickled one
+        # (no env below it) recursed in VecEnvWrapper.__getattr__ and every episode failed at its first step
+        if vn is None or getattr(vn, "__dict__", {}).get("norm_obs") is False:
             return np.asarray(rows, dtype=np.float32)
         rms: Any = getattr(vn, "obs_rms", None)
         if not getattr(vn, "norm_obs", False) or not isinstance(getattr(rms, "mean", None), np.ndarray):

@@ -337,3 +337,15 @@ def test_training_on_one_named_scenario_runs_it_in_every_episode(tmp_path):
     assert training_scenarios(config).name == "nominal"
     run = train(config)
     assert read_meta(run)["status"] == "done"
+
+
+def test_a_model_trained_without_observation_normalization_is_scored(tmp_path):
+    """``normalize: {norm_obs: false, norm_reward: true}``: the saved VecNormalize has no obs_rms; its policy acts on
+    the raw observations (every episode failed at t = 0 with a RecursionError before)."""
+    hp = {**FAST["ppo"], "normalize": {"norm_obs": False, "norm_reward": True}}
+    run = train(_config(tmp_path, "ppo", "raw_obs", timesteps=128, hyperparams=hp))
+    policy = load_policy("raw_obs", run)
+    traj = rollout(policy, [paper_scenario().truncate(0.5)])
+    assert not traj.failed[0], traj.reason[0]
+    x = np.ones((3, policy.model.observation_space.shape[0]))
+    np.testing.assert_array_equal(policy.normalize(x), x.astype(np.float32))
