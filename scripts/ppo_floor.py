@@ -80,6 +80,10 @@ PPO_ROWS: list[tuple[Any, ...]] = [
      {"interface": {"privileged": True}}),
     ("trained on the nominal scenario only (nothing perturbed: the floor without the family)", {}, None,
      {"scenario": "nominal"}),
+    ("observations not normalized (VecNormalize on the reward only)",
+     {"normalize": {"norm_obs": False, "norm_reward": True}}, None),
+    ("a_max 25 rad/s² (half the action scale: finer commands, less range)", {}, None,
+     {"interface": {"accel_scale": 25.0}}),
 ]
 #: The residual's rows: what it sees of the past (error history, the error integral's leak), its budget.
 RESIDUAL_ROWS: list[tuple[Any, ...]] = [
@@ -110,6 +114,9 @@ RESIDUAL_ROWS: list[tuple[Any, ...]] = [
     ("β 1.0, σ 0.02, the rate 1e-4 annealed (smaller steps of the mean)", {"learning_rate": "lin_1e-4"}, None,
      {"residual_scale": 1.0, "interface": {"sigma": 0.02}}),
     ("β 1.0, σ 0.02, the rate 3e-5 annealed (smaller steps of the mean)", {"learning_rate": "lin_3e-5"}, None,
+     {"residual_scale": 1.0, "interface": {"sigma": 0.02}}),
+    ("β 1.0, σ 0.02, observations not normalized (VecNormalize on the reward only)",
+     {"normalize": {"norm_obs": False, "norm_reward": True}}, None,
      {"residual_scale": 1.0, "interface": {"sigma": 0.02}}),
 ]
 #: The residual over ``neurorobust-lp`` (shipped: β 0.05, log σ₀ −2, a constant rate, 1.5 M steps; no seed beat its
