@@ -51,9 +51,10 @@ class MaskedFlatten(BaseFeaturesExtractor):
 class AsymmetricActorCriticPolicy(ActorCriticPolicy):
     """``ActorCriticPolicy`` whose actor does not see the observation's ``hidden`` columns (module docstring).
 
+    The other arguments are ``ActorCriticPolicy``'s; ``share_features_extractor`` is always False.
+
     Args:
         hidden: (start, stop) of the columns only the critic reads (the ``privileged`` fields).
-        The others are ``ActorCriticPolicy``'s; ``share_features_extractor`` is always False.
     """
 
     def __init__(self, observation_space: spaces.Space, action_space: spaces.Space, lr_schedule: Any,
