@@ -141,9 +141,14 @@ def act(student: Any) -> Any:
 
 
 def as_policy(student: Any, lumped: bool) -> Any:
-    """An :class:`agents.policy.SB3Policy` (a PPO model whose actor is the student) for the leaderboard's scoring."""
+    """The student as an :class:`agents.policy.SB3Policy`: what the leaderboard scores and :func:`ship` writes.
+
+    Its model is a PPO model whose actor is the student; its normalizer a ``VecNormalize`` holding the student's
+    input statistics.
+    """
     import torch
     from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
 
     from agents.policy import SB3Policy
     from controllers.base import ControlContext
@@ -158,38 +163,31 @@ def as_policy(student: Any, lumped: bool) -> Any:
                                                                                      student.net[4])):
             dst.weight.copy_(src.weight)
             dst.bias.copy_(src.bias)
-    rms = types.SimpleNamespace(mean=student.mean.astype(float), var=student.std.astype(float) ** 2)
-    normalizer = types.SimpleNamespace(obs_rms=rms, norm_obs=True, epsilon=0.0, clip_obs=1e9)
+    normalizer = VecNormalize(env, norm_obs=True, norm_reward=False, clip_obs=1e9, epsilon=0.0)
+    normalizer.obs_rms.mean = student.mean.astype(float)
+    normalizer.obs_rms.var = student.std.astype(float) ** 2
+    normalizer.training = False
     context = ControlContext()
     return SB3Policy("distilled", model, normalizer, "shared", None, make("nominal-fl", context), BETA, context,
                      interface(lumped), "wheel_speed", "torque")
 
 
-def ship(folder: Path, student: Any, lumped: bool, meta: dict[str, Any]) -> None:
-    """Write ``folder``: the student as a shipped model, with ``meta.json`` holding both files' sha256.
+def ship(folder: Path, policy: Any, meta: dict[str, Any]) -> None:
+    """Write ``folder``: the student's :func:`as_policy` as a shipped model, ``meta.json`` holding both files' sha256.
 
-    ``model.zip`` is an SB3 PPO model whose actor is the student (the rest is PPO's initialization, unused);
-    ``vecnormalize.pkl`` a ``VecNormalize`` holding the student's input statistics.
+    ``model.zip`` is its SB3 PPO model (the actor is the student; the rest is PPO's initialization, unused);
+    ``vecnormalize.pkl`` its ``VecNormalize``, pickled as ``VecNormalize.save`` pickles one (without the env).
     """
     import io
     import pickle
 
-    from stable_baselines3.common.vec_env import VecNormalize
-
     from agents.runs import record_hashes
 
-    policy = as_policy(student, lumped)
-    env, _ = environment("paper", 1, 0, lumped)
-    normalizer = VecNormalize(env, norm_obs=True, norm_reward=False, clip_obs=1e9, epsilon=0.0)
-    normalizer.obs_rms.mean = student.mean.astype(float)
-    normalizer.obs_rms.var = student.std.astype(float) ** 2
-    normalizer.training = False
     folder.mkdir(parents=True)
     buffer = io.BytesIO()
     policy.model.save(buffer)
     (folder / "model.zip").write_bytes(buffer.getvalue())
-    normalizer.venv = None  # as VecNormalize.save pickles it: without the env
-    (folder / "vecnormalize.pkl").write_bytes(pickle.dumps(normalizer))
+    (folder / "vecnormalize.pkl").write_bytes(pickle.dumps(policy.normalizer))
     record_hashes(folder, meta, ["model.zip", "vecnormalize.pkl"])
 
 
@@ -244,13 +242,14 @@ def main() -> None:
         xs.append(x)
         ys.append(y)
         student, r2 = fit(np.concatenate(xs), np.concatenate(ys), seed=1000 * args.seed + k, width=args.width)
-        row = {"iteration": k, "samples": int(sum(len(v) for v in xs)), "r2": r2,
-               **score(as_policy(student, args.lumped)), "wall_time_s": time.time() - start}
+        policy = as_policy(student, args.lumped)
+        row = {"iteration": k, "samples": int(sum(len(v) for v in xs)), "r2": r2, **score(policy),
+               "wall_time_s": time.time() - start}
         if args.ship:
-            value, failed = validation_score(as_policy(student, args.lumped), validation)
+            value, failed = validation_score(policy, validation)
             row |= {"score": value, "failure_rate": failed}
             if best is None or (failed, value) < best[0]:
-                best = ((failed, value), k, student)
+                best = ((failed, value), k, policy)
         rows.append(row)
         print(json.dumps(row), flush=True)
     command = (f"python scripts/distill_oracle.py --teacher {args.teacher}" + (" --lumped" if args.lumped else "")
@@ -261,7 +260,7 @@ def main() -> None:
         write(variant, {"command": command, "rows": rows})
         return
     assert best is not None
-    (failed, value), kept, student = best
+    (failed, value), kept, policy = best
     recipe = {"learner": "dagger", "teacher": args.teacher, "iterations": args.iterations, "steps": args.steps,
               "episodes": EPISODES, "epochs": 30, "width": args.width, "seed": args.seed}
     # steps are robot-steps (samples), as SB3 counts PPO's: one per learning slot (robot) and control step
@@ -279,7 +278,7 @@ def main() -> None:
             "validation": [{"timesteps": r["samples"], "score": r["score"], "failure_rate": r["failure_rate"],
                             "wall_time_s": r["wall_time_s"], "iteration": r["iteration"], "r2": r["r2"],
                             "paper": r["paper"], "nominal": r["nominal"]} for r in rows]}
-    ship(folder, student, args.lumped, meta)
+    ship(folder, policy, meta)
     print(f"kept iteration {kept} (validation {value:.4f}); shipped to {folder}")
 
 
