@@ -59,7 +59,7 @@ import numpy as np
 
 from envs.dynamics import input_matrix
 from envs.fields import CONFIG, OBS, TRUTH
-from envs.params import PlantParams
+from envs.params import PARAM_NAMES, PlantParams
 from envs.reference_kinds import short_repr
 from envs.tasks import Task, get_task, task_names
 from envs.tasks.formation import FORMATION_SIGMA, follower_frame
@@ -74,7 +74,6 @@ REWARDS = ("quadratic", "log")
 #: the true tracking error [rad/s] (2), log(p / p_nominal) of M, d, R, L, J (5), the sensor noise [rad/s], the
 #: measurement delay [steps] and log(τ_max / 0.05 N·m) (3).
 PRIVILEGED = 14
-_PARAM_FIELDS = ("M", "d", "R", "L", "J")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -196,7 +195,8 @@ class AgentInterface:
         self.interface = interface
         self.task: Task | None = None if task is None else get_task(task)
         self.dt = float(control_dt)
-        An = self.An = input_matrix(nominal if nominal is not None else PlantParams.paper_nominal())
+        nominal = nominal if nominal is not None else PlantParams.paper_nominal()
+        An = self.An = input_matrix(nominal)
         # torque per unit command [N·m]: τ = An⁻¹ (a_max c); normalized: a = τ / τ_max
         self.gain = np.linalg.inv(An) * interface.accel_scale if interface.action == "accel" else None
         self.limit = np.broadcast_to(np.asarray(torque_limit, dtype=float), (num_envs,)).copy()
@@ -211,6 +211,8 @@ class AgentInterface:
         self.lumped = np.zeros(shape)
         """The one-step measured lumped uncertainty / a_max of the last step (``lumped``; 0 at an episode's start)."""
         self.truth_features = np.zeros((num_envs, num_robots, PRIVILEGED if interface.privileged else 0))
+        self.nominal_params = nominal_params(nominal)
+        """(M, d, R, L, J) of the nominal plant: the ``privileged`` parameter ratios' denominators."""
         """The ``privileged`` fields (zero unless :meth:`set_truth` is called: what an evaluation's actor gets)."""
         self.decay = 1.0 - self.dt / interface.integral_time
 
@@ -249,7 +251,8 @@ class AgentInterface:
     def set_truth(self, truth: np.ndarray, config: np.ndarray) -> None:
         """Fill the ``privileged`` fields from the core's ``truth`` (B, N, 20) and ``config`` (B, 5) (no-op without)."""
         if self.interface.privileged:
-            self.truth_features[...] = privileged_features(truth, config, self.interface.accel_scale)
+            self.truth_features[...] = privileged_features(truth, config, self.interface.accel_scale,
+                                                           self.nominal_params)
 
     def observe(self, obs: np.ndarray, restart: np.ndarray | None = None) -> np.ndarray:
         """Advance the state by one step with ``obs`` (B, N, 8) and return :meth:`features`.
@@ -304,17 +307,24 @@ class AgentInterface:
         return np.clip((np.asarray(c, dtype=float) @ self.gain.T) / self.limit[:, None, None], -1.0, 1.0)
 
 
-def privileged_features(truth: np.ndarray, config: np.ndarray, accel_scale: float) -> np.ndarray:
+def nominal_params(nominal: PlantParams | None = None) -> np.ndarray:
+    """(M, d, R, L, J) of ``nominal`` (Table 1's nominal by default) in :data:`envs.params.PARAM_NAMES` order."""
+    nominal = nominal if nominal is not None else PlantParams.paper_nominal()
+    return np.array([getattr(nominal, k) for k in PARAM_NAMES], dtype=float)
+
+
+def privileged_features(truth: np.ndarray, config: np.ndarray, accel_scale: float,
+                        nominal: np.ndarray | None = None) -> np.ndarray:
     """The :data:`PRIVILEGED` ground-truth fields (B, N, 14) of the core's ``truth`` (B, N, 20) and ``config`` (B, 5).
 
     In order: the true lumped uncertainty ξ and the disturbance d of the last step / a_max (2 + 2), the true
-    tracking error target − ω [rad/s] (2), log(p / p_nominal) for M, d, R, L, J (Table 1's nominal; 5), the
-    sensor noise [rad/s], the measurement delay [control steps] and log(τ_max / 0.05 N·m) (3, the episode's).
+    tracking error target − ω [rad/s] (2), log(p / p_nominal) for M, d, R, L, J (5; ``nominal`` the
+    :func:`nominal_params`, Table 1's by default), the sensor noise [rad/s], the measurement delay [control steps]
+    and log(τ_max / 0.05 N·m) (3, the episode's).
     """
-    nominal = PlantParams.paper_nominal()
     B, N = truth.shape[:2]
     params = truth[..., TRUTH.params]
-    logs = np.log(np.maximum(params, 1e-300) / np.array([getattr(nominal, k) for k in _PARAM_FIELDS], dtype=float))
+    logs = np.log(np.maximum(params, 1e-300) / (nominal if nominal is not None else nominal_params()))
     episode = np.stack([config[:, CONFIG.sensor_noise], config[:, CONFIG.measurement_delay],
                         np.log(config[:, CONFIG.torque_limit] / 0.05)], axis=-1)
     return np.concatenate([truth[..., TRUTH.lumped] / accel_scale, truth[..., TRUTH.disturbance] / accel_scale,
