@@ -22,10 +22,7 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, get_flattened_obs_dim
 
-__all__ = ["ON_POLICY", "AsymmetricActorCriticPolicy", "MaskedFlatten"]
-
-#: The algorithms whose policy is an ``ActorCriticPolicy`` (the asymmetric critic's base class).
-ON_POLICY = ("ppo", "a2c")
+__all__ = ["AsymmetricActorCriticPolicy", "MaskedFlatten"]
 
 
 class MaskedFlatten(BaseFeaturesExtractor):
