@@ -228,6 +228,19 @@ def window_rms(traj: Any, dt: float) -> list[float]:
     return [float(np.sqrt(np.mean(e[(t >= a) & (t < b)] ** 2))) for a, b in WINDOWS]
 
 
+def lowest_learned(run: Path) -> float | None:
+    """The lowest validation score of ``run`` after step 0 (its ``validation.json``), None without one."""
+    history = run / "validation.json"
+    learned = [float(e["score"]) for e in json.loads(history.read_text()) if e["timesteps"] > 0] \
+        if history.is_file() else []
+    return min(learned) if learned else None
+
+
+def results_path(design: Design) -> Path:
+    """docs/results/<stem>.json of ``design`` (its table: the same stem, .md)."""
+    return (ROOT / "docs" / "results" / design.results).with_suffix(".json")
+
+
 def score(run: Path) -> dict[str, float]:
     """Validation (recorded best), paper and nominal scores, the nominal error's slow and fast parts, wall time."""
     from agents.loading import load_policy
@@ -239,11 +252,9 @@ def score(run: Path) -> dict[str, float]:
     best = meta.get("best") or meta["kept"]  # a run folder records ``best``, a shipped model ``kept``
     out: dict[str, float] = {"validation": float(best["score"]), "steps": int(meta.get("steps_done") or 0),
                              "wall_time_s": float(meta["wall_time_s"])}
-    history = run / "validation.json"
-    if history.is_file():  # what the learner reached on its own: a residual's best may be its step 0, the base
-        learned = [float(e["score"]) for e in json.loads(history.read_text()) if e["timesteps"] > 0]
-        if learned:
-            out["validation_learned"] = min(learned)
+    learned = lowest_learned(run)  # what the learner reached on its own: a residual's best may be its step 0
+    if learned is not None:
+        out["validation_learned"] = learned
     for name, scenario in (("paper", paper_scenario()), ("nominal", load_scenario("nominal"))):
         traj = rollout(load_policy("floor", run), [scenario], [scenario.seed])
         rec = episode_metrics(traj, 0)
@@ -298,7 +309,7 @@ def main() -> None:
     if args.refresh:
         refresh(design)
         return
-    path = (ROOT / "docs" / "results" / design.results).with_suffix(".json")
+    path = results_path(design)
     results: dict[str, dict[str, float]] = json.loads(path.read_text()) if path.is_file() else {}
     for row, overrides, n_envs, *more in design.rows:
         if row in results or (args.rows and slug(row) not in args.rows):
@@ -314,8 +325,7 @@ def main() -> None:
 
 def write(design: Design, rows: dict[str, dict[str, Any]]) -> None:
     """Merge ``rows`` into the design's results (docs/results/<stem>.json, under a lock) and write its table."""
-    out = ROOT / "docs" / "results" / design.results
-    path = out.with_suffix(".json")
+    path = results_path(design)
     what = "the plain policy" if design.name == "ppo" else f"`{design.name}`"
     head = (f"# The floor of {what}: one lever at a time\n\nCommand: `python scripts/ppo_floor.py --design "
             f"{design.name}` (rows in the script; each trains its learner, PPO unless the row says otherwise, seed 0, "
@@ -327,20 +337,18 @@ def write(design: Design, rows: dict[str, dict[str, Any]]) -> None:
         order = [r[0] for r in design.rows]  # the script's order; rows another version wrote stay, last
         results = dict(sorted(results.items(), key=lambda kv: order.index(kv[0]) if kv[0] in order else len(order)))
         atomic_write_text(path, json.dumps(results, indent=1) + "\n")
-        atomic_write_text(out.with_suffix(".md"), head + table(results) + "\n")
+        atomic_write_text(path.with_suffix(".md"), head + table(results) + "\n")
 
 
 def refresh(design: Design) -> None:
     """Add the lowest validation after step 0 to recorded rows whose run folder is here, and rewrite the table."""
-    path = (ROOT / "docs" / "results" / design.results).with_suffix(".json")
+    path = results_path(design)
     results = json.loads(path.read_text()) if path.is_file() else {}
     rows = {}
     for row, r in results.items():
-        history = ROOT / "runs" / design.results / slug(row) / "validation.json"
-        learned = [float(e["score"]) for e in json.loads(history.read_text()) if e["timesteps"] > 0] \
-            if history.is_file() else []
-        if learned:
-            rows[row] = {**r, "validation_learned": min(learned)}
+        learned = lowest_learned(ROOT / "runs" / design.results / slug(row))
+        if learned is not None:
+            rows[row] = {**r, "validation_learned": learned}
     write(design, rows)
 
 
