@@ -140,6 +140,7 @@ def test_the_distillation_label_makes_the_residual_act_as_the_oracle(monkeypatch
     import numpy as np
 
     from agents.residual import residual_action
+    from envs.fields import TRUTH
 
     monkeypatch.syspath_prepend(str(ROOT / "scripts"))
     import distill_oracle
@@ -158,8 +159,6 @@ def test_the_distillation_label_makes_the_residual_act_as_the_oracle(monkeypatch
         v = distill_oracle.lumped_label(env).reshape(4, 2, 2)
         change = (residual_action(env._base, env.io.to_torque(v), distill_oracle.BETA) - env._base) \
             * env.io.limit[:, None, None] @ env.io.An.T  # the applied acceleration's change [rad/s²]
-        from envs.fields import TRUTH
-
         free = (np.abs(v).max(axis=-1) < 0.99) & (np.abs(env._base).max(axis=-1) < 0.5)
         np.testing.assert_allclose(change[free], -(env.core.truth[..., TRUTH.lumped] - env.base.estimate)[free],
                                    atol=1e-6)
