@@ -59,7 +59,7 @@ import numpy as np
 
 from envs.dynamics import input_matrix
 from envs.fields import CONFIG, OBS, TRUTH
-from envs.params import PARAM_NAMES, PlantParams
+from envs.params import PlantParams
 from envs.reference_kinds import short_repr
 from envs.tasks import Task, get_task, task_names
 from envs.tasks.formation import FORMATION_SIGMA, follower_frame
@@ -211,7 +211,7 @@ class AgentInterface:
         self.lumped = np.zeros(shape)
         """The one-step measured lumped uncertainty / a_max of the last step (``lumped``; 0 at an episode's start)."""
         self.truth_features = np.zeros((num_envs, num_robots, PRIVILEGED if interface.privileged else 0))
-        self.nominal_params = nominal_params(nominal)
+        self.nominal_params = nominal.as_array()
         """(M, d, R, L, J) of the nominal plant: the ``privileged`` parameter ratios' denominators."""
         """The ``privileged`` fields (zero unless :meth:`set_truth` is called: what an evaluation's actor gets)."""
         self.decay = 1.0 - self.dt / interface.integral_time
@@ -307,24 +307,19 @@ class AgentInterface:
         return np.clip((np.asarray(c, dtype=float) @ self.gain.T) / self.limit[:, None, None], -1.0, 1.0)
 
 
-def nominal_params(nominal: PlantParams | None = None) -> np.ndarray:
-    """(M, d, R, L, J) of ``nominal`` (Table 1's nominal by default) in :data:`envs.params.PARAM_NAMES` order."""
-    nominal = nominal if nominal is not None else PlantParams.paper_nominal()
-    return np.array([getattr(nominal, k) for k in PARAM_NAMES], dtype=float)
-
-
 def privileged_features(truth: np.ndarray, config: np.ndarray, accel_scale: float,
                         nominal: np.ndarray | None = None) -> np.ndarray:
     """The :data:`PRIVILEGED` ground-truth fields (B, N, 14) of the core's ``truth`` (B, N, 20) and ``config`` (B, 5).
 
     In order: the true lumped uncertainty ξ and the disturbance d of the last step / a_max (2 + 2), the true
-    tracking error target − ω [rad/s] (2), log(p / p_nominal) for M, d, R, L, J (5; ``nominal`` the
-    :func:`nominal_params`, Table 1's by default), the sensor noise [rad/s], the measurement delay [control steps]
-    and log(τ_max / 0.05 N·m) (3, the episode's).
+    tracking error target − ω [rad/s] (2), log(p / p_nominal) for M, d, R, L, J (5; ``nominal`` the nominal
+    plant's :meth:`~envs.params.PlantParams.as_array`, Table 1's by default), the sensor noise [rad/s], the
+    measurement delay [control steps] and log(τ_max / 0.05 N·m) (3, the episode's).
     """
     B, N = truth.shape[:2]
     params = truth[..., TRUTH.params]
-    logs = np.log(np.maximum(params, 1e-300) / (nominal if nominal is not None else nominal_params()))
+    nominal = nominal if nominal is not None else PlantParams.paper_nominal().as_array()
+    logs = np.log(np.maximum(params, 1e-300) / nominal)
     episode = np.stack([config[:, CONFIG.sensor_noise], config[:, CONFIG.measurement_delay],
                         np.log(config[:, CONFIG.torque_limit] / 0.05)], axis=-1)
     return np.concatenate([truth[..., TRUTH.lumped] / accel_scale, truth[..., TRUTH.disturbance] / accel_scale,
