@@ -34,6 +34,7 @@ from numba import njit
 
 from envs.formation import separation_bearing, slot_error, wrap
 from envs.kernel import _gauss_pair
+from envs.kernel_cache import keyed_cache_dir
 
 FORMATION_OBS_FIELDS = ("separation", "bearing", "separation_error", "bearing_error", "relative_heading",
                         "leader_speed", "leader_turn_rate", "separation_ref", "bearing_ref")
@@ -114,4 +115,6 @@ def _observe_impl(rows: np.ndarray, first: bool, step: np.ndarray, state: np.nda
                 reward[b, i] = -(ex * ex + ey * ey) / (REWARD_SCALE * REWARD_SCALE) - weight * (aR * aR + aL * aL)
 
 
-observe = njit(_observe_impl, nogil=True, error_model="numpy", cache=True)
+# cached in a folder keyed by this file and envs/formation.py, which it inlines (envs/kernel_cache.py)
+with keyed_cache_dir(__file__):
+    observe = njit(_observe_impl, nogil=True, error_model="numpy", cache=True)

@@ -36,6 +36,7 @@ import numpy as np
 from numba import njit, prange
 
 from envs.dynamics import coriolis, model_coefficients, rk4_wheels
+from envs.kernel_cache import keyed_cache_dir
 from envs.reference import reference_pose, wheel_reference
 
 OBS_FIELDS = ("omega_R", "omega_L", "ref_R", "ref_L", "ref_dot_R", "ref_dot_L", "last_action_R", "last_action_L")
@@ -405,16 +406,18 @@ def _step_impl(state: np.ndarray, base: np.ndarray, events: np.ndarray, curve: n
 
 
 # error_model="numpy": a division by zero gives inf/NaN (caught by the divergence check) instead
-# of a Python exception, and saves a branch per division.  cache=True: every build is kept on disk
-# (numba's cache, keyed by the source file of its Python function), so only the first process after a
-# change pays the JIT (the multi-threaded build: about 30 s of CPU).  numba's cache index tells builds
+# of a Python exception, and saves a branch per division.  cache=True: every build is kept on disk (numba's
+# cache, in a folder keyed by every source the kernel is built from: envs/kernel_cache.py), so only the first
+# process after a change pays the JIT (the multi-threaded build: about 30 s of CPU).  numba's cache index tells builds
 # apart by the Python function and its argument types, not by ``parallel``: a second njit of
 # ``_step_impl`` with parallel=True would load the serial build from disk (one thread, 2.5x slower, the
 # mistake behind "the parallel kernels are not cached" up to issue 21).  So the multi-threaded build is
 # its own function, ``_step_threads``, which inlines ``_step_impl`` (prange included) at numba's IR level.
 _OPTIONS = {"nogil": True, "error_model": "numpy", "cache": True}
-reset_serial = njit(_reset_impl, parallel=False, **_OPTIONS)
-step_serial = njit(_step_impl, parallel=False, **_OPTIONS)
+# The disk cache is keyed by every source the kernel inlines, not by this file alone (envs/kernel_cache.py).
+with keyed_cache_dir(__file__):
+    reset_serial = njit(_reset_impl, parallel=False, **_OPTIONS)
+    step_serial = njit(_step_impl, parallel=False, **_OPTIONS)
 _step_inlined = njit(_step_impl, inline="always")
 
 
@@ -427,7 +430,8 @@ def _step_threads(state: np.ndarray, base: np.ndarray, events: np.ndarray, curve
                          reward, truth, const)
 
 
-step_parallel = njit(_step_threads, parallel=True, **_OPTIONS)
+with keyed_cache_dir(__file__):
+    step_parallel = njit(_step_threads, parallel=True, **_OPTIONS)
 
 
 def _types(args: tuple[np.ndarray, ...]) -> tuple[Any, ...]:
