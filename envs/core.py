@@ -424,15 +424,17 @@ class LeaderFollowerCore:
             self.hist = np.concatenate([self.hist, np.zeros((self.num_envs, extra, N, 2))], axis=1)
         self.base[b] = s.params.as_array()
         self.events[b] = 0.0
-        self.events[b, :, 0:2] = np.inf  # padding rows are never active
+        col = {name: c for c, name in enumerate(kernel.EVENT_FIELDS)}
+        self.events[b, :, col["start"]] = self.events[b, :, col["end"]] = np.inf  # padding rows are never active
         names = s.agents
         for e, event in enumerate(s.events):
             row = self.events[b, e]
-            row[0], row[1] = event.start, event.end
-            row[2:7] = np.nan
+            row[col["start"]], row[col["end"]] = event.start, event.end
+            for name in PARAM_NAMES:
+                row[col[name]] = np.nan  # unchanged unless the event sets it
             for name, value in event.params:
-                row[2 + PARAM_NAMES.index(name)] = value
-            row[7:9] = event.disturbance
+                row[col[name]] = value
+            row[col["dist_R"]], row[col["dist_L"]] = event.disturbance
             row[kernel.EVENT_COLUMNS:] = event.mask(names)
         R, L = float(s.params.R), float(s.params.L)
         self.curve[b, :10] = s.reference.curve(R, L)

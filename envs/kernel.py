@@ -10,7 +10,8 @@ Array layout (B episodes, N robots, E events padded with never-active rows, D ma
 -----------------------------------------------------------------------------------------
 ``state``  (B, N, 5)  float64  true ωR, ωL [rad/s], x, y [m], θ [rad]
 ``base``   (B, N, 5)  float64  true plant M, d, R, L, J outside events
-``events`` (B, E, 9 + N)      start, end [s], M, d, R, L, J (NaN = unchanged), dR, dL [rad/s²], mask (N)
+``events`` (B, E, 9 + N)      :data:`EVENT_FIELDS`: start, end [s], M, d, R, L, J (NaN = unchanged),
+                              dR, dL [rad/s²]; then the robot mask (N)
 ``curve``  (B, 12)            packed reference curve (10) then R, L [m] used to form wheel references
 ``config`` (B, 5)             :data:`CONFIG_FIELDS`: sensor std [rad/s], delay [steps], torque limit [N·m],
                               ω bound [rad/s], spacing [m]
@@ -43,7 +44,15 @@ OBS_FIELDS = ("omega_R", "omega_L", "ref_R", "ref_L", "ref_dot_R", "ref_dot_L", 
 TRUTH_FIELDS = ("omega_R", "omega_L", "x", "y", "theta", "b_R", "b_L", "lumped_R", "lumped_L", "dist_R", "dist_L",
                 "M", "d", "R", "L", "J", "target_R", "target_L", "curve_R", "curve_L")
 CONFIG_FIELDS = ("sensor_noise", "measurement_delay", "torque_limit", "omega_max", "spacing")
-EVENT_COLUMNS = 9
+#: The columns of one ``events`` row, before its robot mask (N columns, 1.0 where the event acts):
+#: the window [s], the plant parameters it sets (NaN = unchanged; envs.params.PARAM_NAMES order) and the
+#: additive wheel disturbances [rad/s²].  The kernel reads them through the _EV_* indices below, core._pack
+#: writes them by these names: a new perturbation is a new name here, its read in _plant_at and its write there.
+EVENT_FIELDS = ("start", "end", "M", "d", "R", "L", "J", "dist_R", "dist_L")
+EVENT_COLUMNS = len(EVENT_FIELDS)
+_EV_START, _EV_END = EVENT_FIELDS.index("start"), EVENT_FIELDS.index("end")
+_EV_M, _EV_D, _EV_R, _EV_L, _EV_J = (EVENT_FIELDS.index(n) for n in ("M", "d", "R", "L", "J"))
+_EV_DIST_R, _EV_DIST_L = EVENT_FIELDS.index("dist_R"), EVENT_FIELDS.index("dist_L")
 _TIME_EPS = 1e-9  # s: event windows compare against sub-step times with this tolerance
 
 
@@ -87,19 +96,19 @@ def _plant_at(events: np.ndarray, base: np.ndarray, i: int, t: float) -> tuple[f
     dL = 0.0
     for e in range(events.shape[0]):
         ev = events[e]
-        if ev[EVENT_COLUMNS + i] > 0.5 and ev[0] <= t + _TIME_EPS and t + _TIME_EPS < ev[1]:
-            if not np.isnan(ev[2]):
-                M = ev[2]
-            if not np.isnan(ev[3]):
-                d = ev[3]
-            if not np.isnan(ev[4]):
-                R = ev[4]
-            if not np.isnan(ev[5]):
-                L = ev[5]
-            if not np.isnan(ev[6]):
-                J = ev[6]
-            dR += ev[7]
-            dL += ev[8]
+        if ev[EVENT_COLUMNS + i] > 0.5 and ev[_EV_START] <= t + _TIME_EPS and t + _TIME_EPS < ev[_EV_END]:
+            if not np.isnan(ev[_EV_M]):
+                M = ev[_EV_M]
+            if not np.isnan(ev[_EV_D]):
+                d = ev[_EV_D]
+            if not np.isnan(ev[_EV_R]):
+                R = ev[_EV_R]
+            if not np.isnan(ev[_EV_L]):
+                L = ev[_EV_L]
+            if not np.isnan(ev[_EV_J]):
+                J = ev[_EV_J]
+            dR += ev[_EV_DIST_R]
+            dL += ev[_EV_DIST_L]
     return M, d, R, L, J, dR, dL
 
 
@@ -109,7 +118,7 @@ def _constant_over(events: np.ndarray, i: int, t0: float, t1: float) -> bool:
     for e in range(events.shape[0]):
         ev = events[e]
         if ev[EVENT_COLUMNS + i] > 0.5:
-            for edge in (ev[0], ev[1]):
+            for edge in (ev[_EV_START], ev[_EV_END]):
                 if t0 + _TIME_EPS < edge and edge < t1 - _TIME_EPS:
                     return False
     return True

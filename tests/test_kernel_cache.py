@@ -79,3 +79,11 @@ def test_an_edit_of_dynamics_changes_the_next_processs_results(tmp_path):
     assert old in src
     dyn.write_text(src.replace(old, "    return 2.0 * c * e * (m1 * wL + m2 * wR), -2.0 * c * e * (m2 * wL + m1 * wR)"))
     assert run() != first
+
+
+def test_the_event_columns_are_named_and_match_the_plants_parameters():
+    from envs.params import PARAM_NAMES
+
+    assert kernel.EVENT_COLUMNS == len(kernel.EVENT_FIELDS)
+    assert all(name in kernel.EVENT_FIELDS for name in PARAM_NAMES)
+    assert kernel.EVENT_FIELDS[:2] == ("start", "end")
