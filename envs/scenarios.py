@@ -17,7 +17,8 @@ sensor noise and delay.  The schema (every key optional but ``name``; see ``data
       - {start: 30.0, end: 40.0, agents: all, disturbance: {right: 7.5, left: 0.0}}  # rad/s²
     sensor_noise: 0.0         # std of additive wheel-speed measurement noise [rad/s]
     measurement_delay: 0      # control steps between measuring and observing
-    seed: 0                   # seed used when an env is reset without one
+    seed: 0                   # the noise stream: an env reset without a seed uses it; an evaluation mixes it
+                              # with each noise realization's index (harness.jobs.noise_seed)
     spacing: 0.3              # m between consecutive robots at the start (extension)
     omega_max: 100.0          # rad/s; a wheel beyond it ends the episode as diverged (extension)
     task: wheel_speed         # wheel_speed (the paper's: followers track the robot ahead's wheel speeds)

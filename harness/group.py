@@ -108,7 +108,7 @@ def run_group(jobs: Sequence[Any], progress: Callable[[int, int], None] | None =
     cells = jobs[0].cells
     context = ControlContext.from_scenario(cells[0].entry.scenario)
     group = Stacked([policies.make(j.member, context, allow_unverified=j.allow_unverified) for j in jobs], len(cells))
-    traj = rollout(group, [c.entry.scenario for c in cells] * len(jobs), [c.seed for c in cells] * len(jobs),
+    traj = rollout(group, [c.entry.scenario for c in cells] * len(jobs), [c.reset_seed for c in cells] * len(jobs),
                    progress)
     return [(key, _records_for(traj, m * len(cells) + b, job.policy, job.member, job.fingerprint, job.suite, c.entry,
                                c.seed, c.spec, c.digest))

@@ -12,6 +12,8 @@ import dataclasses
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 import policies
 from controllers.base import ControlContext
 from evaluation.memory import episode_bytes
@@ -22,7 +24,7 @@ from policies.registry import kind
 
 #: Version of everything that changes a score (physics, scenarios' meaning, metrics); a recorded cell of
 #: another code version is re-run on resume.  Bump it with any change that alters a number in results.json.
-CODE_VERSION = "4"
+CODE_VERSION = "5"  # 5: each noise realization's reset seed mixes the scenario's own seed (noise_seed)
 
 def trajectory_bytes(scenario: Any) -> int:
     """Bytes one episode of ``scenario`` may hold: log, core arrays, scoring's scratch (:mod:`evaluation.memory`)."""
@@ -49,14 +51,29 @@ def _records_for(traj: Any, b: int, policy: str, member: str, version: str, suit
     return out
 
 
+def noise_seed(scenario_seed: int, realization: int) -> int:
+    """The reset seed of noise realization ``realization`` (0, 1, …) of a scenario whose ``seed`` is ``scenario_seed``.
+
+    Both count: two scenarios that differ only in ``seed`` draw different noise, and the k-th realization of
+    each is its own stream (numpy's ``SeedSequence`` mixes the pair, so nearby pairs give unrelated streams).
+    """
+    state = np.random.SeedSequence([int(scenario_seed), int(realization)]).generate_state(1, dtype=np.uint64)
+    return int(state[0] >> np.uint64(1))  # below 2**63: any int seed numpy and the core accept
+
+
 @dataclasses.dataclass(frozen=True)
 class _Cell:
-    """One episode to run: a suite entry with a noise seed."""
+    """One episode to run: a suite entry with its noise realization ``seed`` (0 … seeds − 1, the records' ``seed``)."""
 
     entry: SuiteEntry
     seed: int
     spec: dict[str, Any]
     digest: str
+
+    @property
+    def reset_seed(self) -> int:
+        """The seed the episode is reset with: :func:`noise_seed` of the scenario's ``seed`` and the realization."""
+        return noise_seed(self.entry.scenario.seed, self.seed)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,6 +94,6 @@ def run_job(job: Job, progress: Callable[[int, int], None] | None = None) -> lis
     """Run one job: a fresh controller, one batched rollout, the records of every cell; a pure function of ``job``."""
     controller = policies.make(job.member, ControlContext.from_scenario(job.cells[0].entry.scenario),
                                allow_unverified=job.allow_unverified)
-    traj = rollout(controller, [c.entry.scenario for c in job.cells], [c.seed for c in job.cells], progress)
+    traj = rollout(controller, [c.entry.scenario for c in job.cells], [c.reset_seed for c in job.cells], progress)
     return [(key, _records_for(traj, b, job.policy, job.member, job.fingerprint, job.suite, c.entry, c.seed, c.spec,
                                c.digest)) for b, (key, c) in enumerate(zip(job.keys, job.cells, strict=True))]
