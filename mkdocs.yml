@@ -22,7 +22,9 @@ extra_css:
   - stylesheets/extra.css
 
 hooks:
-  - scripts/docs_hooks.py
+  - scripts/docs_hooks.py   # the generated pages and tables
+  - scripts/docs_math.py    # $$ … $$ blocks typeset as MathML at build time (no script, no network)
+  - scripts/docs_links.py   # every relative link reaches a served page or file, or the build fails
 
 plugins:
   - search
@@ -64,6 +66,7 @@ validation:
 
 # the raw result files the leaderboard pages are made from, and what the site does not serve
 exclude_docs: |
+  stylesheets/fonts/README.md
   results/**/cells/
   results/**/*.json
   results/**/.lf-evaluate*

@@ -3,12 +3,13 @@
 Named in ``mkdocs.yml`` (``hooks:``). Two things happen at build time, so that no page holds a pasted
 copy of a result:
 
-* ``on_files`` adds one page per suite, ``leaderboards/<suite>.md``, made from
+* ``on_files`` makes one page per suite, ``leaderboards/<suite>.md`` (in place of the stand-in of that name in
+  ``docs/``, which points a reader of the repository to the folder), made from
   ``docs/results/<suite>/``: the leaderboard (``leaderboard.md``), the paired comparisons
   (``paired_<suite>.md``) and the per-axis robustness scores (``robustness_scores.md``) where they
   exist, and every figure (PNG, GIF) found under the folder. A suite without its ``leaderboard.md``
   fails the build (a ``PluginError`` naming the file).
-* ``on_files`` also adds ``api/<package>.md`` for each package of :data:`API_PACKAGES`: the package's
+* ``on_files`` also makes ``api/<package>.md`` (likewise in place of its stand-in) for each package of :data:`API_PACKAGES`: the package's
   docstring, then one mkdocstrings block per module found in its folder now (a new module gets its
   section without anyone editing a page).
 * ``on_page_markdown`` fills every ``<!-- table:NAME -->…<!-- /table:NAME -->`` block of a page with
@@ -128,14 +129,21 @@ def on_files(files: Files, config: Any) -> Files:
     from mkdocs.exceptions import PluginError
     from mkdocs.structure.files import File
 
+    def replace(uri: str, content: str) -> None:
+        # docs/ holds a stand-in of each generated page, so that a link to it resolves on a code host too
+        stand_in = files.get_file_from_path(uri)
+        if stand_in is not None:
+            files.remove(stand_in)
+        files.append(File.generated(config, uri, content=content))
+
     for suite in SUITE_PAGES:
         try:
             content = suite_page(suite)
         except FileNotFoundError as err:
             raise PluginError(f"docs hook: {err}") from None
-        files.append(File.generated(config, f"leaderboards/{suite}.md", content=content))
+        replace(f"leaderboards/{suite}.md", content)
     for package in API_PACKAGES:
-        files.append(File.generated(config, f"api/{package}.md", content=api_page(package)))
+        replace(f"api/{package}.md", api_page(package))
     return files
 
 

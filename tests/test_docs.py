@@ -126,3 +126,20 @@ def test_every_benchmark_result_says_where_its_numbers_came_from(path):
     unknown = [k for k, v in record["machine"].items() if v == "not recorded at the time"]
     if unknown:  # a result from before machine.py says so instead of guessing
         assert record.get("machine_note", "").startswith("machine not recorded at the time"), path.name
+
+
+def test_every_relative_link_in_docs_resolves_to_a_file_in_the_repository():
+    """The pages read on a code host too: a link to a page that exists only in the built site is broken there."""
+    import re
+
+    link = re.compile(r"\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
+    code = re.compile(r"^[ \t]*(```|~~~).*?^[ \t]*\1[ \t]*$|`[^`\n]*`", re.MULTILINE | re.DOTALL)
+    broken = []
+    for page in sorted((ROOT / "docs").rglob("*.md")):
+        for url in link.findall(code.sub("", page.read_text(encoding="utf-8"))):
+            if re.match(r"[A-Za-z][A-Za-z0-9+.-]*:", url) or url.startswith("#"):
+                continue
+            path = url.split("#")[0].split("?")[0]
+            if path and not (page.parent / path).exists():
+                broken.append(f"{page.relative_to(ROOT)} -> {url}")
+    assert broken == []

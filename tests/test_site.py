@@ -154,6 +154,40 @@ def test_every_suite_page_is_in_the_navigation() -> None:
         assert f"api/{package}.md" in nav
 
 
+def test_display_math_becomes_mathml_outside_code_and_keeps_its_row_breaks() -> None:
+    math = _script("docs_math")
+    page = ("Text.\n\n$$\n\\begin{pmatrix} a & b \\\\ c & d \\end{pmatrix}\n$$\n\n"
+            "* item\n\n  $$\n  x_1 = \\frac{1}{2}\n  $$\n\n```\n$$\nnot math\n$$\n```\n")
+    markdown, blocks = math.take_math(page, "p")
+    assert len(blocks) == 2 and "$$\nnot math\n$$" in markdown and markdown.count("$$") == 2
+    assert all(b.startswith("<math") and 'display="block"' in b for b in blocks)
+    assert blocks[0].count("<mtr>") == 2  # the \\ row break survived: two rows
+    html = math.put_math(markdown, "p", blocks)
+    assert "LFMATH" not in html and html.count("<math") == 2
+
+
+def test_math_that_does_not_convert_names_its_block() -> None:
+    math = _script("docs_math")
+    with pytest.raises(ValueError, match="frac"):
+        math.take_math("$$\n\\frac{1}{\n$$\n", "p")
+
+
+def test_links_to_a_suites_raw_tables_become_its_page_and_broken_ones_are_named() -> None:
+    links = _script("docs_links")
+    md = ("[board](results/paper/leaderboard.md#top) [csv](results/paper/leaderboard.csv) "
+          "[pairs](results/heldout/paired_heldout.md) `[code](results/paper/leaderboard.md)`")
+    out = links.rewrite(md, "reinforcement-learning.md", {"paper", "heldout"})
+    assert "[board](leaderboards/paper.md#top)" in out and "[pairs](leaderboards/heldout.md)" in out
+    assert "[csv](results/paper/leaderboard.csv)" in out and "`[code](results/paper/leaderboard.md)`" in out
+    assert links.rewrite("[x](../results/paper/leaderboard.md)", "leaderboards/index.md", {"paper"}) == \
+        "[x](paper.md)"
+    served = {"index.md", "results/paper/leaderboard.csv"}
+    bad = links.broken("[a](index.md) [b](nope.md) [c](results/paper/leaderboard.md) [d](https://x.org/y.md)",
+                       "page.md", served, {"results/paper/leaderboard.md"})
+    assert bad == ["nope.md (no such file under docs/)", "results/paper/leaderboard.md (not served by the site: "
+                   "excluded_docs)"]
+
+
 # --- the built site in headless Chromium ------------------------------------------------------------
 
 class _Handler(SimpleHTTPRequestHandler):
@@ -327,6 +361,19 @@ def test_built_site_renders_in_headless_chromium(tmp_path: Path) -> None:
         assert images, "the leaderboard page shows no figure"
         assert all(width > 0 for _, width in images), images  # every figure decodes
         assert any(src.endswith("leaderboard_paper.png") for src, _ in images)
+
+        # the model page: every formula typeset (MathML in the site's own math font), no TeX source shown
+        session, events = _open(tools, base + "model.html")
+        assert _problems(events, base) == []
+        text = _evaluate(tools, session, "document.querySelector('article').innerText")
+        assert "$$" not in text and "\\begin{" not in text and "\\frac" not in text
+        blocks = (ROOT / "docs/model.md").read_text().count("$$") // 2
+        heights = _evaluate(tools, session, "[...document.querySelectorAll('article math[display=block]')].map("
+                                            "m => m.getBoundingClientRect().height)")
+        assert len(heights) == blocks and all(h > 10 for h in heights), heights
+        assert _evaluate(tools, session, "document.fonts.ready.then(() => document.fonts.check('16px \"LF Math\"'))")
+        # a 2x2 matrix between stretched brackets is as tall as two rows of text
+        assert max(heights) > 40, heights
     finally:
         tools.close()
         server.shutdown()
