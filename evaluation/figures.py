@@ -314,30 +314,29 @@ def performance_profiles(records: list[dict[str, Any]], suite: str, path: Path, 
                          resamples: int = 200) -> Path:
     """Performance profiles (rliable): the fraction of episodes whose score is at most τ, against τ (log axis).
 
-    One curve per policy (in ``policies`` order), with a 95 % band from a bootstrap over the episodes;
+    One curve per policy (in ``policies`` order: over every run, episode × training seed), with a 95 % band
+    from the bootstrap of :func:`evaluation.aggregate.profile` (episodes and seeds resampled crossed);
     diverged episodes count at their cap (:func:`evaluation.success.capped_score`), so a curve that stops
     short of 1 shows the share of divergences.  Higher and further left is better.
     """
     from matplotlib import colormaps
 
+    from evaluation.aggregate import episode_matrix, profile
     from evaluation.leaderboard import episodes_of
     from evaluation.success import capped_score
 
     eps = episodes_of(records, suite)
-    scores = {p: np.array([capped_score(r) for r in eps[p].values()]) for p in policies if p in eps}
-    finite = np.concatenate([v for v in scores.values()]) if scores else np.array([1.0])
+    scores = {p: episode_matrix([capped_score(r) for r in eps[p].values()], [k[:2] for k in eps[p]],
+                                [k[2] for k in eps[p]])[0] for p in policies if p in eps}
+    finite = np.concatenate([v[np.isfinite(v)] for v in scores.values()]) if scores else np.array([1.0])
     positive = finite[finite > 0]
     low = float(positive.min()) / 2 if positive.size else 1e-4
     taus = np.geomspace(low, float(finite.max()) * 1.05, 200)
     fig, axes = _figure(1, 1, (7, 4.2))
     ax = axes[0, 0]
     palette = colormaps["tab20"].colors  # type: ignore[attr-defined]
-    rng = np.random.default_rng(0)
     for j, (policy, x) in enumerate(scores.items()):
-        curve = (x[None, :] <= taus[:, None]).mean(axis=1)
-        draws = x[rng.integers(0, x.size, (resamples, x.size))]
-        band = np.percentile((draws[:, None, :] <= taus[None, :, None]).mean(axis=2), [2.5, 97.5],
-                             axis=0)
+        curve, band = profile(x, taus, resamples=resamples)
         color = palette[j % len(palette)]
         style = "--" if reads_truth(policy) else "-"
         ax.plot(taus, curve, style, color=color, lw=1.2, label=policy + ("*" if reads_truth(policy) else ""))

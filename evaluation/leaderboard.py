@@ -3,7 +3,8 @@
 Two tables per suite: the **main table** (:data:`MAIN_COLUMNS`: rank, policy, kind, success %, score IQM
 with its CI, CVaR, divergence %, training budget), printed in the terminal and first in
 ``leaderboard.md``, and the **full table** (:data:`COLUMNS`) after it and in the CSV.  Rows rank by
-success rate, then IQM (:func:`evaluation.aggregate.rank`).
+score IQM, the success rate a column beside it (:func:`evaluation.aggregate.rank`); a policy trained with
+several seeds is scored by its per-episode means over its seeds (:mod:`evaluation.aggregate`).
 """
 
 from __future__ import annotations
@@ -111,7 +112,8 @@ def table(records: list[dict[str, Any]], suite: str, kinds: dict[str, str] | Non
         if "estimate_rmse" in r["metrics"]:
             acc["estimate_rmse"].append(float(np.mean(r["metrics"]["estimate_rmse"])))
     summaries = {p: summarize([capped_score(e) for e in eps.values()], [e["failed"] for e in eps.values()],
-                              [k[2] for k in eps], [succeeded(e, tolerance) for e in eps.values()])
+                              [k[2] for k in eps], [succeeded(e, tolerance) for e in eps.values()],
+                              episodes=[k[:2] for k in eps])
                  for p, eps in episodes.items()}
     scoring = get_scoring(task)
     rows = []
@@ -184,9 +186,10 @@ def success_text(rows: list[dict[str, Any]]) -> str:
     task = task_of(rows)
     tol = rows[0]["tolerance"] if rows else default_tolerance("wheel_speed")
     rule = get_scoring(task).rule_text(tol)
-    return (f"Success: the episode did not diverge, with {rule}; rows rank by success rate, then score IQM.  "
-            f"IQM, mean and CVaR {100 * CVAR_FRACTION:g} % (the mean of the worst tenth of the episodes) are over "
-            f"all episodes; {cap_text(task)}.  Overlapping CIs do not make "
+    return (f"Success: the episode did not diverge, with {rule}; rows rank by score IQM (success breaks exact ties "
+            f"only).  IQM, mean and CVaR {100 * CVAR_FRACTION:g} % (the mean of the worst tenth of the episodes) are "
+            f"over all episodes (a policy trained with several seeds: over each episode's mean over its seeds, CIs "
+            f"resampling episodes and seeds crossed); {cap_text(task)}.  Overlapping CIs do not make "
             f"a tie: the paired comparisons (paired_<suite>.md) compare two policies episode by episode.")
 
 

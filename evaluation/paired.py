@@ -6,17 +6,24 @@ test still separates them):
 
 * **P(X better than Y)** (rliable's probability of improvement, Agarwal et al. 2021): over the shared
   episodes, the fraction where X's score is lower than Y's, ties (scores within :data:`TIE_RELATIVE` of
-  each other) counting one half.  For a policy
-  trained with several seeds every model is compared with every model of the other on each episode.
+  each other) counting one half.  For a policy trained with several seeds every model is compared with
+  every model of the other on each episode (rliable's runs × runs on each task).
 * **ΔIQM = IQM(X) − IQM(Y)** over the shared episodes (negative: X better), an episode's score being the
-  mean over the policy's training seeds (so both sides trim the same number of values; pooling three seeds
-  against one would trim them differently and show a difference where every episode ties).
+  mean over the policy's training seeds, as in the leaderboard (:mod:`evaluation.aggregate`: both sides
+  trim the same number of values, and k copies of a model compare as that model).
 
-Both come with 95 % percentile CIs of a paired bootstrap: resample the shared episodes with
-replacement (:data:`RESAMPLES` times, fixed seed) and recompute both on each resample.  A diverged
-episode counts at its cap (:func:`evaluation.success.capped_score`).  Reading: X is better than Y on
-this suite when the CI of P(X better than Y) lies above 0.5 (and that of ΔIQM below 0); with fewer than
-:data:`MIN_EPISODES` shared episodes no verdict is given (and a suite's matrix is not written).
+Both come with 95 % percentile CIs of a paired bootstrap: each resample draws the shared episodes with
+replacement (the same draw for both policies) and, independently, each policy's training seeds with
+replacement, one draw of seeds for every episode (:func:`evaluation.aggregate.crossed_bootstrap`'s
+crossing; :data:`RESAMPLES` resamples, fixed seed).  A diverged episode counts at its cap
+(:func:`evaluation.success.capped_score`).  The shared episodes are those every model of both policies ran.
+
+**Verdict** (:func:`verdict`): a practical-equivalence margin m = :data:`EQUIVALENCE` (2 %) of the better
+(lower) IQM comes first.  *Equivalent* when the whole CI of ΔIQM lies inside (−m, m): whatever the episode
+count, the difference is smaller than anything a design change is worth reporting.  *X better* when the CI
+of P(X better than Y) lies above 0.5 and |ΔIQM| is at least m (*Y better* mirrored); anything else is *not
+separated*.  With fewer than :data:`MIN_EPISODES` shared episodes no verdict is given (and a suite's matrix is
+not written).
 """
 
 from __future__ import annotations
@@ -25,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from evaluation.aggregate import CONFIDENCE, RESAMPLES
+from evaluation.aggregate import CHUNK, CONFIDENCE, RESAMPLES, row_statistic, seed_means
 from evaluation.leaderboard import episodes_of, reads_truth
 from evaluation.success import capped_score
 
@@ -37,78 +44,77 @@ TOP = 5
 #: difference a design change makes and below the tables' printed precision.
 TIE_RELATIVE = 1e-3
 
+#: The practical-equivalence margin, a fraction of the better (lower) IQM of the pair: a ΔIQM whose CI lies
+#: within it is "equivalent", and no "better" is declared on a smaller ΔIQM.  2 % is below the spread of one
+#: policy's IQM across its training seeds and well below what a controller's design changes move.
+EQUIVALENCE = 0.02
+
 #: Fewest shared episodes for a verdict: a bootstrap over fewer (one paper scenario) has no spread to show.
 MIN_EPISODES = 10
 
 
-def _scores(episodes: dict[tuple[str, int, str], dict[str, Any]]) -> dict[tuple[str, int], list[float]]:
-    out: dict[tuple[str, int], list[float]] = {}
-    for (h, seed, _member), rec in sorted(episodes.items()):
-        out.setdefault((h, seed), []).append(capped_score(rec))
-    return out
+def _matrix(episodes: dict[tuple[str, int, str], dict[str, Any]]) -> tuple[dict[tuple[str, int], int], np.ndarray]:
+    """A policy's capped scores as (episodes, training seeds), NaN where a seed did not run; and the episodes' rows."""
+    rows = {e: i for i, e in enumerate(sorted({(h, seed) for h, seed, _ in episodes}))}
+    members = {m: j for j, m in enumerate(sorted({m for _, _, m in episodes}))}
+    out = np.full((len(rows), len(members)), np.nan)
+    for (h, seed, member), rec in episodes.items():
+        out[rows[(h, seed)], members[member]] = capped_score(rec)
+    return rows, out
 
 
-def _iqm_rows(values: np.ndarray, counts: np.ndarray) -> np.ndarray:
-    """IQM of each row's first ``counts`` sorted values (NaN sort last; vectorized over resamples)."""
-    a = np.sort(values, axis=1)  # NaN last
-    n = counts[:, None]
-    k = np.arange(a.shape[1])[None, :]
-    cut = np.floor(0.25 * n)  # as scipy's trim_mean(x, 0.25): int(0.25 n) values off each end
-    keep = (k >= cut) & (k < n - cut)
-    return np.where(keep, a, 0.0).sum(axis=1) / keep.sum(axis=1)
+def _seed_counts(rng: np.random.Generator, resamples: int, k: int) -> np.ndarray:
+    """How often each of ``k`` training seeds is drawn in each resample (resamples, k): seeds resampled crossed."""
+    picked = rng.integers(0, k, (resamples, k))
+    return (picked[:, :, None] == np.arange(k)[None, None, :]).sum(axis=1).astype(float)
 
 
 def compare(records: list[dict[str, Any]], suite: str, x: str, y: str, seed: int = 0,
             resamples: int = RESAMPLES) -> dict[str, Any]:
     """P(x better than y) and ΔIQM on ``suite``'s shared episodes, with paired bootstrap CIs (module docstring).
 
-    Returns ``{"x", "y", "episodes", "p_better", "p_better_ci", "delta_iqm", "delta_iqm_ci"}``; a pair that
-    shares no episode raises ``ValueError``.
+    Returns ``{"x", "y", "episodes", "p_better", "p_better_ci", "delta_iqm", "delta_iqm_ci", "iqm_x", "iqm_y",
+    "margin"}`` (``margin``: :data:`EQUIVALENCE` of the better IQM); a pair that shares no episode raises
+    ``ValueError``.
     """
     eps = episodes_of(records, suite)
     for name in (x, y):
         if name not in eps:
             raise ValueError(f"no episodes of {name!r} on {suite!r} to compare")
-    sx, sy = _scores(eps[x]), _scores(eps[y])
-    shared = sorted(set(sx) & set(sy))
+    (rx, mx), (ry, my) = _matrix(eps[x]), _matrix(eps[y])
+    # shared: the episodes every model of both ran, so that a drawn seed has a score on every drawn episode
+    shared = sorted(e for e in set(rx) & set(ry) if np.isfinite(mx[rx[e]]).all() and np.isfinite(my[ry[e]]).all())
     if not shared:
         raise ValueError(f"{x!r} and {y!r} share no episode of {suite!r}: they cannot be compared paired")
-    mx = max(len(sx[e]) for e in shared)
-    my = max(len(sy[e]) for e in shared)
-    X = np.full((len(shared), mx), np.nan)
-    Y = np.full((len(shared), my), np.nan)
-    for i, e in enumerate(shared):
-        X[i, :len(sx[e])], Y[i, :len(sy[e])] = sx[e], sy[e]
-    # per episode: the fraction of model pairs where x is lower (ties one half)
-    with np.errstate(invalid="ignore"):
-        diff = X[:, :, None] - Y[:, None, :]
-        tie = np.abs(diff) <= TIE_RELATIVE * np.maximum(np.abs(X[:, :, None]), np.abs(Y[:, None, :]))
-    valid = np.isfinite(diff)
-    wins = np.where(valid, (diff < 0) & ~tie, 0.0) + np.where(valid & tie, 0.5, 0.0)
-    wins = wins.sum(axis=(1, 2)) / valid.sum(axis=(1, 2))
-    # an episode's score for ΔIQM: the mean over the policy's training seeds, so both IQMs trim the same count
-    xm, ym = np.nanmean(X, axis=1), np.nanmean(Y, axis=1)
-
-    def stats(idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """P and ΔIQM for each row of episode indices ``idx`` (resamples × episodes)."""
-        n = np.full(idx.shape[0], idx.shape[1])
-        return wins[idx].mean(axis=1), _iqm_rows(xm[idx], n) - _iqm_rows(ym[idx], n)
-
-    everything = np.arange(len(shared))[None, :]
-    p0, d0 = stats(everything)
-    rng = np.random.default_rng(seed)
+    X = mx[[rx[e] for e in shared]]
+    Y = my[[ry[e] for e in shared]]
+    # per episode and model pair: 1 where x is lower, ½ for a tie (rliable's probability of improvement)
+    diff = X[:, :, None] - Y[:, None, :]
+    tie = np.abs(diff) <= TIE_RELATIVE * np.maximum(np.abs(X[:, :, None]), np.abs(Y[:, None, :]))
+    wins = np.where(tie, 0.5, (diff < 0).astype(float))  # (E, kx, ky)
+    n, kx, ky = wins.shape
+    iqm_x = float(row_statistic("iqm", seed_means(X)[None, :])[0])
+    iqm_y = float(row_statistic("iqm", seed_means(Y)[None, :])[0])
+    draw_episodes = np.random.default_rng(seed)
+    draw_x, draw_y = np.random.default_rng([seed, 1]), np.random.default_rng([seed, 2])
     ps, ds = [], []
-    for start in range(0, resamples, 250):  # chunks bound the memory of the (resamples × pooled values) arrays
-        idx = rng.integers(0, len(shared), (min(250, resamples - start), len(shared)))
-        p, d = stats(idx)
-        ps.append(p)
-        ds.append(d)
+    for start in range(0, resamples, CHUNK):
+        r = min(CHUNK, resamples - start)
+        idx = draw_episodes.integers(0, n, (r, n))
+        cx = _seed_counts(draw_x, r, kx) if kx > 1 else np.ones((r, 1))
+        cy = _seed_counts(draw_y, r, ky) if ky > 1 else np.ones((r, 1))
+        p = np.einsum("ri,eij,rj->re", cx, wins, cy) / (kx * ky)
+        ps.append(np.take_along_axis(p, idx, axis=1).mean(axis=1))
+        vx = np.take_along_axis(seed_means(X, cx), idx, axis=1)
+        vy = np.take_along_axis(seed_means(Y, cy), idx, axis=1)
+        ds.append(row_statistic("iqm", vx) - row_statistic("iqm", vy))
     q = [50 * (1 - CONFIDENCE), 50 * (1 + CONFIDENCE)]
     p_ci = np.percentile(np.concatenate(ps), q)
     d_ci = np.percentile(np.concatenate(ds), q)
-    return {"x": x, "y": y, "episodes": len(shared), "p_better": float(p0[0]),
-            "p_better_ci": (float(p_ci[0]), float(p_ci[1])), "delta_iqm": float(d0[0]),
-            "delta_iqm_ci": (float(d_ci[0]), float(d_ci[1]))}
+    return {"x": x, "y": y, "episodes": n, "p_better": float(wins.mean(axis=(1, 2)).mean()),
+            "p_better_ci": (float(p_ci[0]), float(p_ci[1])), "delta_iqm": iqm_x - iqm_y,
+            "delta_iqm_ci": (float(d_ci[0]), float(d_ci[1])), "iqm_x": iqm_x, "iqm_y": iqm_y,
+            "margin": EQUIVALENCE * min(abs(iqm_x), abs(iqm_y))}
 
 
 def top_policies(rows: list[dict[str, Any]], n: int = TOP) -> list[str]:
@@ -122,14 +128,19 @@ def matrix(records: list[dict[str, Any]], suite: str, policies: list[str]) -> li
 
 
 def verdict(c: dict[str, Any]) -> str:
-    """'x better', 'y better' or 'not separated' from the CI of P(x better than y) (or too few episodes)."""
+    """'equivalent', 'x better', 'y better' or 'not separated' (module docstring), or too few episodes."""
     if c["episodes"] < MIN_EPISODES:
         return f"too few episodes ({c['episodes']} < {MIN_EPISODES})"
-    lo, hi = c["p_better_ci"]
-    if lo > 0.5:
-        return f"{c['x']} better"
-    if hi < 0.5:
-        return f"{c['y']} better"
+    margin = c["margin"]
+    lo, hi = c["delta_iqm_ci"]
+    if -margin < lo and hi < margin:
+        return "equivalent"
+    if abs(c["delta_iqm"]) >= margin:
+        plo, phi = c["p_better_ci"]
+        if plo > 0.5:
+            return f"{c['x']} better"
+        if phi < 0.5:
+            return f"{c['y']} better"
     return "not separated"
 
 
@@ -138,8 +149,9 @@ def markdown(comparisons: list[dict[str, Any]], suite: str, units: str = "rad/s"
     lines = [f"**{suite}** — paired comparisons of the best policies (module `evaluation.paired`): "
              f"P(X better than Y) is the fraction of shared episodes on which X scores lower (ties, within "
              f"{100 * TIE_RELATIVE:g} %, ½; every training seed against every other); ΔIQM = IQM(X) − IQM(Y) "
-             f"[{units}]; 95 % paired-bootstrap CIs over the episodes.  X is better when the CI of P lies above "
-             f"0.5.", "",
+             f"[{units}]; 95 % paired-bootstrap CIs (episodes and training seeds resampled crossed).  Equivalent: "
+             f"the CI of ΔIQM lies within ±{100 * EQUIVALENCE:g} % of the better IQM; X better: the CI of P lies above "
+             f"0.5 and |ΔIQM| is at least that margin.", "",
              "| X | Y | episodes | P(X better than Y) [95 % CI] | ΔIQM [95 % CI] | verdict |",
              "|---|---|---|---|---|---|"]
     for c in comparisons:

@@ -63,8 +63,8 @@ def test_bootstrap_and_iqm_known_answers():
     assert s["divergence_rate"] == pytest.approx(1 / 3) and s["mean"] == pytest.approx(103 / 3)
     assert s["success_rate"] == pytest.approx(2 / 3) and s["cvar"] == 100.0
     summaries = {"a": {"success_rate": 1.0, "iqm": 2.0}, "b": {"success_rate": 1.0, "iqm": 1.0},
-                 "c": {"success_rate": 0.5, "iqm": 0.1}}
-    assert rank(summaries) == ["b", "a", "c"]  # success ranks first, then the IQM
+                 "c": {"success_rate": 0.5, "iqm": 0.1}, "d": {"success_rate": 0.9, "iqm": 1.0}}
+    assert rank(summaries) == ["c", "b", "d", "a"]  # the score IQM ranks; success breaks exact ties only
 
 
 def test_atomic_write_keeps_the_old_file_when_writing_fails(tmp_path, monkeypatch):
@@ -273,19 +273,19 @@ def test_batches_fit_the_memory_budget_and_an_episode_that_cannot_is_refused(mon
         runner._batches(runner._cells(Suite("big", 0, "big", (SuiteEntry(big),)), 1), chunk=256)
 
 
-def test_hierarchical_bootstrap_carries_the_seed_spread():
-    from evaluation.aggregate import hierarchical_ci
+def test_the_crossed_bootstrap_carries_the_seed_spread():
+    from evaluation.aggregate import crossed_bootstrap
 
     rng = np.random.default_rng(0)
-    tight = [rng.normal(1.0, 0.01, 50) for _ in range(3)]
-    spread = [rng.normal(mu, 0.01, 50) for mu in (0.8, 1.0, 1.2)]
-    lo_t, hi_t = hierarchical_ci(tight)
-    lo_s, hi_s = hierarchical_ci(spread)
+    tight = np.stack([rng.normal(1.0, 0.01, 50) for _ in range(3)], axis=1)  # (episodes, seeds)
+    spread = np.stack([rng.normal(mu, 0.01, 50) for mu in (0.8, 1.0, 1.2)], axis=1)
+    lo_t, hi_t = crossed_bootstrap(tight)["iqm"]
+    lo_s, hi_s = crossed_bootstrap(spread)["iqm"]
     assert lo_t < 1.0 < hi_t and hi_t - lo_t < 0.02
     assert hi_s - lo_s > 0.2  # three seeds far apart: the interval spans them, not just the episode noise
-    pooled = bootstrap_ci(np.concatenate(spread))
+    pooled = bootstrap_ci(spread.T.ravel())
     assert pooled[1] - pooled[0] < (hi_s - lo_s) / 3  # the one-level bootstrap would claim far more precision
-    s = summarize(np.concatenate(spread), np.zeros(150, bool), ["a"] * 50 + ["b"] * 50 + ["c"] * 50)
+    s = summarize(spread.T.ravel(), np.zeros(150, bool), ["a"] * 50 + ["b"] * 50 + ["c"] * 50)
     assert s["iqm_ci"] == (lo_s, hi_s) and len(s["group_iqm"]) == 3
 
 

@@ -101,7 +101,7 @@ def test_round_off_differences_are_ties_not_wins() -> None:
     records = [_rec("x", 0.01 * (1 + 1e-8), h=f"s{k}") for k in range(20)]
     records += [_rec("y", 0.01, h=f"s{k}") for k in range(20)]
     c = paired.compare(records, "t", "x", "y")
-    assert c["p_better"] == 0.5 and paired.verdict(c) == "not separated"
+    assert c["p_better"] == 0.5 and paired.verdict(c) == "equivalent"  # a ΔIQM of 1e-10 is inside the 2 % margin
 
 
 def test_no_verdict_from_too_few_episodes() -> None:
