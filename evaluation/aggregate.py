@@ -116,6 +116,14 @@ def row_statistic(name: str, values: np.ndarray) -> np.ndarray:
         return np.where(keep, a, 0.0).sum(axis=1) / np.where(count > 0, count, np.nan)
 
 
+def point(name: str, values: Sequence[float] | np.ndarray) -> float:
+    """The statistic ``name`` of ``values``: :func:`iqm`, the mean or :func:`cvar`; NaN for no value."""
+    v = np.asarray(values, dtype=float)
+    if v.size == 0:
+        return float("nan")
+    return iqm(v) if name == "iqm" else cvar(v) if name == "cvar" else float(np.mean(v))
+
+
 def seed_means(matrix: np.ndarray, counts: np.ndarray | None = None) -> np.ndarray:
     """Each episode's mean over its training seeds: ``matrix`` (E, k), NaN where a seed did not run the episode.
 
@@ -222,12 +230,13 @@ def summarize(scores: Sequence[float], diverged: Sequence[bool], groups: Sequenc
     if len(names) > 1:
         out["group_iqm"] = [iqm(c[np.isfinite(c)]) if np.isfinite(c).any() else float("nan") for c in matrix.T]
         out["group_success_rate"] = [float(np.nanmean(c)) for c in successes.T]
-    pooled = seed_means(matrix)[None, :]
+    pooled = seed_means(matrix)
+    pooled = pooled[np.isfinite(pooled)]
     cis = crossed_bootstrap(matrix, ("iqm", "mean", "cvar"))
     for name in ("iqm", "mean", "cvar"):
-        out[name] = float(row_statistic(name, pooled)[0]) if s.size else float("nan")
+        out[name] = point(name, pooled)
         out[f"{name}_ci"] = cis[name]
-    out["success_rate"] = float(row_statistic("mean", seed_means(successes)[None, :])[0]) if ok.size else float("nan")
+    out["success_rate"] = point("mean", seed_means(successes))
     out["success_ci"] = crossed_bootstrap(successes, ("mean",))["mean"]
     return out
 

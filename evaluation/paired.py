@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from evaluation.aggregate import CHUNK, CONFIDENCE, RESAMPLES, row_statistic, seed_means
+from evaluation.aggregate import CHUNK, CONFIDENCE, RESAMPLES, iqm, row_statistic, seed_means
 from evaluation.leaderboard import episodes_of, reads_truth
 from evaluation.success import capped_score
 
@@ -93,8 +93,7 @@ def compare(records: list[dict[str, Any]], suite: str, x: str, y: str, seed: int
     tie = np.abs(diff) <= TIE_RELATIVE * np.maximum(np.abs(X[:, :, None]), np.abs(Y[:, None, :]))
     wins = np.where(tie, 0.5, (diff < 0).astype(float))  # (E, kx, ky)
     n, kx, ky = wins.shape
-    iqm_x = float(row_statistic("iqm", seed_means(X)[None, :])[0])
-    iqm_y = float(row_statistic("iqm", seed_means(Y)[None, :])[0])
+    iqm_x, iqm_y = iqm(seed_means(X)), iqm(seed_means(Y))
     draw_episodes = np.random.default_rng(seed)
     draw_x, draw_y = np.random.default_rng([seed, 1]), np.random.default_rng([seed, 2])
     ps, ds = [], []
