@@ -1,5 +1,7 @@
-# The learned policies shipped in agents/pretrained/, each trained with seeds 0, 1 and 2 by
-# `python scripts/train_shipped.py` (keys: agents.train_config.TrainConfig fields).  The interface is the one
+# The learned designs trained with seeds 0, 1 and 2 by `python scripts/train_shipped.py` (keys:
+# agents.train_config.TrainConfig fields) and shipped in agents/pretrained/: a seed ships only when its kept model
+# is past step 0 (neurorobust-lp+ppo and formation-pid+ppo kept step 0 on every seed and are not shipped; pid+ppo
+# ships seeds 0 and 2: docs/reinforcement-learning.md, "Shipped models").  The interface is the one
 # the ablation in docs/results/interface_ablation.md chose (tracking observation, accelerations through
 # the nominal An⁻¹, log reward); residuals start at their base (zeroed output layer, see agents/initialization.py).
 ppo:

@@ -7,6 +7,13 @@ torch nor stable-baselines3; a model is loaded (and its sha256 checked) when it 
 ``meta.json`` that cannot be read (not JSON, not an object, a key of the wrong type) does not take
 the other policies down: that model (with its whole seed group) is registered as broken, and
 building it gives the one-line error naming the file.
+
+A shipped model whose kept checkpoint is its untrained start (``meta.json`` ``kept.timesteps`` = 0: no
+validation beat step 0, so the run kept its zero residual or its random initialization) is not offered: it
+would be a learned row that is its base.  A seed group keeps its trained seeds; a policy none of whose seeds
+trained is not registered, and asking for it (or for such a seed) gives the one-line reason
+(:func:`withdrawn`).  An ``ALGO:PATH`` run kept at step 0 is registered, its kind saying so
+(:data:`common.kinds.UNTRAINED`), and the tables do not count it as learned.
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ import numpy as np
 import agents
 from agents.algorithms import ALGORITHMS
 from agents.runs import read_meta
+from common.kinds import UNTRAINED
 from controllers.base import ControlContext, Controller
 from envs.interface import Interface
 
@@ -63,7 +71,7 @@ def shipped_entries() -> list[Entry]:
     broken = {member.split("@")[0]: error for member, error in _BROKEN.items()}
     out = [Entry(name, _refuse(broken[name.split("@")[0]]), kind="RL (unreadable meta.json)")
            for name in sorted({*broken, *(m for m in [*every, *_BROKEN] if m.split("@")[0] in broken)})]
-    for name, group in groups({k: v for k, v in every.items() if k.split("@")[0] not in broken}).items():
+    for name, group in trained_groups({k: v for k, v in every.items() if k.split("@")[0] not in broken}).items():
         metas = [every[m] for m in group]
         kind = kind_of(metas[0])
         task = metas[0].get("task", "wheel_speed")
@@ -77,6 +85,49 @@ def shipped_entries() -> list[Entry]:
 #: Shipped models whose meta.json could not be read: name -> the one-line error (filled by :func:`shipped`).
 _BROKEN: dict[str, str] = {}
 
+#: Shipped models (seeds, or whole policies) left out because they kept step 0: name -> why (:func:`trained_groups`).
+_WITHDRAWN: dict[str, str] = {}
+
+
+def kept_step(meta: dict[str, Any]) -> int | None:
+    """The training step of the model a run keeps (``meta.json`` ``kept.timesteps``); None where not recorded."""
+    kept = meta.get("kept")
+    step = kept.get("timesteps") if isinstance(kept, dict) else None
+    return step if isinstance(step, int) and not isinstance(step, bool) else None
+
+
+def trained_groups(metas: dict[str, dict[str, Any]]) -> dict[str, list[str]]:
+    """:func:`groups` less the models kept at step 0, and less the policies left with none (module docstring).
+
+    What is left out is recorded for :func:`withdrawn`.
+    """
+    out = {}
+    for name, group in groups(metas).items():
+        trained = [m for m in group if kept_step(metas[m]) != 0]
+        for member in sorted(set(group) - set(trained)):
+            _WITHDRAWN[member] = (f"{_folder(member) / 'meta.json'} keeps its untrained start (kept.timesteps = 0: "
+                                  f"no validation beat step 0), so it is not a learned model and is not offered")
+        if trained:
+            out[name] = trained
+        else:
+            _WITHDRAWN[name] = (f"no shipped seed of {name} kept a trained model (each meta.json under "
+                                f"{_folder(name)} keeps kept.timesteps = 0), so it is not a learned policy and is "
+                                f"not offered")
+    return out
+
+
+def withdrawn() -> dict[str, str]:
+    """Shipped names left out because their kept model is the untrained start: name -> the one-line reason."""
+    return dict(_WITHDRAWN)
+
+
+def is_trained(name: str) -> bool:
+    """True when ``name`` (less a ``formation:`` prefix) is a shipped learned policy or seed offered (trained)."""
+    name = name.removeprefix("formation:")
+    every = shipped()
+    offered = trained_groups(every)
+    return name in offered or any(name in group for group in offered.values())
+
 
 def kind_of(meta: dict[str, Any]) -> str:
     """The kind column of a trained policy from its ``meta.json``: RL, residual, nominal model, formation task."""
@@ -87,6 +138,8 @@ def kind_of(meta: dict[str, Any]) -> str:
     task = meta.get("task", "wheel_speed")
     if task != "wheel_speed":
         kind += f", trained for {task}"
+    if kept_step(meta) == 0:
+        kind += f" ({UNTRAINED})"
     return kind
 
 
@@ -133,7 +186,9 @@ def path_entries(spec: str) -> list[Entry]:
         out = [Entry(name, _factory(name, folder, algo), kind=kind_of(meta), training=budget(meta), member_of=spec,
                      task=meta.get("task", "wheel_speed"))
                for name, folder, meta in zip(names, seeds, metas, strict=True)]
-        return [*out, Entry(spec, _factory(spec, seeds[0], algo), kind=kind_of(metas[0]),
+        # the group is learned when any seed is: its kind is that of its first trained seed
+        first = next((m for m in metas if kept_step(m) != 0), metas[0])
+        return [*out, Entry(spec, _factory(spec, seeds[0], algo), kind=kind_of(first),
                             training=group_budget(metas), members=names, task=metas[0].get("task", "wheel_speed"))]
     run_meta = _run_meta(Path(path))
     return [Entry(spec, _factory(spec, Path(path), algo), kind=kind_of(run_meta) if run_meta else "RL",
@@ -203,20 +258,27 @@ def groups(metas: dict[str, dict[str, Any]] | None = None) -> dict[str, list[str
 
 
 def group_budget(metas: list[dict[str, Any]]) -> str:
-    """Training budget of a policy trained with ``len(metas)`` seeds: seeds × steps, wall time per seed."""
+    """Training budget of a policy trained with ``len(metas)`` seeds: seeds × steps, kept steps, wall time per seed."""
     if len(metas) == 1:
         return budget(metas[0])
     steps = [int(m.get("steps_done") or m.get("timesteps") or 0) for m in metas]
     walls = [float(m.get("wall_time_s") or 0.0) for m in metas]
     cpus = metas[0].get("provenance", {}).get("cpus", "?")
-    return f"{len(metas)} seeds × {max(steps):,} steps, {np.mean(walls) / 60:.0f} min each on {cpus} cores"
+    kept = [kept_step(m) for m in metas]
+    text = f"{len(metas)} seeds × {max(steps):,} steps"
+    if any(k is not None for k in kept):
+        text += " (kept " + " / ".join("final" if k is None else f"{k:,}" for k in kept) + ")"
+    return text + f", {np.mean(walls) / 60:.0f} min each on {cpus} cores"
 
 
 def budget(meta: dict[str, Any]) -> str:
-    """Training budget text for the tables: steps and wall time."""
+    """Training budget text for the tables: steps, the kept step (where recorded) and wall time."""
     steps = meta.get("steps_done") or meta.get("timesteps")
     wall = meta.get("wall_time_s")
+    kept = kept_step(meta)
     text = f"{int(steps):,} steps" if steps else ""
+    if text and kept is not None:
+        text += f" (kept {kept:,})"
     if wall:
         text += f", {wall / 60:.0f} min on {meta.get('provenance', {}).get('cpus', '?')} cores"
     return text

@@ -71,6 +71,8 @@ def _load_providers() -> None:
     for provider in _PROVIDERS:
         for entry in provider():
             register(*entry, partners=True)
+    for name, why in catalog.withdrawn().items():  # shipped models kept at step 0: say why, not "unknown"
+        _REFUSED.setdefault(name, why)
     for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
         if ep.name in _CLASSES or ep.name in _FACTORIES or ep.name in ALIASES:
             continue

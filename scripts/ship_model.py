@@ -6,7 +6,9 @@ normalized observations) and ``meta.json``: the run's metadata, the command that
 validation history and the files' sha256.  The files copied are the ones the run's meta.json
 names (``policy_file``: the best validation model, else the final one), read once and checked
 against the hashes the run recorded, and written from those bytes: nothing else in the run
-folder is shipped.  Loading verifies the hashes again before unpickling anything.
+folder is shipped.  Loading verifies the hashes again before unpickling anything.  A run whose kept
+model is its untrained start (validation never beat step 0: a residual's zero output, a plain policy's
+random initialization) is refused: it is not a learned model (the catalog would not offer it either).
 """
 
 from __future__ import annotations
@@ -26,6 +28,10 @@ def ship(run: Path, name: str, dest: Path = PRETRAINED) -> Path:
     meta = read_meta(run)
     if meta.get("status") != "done":
         raise ValueError(f"{run} has not finished training (status {meta.get('status')!r})")
+    best = meta.get("best")
+    if isinstance(best, dict) and best.get("timesteps") == 0:
+        raise ValueError(f"{run} kept its untrained start (no validation beat step 0, {best.get('score')}): "
+                         f"nothing learned to ship")
     model_rel = str(meta.get("policy_file", "model.zip"))
     files = {"model.zip": read_verified(run, model_rel, meta)}
     if (meta.get("hyperparams") or {}).get("normalize"):

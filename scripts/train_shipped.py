@@ -4,8 +4,9 @@
 
 Each (configuration, seed) trains into ``runs/shipped/<name>_s<seed>/`` (a finished run is not
 trained again; a killed one is resumed from its checkpoint), then ships its best-validation model
-to ``agents/pretrained/<name>/seed<seed>/`` with its sha256 (scripts/ship_model.py).  An existing
-shipped folder is kept unless ``--replace``.  ``--jobs`` trainings run at once (each uses one
+to ``agents/pretrained/<name>/seed<seed>/`` with its sha256 (scripts/ship_model.py), unless its kept model
+is its untrained start (step 0), which is reported and not shipped.  An existing shipped folder is kept unless
+``--replace``.  ``--jobs`` trainings run at once (each uses one
 core: torch has one thread, the kernel runs serially below 64 episodes).
 """
 
@@ -80,7 +81,10 @@ def main() -> None:
         if dest.exists() and args.replace:
             shutil.rmtree(dest)
         if not dest.exists():
-            print(f"shipped {ship(RUNS / f'{n}_s{s}', f'{n}/seed{s}')}", flush=True)
+            try:
+                print(f"shipped {ship(RUNS / f'{n}_s{s}', f'{n}/seed{s}')}", flush=True)
+            except ValueError as err:  # e.g. a residual that never beat its base: reported, the others shipped
+                print(f"not shipped: {err}", flush=True)
 
 
 if __name__ == "__main__":

@@ -5,7 +5,9 @@ on the paper's scenario), their paired comparisons (paired_<suite>.md), the per-
 formation law's ablation and gain search, the learned policies' ablations
 (docs/results/{interface,learners}_ablation.md), the hyperparameter search
 (docs/results/tuning/ppo_trials.md), the table of shipped models (made here from their meta.json) and the
-headline table (``headline``: the best policy of each kind on each suite, from the suites' leaderboard.csv).
+headline table (``headline``: the best policy of each kind on each suite, from the suites' leaderboard.csv; a
+learned row counts only when its model is shipped and trained, :func:`policies.catalog.is_trained`: a model kept
+at its untrained start is its base, not a learned row).
 
 Usage: ``python scripts/update_readme.py`` after regenerating the results with the commands the
 README shows beside each table; ``--check`` changes nothing and exits 1 if the README's tables
@@ -21,6 +23,7 @@ import sys
 from pathlib import Path
 
 from common.kinds import is_learned
+from policies.catalog import is_trained
 
 ROOT = Path(__file__).resolve().parents[1]
 SUITES = ("paper", "robustness", "heldout", "formation", "formation-heldout")
@@ -92,6 +95,8 @@ def headline_table(root: Path = ROOT) -> str:
         best: dict[str, dict[str, str]] = {}
         for row in rows:
             family = _family(row["kind"])
+            if family == "learned" and not is_trained(row["policy"]):
+                continue  # not offered, or kept at step 0: its rows are its base's (an older table may list it)
             if family and family not in best:
                 best[family] = row
         unit = "slot error [m]" if rows and rows[0].get("task") == "formation" else "tracking RMSE [rad/s]"

@@ -294,8 +294,9 @@ def test_a_zero_residual_under_the_formation_law_is_its_base_bit_for_bit():
 
     scenario = load_scenario("formation").truncate(3.0)
     context = ControlContext.from_scenario(scenario)
+    untrained = Path(__file__).resolve().parent / "data" / "untrained" / "neurorobust-lp+ppo"  # kept step 0: zero
     base = rollout(controllers.make("formation:neurorobust-lp", context), [scenario])
-    ours = rollout(policies.make(members("formation:neurorobust-lp+ppo")[0], context), [scenario])
+    ours = rollout(policies.make(members(f"formation:ppo:{untrained}")[0], context), [scenario])
     np.testing.assert_array_equal(ours.tau, base.tau)
 
 

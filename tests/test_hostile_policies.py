@@ -415,7 +415,9 @@ def test_a_residual_plugin_that_raises_is_one_line(plugin):
 
 def test_the_shipped_meta_files_still_form_one_configuration_per_policy():
     for name in ("ppo", "pid+ppo"):
-        metas = [json.loads((PRETRAINED / name / f"seed{k}" / "meta.json").read_text()) for k in range(3)]
+        seeds = sorted((PRETRAINED / name).glob("seed*"))
+        assert len(seeds) >= 2
+        metas = [json.loads((seed / "meta.json").read_text()) for seed in seeds]
         from policies.catalog import _same_configuration
 
-        _same_configuration(name, [PRETRAINED / name / f"seed{k}" for k in range(3)], metas)
+        _same_configuration(name, seeds, metas)

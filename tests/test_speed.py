@@ -57,7 +57,7 @@ def _observations(policy, rows: int = 64) -> np.ndarray:
     return np.concatenate([*seen, wide])
 
 
-@pytest.mark.parametrize("name", ["ppo@seed0", "pid+ppo@seed1"])
+@pytest.mark.parametrize("name", ["ppo@seed0", "pid+ppo@seed2"])
 def test_shipped_models_act_as_predict_within_float32_roundoff(name):
     policy = policies.make(name, ControlContext())
     assert policy.actor is not None  # the shipped models take the fast path
@@ -444,7 +444,11 @@ def test_the_speed_benchmarks_parse_their_options(script, monkeypatch, capsys):
 # --- a seed group's members in one rollout ---------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("policy", ["ppo", "neurorobust-lp+ppo", "formation-pid+ppo"])
+UNTRAINED = Path(__file__).resolve().parent / "data" / "untrained"  # seed groups kept at step 0, no longer shipped
+
+
+@pytest.mark.parametrize("policy", ["ppo", f"ppo:{UNTRAINED / 'neurorobust-lp+ppo'}",
+                                    f"ppo:{UNTRAINED / 'formation-pid+ppo'}"])
 def test_a_seed_group_in_one_rollout_records_what_its_members_alone_do(policy):
     """The stacked members' records equal one member at a time's, bit for bit (estimates, the formation task)."""
     from envs.scenarios import load_scenario
@@ -452,8 +456,10 @@ def test_a_seed_group_in_one_rollout_records_what_its_members_alone_do(policy):
     from harness.group import stack_jobs
     from harness.jobs import run_job
     from harness.runner import MEMORY_BUDGET, RunConfig, Runner
+    from policies import registry
 
-    base = load_scenario("formation" if policy.startswith("formation") else "paper").truncate(0.3)
+    policy = registry.resolve(policy)  # an ALGO:PATH spec is registered when first named, as lf-evaluate does
+    base = load_scenario("formation" if "formation" in policy else "paper").truncate(0.3)
     entries = (SuiteEntry(base.replace(name="a")), SuiteEntry(base.replace(name="b", sensor_noise=0.01)),
                SuiteEntry(base.replace(name="c", torque_limit=0.02)))
     suite = Suite("tiny", 1, "three short scenarios", entries)
