@@ -42,7 +42,7 @@ SUITE_PAGES: dict[str, tuple[str, str]] = {
                 "python evaluate.py --policy all --suite heldout --seeds 2 --out docs/results/heldout --overwrite"),
     "formation-paper": ("Formation: the paper's scenario with a wedge",
                         "python evaluate.py --policy formation:neurorobust,formation:pid,formation:neurorobust-lp,"
-                        "formation:nominal-fl,formation-pid+ppo,neurorobust --scenario formation "
+                        "formation:nominal-fl,neurorobust --scenario formation "
                         "--out docs/results/formation-paper --overwrite --figures formation:neurorobust"),
     "formation": ("Formation suite",
                   "python evaluate.py --policy formation:all,neurorobust --suite formation "

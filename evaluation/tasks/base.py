@@ -25,8 +25,8 @@ PRIMARY_SCORE_TEXT = ("mean tracking RMSE [rad/s] over all robots and both wheel
 UNITS_TEXT = ("Scores and RMSE in rad/s, peak |e| in rad/s (after the first second), ∫τᵀτ dt in N²·m²·s, "
               "TV(τ) (total variation of the torque, chattering) in N·m, b̂ RMSE (estimate of the lumped "
               "uncertainty against the truth) in rad/s².  * the oracle reads ground truth: a bound, not a competitor.  "
-              "A learned policy trained with several seeds is scored over seeds × episodes; its CIs resample the "
-              "seeds, then the episodes (two-level bootstrap).")
+              "A learned policy trained with several seeds is scored by each episode's mean over its seeds; its CIs "
+              "resample the episodes and the seeds crossed.")
 
 
 class TaskScoring:

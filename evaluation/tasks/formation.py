@@ -41,7 +41,7 @@ FORMATION_UNITS = ("Scores, l RMSE (separation error) and min distance (closest 
                    "and the episodes (per training seed for a learned policy); peak |e|: the followers' peak slot "
                    "error [m] over the scored samples; leader RMSE in rad/s; the other columns as in the wheel-speed "
                    "tables.  * the oracle reads ground truth.  A learned policy trained with several seeds is scored "
-                   "over seeds × episodes (its IQM trims the pooled values).")
+                   "by each episode's mean over its seeds.")
 
 #: Bytes of the formation metrics' scratch per pair of robots and logged entry (the float64 pair
 #: differences, their squares and the distances; measured about 54).
