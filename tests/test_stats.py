@@ -138,3 +138,17 @@ def test_rliables_own_library_agrees_where_it_imports() -> None:
     ours = crossed_bootstrap(SCORES[:, None], resamples=5000)["iqm"]
     width = ci["a"][1, 0] - ci["a"][0, 0]
     assert abs(ours[0] - ci["a"][0, 0]) < 0.08 * width and abs(ours[1] - ci["a"][1, 0]) < 0.08 * width
+
+
+@pytest.mark.slow
+def test_three_copies_of_ppo_seed_0_on_the_robustness_suite_score_its_iqm() -> None:
+    """The issue's check: ``ppo@seed0``'s robustness episodes as a three-seed policy of identical copies."""
+    from evaluation.suites import load_suite
+    from harness.runner import RunConfig, Runner
+
+    records = Runner(RunConfig(["ppo@seed0"], [load_suite("robustness")], seeds=3)).run()
+    copies = [{**r, "policy": "copies", "member": f"copies@seed{j}"} for j in range(3) for r in records]
+    rows = {r["policy"]: r for r in table(records + copies, "robustness")}
+    one, three = rows["ppo@seed0"], rows["copies"]
+    assert three["iqm"] == one["iqm"] and three["episodes"] == 3 * one["episodes"]
+    assert three["iqm_ci"][0] <= one["iqm_ci"][0] and three["iqm_ci"][1] >= one["iqm_ci"][1]
