@@ -104,6 +104,17 @@ def test_round_off_differences_are_ties_not_wins() -> None:
     assert c["p_better"] == 0.5 and paired.verdict(c) == "equivalent"  # a ΔIQM of 1e-10 is inside the 2 % margin
 
 
+def test_a_consistent_difference_below_the_margin_is_equivalent_not_better() -> None:
+    base = np.random.default_rng(1).lognormal(-3, 1.0, 40)
+    records = [_rec("x", v * 0.99, h=f"s{k}") for k, v in enumerate(base)]  # 1 % lower on every episode
+    records += [_rec("y", v, h=f"s{k}") for k, v in enumerate(base)]
+    c = paired.compare(records, "t", "x", "y")
+    assert c["p_better_ci"][0] > 0.5  # P alone would declare x better
+    assert c["margin"] == pytest.approx(paired.EQUIVALENCE * c["iqm_x"]) and paired.verdict(c) == "equivalent"
+    far = [_rec("x", v * 0.9, h=f"s{k}") for k, v in enumerate(base)] + records[len(base):]
+    assert paired.verdict(paired.compare(far, "t", "x", "y")) == "x better"  # 10 %: past the margin
+
+
 def test_no_verdict_from_too_few_episodes() -> None:
     records = [_rec(p, v, h=f"s{k}") for k in range(3) for p, v in (("x", 0.1), ("y", 0.2))]
     c = paired.compare(records, "t", "x", "y")
