@@ -32,14 +32,14 @@ def controller_scores(names: list[str], episodes: int) -> dict[str, float]:
 def main() -> None:
     """Write the three figures (module docstring)."""
     from evaluation.figures import learning_curves
-    from policies.catalog import groups, shipped
+    from policies.catalog import shipped, trained_groups
 
     metas = shipped()
     plain: dict[str, list[list[dict]]] = {}
     residual: dict[str, list[list[dict]]] = {}
     episodes: dict[str, int] = {}
     bases: set[str] = set()
-    for name, members in groups(metas).items():
+    for name, members in trained_groups(metas).items():  # the models the catalog offers: none kept at step 0
         first = metas[members[0]]
         histories = [metas[m].get("validation") or [] for m in members]
         (residual if first.get("residual") else plain)[name] = histories

@@ -39,12 +39,12 @@ FILES = {**{s: f"docs/results/{s}/leaderboard.md" for s in SUITES},
 
 def shipped_table() -> str:
     """The shipped learned policies: configuration, seeds, budget and kept checkpoints, from their meta.json."""
-    from policies.catalog import group_budget, groups, shipped
+    from policies.catalog import group_budget, shipped, trained_groups
 
     metas = shipped()
     lines = ["| policy | algorithm | task | interface | residual base, β | seeds | training budget | checkpoint kept "
              "(validation score per seed) |", "|---|---|---|---|---|---|---|---|"]
-    for name, members in groups(metas).items():
+    for name, members in trained_groups(metas).items():  # what the catalog offers: no model kept at step 0
         ms = [metas[m] for m in members]
         it = ms[0].get("interface") or {}
         iface = ", ".join(str(it.get(k)) for k in ("observation", "action", "reward")) if it else "raw, torque"
