@@ -11,6 +11,7 @@ Examples::
     lf-evaluate --policy formation:all,neurorobust --suite formation --out results/formation
     lf-evaluate --policy all --suite heldout --seeds 2 --out results/h --ray          # cells as Ray tasks
     lf-evaluate --policy all --suite heldout --out results/h --resume --shard 3/8     # one job of a SLURM array
+    lf-evaluate --recompute docs/results/heldout --out results/heldout-again          # tables from records, no run
 
 The primary score (lower is better) is the mean tracking RMSE over all robots and wheels,
 each robot against its own target; see ``evaluation/scoring.py``.  A user mistake (an unknown
@@ -36,12 +37,16 @@ PROG = "lf-evaluate"
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     """The command line."""
     p = OneLineParser(prog=PROG, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--policy", required=True,
+    p.add_argument("--policy", default=None,
                    help="a registered name, ALGO:PATH (a trained model), module:Class (your controller; "
                         "module:Class(k=2.0) passes it options, Python literals), "
                         "formation:NAME (the l–ψ formation law over wheel controller NAME), a comma-separated list, "
                         "'all' (every registered policy) or 'formation:all' (the law over every wheel controller, and "
                         "the models trained for the formation task)")
+    p.add_argument("--recompute", type=Path, default=None, metavar="DIR",
+                   help="remake every table and figure of DIR (an earlier --out) from its records.jsonl.gz, "
+                        "simulating nothing, into --out NEW (printed only without --out); --success-tolerance "
+                        "and --compare apply, the options that choose what to simulate do not")
     p.add_argument("--scenario", action="append", default=[],
                    help="built-in scenario name or a .yaml/.json file (repeatable)")
     p.add_argument("--suite", action="append", default=[], choices=available_suites(),
@@ -151,6 +156,32 @@ def _run_with_progress(runner: Any, console: Any) -> None:
         runner.run()
 
 
+def recompute(args: argparse.Namespace) -> int:
+    """``--recompute DIR``: print (and with ``--out`` write) DIR's tables remade from its records."""
+    from rich.console import Console
+
+    from evaluation.leaderboard import rich_table
+    from harness.recompute import recompute as remake
+
+    given = [flag for flag, value in (("--policy", args.policy), ("--suite", args.suite),
+                                      ("--scenario", args.scenario), ("--seeds", args.seeds != 1),
+                                      ("--followers", args.followers is not None), ("--resume", args.resume),
+                                      ("--shard", args.shard), ("--ray", args.ray),
+                                      ("--figures", args.figures != "first")) if value]
+    if given:
+        raise ValueError(f"--recompute remakes {args.recompute}'s tables from its records, simulating nothing: "
+                         f"{', '.join(given)} do{'es' if len(given) == 1 else ''} not apply")
+    console = Console(width=None if sys.stdout.isatty() else 200)
+    boards, notices = remake(args.recompute, args.out, args.overwrite, args.success_tolerance, args.compare)
+    for suite, rows in boards.items():
+        console.print(rich_table(rows, suite))
+    for notice in notices:
+        console.print(notice, markup=False)
+    if args.out is not None:
+        console.print(f"{args.recompute}'s tables recomputed from its records in {args.out}/", markup=False)
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     """Evaluate as ``args`` say and print the tables (``ValueError`` for a user mistake)."""
     from rich.console import Console
@@ -214,6 +245,10 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point: one line on stderr and exit status 1 for a user mistake."""
     args = parse_args(argv)
     try:
+        if args.recompute is not None:
+            return recompute(args)
+        if args.policy is None:
+            raise ValueError("the following arguments are required: --policy (or --recompute DIR)")
         return run(args)
     except ValueError as err:
         raise SystemExit(f"{PROG}: {err}") from None

@@ -45,8 +45,8 @@ LOCK_TIMEOUT_S = 120.0
 SYSTEM_FOLDERS = ("/bin", "/boot", "/dev", "/etc", "/lib", "/lib32", "/lib64", "/libx32", "/proc", "/sbin", "/sys",
                   "/usr")
 
-#: The result files at the folder's top (always files, never folders).
-RESULT_FILES = ("results.json", "leaderboard.md", "leaderboard.csv")
+#: The result files at the folder's top (always files, never folders; the records file: :mod:`harness.records`).
+RESULT_FILES = ("results.json", "records.jsonl.gz", "leaderboard.md", "leaderboard.csv")
 
 #: The sub-folders this project writes into (never symbolic links).
 SUBFOLDERS = ("cells", "figures")

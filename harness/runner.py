@@ -32,27 +32,24 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 import policies
-from common.io import atomic_write_text, dump_json, provenance, scenario_hash
+from common.io import provenance, scenario_hash
 from controllers.base import ControlContext, Controller
 from envs.scenarios import Scenario
-from evaluation import analysis, figures, memory
+from evaluation import memory
 from evaluation.episode_figures import episode_figures
-from evaluation.leaderboard import csv_text, episode_sets, markdown, table
 from evaluation.rollout import rollout
 from evaluation.scoring import PRIMARY_SCORE_TEXT
-from evaluation.suites import ROBUSTNESS_GRID, Suite
+from evaluation.suites import Suite
 from harness import cells as cellfiles
-from harness import outfolder
+from harness import outfolder, results
 from harness.distributed import run_on_ray
 from harness.group import run_group, stack_jobs
 from harness.jobs import CODE_VERSION, Job, _Cell, trajectory_bytes
 from policies import registry
 from policies.registry import kind, training_budget
 
-RESULTS_VERSION = 2
+RESULTS_VERSION = results.RESULTS_VERSION
 
 #: Memory one batch's logged trajectories may take [bytes] (:data:`evaluation.memory.MEMORY_BUDGET`).
 MEMORY_BUDGET = memory.MEMORY_BUDGET
@@ -201,6 +198,10 @@ class Runner:
                                          "scenarios": len(s.entries)} for s in config.suites}}
         self.timings: dict[str, float] = {}
         self.fingerprints: dict[str, str] = {}
+        self.simulation = {"provenance": self.meta["provenance"], "code_version": CODE_VERSION, "chunk": config.chunk,
+                           "plan": {s.name: [scenario_hash(e.scenario.as_dict()) for e in s.entries]
+                                    for s in config.suites}}
+        """What the records file's header says of this run (:data:`harness.records.SIMULATION_FIELDS`)."""
 
     def run(self) -> list[dict[str, Any]]:
         """Run everything not yet recorded (serially, or on Ray); returns all records."""
@@ -364,19 +365,18 @@ class Runner:
         ``SUITE (episode set N)``.
         """
         records = self.records if records is None else records
+        return results.leaderboards(records, self.context(records))
+
+    def context(self, records: list[dict[str, Any]], updated: str = "", final: bool = False) -> results.Context:
+        """What this run's tables need beside ``records`` (:class:`harness.results.Context`)."""
         kinds = {r["policy"]: r.get("kind", "") for r in records}
         kinds.update({p: kind(p) for p in self.config.policies})
-        budgets = {p: training_budget(p) for p in kinds}
-        names = [s.name for s in self.config.suites]
-        names += sorted({r["suite"] for r in records} - set(names))
-        boards: dict[str, list[dict[str, Any]]] = {}
-        for suite in names:
-            groups = episode_sets(records, suite, self.config.policies) or [[]]
-            for i, group in enumerate(groups, start=1):
-                chosen = [r for r in records if r["suite"] == suite and r["policy"] in group]
-                boards[suite if i == 1 else f"{suite} (episode set {i})"] = table(chosen, suite, kinds, budgets,
-                                                                                  self.tolerance(suite))
-        return boards
+        names = results.board_names(records, [s.name for s in self.config.suites])
+        prov: dict[str, Any] = self.meta["provenance"]  # type: ignore[assignment]
+        return results.Context(tuple(s.name for s in self.config.suites), tuple(self.config.policies), kinds,
+                               {p: training_budget(p) for p in kinds}, {s: self.tolerance(s) for s in names},
+                               tuple(self.config.compare), self.config.seeds, str(prov["git_commit"]), updated,
+                               final)
 
     def tolerance(self, suite: str) -> float | None:
         """The success tolerance of ``suite``'s tables: ``--success-tolerance``, else the suite's, else None."""
@@ -404,30 +404,6 @@ class Runner:
 
     def _write(self, out: Path, final: bool) -> None:
         records = self.records  # the merge of the cells, once per write
-        boards = self.leaderboards(records)
         updated = time.strftime("%Y-%m-%dT%H:%M:%S")
         meta = {**self.meta, "updated": updated, "complete": final, "timings_s": self.timings}
-        tolerances = {s: self.tolerance(s) for s in {r["suite"] for r in records}}
-        result = analysis.analyses(records, boards, tolerances, self.config.compare) if final else {}
-        self._wrote([out / name for name in outfolder.RESULT_FILES])
-        dump_json(out / "results.json", {**meta, "leaderboards": boards, **result, "records": records})
-        prov: dict[str, Any] = self.meta["provenance"]  # type: ignore[assignment]
-        source = f"(commit {prov['git_commit'][:12]}, {updated[:10]}, seeds per noisy scenario: " \
-                 f"{self.config.seeds})"
-        atomic_write_text(out / "leaderboard.md", "\n".join(
-            markdown(rows, suite, source if " (episode set " not in suite else
-                     f"{source}; these policies ran other episodes than those of the table "
-                     f"**{suite.split(' (episode set ')[0]}**, so they are ranked only against each other")
-            for suite, rows in boards.items()))
-        atomic_write_text(out / "leaderboard.csv", "".join(
-            csv_text(rows, suite) if i == 0 else csv_text(rows, suite).split("\n", 1)[1]
-            for i, (suite, rows) in enumerate(boards.items())))
-        if final:
-            analysis.write(out, result, records, boards, tolerances, source, self._wrote)
-            for suite, rows in boards.items():
-                if rows and any(np.isfinite(r["iqm"]) for r in rows):
-                    path = out / f"leaderboard_{analysis.file_stem(suite)}.png"
-                    self._wrote([path])
-                    figures.leaderboard_dots(rows, suite, path)
-            if any(s.name == "robustness" for s in self.config.suites):
-                self._wrote(figures.robustness_curves(records, out, {k: v[1] for k, v in ROBUSTNESS_GRID.items()}))
+        results.write(out, records, self.context(records, updated, final), meta, self._wrote, self.simulation)
