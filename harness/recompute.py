@@ -37,6 +37,12 @@ def load(folder: Path) -> tuple[results.Context, dict[str, Any], list[dict[str, 
     return results.Context.from_dict(header["tables"], str(path)), header, records
 
 
+def tables(folder: Path) -> tuple[str, str]:
+    """``leaderboard.md`` and ``leaderboard.csv`` of ``folder`` remade from its records, as texts (no file written)."""
+    context, _header, records = load(folder)
+    return results.texts(results.leaderboards(records, context), context)
+
+
 def recompute(folder: Path, out: Path | None = None, overwrite: bool = False, tolerance: float | None = None,
               compare: list[tuple[str, str]] | None = None) -> tuple[dict[str, list[dict[str, Any]]], list[str]]:
     """Remake ``folder``'s tables from its records (into ``out`` when given); the boards and notices.

@@ -121,7 +121,7 @@ def read(path: Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
         header = json.loads(lines[0]) if lines else None
     except (UnicodeDecodeError, ValueError) as err:
         raise ValueError(f"{path}: line 1 is not a JSON header ({err})") from None
-    _check_header(path, header)
+    header = _check_header(path, header)
     scenarios = header["scenarios"]
     records = []
     for n, line in enumerate(lines[1:], start=2):
@@ -136,7 +136,8 @@ def read(path: Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     return header, records
 
 
-def _check_header(path: Path, header: Any) -> None:
+def _check_header(path: Path, header: Any) -> dict[str, Any]:
+    """``header`` when it is a records file's header (module docstring); ``ValueError`` in one line if not."""
     if not isinstance(header, dict) or header.get("format") != FORMAT:
         raise ValueError(f"{path} is not a records file of this project (its first line must be a header with "
                          f"format {FORMAT!r})")
@@ -150,6 +151,7 @@ def _check_header(path: Path, header: Any) -> None:
     for h, spec in header["scenarios"].items():
         if not isinstance(spec, dict) or scenario_hash(spec) != h:
             raise ValueError(f"{path}: the header's scenario {h!r} is not the spec of that hash")
+    return header
 
 
 def problem_of(record: Any, scenarios: dict[str, Any]) -> str | None:

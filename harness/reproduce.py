@@ -44,8 +44,8 @@ def sample(records: list[dict[str, Any]], k: int, seed: int = 0) -> list[Episode
     """``k`` of the records' episodes drawn without replacement by ``numpy.random.default_rng(seed)``, sorted."""
     episodes = sorted({(r["suite"], r["policy"], r["member"], r["scenario_hash"], r["seed"]) for r in records})
     rng = np.random.default_rng(seed)
-    picked = rng.choice(len(episodes), size=min(k, len(episodes)), replace=False) if episodes else []
-    return sorted(episodes[i] for i in picked)
+    picked = rng.choice(len(episodes), size=min(k, len(episodes)), replace=False) if episodes else np.zeros(0, int)
+    return sorted(episodes[int(i)] for i in picked)
 
 
 def _suite(name: str, record: dict[str, Any], header: dict[str, Any], records: list[dict[str, Any]],

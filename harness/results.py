@@ -108,6 +108,18 @@ def leaderboards(records: list[dict[str, Any]], context: Context) -> dict[str, l
     return boards
 
 
+def texts(boards: dict[str, list[dict[str, Any]]], context: Context) -> tuple[str, str]:
+    """The texts of ``leaderboard.md`` and ``leaderboard.csv`` of ``boards`` (one CSV header for every table)."""
+    source = context.source
+    md = "\n".join(markdown(rows, suite, source if " (episode set " not in suite else
+                            f"{source}; these policies ran other episodes than those of the table "
+                            f"**{suite.split(' (episode set ')[0]}**, so they are ranked only against each other")
+                   for suite, rows in boards.items())
+    csv = "".join(csv_text(rows, suite) if i == 0 else csv_text(rows, suite).split("\n", 1)[1]
+                  for i, (suite, rows) in enumerate(boards.items()))
+    return md, csv
+
+
 #: The version of results.json's layout.
 RESULTS_VERSION = 2
 
@@ -129,17 +141,11 @@ def write(out: Path, records: list[dict[str, Any]], context: Context, meta: dict
     wrote([out / name for name in outfolder.RESULT_FILES])
     dump_json(out / "results.json", {**meta, "leaderboards": boards, **result, "records": records})
     records_file.write(out / records_file.RECORDS_FILE, header, records)
-    source = context.source
-    atomic_write_text(out / "leaderboard.md", "\n".join(
-        markdown(rows, suite, source if " (episode set " not in suite else
-                 f"{source}; these policies ran other episodes than those of the table "
-                 f"**{suite.split(' (episode set ')[0]}**, so they are ranked only against each other")
-        for suite, rows in boards.items()))
-    atomic_write_text(out / "leaderboard.csv", "".join(
-        csv_text(rows, suite) if i == 0 else csv_text(rows, suite).split("\n", 1)[1]
-        for i, (suite, rows) in enumerate(boards.items())))
+    md, csv = texts(boards, context)
+    atomic_write_text(out / "leaderboard.md", md)
+    atomic_write_text(out / "leaderboard.csv", csv)
     if context.complete:
-        analysis.write(out, result, records, boards, tolerances, source, wrote)
+        analysis.write(out, result, records, boards, tolerances, context.source, wrote)
         for suite, rows in boards.items():
             if rows and any(np.isfinite(r["iqm"]) for r in rows):
                 path = out / f"leaderboard_{analysis.file_stem(suite)}.png"
