@@ -213,8 +213,9 @@ def test_a_folder_without_manifest_loses_only_its_result_files(tmp_path: Path) -
     (out / "figures" / "kept.png").write_bytes(b"x")
     assert outfolder.remove_previous(out)  # a notice says what was removed and what was left
     left = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.name != outfolder.LOCK)
-    assert left == ["figures", "figures/kept.png", "leaderboard_scenarios.png", "profile_scenarios.png"]  # figures
-    # of a folder without manifest are not known to be ours
+    assert left == ["figures", "figures/kept.png", "leaderboard_scenarios.png", "profile_scenarios.png",
+                    "records.jsonl.gz"]  # figures (and a records file, which older versions never wrote) of a folder
+    # without manifest are not known to be ours
 
 
 def test_a_crafted_manifest_cannot_remove_files_outside_the_folder(tmp_path: Path) -> None:
