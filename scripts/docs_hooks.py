@@ -88,7 +88,11 @@ def suite_page(suite: str, results: Path = RESULTS) -> str:
     parts = [f"# {title}", "",
              f"Produced by `{command}`; this page is made from `docs/results/{suite}/` each time the site is "
              f"built. All rows as CSV: [leaderboard.csv]({rel}/leaderboard.csv). How the tables rank and what "
-             "each column means: [Leaderboards and metrics](index.md).", "",
+             "each column means: [Leaderboards and metrics](index.md)." + (
+                 f" Every episode's record: [records.jsonl.gz]({rel}/records.jsonl.gz), from which "
+                 f"`python evaluate.py --recompute docs/results/{suite} --out NEW` remakes these tables without "
+                 f"simulating ([Records and recomputing](index.md#records-and-recomputing))."
+                 if (folder / "records.jsonl.gz").is_file() else ""), "",
              board.read_text().strip(), ""]
     for name, heading in ((f"paired_{suite}.md", "Paired comparisons"),
                           ("robustness_scores.md", "Per-axis robustness scores")):

@@ -78,6 +78,10 @@ def test_suite_page_reads_the_results_folder_at_build_time(tmp_path: Path) -> No
     assert "![pid: fig3 wheel speeds](../results/robustness/figures/robustness/pid/fig3_wheel_speeds.png)" in page
     assert "cells/" not in page
     assert "--suite robustness --seeds 3" in page  # the command that produced it
+    assert "records.jsonl.gz" not in page  # no records file, no link to one
+    (folder / "records.jsonl.gz").write_bytes(b"")
+    page = hooks.suite_page("robustness", results=tmp_path)
+    assert "[records.jsonl.gz](../results/robustness/records.jsonl.gz)" in page and "--recompute" in page
     # what is there now, not a copy: a changed file changes the page
     (folder / "leaderboard.md").write_text("| 1 | another-policy |\n")
     assert "another-policy" in hooks.suite_page("robustness", results=tmp_path)
