@@ -43,6 +43,7 @@ from evaluation.scoring import PRIMARY_SCORE_TEXT
 from evaluation.suites import Suite
 from harness import cells as cellfiles
 from harness import outfolder, results
+from harness import records as records_file
 from harness.distributed import run_on_ray
 from harness.group import run_group, stack_jobs
 from harness.jobs import CODE_VERSION, Job, _Cell, trajectory_bytes
@@ -188,8 +189,11 @@ class Runner:
             self.notices += prepare_out(config.out, config.resume, config.overwrite)
             if config.resume:
                 self.cells = cellfiles.read_cells(config.out)
-                if not self.cells:  # a folder of the previous format: its records become cell files
-                    self._import(load_records(config.out / "results.json"))
+                if not self.cells:  # a folder of the previous format, or a committed one (its records file only):
+                    # its records become cell files
+                    committed = config.out / records_file.RECORDS_FILE
+                    self._import(load_records(config.out / "results.json") or
+                                 (records_file.read(committed)[1] if committed.is_file() else []))
                 self._set_aside_other_code()
         self.meta = {"results_version": RESULTS_VERSION, "code_version": CODE_VERSION,
                      "primary_score": PRIMARY_SCORE_TEXT, "provenance": provenance(),

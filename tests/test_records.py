@@ -113,6 +113,25 @@ def test_reproduce_finds_a_moved_number_and_nothing_else(tiny, tmp_path):
     assert len(problems) == 1 and "pid on scenarios/short-1 seed 3: leader.metrics.rmse_mean" in problems[0]
 
 
+def test_a_committed_folder_resumes_from_its_records_file(tiny, tmp_path, monkeypatch):
+    """A clone has a folder's tables and records, not its cells: --resume runs only what is missing."""
+    import harness.runner
+
+    folder = tmp_path / "clone"
+    shutil.copytree(tiny, folder, ignore=shutil.ignore_patterns("cells", "results.json"))
+    ran: list[str] = []
+    real = harness.runner.run_group
+    monkeypatch.setattr(harness.runner, "run_group", lambda jobs, progress=None: ran.extend(j.member for j in jobs)
+                        or real(jobs, progress))
+    files = [str(tiny.parent / f"short_{i}.yaml") for i in range(2)]
+    assert evaluate.main(["--policy", "pid,nominal-fl,dob", "--scenario", files[0], "--scenario", files[1],
+                          "--seeds", "10", "--out", str(folder), "--resume", "--quiet", "--figures", "none"]) == 0
+    assert set(ran) == {"dob"}
+    _, before = records_file.read(tiny / RECORDS)
+    _, after = records_file.read(folder / RECORDS)
+    assert [r for r in after if r["policy"] != "dob"] == before and len(after) == len(before) * 3 // 2
+
+
 def _with_records() -> list[Path]:
     return [p for p in COMMITTED if (p / RECORDS).is_file()]
 
