@@ -17,8 +17,9 @@ recomputed mean is the same float.
 A record keeps every field the tables, figures and success rule read, and a field added later is kept
 unless it is named here: only the per-event windows (``events``, three times the rest and read by no
 table) and the integral and torque metrics no table shows (:data:`DROPPED_METRICS`) are left out, and
-``scenario_spec`` is stored once per scenario in the header and put back on reading.  A heldout table
-of 25 policies (about 9 000 episodes × 2 robots) is about 2.5 MB.
+``scenario_spec`` is stored once per scenario in the header and put back on reading.  Measured on the
+heldout suite (``pid`` and ``nominal-fl``, ``--seeds 2``): 56 kB per model's 200 episodes × 2 robots and
+21 kB for the header, so today's 17 policies (27 models) take 1.5 MB and 45 models 2.6 MB.
 
 Reading is typed: :func:`read` checks the header and every record's fields (:data:`FIELDS`: the task is
 explicit, never defaulted; a non-diverged episode has a finite score) and refuses a file that breaks
