@@ -22,8 +22,9 @@ heldout suite (``pid`` and ``nominal-fl``, ``--seeds 2``): 56 kB per model's 200
 21 kB for the header, so today's 17 policies (27 models) take 1.5 MB and 45 models 2.6 MB.
 
 Reading is typed: :func:`read` checks the header and every record's fields (:data:`FIELDS`: the task is
-explicit, never defaulted; a non-diverged episode has a finite score) and refuses a file that breaks
-them with one line naming the file, line and field.
+explicit, never defaulted; the success rule's scale finite; a score may be NaN, a diverged episode's, which
+the tables count at the cap, :func:`evaluation.success.capped_score`) and refuses a file that breaks them
+with one line naming the file, line and field.
 """
 
 from __future__ import annotations
@@ -168,8 +169,8 @@ def problem_of(record: Any, scenarios: dict[str, Any]) -> str | None:
             return f"its {key} is {value!r}, not of type {' or '.join(t.__name__ for t in types)}"
     if record["scenario_hash"] not in scenarios:
         return f"its scenario_hash {record['scenario_hash']!r} is not in the header's scenarios"
-    if not record["failed"] and not math.isfinite(record["score"]):
-        return f"its score is {record['score']!r} but the episode did not diverge"
+    if not math.isfinite(record["reference_rms"]):
+        return f"its reference_rms is {record['reference_rms']!r}, not the finite scale of the success rule"
     if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in record["string_stability"]):
         return "its string_stability is not a list of numbers"
     for name, value in record["metrics"].items():

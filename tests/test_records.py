@@ -50,6 +50,24 @@ def test_recompute_gives_back_a_tiny_leaderboard_byte_for_byte(tiny, tmp_path):
     assert csv.encode() == (tiny / "leaderboard.csv").read_bytes()
 
 
+def test_a_formation_leaderboard_recomputes_byte_for_byte(tmp_path):
+    """The formation task's tables read other fields (collisions, the robot's width from the spec, slot errors).
+
+    7 s: its score counts the slot error after the first 5 s (a shorter episode has none, NaN).
+    """
+    from envs.scenarios import load_scenario
+
+    path = tmp_path / "wedge.yaml"
+    path.write_text(yaml.safe_dump(load_scenario("formation").truncate(7.0, name="wedge").as_dict()))
+    out = tmp_path / "board"
+    assert evaluate.main(["--policy", "formation:pid,formation:nominal-fl", "--scenario", str(path), "--out",
+                          str(out), "--quiet", "--figures", "none"]) == 0
+    md, csv = tables(out)
+    assert md.encode() == (out / "leaderboard.md").read_bytes()
+    assert csv.encode() == (out / "leaderboard.csv").read_bytes()
+    assert "formation:pid" in csv and ",formation," in csv
+
+
 def test_recompute_applies_another_success_tolerance(tiny):
     boards, _ = recompute(tiny, tolerance=1e-6)  # no episode tracks within a millionth of the reference
     assert {r["success_rate"] for r in boards["scenarios"]} == {0.0}
@@ -77,7 +95,7 @@ def test_the_records_file_is_typed_and_deterministic(tiny, tmp_path):
 
     assert "line 5: the record lacks task" in broken(lambda s: s.replace('"task":"wheel_speed",', ""))
     assert "its seed is '0'" in broken(lambda s: s.replace('"seed":0', '"seed":"0"'))
-    assert "did not diverge" in broken(lambda s: s.replace('"score":', '"score":NaN,"x":'))
+    assert "reference_rms is nan" in broken(lambda s: s.replace('"reference_rms":', '"reference_rms":NaN,"x":'))
     assert "format" in broken(lambda s: s.replace(records_file.FORMAT, "other"), line=1)
     assert "line 3 is not JSON" in broken(lambda s: s[:-3], line=3)
 
