@@ -121,7 +121,7 @@ def differences(folder: Any, k: int = 3, seed: int = 0) -> list[str]:
     Each drawn episode is re-run in its own batch, the one a run from scratch gives it (the suite's
     cells in order, ``--chunk`` of the header, :func:`harness.runner._batches`): a policy whose network
     multiplies a batch at once (a learned one) rounds its float32 products by the batch's shape, so run
-    alone the same episode drifts by about 1e-7 and no exact comparison would hold.  Every episode of a
+    alone the same episode moves by 1e-7 to 2e-5 relative and no exact comparison would hold.  Every episode of a
     re-run batch is compared, not only the drawn one.
     """
     context, header, records = load(folder)
