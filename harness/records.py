@@ -9,10 +9,9 @@ simulating (:mod:`harness.recompute`).
 Layout: gzip (level 9, ``mtime`` 0, no file name: the same records give the same bytes) of UTF-8 JSON
 lines.  Line 1 is the header (:data:`FORMAT`, :data:`VERSION`, what the tables need beside the records,
 ``tables``: :class:`harness.results.Context`; what made them, :data:`SIMULATION_FIELDS`; each scenario's
-spec once, by hash);
-every further line is one record (one robot of one episode of one policy model), keys sorted, in the
-deterministic order of :func:`harness.cells.merged_records`: the order the tables summed them in, so a
-recomputed mean is the same float.
+spec once, by hash); every further line is one record (one robot of one episode of one policy model),
+keys sorted, in the deterministic order of :func:`harness.cells.merged_records`: the order the tables
+summed them in, so a recomputed mean is the same float.
 
 A record keeps every field the tables, figures and success rule read, and a field added later is kept
 unless it is named here: only the per-event windows (``events``, three times the rest and read by no
