@@ -32,7 +32,7 @@ per process and plant, never per step.
 The law, with ε_k = r − ω [rad/s] and the controller state x_k (one per wheel):
 
     u_k = C x_k + D ε_k,   a = ṙ − b_n(ω) + u,   τ = An⁻¹ a,
-    x_{k+1} = (A − B D⁻¹ C) x_k + B D⁻¹ u_sat,   u_sat = u − (a − An τ_sat),
+    x_{k+1} = A x_k + B ε_k + B D⁻¹ (u_sat − u) = (A − B D⁻¹ C) x_k + B D⁻¹ u_sat,   u_sat = u − (a − An τ_sat),
 
 the self-conditioned (Hanus) anti-windup form: while τ is not saturated u_sat = u and this is
 x_{k+1} = A x + B ε exactly; while it is, the state is driven by what the plant received, so the
@@ -170,11 +170,10 @@ class Hinf(ControllerBase):
                 raise ValueError(f"hinf: option {key} must be one number (the design is one per process)")
         self.design = hinf_design(self.context.control_dt, *(float(self.options[k]) for k in
                                                                ("gain_min", "gain_max", "delay", "bandwidth", "ms")))
-        d = self.design
-        self._A_aw = d.A - np.outer(d.B, d.C) / d.D  # A − B D⁻¹ C
-        self._B_aw = d.B / d.D
 
-    _not_state = (*ControllerBase._not_state, "design", "_A_aw", "_B_aw")
+    anti_windup = True
+    """False runs the plain linear controller (what the anti-windup is measured against in the tests)."""
+    _not_state = (*ControllerBase._not_state, "design")
 
     def _reset_state(self, shape: tuple[int, ...]) -> None:
         self.state = np.zeros(shape + (2, self.design.A.shape[0]))
@@ -183,19 +182,23 @@ class Hinf(ControllerBase):
                  truth: np.ndarray | None) -> np.ndarray:
         d, x, m = self.design, self.state, self.design.A.shape[0]
         limit = self.context.torque_limit
-        u = d.D * (ref - omega)
+        error = ref - omega
+        dynamic = np.zeros_like(error)  # C x, the controller's own dynamics
         for j in range(m):  # elementwise sums: a batch gives its episodes' results bit for bit
-            u = u + d.C[j] * x[..., j]
+            dynamic = dynamic + d.C[j] * x[..., j]
+        u = dynamic + d.D * error
         b = self.model.drift(omega)
         accel = ref_dot - b + u
         tau = self.model.torque(accel)
-        u_sat = u - (accel - self.model.accel(np.clip(tau, -limit, limit)))
+        # u_sat − u = −(a − An τ_sat): x⁺ = A x + B ε + B D⁻¹ (u_sat − u) = (A − B D⁻¹ C) x + B D⁻¹ u_sat
+        shortfall = self.model.accel(np.clip(tau, -limit, limit)) - accel if self.anti_windup else 0.0
+        drive = error + shortfall / d.D
         new = np.empty_like(x)
         for i in range(m):
-            acc = self._B_aw[i] * u_sat
+            acc = d.B[i] * drive
             for j in range(m):
-                acc = acc + self._A_aw[i, j] * x[..., j]
+                acc = acc + d.A[i, j] * x[..., j]
             new[..., i] = acc
         self.state = new
-        self.estimate = b - (u - d.D * (ref - omega))  # the drift the law cancels: b_n minus K's own dynamics
+        self.estimate = b - dynamic  # what the law cancels besides ε's direct term: b_n minus K's dynamics
         return tau
