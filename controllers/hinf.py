@@ -82,6 +82,13 @@ class HinfDesign:
     closed_loop: Any
     weights: tuple[Any, Any, Any]
 
+    def transfer(self) -> tuple[np.ndarray, np.ndarray]:
+        """The sampled K(z) = num/den from ε to u, coefficients lowest order first (for the sampled-loop analysis)."""
+        from scipy.signal import ss2tf
+
+        num, den = ss2tf(self.A, self.B[:, None], self.C[None], [[self.D]])
+        return np.asarray(num, dtype=float).ravel()[::-1], np.asarray(den, dtype=float).ravel()[::-1]
+
 
 @functools.cache
 def hinf_design(dt: float, gain_min: float, gain_max: float, delay: float, bandwidth: float,

@@ -56,6 +56,16 @@ def lqi_design(dt: float, q_int: float, q_err: float) -> tuple[np.ndarray, np.nd
     return np.asarray(K, dtype=float), np.asarray(poles), A, B
 
 
+def lqi_transfer(dt: float, q_int: float, q_err: float) -> tuple[np.ndarray, np.ndarray]:
+    """K(z) = num/den of the law from ε = r − ω to u (coefficients lowest order first): k_e + k_z Δ/(z − 1).
+
+    (The integral holds the errors before step k, so u_k = −k_e e_k − k_z Δ Σ_{j<k} e_j.)  For the sampled-loop
+    analysis of :func:`controllers.stability.linear_gain_ratio_bound`.
+    """
+    k_int, k_err = lqi_design(dt, q_int, q_err)[0][0]
+    return np.array([k_int * dt - k_err, k_err]), np.array([-1.0, 1.0])
+
+
 class LQI(ControllerBase):
     """Nominal decoupling plus the sampled LQI of each wheel, with back-calculation anti-windup.
 

@@ -30,6 +30,8 @@ r replaced by r/θ̂.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from numpy.polynomial import polynomial as P
 
@@ -58,8 +60,30 @@ def gain_ratio_bound(p0: float, p: float, k: float, dt: float, delay: int, order
 
     Scans r on a fine grid from 0 and refines the first crossing by bisection.
     """
+    return _stable_up_to(lambda r: spectral_radius(p0, p, k, dt, r, delay, order) < 1.0, r_max, tol)
+
+
+def linear_loop_radius(num: np.ndarray, den: np.ndarray, dt: float, r: float, delay: int) -> float:
+    """Largest root modulus of the sampled FL loop closed by a linear controller K(z) = num/den from ε = r − ω to u.
+
+    With the nominal decoupling the plant is ω_{k+1} = ω_k + Δ r u_k (r the input-gain ratio) measured D steps
+    late, so the loop's characteristic polynomial is (z − 1) z^D den(z) + r Δ num(z) (coefficients lowest order
+    first, as :mod:`numpy.polynomial` takes them).  ``controllers.lqi`` and ``controllers.hinf`` give their K(z).
+    """
+    char = P.polyadd(P.polymul(P.polymul(den, [-1.0, 1.0]), P.polypow([0.0, 1.0], delay)), r * dt * np.asarray(num))
+    return float(np.max(np.abs(P.polyroots(P.polytrim(char, 0.0)))))
+
+
+def linear_gain_ratio_bound(num: np.ndarray, den: np.ndarray, dt: float, delay: int, r_max: float = 20.0,
+                            tol: float = 1e-4) -> float:
+    """:func:`gain_ratio_bound` for a linear controller K(z) = num/den (:func:`linear_loop_radius`)."""
+    return _stable_up_to(lambda r: linear_loop_radius(num, den, dt, r, delay) < 1.0, r_max, tol)
+
+
+def _stable_up_to(stable_at: Callable[[float], bool], r_max: float, tol: float) -> float:
+    """The largest r with ``stable_at`` true on all of (0, r]: a grid from 0, the first crossing bisected."""
     grid = np.linspace(1e-3, r_max, 2001)
-    stable = np.array([spectral_radius(p0, p, k, dt, r, delay, order) < 1.0 for r in grid])
+    stable = np.array([stable_at(r) for r in grid])
     if stable.all():
         return r_max
     first = int(np.argmin(stable))
@@ -68,5 +92,5 @@ def gain_ratio_bound(p0: float, p: float, k: float, dt: float, delay: int, order
     lo, hi = grid[first - 1], grid[first]
     while hi - lo > tol:
         mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if spectral_radius(p0, p, k, dt, mid, delay, order) < 1.0 else (lo, mid)
+        lo, hi = (mid, hi) if stable_at(mid) else (lo, mid)
     return float(lo)

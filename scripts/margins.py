@@ -8,7 +8,8 @@ Usage: ``python scripts/margins.py [--out docs/results/margins.md]``.
    2 s below 0.05 rad/s), found by bisection on the real plant; beside it the linear bound of
    :mod:`controllers.stability` for the designs it models (frozen-weight RHONN and its filter, with
    a fixed input gain: ``neurorobust-nolearn`` and ``neurorobust-lp-fixedgain``, the ablation of
-   ``neurorobust-lp`` without its input-gain identifier).
+   ``neurorobust-lp`` without its input-gain identifier; and the linear controllers ``lqi`` and ``hinf``,
+   whose K(z) closes the same sampled loop).
 2. The heldout suite's measurement delays and the gain ratios its plants reach: the common-mode
    (both wheels alike) and differential-mode ratios of the true input matrix A over An, taken
    over each scenario's base plant and every parameter event.
@@ -26,7 +27,9 @@ import policies
 from common.io import atomic_write_text
 from controllers.base import ControlContext
 from controllers.classical import option_defaults
-from controllers.stability import gain_ratio_bound
+from controllers.hinf import hinf_design
+from controllers.lqi import lqi_transfer
+from controllers.stability import gain_ratio_bound, linear_gain_ratio_bound
 from envs.dynamics import input_matrix
 from envs.params import PlantParams
 from envs.reference_kinds import ConstantWheels
@@ -35,11 +38,13 @@ from evaluation.rollout import rollout
 from evaluation.suites import load_suite
 
 POLICIES = ("neurorobust", "neurorobust-nolearn", "neurorobust-lp", "neurorobust-lp-fixedgain", "neurorobust-sp", "dob",
-            "adrc", "pid")
+            "adrc", "pid", "lqi", "hinf")
 TRACKS = 0.05  # rad/s: RMS error of the last 2 s below which the loop still tracks
 SEARCH_END = 64.0  # the largest ratio tried
 #: The designs the linear analysis models (fixed input gain), with the gains they run.
 ANALYZED = ("neurorobust-nolearn", "neurorobust-lp-fixedgain")
+#: The linear controllers whose K(z) closes the same sampled loop (controllers.stability.linear_gain_ratio_bound).
+LINEAR = ("lqi", "hinf")
 
 
 def tracks(name: str, r: float, delay: int) -> bool:
@@ -72,10 +77,15 @@ def limit(name: str, delay: int, hi: float = SEARCH_END, steps: int = 14) -> flo
 
 def analysis(name: str, delay: int) -> str | None:
     """The linear bound for the designs the analysis models (:data:`ANALYZED`), else None."""
-    if name not in ANALYZED:
-        return None
     g = option_defaults(name)
     dt = 0.01
+    if name in LINEAR:
+        num, den = (lqi_transfer(dt, g["q_int"], g["q_err"]) if name == "lqi" else
+                    hinf_design(dt, *(float(g[k]) for k in ("gain_min", "gain_max", "delay", "bandwidth", "ms")))
+                    .transfer())
+        return f"{linear_gain_ratio_bound(num, den, dt, delay):.2f}"
+    if name not in ANALYZED:
+        return None
     p = g.get("p", 0.0)
     return f"{gain_ratio_bound(1 - g['lam'] * dt, p, g['k'], dt, delay, int(g.get('order', 1))):.2f}"
 

@@ -6,7 +6,8 @@ import pytest
 import controllers
 from controllers.base import ControlContext
 from controllers.hinf import BACK_OFF, Hinf, hinf_design
-from controllers.lqi import LQI, lqi_design
+from controllers.lqi import LQI, lqi_design, lqi_transfer
+from controllers.stability import linear_loop_radius
 from envs.fields import OBS
 from envs.randomize import sample_scenario
 from envs.reference_kinds import ConstantWheels
@@ -43,6 +44,11 @@ def test_lqi_closed_loop_poles_equal_the_designed_ones():
     K, poles, A, B = lqi_design(DT, q_int, q_err)
     np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(A - B @ K)), np.sort_complex(poles), atol=1e-12)
     assert np.all(np.abs(poles) < 1)
+    num, den = lqi_transfer(DT, q_int, q_err)  # the same poles through the transfer-function route
+    char = np.polynomial.polynomial.polyadd(np.polynomial.polynomial.polymul(den, [-1.0, 1.0]), DT * num)
+    np.testing.assert_allclose(np.sort_complex(np.polynomial.polynomial.polyroots(char)), np.sort_complex(poles),
+                               atol=1e-9)
+    assert linear_loop_radius(num, den, DT, 1.0, 0) == pytest.approx(np.max(np.abs(poles)))
     policy = LQI(WIDE, q_int=q_int, q_err=q_err)
     e, _ = _closed_loop(policy, np.array([6.3, 3.5]), np.array([6.0, 4.0]), 40)
     z = np.concatenate([np.zeros((1, 2)), DT * np.cumsum(e, axis=0)[:-1]])  # the sampled integral the law holds
@@ -73,15 +79,10 @@ def test_hinf_closed_loop_norm_is_below_gamma_and_gamma_below_one():
 
 def test_hinf_sampled_loop_is_stable_over_the_gain_range_and_delays_it_was_designed_for():
     """1 + r K(z) Δ/(z − 1) z^−D = 0 has every root inside the unit circle for r in [0.5, 3], D ≤ 2 (and not r = 6)."""
-    from numpy.polynomial import polynomial as P
-    from scipy.signal import ss2tf
-
-    d = hinf_design(DT, 0.5, 3.0, 2.0, 9.0, 2.0)
-    num, den = (np.asarray(c, dtype=float).ravel()[::-1] for c in ss2tf(d.A, d.B[:, None], d.C[None], [[d.D]]))
+    num, den = hinf_design(DT, 0.5, 3.0, 2.0, 9.0, 2.0).transfer()
 
     def radius(r: float, delay: int) -> float:
-        char = P.polyadd(P.polymul(P.polymul(den, [-1.0, 1.0]), P.polypow([0.0, 1.0], delay)), r * DT * num)
-        return float(np.max(np.abs(P.polyroots(char))))
+        return linear_loop_radius(num, den, DT, r, delay)
 
     for delay in (0, 1, 2):
         for r in np.linspace(0.5, 3.0, 11):
