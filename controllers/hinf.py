@@ -180,7 +180,6 @@ class Hinf(ControllerBase):
 
     anti_windup = True
     """False runs the plain linear controller (what the anti-windup is measured against in the tests)."""
-    _not_state = (*ControllerBase._not_state, "design")
 
     def _reset_state(self, shape: tuple[int, ...]) -> None:
         self.state = np.zeros(shape + (2, self.design.A.shape[0]))
