@@ -22,11 +22,11 @@ The design (Skogestad & Postlethwaite, *Multivariable Feedback Control*, §2.8 a
 suboptimal one at γ = 1.1 γ₀ (slycot's ``sb10ad``, job 4, on ``control.augw``'s generalized plant):
 at γ₀ itself a controller pole runs off to infinity (here to −10⁹ rad/s, the γ-iteration's boundary,
 Glover & Doyle 1988), which no sampled loop realizes; 10 % of back-off gives a proper K.  γ < 1 is
-required: both weighted criteria are then met.  K's remaining poles and zeros beyond the Nyquist
-frequency π/Δ (a roll-off at about 5 000 rad/s) are residualized (each factor s − p replaced by its
-DC value −p, so K's low-frequency response and DC gain are kept), and the reduced K(s) is discretized
-at the control period by Tustin's rule (it keeps stability and the frequency response below the Nyquist
-frequency).  The design is cached per (Δ, weights): it runs once
+required: both weighted criteria are then met.  K's remaining poles beyond the Nyquist frequency
+π/Δ (a roll-off at about 5 000 rad/s) are residualized (each factor s − p replaced by its DC value −p,
+so K's low-frequency response and DC gain are kept; zeros there only where K would be improper), and
+the reduced K(s) is discretized at the control period by Tustin's rule (it keeps stability and the
+frequency response below the Nyquist frequency).  The design is cached per (Δ, weights): it runs once
 per process and plant, never per step.
 
 The law, with ε_k = r − ω [rad/s] and the controller state x_k (one per wheel):
@@ -145,17 +145,21 @@ def _suboptimal(P: Any, gamma: float) -> tuple[np.ndarray, ...]:
 
 
 def _residualize(K: Any, nyquist: float) -> Any:
-    """K(s) with every pole and zero of modulus ≥ ``nyquist`` [rad/s] replaced by its DC value (SISO, zpk form)."""
+    """K(s) with its poles of modulus ≥ ``nyquist`` [rad/s] replaced by their DC value (SISO, zpk form).
+
+    A sampled loop cannot realize modes beyond the Nyquist frequency; zeros there are harmless (Tustin maps
+    them inside the unit circle) and are residualized too only where K would otherwise be improper, the
+    fastest first.
+    """
     import control
 
     poles, zeros = np.asarray(K.poles()), np.asarray(K.zeros())
     s0 = 1j  # any point where K is finite and nonzero: it fixes the gain of the zpk form
     gain = complex(K(s0)) * np.prod(s0 - poles) / np.prod(s0 - zeros)
     slow_p, fast_p = poles[np.abs(poles) < nyquist], poles[np.abs(poles) >= nyquist]
-    slow_z, fast_z = zeros[np.abs(zeros) < nyquist], zeros[np.abs(zeros) >= nyquist]
+    zeros = zeros[np.argsort(np.abs(zeros))]
+    slow_z, fast_z = zeros[:len(slow_p)], zeros[len(slow_p):]
     gain *= np.prod(-fast_z) / np.prod(-fast_p)
-    if len(slow_z) > len(slow_p):
-        raise ValueError("hinf: the controller has more slow zeros than poles; it cannot be reduced to a proper one")
     return control.ss(control.zpk(slow_z, slow_p, float(gain.real)))
 
 
