@@ -11,8 +11,10 @@ The design (Skogestad & Postlethwaite, *Multivariable Feedback Control*, §2.8 a
 * plant G(s) = r₀ / (s + ε), r₀ = (g_min + g_max)/2 the centre of the gain range, so that every gain
   of the range is r₀ (1 + Δ) with |Δ| ≤ r_k = (g_max − g_min)/(g_max + g_min); the integrator is
   moved to −ε (ε = 10⁻³ rad/s) because the Riccati solution needs no pole on the imaginary axis;
-* W₁(s) = (s/M_s + ω_b)/(s + ε ω_b) on the sensitivity S: |S| below 1/W₁, i.e. integral-like action
-  up to about ω_b [rad/s] and a sensitivity peak at most M_s;
+* W₁(s) = ((s/√M_s + ω_b)/(s + ε ω_b))² on the sensitivity S: |S| below 1/W₁, i.e. |S| rising as ω²
+  up to about ω_b [rad/s] and a sensitivity peak at most M_s.  Second order because the disturbances
+  (steps, the mass change) enter at the plant input: on an integrator plant a first-order W₁ is met by
+  proportional action alone, and the design then has no integral action;
 * W₃(s) = ((1 + r_k/2) θ s + r_k)/((θ/2) s + 1) on T, the multiplicative uncertainty of a gain in the
   range and a delay up to θ = (D_max + ½) Δ (the ½ step is the zero-order hold's): ‖W₃T‖∞ < 1 is robust
   stability over the whole gain range and every delay up to D_max;
@@ -29,7 +31,8 @@ the reduced K(s) is discretized at the control period by Tustin's rule (it keeps
 frequency response below the Nyquist frequency).  The design is cached per (Δ, weights): it runs once
 per process and plant, never per step.
 
-The law, with ε_k = r − ω [rad/s] and the controller state x_k (one per wheel):
+The law, with ε_k = r − ω [rad/s], the controller state x_k (one per wheel) and (A, B, C, D) the
+sampled K(z):
 
     u_k = C x_k + D ε_k,   a = ṙ − b_n(ω) + u,   τ = An⁻¹ a,
     x_{k+1} = A x_k + B ε_k + B D⁻¹ (u_sat − u) = (A − B D⁻¹ C) x_k + B D⁻¹ u_sat,   u_sat = u − (a − An τ_sat),
