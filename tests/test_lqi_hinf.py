@@ -176,3 +176,29 @@ def test_formation_over_each_acts(name):
     scenario = load_scenario("formation").truncate(0.5)
     traj = rollout(policies.make(name, ControlContext.from_scenario(scenario)), [scenario])
     assert not traj.failed[0] and np.all(np.isfinite(traj.tau[1:]))  # row 0 is the start, before any action
+
+
+@pytest.mark.parametrize("name", ["lqi", "hinf"])
+def test_the_real_plant_holds_the_linear_gain_margin_at_two_steps_of_delay(name):
+    """Just inside the sampled loop's bound (D = 2) a 10 s arc tracks; just outside it does not."""
+    import dataclasses
+
+    from controllers.classical import option_defaults
+    from controllers.stability import linear_gain_ratio_bound
+
+    g = option_defaults(name)
+    num, den = (lqi_transfer(DT, g["q_int"], g["q_err"]) if name == "lqi" else
+                hinf_design(DT, *(float(g[k]) for k in ("gain_min", "gain_max", "delay", "bandwidth", "ms")))
+                .transfer())
+    bound = linear_gain_ratio_bound(num, den, DT, 2)
+    scenario = Scenario(name="arc", duration=10.0, followers=0, reference=ConstantWheels((6.0, 4.0)),
+                        measurement_delay=2)
+    last = {}
+    for label, r in (("inside", 0.9 * bound), ("outside", 1.1 * bound)):
+        context = ControlContext.from_scenario(scenario)
+        context = dataclasses.replace(context, torque_limit=context.torque_limit / r)  # the plant gets r × τ
+        with np.errstate(all="ignore"):
+            traj = rollout(controllers.make(name, context), [scenario])
+        e = (traj.omega - traj.target)[-200:, 0, 0].astype(float)
+        last[label] = np.inf if traj.failed[0] else float(np.sqrt(np.mean(e ** 2)))
+    assert last["inside"] < 0.05 < last["outside"], (bound, last)
