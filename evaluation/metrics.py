@@ -10,6 +10,8 @@ ended or failed) are excluded.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 #: Band [rad/s] that defines recovery: |e| must stay below it until the window ends.
@@ -20,6 +22,14 @@ PEAK_SKIP = 1.0
 
 #: After an event ends, recovery is measured over this long [s] (or until the next event or the end).
 RELEASE_WINDOW = 5.0
+
+#: Length [s] of the windows of the success rule's windowed RMS (:func:`worst_window_rms`,
+#: :mod:`evaluation.success`).
+SUCCESS_WINDOW = 1.0
+
+#: Settling allowance [s] of the success rule: after the start and after each event's onset and end,
+#: this long is left out of :func:`worst_window_rms` (:func:`settled_mask`).
+SETTLING_ALLOWANCE = 1.0
 
 
 def window_mask(time: np.ndarray, t0: float, t1: float) -> np.ndarray:
@@ -93,6 +103,37 @@ def recovery_time(e: np.ndarray, time: np.ndarray, t0: float, t1: float, band: f
     last_out = sel.shape[0] - 1 - np.argmax(outside[::-1], axis=0)
     rec = np.where(last_out + 1 < t.size, t[np.minimum(last_out + 1, t.size - 1)] - t0, np.inf)
     return np.where(any_out, rec, 0.0)
+
+
+def settled_mask(time: np.ndarray, end: float, changes: Sequence[float],
+                 allowance: float = SETTLING_ALLOWANCE) -> np.ndarray:
+    """Boolean mask ``(T + 1,)`` of [0, end) less [c, c + ``allowance``) for c = 0 and every time in ``changes`` [s]."""
+    mask = window_mask(time, 0.0, end)
+    for c in (0.0, *changes):
+        mask &= ~window_mask(time, c, c + allowance)
+    return mask
+
+
+def worst_window_rms(e: np.ndarray, mask: np.ndarray, samples: int) -> float:
+    """The largest RMS of e over ``samples`` consecutive entries all inside ``mask``, over every trailing index.
+
+    ``e`` is ``(T + 1, ...)`` (e.g. ``(T + 1, N, 2)``: every robot and wheel is its own output, as in
+    the settling-time convention), ``mask`` ``(T + 1,)``.  A window counts only when all its entries
+    are in ``mask`` and finite, so none straddles a masked-out stretch.  NaN when no window counts (a
+    masked stretch shorter than ``samples``, an episode that failed early): the caller decides.
+    """
+    x = e.astype(float).reshape(e.shape[0], -1)
+    ok = mask & np.isfinite(x).all(axis=1)
+    if samples < 1 or x.shape[0] < samples:
+        return float("nan")
+    sq = np.where(ok[:, None], x * x, 0.0)
+    total = np.concatenate([np.zeros((1, sq.shape[1])), np.cumsum(sq, axis=0)])
+    count = np.concatenate([[0], np.cumsum(ok)])
+    full = (count[samples:] - count[:-samples]) == samples  # window k covers entries k … k + samples − 1
+    if not full.any():
+        return float("nan")
+    sums = (total[samples:] - total[:-samples])[full]
+    return float(np.sqrt(max(float(sums.max()), 0.0) / samples))
 
 
 def string_stability(e_norms: np.ndarray) -> np.ndarray:

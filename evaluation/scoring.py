@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from envs.scenarios import Scenario
 from evaluation import metrics as m
 from evaluation.metrics import RELEASE_WINDOW
 from evaluation.rollout import Trajectory
@@ -28,9 +29,25 @@ def _pair(x: np.ndarray) -> list[float]:
     return [float(v) for v in np.asarray(x).ravel()]
 
 
-def episode_metrics(traj: Trajectory, b: int) -> dict[str, Any]:
-    """Every metric of episode b: ``{"failed", "reason", "score", "reference_rms", "collisions", "agents", "events"}``.
+def _window_error(e: np.ndarray, time: np.ndarray, end: float, scenario: Scenario, rmse_all: np.ndarray) -> float:
+    """The worst windowed RMS tracking error after settling [rad/s] (:func:`episode_metrics`)."""
+    changes = [t for ev in scenario.events for t in (ev.start, ev.end)]
+    settled = m.settled_mask(time, end, changes)
+    worst = m.worst_window_rms(e, settled, int(round(m.SUCCESS_WINDOW / scenario.control_dt)))
+    # No settled window (an episode shorter than allowance + window, or changes closer than that): the
+    # settling convention has nothing to judge, so the worst output's whole-episode RMSE stands in.
+    return worst if np.isfinite(worst) else float(np.max(rmse_all))
 
+
+def episode_metrics(traj: Trajectory, b: int) -> dict[str, Any]:
+    """Every metric of episode b: ``failed``, ``reason``, ``score``, ``window_error``, ``reference_rms``, ``agents``...
+
+    The keys: ``{"failed", "reason", "score", "window_error", "reference_rms", "collisions", "agents", "events"}``.
+    ``window_error`` is the success rule's quantity (:mod:`evaluation.success`) [rad/s]: the largest RMS
+    tracking error over any :data:`~evaluation.metrics.SUCCESS_WINDOW` (1 s) window of every robot and
+    wheel, leaving out :data:`~evaluation.metrics.SETTLING_ALLOWANCE` (1 s) after the start and after each
+    event's onset and end (:func:`evaluation.metrics.worst_window_rms`); the worst robot and wheel's
+    whole-episode RMSE when no such window exists; NaN for a failed episode.
     ``reference_rms`` is the RMS of the leader's reference wheel speeds over the episode [rad/s] (the
     scale of the success rule, :mod:`evaluation.success`); ``collisions`` the entries into contact of
     the whole chain (formation task; 0 otherwise); ``agents`` maps each robot to its metrics and
@@ -87,6 +104,7 @@ def episode_metrics(traj: Trajectory, b: int) -> dict[str, Any]:
             }
         events.append({"index": j, "start": ev.start, "end": ev.end, "agents": per_agent})
     score = float("nan") if failed else float(np.mean(rmse_all))
+    window_error = float("nan") if failed else _window_error(e_all, time, end, scenario, rmse_all)
     stability = _pair(m.string_stability(norms))
     collisions = 0
     task_log = None if traj.task_log is None else traj.task_log[:, b]
@@ -100,6 +118,7 @@ def episode_metrics(traj: Trajectory, b: int) -> dict[str, Any]:
         "reason": traj.reason[b],
         PRIMARY_SCORE: score,
         "string_stability": stability,
+        "window_error": window_error,
         "reference_rms": float(np.sqrt(np.nanmean(traj.curve[:, b, 0][whole].astype(float) ** 2))),
         "collisions": int(collisions),
         "agents": agents,

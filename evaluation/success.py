@@ -2,20 +2,40 @@
 
 An episode **succeeds** when it does not diverge *and* it tracks:
 
-* wheel-speed task: its primary score (mean tracking RMSE over the robots and wheels, rad/s) is at
-  most :data:`WHEEL_TOLERANCE` (2 %) of the RMS of the leader's reference wheel speeds over the
-  episode (``reference_rms`` in the record; 7.09 rad/s on the paper's scenario, so 0.142 rad/s).
-  Two per cent is the band of the settling-time convention, applied to the error relative to the
-  speed being tracked: a controller inside it follows the curve (the paper's scenario is run at
-  0.005-0.09 rad/s by every tracking design), one that oscillates or drifts (RMSE of several rad/s
-  on the heldout suite) is far outside it, whatever the reference's speed.
+* wheel-speed task: after settling, the tracking error stays inside the band.  The band is
+  :data:`WHEEL_TOLERANCE` (2 %) of the RMS of the leader's reference wheel speeds over the episode
+  (``reference_rms`` in the record; 7.09 rad/s on the paper's scenario, so 0.142 rad/s); the error is
+  the RMS over every :data:`~evaluation.metrics.SUCCESS_WINDOW` (1 s) window, of every robot and wheel
+  separately, leaving out :data:`~evaluation.metrics.SETTLING_ALLOWANCE` (1 s) after the start and after
+  each event's onset and end; the record's ``window_error`` is the worst such window [rad/s]
+  (:func:`evaluation.metrics.worst_window_rms`, computed at rollout by :mod:`evaluation.scoring`).
+  The rule is the settling-time convention of control (a step response has settled when it has entered
+  the 2 % band and stays in it; Åström & Murray, *Feedback Systems*, §5.3), applied to every change of the
+  episode (its start, each parameter change or disturbance switching on and off) rather than once, and to
+  a 1 s RMS rather than the instantaneous error so that sensor noise and chattering, which average out
+  over a window, do not fail a controller that follows the curve.  A whole-episode RMSE hides a steady
+  offset: on the paper's scenario nominal FL (and ``smc``, identical there) has windows of 0.27 rad/s
+  (1.9 bands) through the disturbance window and an episode RMSE of 0.64 bands, a success under the
+  whole-episode rule; every other design's worst window there is at most 0.43 bands (``ppo`` seed 1).
+  The two lengths are measured: after each change of the heldout suite the windowed error of the robust
+  designs (``dob``, ``neurorobust-lp``) re-entered the band within 0.16–0.67 s, or not before 2.26 s (a
+  slow drift, not settling), so 1 s of allowance covers the settling and not the drifts; a 1 s window is
+  short against the paper reference's periods (15 and 30 s) and, with the allowance, fits the shortest
+  event (2 s), so no event goes unjudged.  An episode with no such window (less than 1 s left after the
+  allowances) is judged on its worst robot and wheel's whole-episode RMSE.
 * formation task: no collision (two robots closer than ℓ = 2L) and the score (RMS slot error, m) at
   most :data:`FORMATION_TOLERANCE` (25 %) of the robot's width ℓ = 2L (0.049 m for Table 1's robot):
-  a follower within a quarter of its own width of its slot holds the formation.
+  a follower within a quarter of its own width of its slot holds the formation.  The score already
+  leaves out a settling allowance (5 s after the start and after each formation change), and the
+  windowed form does not carry over: the separation–bearing law corrects a wheel-level offset in its
+  outer loop, so the wheel controllers' slot errors differ on 1 of the 54 grid episodes under a 1 s
+  windowed rule, while the slow reconfiguration after a formation change made even the ground-truth
+  oracle fail 1 more grid and 3 more held-out episodes.
 
 The tolerance is a setting of the suite (:class:`evaluation.suites.Suite` ``success_tolerance``, the
 fraction above; ``lf-evaluate --success-tolerance`` overrides it for a run), and success is decided
-when the tables are made, from the records, so another tolerance needs no new simulation.
+when the tables are made, from the records (``window_error``, ``score``, ``reference_rms``), so another
+tolerance needs no new simulation.
 
 **Failures in the statistics.**  A diverged episode has no score of its own; every statistic (IQM,
 mean, CVaR, paired comparisons, profiles) counts it at the cap (:func:`capped_score`): the divergence
@@ -50,7 +70,10 @@ def default_tolerance(task: str) -> float:
 
 
 def threshold(record: dict[str, Any], tolerance: float | None = None) -> float:
-    """The largest score of ``record``'s episode that counts as tracking (rad/s, or m for the formation task)."""
+    """The largest success value (``window_error``, or the score for the formation task) that counts as tracking.
+
+    In rad/s, or m for the formation task (:meth:`evaluation.tasks.TaskScoring.success_value`).
+    """
     return get_scoring(record.get("task", "wheel_speed")).threshold(record, tolerance)
 
 
@@ -65,7 +88,7 @@ def succeeded(record: dict[str, Any], tolerance: float | None = None) -> bool:
     scoring = get_scoring(record.get("task", "wheel_speed"))
     if scoring.violates(record):
         return False
-    return bool(record["score"] <= scoring.threshold(record, tolerance))
+    return bool(scoring.success_value(record) <= scoring.threshold(record, tolerance))
 
 
 def capped_score(record: dict[str, Any]) -> float:

@@ -22,7 +22,7 @@ from policies.registry import kind
 
 #: Version of everything that changes a score (physics, scenarios' meaning, metrics); a recorded cell of
 #: another code version is re-run on resume.  Bump it with any change that alters a number in results.json.
-CODE_VERSION = "4"
+CODE_VERSION = "5"
 
 def trajectory_bytes(scenario: Any) -> int:
     """Bytes one episode of ``scenario`` may hold: log, core arrays, scoring's scratch (:mod:`evaluation.memory`)."""
@@ -40,7 +40,8 @@ def _records_for(traj: Any, b: int, policy: str, member: str, version: str, suit
             "scenario": entry.scenario.name, "scenario_hash": digest, "dimension": entry.dimension,
             "value": entry.value, "seed": seed, "agent": name, "code_version": CODE_VERSION,
             "policy_fingerprint": version, "failed": ep["failed"], "reason": ep["reason"],
-            "score": ep["score"], "reference_rms": ep["reference_rms"], "episode_collisions": ep["collisions"],
+            "score": ep["score"], "window_error": ep["window_error"], "reference_rms": ep["reference_rms"],
+            "episode_collisions": ep["collisions"],
             "string_stability": ep["string_stability"], "metrics": agent,
             "events": [{"index": e["index"], "start": e["start"], "end": e["end"], **e["agents"][name]}
                        for e in ep["events"]],

@@ -26,7 +26,8 @@ def _rec(policy: str, score: float, *, failed: bool = False, h: str = "s0", seed
          dimension: str | None = None, value: float | None = None) -> dict:
     return {"policy": policy, "member": member or policy, "kind": "classical", "suite": suite, "task": task,
             "scenario": h, "scenario_hash": h, "seed": seed, "agent": "leader", "failed": failed,
-            "score": float("nan") if failed else score, "reference_rms": ref, "episode_collisions": collisions,
+            "score": float("nan") if failed else score, "window_error": float("nan") if failed else score,
+            "reference_rms": ref, "episode_collisions": collisions,
             "scenario_spec": SPEC, "dimension": dimension, "value": value,
             "metrics": {"rmse_mean": score, "peak_error": [0.0, 0.0], "control_energy": 0.0,
                         "torque_variation": [0.0, 0.0]}}

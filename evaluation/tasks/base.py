@@ -6,7 +6,8 @@ The environment side of a task (its observation, truth, sensing and reward) is a
 task's truth, scoring (:mod:`evaluation.scoring`) for the episode's score and extra metrics, the success
 rule (:mod:`evaluation.success`) for the threshold, the constraint and the cap of a diverged episode,
 the memory estimate (:mod:`evaluation.memory`) for the bytes of its log and scratch, the tables for
-the score's unit and text.  The defaults are the wheel-speed task's: nothing logged, the wheel score.
+the score's unit and text.  The defaults are the wheel-speed task's (nothing logged, the wheel score),
+except what the success rule compares: the score here, the windowed error for the wheel-speed task.
 """
 
 from __future__ import annotations
@@ -68,8 +69,15 @@ class TaskScoring:
         """What the tolerance is a fraction of: the RMS of the leader's reference wheel speeds [rad/s]."""
         return float(record["reference_rms"])
 
+    def success_value(self, record: dict[str, Any]) -> float:
+        """What the success rule compares with :meth:`threshold` (in :attr:`unit`): here the episode's score.
+
+        The wheel-speed task overrides it with its windowed error (:mod:`evaluation.tasks.wheel_speed`).
+        """
+        return float(record["score"])
+
     def threshold(self, record: dict[str, Any], tolerance: float | None = None) -> float:
-        """The largest score of ``record``'s episode that counts as a success (in :attr:`unit`)."""
+        """The largest :meth:`success_value` of ``record``'s episode that counts as a success (in :attr:`unit`)."""
         tol = self.default_tolerance if tolerance is None else tolerance
         return tol * self.scale(record)
 
