@@ -11,14 +11,28 @@
                     (:data:`envs.randomize.HELDOUT_SEEDS`), each with one or two parameter events
                     and one or two disturbance events at once, noise, delay up to 2 steps, and
                     Lissajous or circle references other than the paper's.
-``formation``   v1  the formation task (``task: formation``) on a grid: 3 shapes (column, wedge, line;
+``formation``   v2  the formation task (``task: formation``) on a grid: 3 shapes (column, wedge, line;
                     0.6 m) × 2 references (the paper's Lissajous, a 1 m circle at 0.2 m/s) × 3 event sets
                     (none; the paper's mass and disturbance events; a formation change on [25, 45) s,
-                    to a column, or to a wedge from a column) × 1, 2 and 4 followers: 54 scenarios.
-``formation-heldout`` v1  40 randomized formation scenarios (:data:`envs.randomize.FORMATION_FAMILY`)
+                    to a column, or to a wedge from a column) × 1, 2 and 4 followers, less the 14
+                    episodes of ``formation-stress``: 40 scenarios.  v1 held all 54.
+``formation-heldout`` v2  40 randomized formation scenarios (:data:`envs.randomize.FORMATION_FAMILY`)
                     from held-out seeds: two followers, random shape and spacing, parameter and
                     disturbance events, wheel and relative-measurement noise, delay up to 2 steps,
-                    half of them with a formation change.
+                    half of them with a formation change; the first 40 held-out seeds less
+                    :data:`FORMATION_HELDOUT_STRESS`.  v1 took the first 40, 6 of them in that set.
+``formation-stress`` v1  the formation episodes beyond the separation–bearing law under its 20 rad/s
+                    wheel cap (:data:`controllers.formation.DEFAULTS`), reported apart: the ground-truth
+                    oracle (``formation:oracle``) fails every one of them, so they measure the law, not
+                    the wheel controllers.  The 14 grid episodes of :func:`formation_stress_cell` (every
+                    4-follower Lissajous, where an ideal follower exactly on its slot needs wheel speeds
+                    of 27–58 rad/s; the 4-follower circle changes and the 2-follower line changes, on
+                    whose way to the new slots the oracle collides in 4 of the 5 and ends 1.9–12 times
+                    the band off) and the 9 held-out draws of :data:`FORMATION_HELDOUT_STRESS` (Lissajous
+                    references all), under their ``formation`` and ``formation-heldout`` names.
+
+Every episode of the suites other than ``formation-stress`` is one the ground-truth oracle succeeds on
+(``tests/test_feasible_suites.py``, slow): a success rate then measures the policy, not the suite.
 """
 
 from __future__ import annotations
@@ -144,6 +158,23 @@ FORMATION_SPACING = 0.6
 FORMATION_FOLLOWERS = (1, 2, 4)
 FORMATION_HELDOUT_SIZE = 40
 
+#: Held-out seeds of :data:`envs.randomize.FORMATION_FAMILY` whose formation episodes the ground-truth
+#: oracle fails (measured at noise seed 0, the committed leaderboard's; Lissajous references all, the
+#: no-change ones needing 36–57 rad/s of an ideal follower on its slot): in ``formation-stress``, and
+#: ``formation-heldout`` draws the next held-out seeds instead.
+FORMATION_HELDOUT_STRESS = frozenset({1_000_004, 1_000_012, 1_000_017, 1_000_018, 1_000_028, 1_000_036,
+                                      1_000_040, 1_000_043, 1_000_045})
+
+
+def formation_stress_cell(shape: str, reference: str, events: str, followers: int) -> bool:
+    """Whether the formation grid's episode (shape, reference, events, followers) is in ``formation-stress``.
+
+    Measured: the ground-truth oracle fails exactly these 14 of the 54 (module docstring).
+    """
+    if followers == 4:
+        return reference == "lissajous" or events == "change"
+    return followers == 2 and shape == "line" and events == "change"
+
 
 def _formation_events(kind: str, shape: str, followers: int) -> tuple[Event, ...]:
     if kind == "none":
@@ -154,7 +185,8 @@ def _formation_events(kind: str, shape: str, followers: int) -> tuple[Event, ...
     return (Event(25.0, 45.0, "all", formation=Formation.shape(other, FORMATION_SPACING, followers)),)
 
 
-def _formation() -> Suite:
+def _formation_grid() -> list[tuple[bool, SuiteEntry]]:
+    """Every episode of the formation grid, each with whether it is a stress episode."""
     paper = load_scenario("formation")
     references = {"lissajous": paper.reference,
                   "circle": reference_from_mapping({"kind": "circle", "radius": 1.0, "angular_rate": 0.2})}
@@ -167,19 +199,36 @@ def _formation() -> Suite:
                     name = f"formation/{shape}-{ref_name}-{events}-{followers}f"
                     scenario = paper.replace(name=name, followers=followers, reference=ref, formation=task,
                                              events=_formation_events(events, shape, followers))
-                    entries.append(SuiteEntry(scenario))
-    return Suite("formation", 1, "the formation task: shapes × references × events × 1, 2, 4 followers", tuple(entries))
+                    entries.append((formation_stress_cell(shape, ref_name, events, followers), SuiteEntry(scenario)))
+    return entries
+
+
+def _formation() -> Suite:
+    entries = tuple(e for stress, e in _formation_grid() if not stress)
+    return Suite("formation", 2, "the formation task: shapes × references × events × 1, 2, 4 followers, less "
+                                 "formation-stress", entries)
+
+
+def _formation_heldout_entry(seed: int) -> SuiteEntry:
+    return SuiteEntry(sample_scenario(seed, FORMATION_FAMILY).replace(name=f"formation-heldout-{seed}"))
 
 
 def _formation_heldout() -> Suite:
-    entries = tuple(SuiteEntry(sample_scenario(s, FORMATION_FAMILY).replace(name=f"formation-heldout-{s}"))
-                    for s in HELDOUT_SEEDS[:FORMATION_HELDOUT_SIZE])
-    return Suite("formation-heldout", 1, f"{FORMATION_HELDOUT_SIZE} randomized formation scenarios from held-out seeds",
-                 entries)
+    seeds = [s for s in HELDOUT_SEEDS if s not in FORMATION_HELDOUT_STRESS][:FORMATION_HELDOUT_SIZE]
+    return Suite("formation-heldout", 2, f"{FORMATION_HELDOUT_SIZE} randomized formation scenarios from held-out "
+                                         "seeds", tuple(_formation_heldout_entry(s) for s in seeds))
+
+
+def _formation_stress() -> Suite:
+    grid = [e for stress, e in _formation_grid() if stress]
+    drawn = [_formation_heldout_entry(s) for s in sorted(FORMATION_HELDOUT_STRESS)]
+    return Suite("formation-stress", 1, "formation episodes beyond the l–ψ law under its wheel cap (the oracle "
+                                        "fails them), reported apart", tuple(grid + drawn))
 
 
 _SUITES: dict[str, Callable[[], Suite]] = {"paper": _paper, "robustness": _robustness, "heldout": _heldout,
-                                           "formation": _formation, "formation-heldout": _formation_heldout}
+                                           "formation": _formation, "formation-heldout": _formation_heldout,
+                                           "formation-stress": _formation_stress}
 
 
 def available_suites() -> list[str]:

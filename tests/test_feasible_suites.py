@@ -1,0 +1,49 @@
+"""Every episode of every committed suite is one the ground-truth oracle succeeds on (slow).
+
+A suite episode that no policy can do, the oracle included, measures the suite and not the policies: it
+moves every row's success rate alike (the formation grid's 14 infeasible episodes held every row at
+74 %).  So the oracle runs over each committed suite's episodes with the noise seeds its committed
+leaderboard used (``docs/results/<suite>/``, :data:`SEEDS`), through the evaluation itself, and every
+episode must succeed under the suite's success rule; the ones beyond the formation law are in
+``formation-stress``, reported apart (:mod:`evaluation.suites`).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from evaluation.success import succeeded
+from evaluation.suites import FORMATION_HELDOUT_STRESS, load_suite
+from harness.cli import main
+
+#: The suites with a committed leaderboard, their oracle, and the noise seeds per noisy scenario of that
+#: leaderboard (the ``--seeds`` of its command in scripts/docs_hooks.py).
+SEEDS = {"paper": ("oracle", 1), "robustness": ("oracle", 3), "heldout": ("oracle", 2),
+         "formation": ("formation:oracle", 1), "formation-heldout": ("formation:oracle", 1)}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("suite", list(SEEDS))
+def test_the_oracle_succeeds_on_every_episode_of_each_committed_suite(tmp_path: Path, suite: str) -> None:
+    oracle, seeds = SEEDS[suite]
+    assert main(["--policy", oracle, "--suite", suite, "--seeds", str(seeds), "--out", str(tmp_path), "--quiet",
+                 "--figures", "none"]) == 0
+    records = [r for r in json.loads((tmp_path / "results.json").read_text())["records"] if r["agent"] == "leader"]
+    episodes = {(r["scenario"], r["seed"]) for r in records}
+    assert len(episodes) == len(records) >= len(load_suite(suite).entries)
+    failed = sorted(f"{r['scenario']} (seed {r['seed']})" for r in records if not succeeded(r))
+    assert not failed, f"{oracle} fails {len(failed)} episode(s) of {suite}: {', '.join(failed)}"
+
+
+def test_the_stress_suite_holds_what_the_others_leave_out() -> None:
+    stress = {e.scenario.name for e in load_suite("formation-stress").entries}
+    grid = {e.scenario.name for e in load_suite("formation").entries}
+    held = {e.scenario.name for e in load_suite("formation-heldout").entries}
+    assert len(grid) == 40 and len(held) == 40 and len(stress) == 14 + len(FORMATION_HELDOUT_STRESS)
+    assert not (stress & grid) and not (stress & held)
+    assert sum(name.startswith("formation/") for name in stress) == 14  # the grid's 54 = 40 + 14
+    assert {f"formation-heldout-{s}" for s in FORMATION_HELDOUT_STRESS} <= stress
+    assert not [name for name in grid if "lissajous" in name and name.endswith("-4f")]  # the law's limit, in stress
