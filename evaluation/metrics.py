@@ -10,6 +10,7 @@ ended or failed) are excluded.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -134,6 +135,27 @@ def worst_window_rms(e: np.ndarray, mask: np.ndarray, samples: int) -> float:
         return float("nan")
     sums = (total[samples:] - total[:-samples])[full]
     return float(np.sqrt(max(float(sums.max()), 0.0) / samples))
+
+
+def window_settling_time(e: np.ndarray, time: np.ndarray, t0: float, t1: float, band: float, samples: int) -> float:
+    """Seconds after t0 from which every ``samples``-entry window inside [t0, t1) has its RMS within ``band`` [s].
+
+    The windowed form of :func:`recovery_time`, over the worst trailing index (robot, wheel): 0 when every
+    window is inside the band, inf when the last one is not, NaN when [t0, t1) holds no full window.  The
+    measurement behind :data:`SETTLING_ALLOWANCE` (``scripts/settling_times.py``).
+    """
+    inside = window_mask(time, t0, t1)
+    x = e[inside].astype(float).reshape(int(inside.sum()), -1)
+    if x.shape[0] < samples:
+        return float("nan")
+    total = np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(x * x, axis=0)])
+    rms = np.sqrt(np.maximum((total[samples:] - total[:-samples]).max(axis=1), 0.0) / samples)
+    outside = ~(rms <= band)  # NaN counts as outside
+    if not outside.any():
+        return 0.0
+    if outside[-1]:
+        return math.inf
+    return float(time[inside][int(np.flatnonzero(outside)[-1]) + 1] - t0)
 
 
 def string_stability(e_norms: np.ndarray) -> np.ndarray:

@@ -17,9 +17,10 @@ An episode **succeeds** when it does not diverge *and* it tracks:
   offset: on the paper's scenario nominal FL (and ``smc``, identical there) has windows of 0.27 rad/s
   (1.9 bands) through the disturbance window and an episode RMSE of 0.64 bands, a success under the
   whole-episode rule; every other design's worst window there is at most 0.43 bands (``ppo`` seed 1).
-  The two lengths are measured: after each change of the heldout suite the windowed error of the robust
-  designs (``dob``, ``neurorobust-lp``) re-entered the band within 0.16–0.67 s, or not before 2.26 s (a
-  slow drift, not settling), so 1 s of allowance covers the settling and not the drifts; a 1 s window is
+  The two lengths are measured (``python scripts/settling_times.py``): after each change of the heldout
+  suite the windowed error of the robust designs re-entered the band within 0.67 s (``dob``) and 0.53 s
+  (``neurorobust-lp``), or not before 2.26 s (a slow drift, not settling), so 1 s of allowance covers the
+  settling and not the drifts; a 1 s window is
   short against the paper reference's periods (15 and 30 s) and, with the allowance, fits the shortest
   event (2 s), so no event goes unjudged.  An episode with no such window (less than 1 s left after the
   allowances) is judged on its worst robot and wheel's whole-episode RMSE.

@@ -11,10 +11,14 @@ episode must succeed under the suite's success rule; the ones beyond the formati
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pytest
 
+from controllers.formation import DEFAULTS
+from envs.reference_kinds import Circle
+from evaluation.formation_feasibility import ideal_follower_wheel_speeds
 from evaluation.success import succeeded
 from evaluation.suites import FORMATION_HELDOUT_STRESS, load_suite
 from harness.cli import main
@@ -47,3 +51,18 @@ def test_the_stress_suite_holds_what_the_others_leave_out() -> None:
     assert sum(name.startswith("formation/") for name in stress) == 14  # the grid's 54 = 40 + 14
     assert {f"formation-heldout-{s}" for s in FORMATION_HELDOUT_STRESS} <= stress
     assert not [name for name in grid if "lissajous" in name and name.endswith("-4f")]  # the law's limit, in stress
+
+
+def test_an_ideal_follower_on_a_circle_needs_the_wheel_speeds_of_its_own_circle() -> None:
+    grid = {e.scenario.name: e.scenario for e in load_suite("formation").entries}
+    s = grid["formation/column-circle-none-1f"]  # 1 m circle at 0.2 rad/s, a follower 0.6 m behind
+    assert isinstance(s.reference, Circle) and s.formation is not None
+    rate, offset = abs(s.reference.angular_rate), s.formation.offset
+    # its reference point runs on the slot's circle, radius √(1 + 0.6²); the robot on the circle of
+    # radius ρ with ρ² + d² = 1 + 0.6², turning at the leader's rate: outer wheel (ρ + L) |Ω| / R
+    rho = math.sqrt(1.0 + 0.6 ** 2 - offset ** 2)
+    (peak,) = ideal_follower_wheel_speeds(s)
+    assert peak == pytest.approx((rho + s.params.L) * rate / s.params.R, rel=1e-3)
+    stress = {e.scenario.name: e.scenario for e in load_suite("formation-stress").entries}
+    beyond = ideal_follower_wheel_speeds(stress["formation/line-lissajous-none-4f"])
+    assert beyond.max() > 2 * DEFAULTS["max_wheel_speed"]  # 58 rad/s: the slot outruns the capped wheels

@@ -67,6 +67,18 @@ def test_no_window_straddles_a_masked_stretch_and_none_at_all_is_nan() -> None:
     assert math.isnan(m.worst_window_rms(e[:150], short, WINDOW))
 
 
+def test_the_windowed_settling_time_is_when_the_last_window_outside_the_band_ends() -> None:
+    e = _signal()
+    # after the onset at 30 s: a window starting before 30.5 s holds at least one sample of the 5 rad/s
+    # transient (RMS ≥ √((25 + 99 · 0.09) / 100) = 0.58), those from 30.5 s on only the 0.3 offset
+    assert m.window_settling_time(e, TIME, 30.0, 40.0, 0.31, WINDOW) == pytest.approx(0.5)
+    # in a 1 rad/s band up to 3 samples of the transient pass ((3 · 25 + 97 · 0.09) / 100 < 1 < 4 samples')
+    assert m.window_settling_time(e, TIME, 30.0, 40.0, 1.0, WINDOW) == pytest.approx(0.47)
+    assert m.window_settling_time(e, TIME, 30.0, 40.0, 0.2, WINDOW) == math.inf  # the offset never enters 0.2
+    assert m.window_settling_time(e, TIME, 10.0, 30.0, 0.2, WINDOW) == 0.0
+    assert math.isnan(m.window_settling_time(e, TIME, 10.0, 10.5, 0.2, WINDOW))
+
+
 def _record(score: float, window_error: float, ref: float = 7.0) -> dict:
     return {"task": "wheel_speed", "failed": False, "score": score, "window_error": window_error,
             "reference_rms": ref, "scenario_spec": {"omega_max": 100.0}}
