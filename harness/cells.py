@@ -14,14 +14,21 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
+import math
+import re
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from common.io import dump_json
+from common.io import confined_replace, confined_write_bytes, path_component, read_capped
 
 CELLS_DIR = "cells"
+
+#: The name of a cell file: its key's sha256 and ``.json`` (the only names the project gives cell files).
+CELL_NAME = re.compile(r"[0-9a-f]{64}\.json")
+
+#: Largest cell file read [bytes] (one episode's records: a few kB; a 50-robot formation episode, under 1 MB).
+MAX_CELL_BYTES = 64 * 2**20
 
 
 def cell_key(policy: str, member: str, fingerprint: str, suite: str, suite_version: int, scenario_hash: str,
@@ -50,10 +57,15 @@ def cell_path(out: Path, cell_digest: str) -> Path:
 def write_cell(out: Path, key: dict[str, Any], records: list[dict[str, Any]]) -> str:
     """Write one finished cell atomically; returns its digest."""
     d = digest(key)
-    path = cell_path(out, d)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    dump_json(path, {"key": key, "records": records})
+    text = json.dumps({"key": key, "records": records}, indent=1, default=_json_default, allow_nan=True)
+    confined_write_bytes(Path(out), f"{CELLS_DIR}/{d}.json", text.encode())  # no link below OUT is followed
     return d
+
+
+def _json_default(obj: Any) -> Any:
+    if hasattr(obj, "tolist"):
+        return obj.tolist()
+    raise TypeError(f"not JSON serializable: {type(obj).__name__}")
 
 
 #: The fields of a cell's key and their types (a crafted or edited cell file is refused by them).
@@ -83,18 +95,43 @@ def problem_of(cell: Any) -> str | None:
             return f"record {i} lacks one of {', '.join(RECORD_FIELDS)}"
         if any(r[f] != key[f] for f in ("policy", "suite", "scenario_hash", "seed")):
             return f"record {i} is not of the cell its key names"
+        problem = _path_names_problem(r, i)
+        if problem:
+            return problem
+    try:
+        path_component(key["suite"], "its suite")  # it names files and folders: leaderboard_SUITE.png, …
+    except ValueError as err:
+        return str(err)
+    return None
+
+
+def _path_names_problem(record: dict[str, Any], i: int) -> str | None:
+    """Why the fields of record ``i`` that become file names or axes (dimension, value) are unusable, else None."""
+    dimension, value = record.get("dimension"), record.get("value")
+    if dimension is None:
+        return None
+    try:
+        path_component(dimension, f"record {i}'s dimension")  # robustness_DIMENSION.png
+    except ValueError as err:
+        return str(err)
+    if not isinstance(value, int | float) or isinstance(value, bool) or not math.isfinite(value):
+        return f"record {i}'s value {value!r} is not a finite number (its dimension is {dimension!r})"
     return None
 
 
 def read_cell(path: Path) -> dict[str, Any]:
     """One cell file, checked (module docstring); a file that is not a cell of its own name raises naming it."""
+    again = "remove it and --resume to run the cell again"
     try:
-        cell = json.loads(Path(path).read_text())
-    except (ValueError, UnicodeDecodeError) as err:
-        raise ValueError(f"{path} is not valid JSON ({err}); remove it and --resume to run the cell again") from None
+        data = read_capped(Path(path), MAX_CELL_BYTES, "a cell file", follow=False)  # no link, no 20 GB file
+    except ValueError as err:
+        raise ValueError(f"{err}; {again}") from None
     except OSError as err:
-        raise ValueError(f"{path} cannot be read ({err.strerror or err}); remove it and --resume to run the cell "
-                         f"again") from None
+        raise ValueError(f"{path} cannot be read ({err.strerror or err}); {again}") from None
+    try:
+        cell = json.loads(data)
+    except (ValueError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path} is not valid JSON ({err}); {again}") from None
     problem = problem_of(cell)
     if problem:
         raise ValueError(f"{path} is not a cell file of this project ({problem}); remove it and --resume to run "
@@ -110,7 +147,7 @@ def _names(out: Path) -> list[str]:
     folder = Path(out) / CELLS_DIR
     if not folder.is_dir():
         return []
-    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".json") and len(p.name) == 69)
+    return sorted(p.name[:-5] for p in folder.iterdir() if CELL_NAME.fullmatch(p.name))
 
 
 def read_cells(out: Path) -> dict[str, dict[str, Any]]:
@@ -132,10 +169,9 @@ def sync(out: Path, cells: dict[str, dict[str, Any]]) -> None:
 
 def set_aside(out: Path, cell_digest: str) -> None:
     """Move an invalid cell's file into ``cells/stale/`` (nothing if it is gone already): kept, no longer merged."""
-    path = cell_path(out, cell_digest)
-    if path.is_file():
-        (path.parent / STALE_DIR).mkdir(exist_ok=True)
-        os.replace(path, path.parent / STALE_DIR / path.name)
+    name = f"{cell_digest}.json"
+    if cell_path(out, cell_digest).is_file():
+        confined_replace(Path(out), f"{CELLS_DIR}/{name}", f"{CELLS_DIR}/{STALE_DIR}/{name}")
 
 
 def _order(cell: dict[str, Any]) -> tuple[Any, ...]:

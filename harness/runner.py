@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -35,7 +36,7 @@ from typing import Any
 import numpy as np
 
 import policies
-from common.io import atomic_write_text, dump_json, provenance, scenario_hash
+from common.io import provenance, scenario_hash
 from controllers.base import ControlContext, Controller
 from envs.scenarios import Scenario
 from evaluation import analysis, figures, memory
@@ -90,13 +91,32 @@ class RunConfig:
     """Load model files whose sha256 is missing or differs (``--allow-unverified-models``)."""
 
 
-def prepare_out(out: Path, resume: bool, overwrite: bool) -> list[str]:
+def prepare_out(out: Path, resume: bool, overwrite: bool, suites: list[Suite] | None = None) -> list[str]:
     """Check ``out`` before anything is simulated (see :mod:`harness.outfolder`); returns notices.
 
-    A non-empty folder is refused unless resuming or overwriting; overwriting removes the files that
-    evaluations wrote there (its manifest) and nothing else; the folder is proved writable.
+    A folder this project did not make is refused unless empty; a non-empty one of its own unless
+    resuming or overwriting; overwriting removes the files that evaluations wrote there (its manifest)
+    and nothing else; a user's file at a name this run writes (``suites``' tables and figures) is
+    refused; the folder is proved writable.
     """
-    return outfolder.prepare(out, resume, overwrite)
+    return outfolder.prepare(out, resume, overwrite, planned_files(suites or []))
+
+
+def planned_files(suites: list[Suite]) -> list[str]:
+    """The top-level files a run of ``suites`` writes besides :data:`harness.outfolder.RESULT_FILES`."""
+    names = []
+    for suite in suites:
+        stem = analysis.file_stem(suite.name)
+        names += [f"leaderboard_{stem}.png", f"profile_{stem}.png", f"paired_{stem}.md", f"paired_{stem}.png"]
+        if suite.name == "robustness":
+            names += ["robustness_scores.md", "robustness_success.png"]
+            names += [f"robustness_{d}.png" for d in ROBUSTNESS_GRID]
+    return names
+
+
+#: The first line of a leaderboard.md written before its run finished (and the comment line of its CSV).
+PARTIAL = "PARTIAL: {done} of {total} cells of this run are done (the run is still going, or was stopped: " \
+          "--resume completes it); these tables rank only the episodes run so far."
 
 
 def fingerprint(policy: Any) -> str:
@@ -187,8 +207,12 @@ class Runner:
         self.cells: dict[str, dict[str, Any]] = {}
         """Every cell of the output folder (and of this run) by digest: {"key", "records"}."""
         self.notices: list[str] = []
+        self.planned: set[str] | None = None
+        """Digests of every cell this run asks for (:meth:`plan`; None until planned)."""
+        self._hold: outfolder.Hold | None = None
         if config.out is not None:
-            self.notices += prepare_out(config.out, config.resume, config.overwrite)
+            self.notices += prepare_out(config.out, config.resume, config.overwrite, config.suites)
+            self._hold = outfolder.hold(config.out)  # shared while this run writes: --overwrite waits for it
             if config.resume:
                 self.cells = cellfiles.read_cells(config.out)
                 if not self.cells:  # a folder of the previous format: its records become cell files
@@ -204,18 +228,46 @@ class Runner:
 
     def run(self) -> list[dict[str, Any]]:
         """Run everything not yet recorded (serially, or on Ray); returns all records."""
-        if self.config.ray is not None:
-            t0 = time.perf_counter()
-            run_on_ray(self, self.config.ray)
-            self.timings["ray"] = time.perf_counter() - t0
-        else:
-            for suite in self.config.suites:
-                for policy in self.config.policies:
-                    t0 = time.perf_counter()
-                    self._run_policy(suite, policy)
-                    self.timings[f"{policy}/{suite.name}"] = time.perf_counter() - t0
-        self.write(final=True)
+        try:
+            self.plan()
+            if self.config.ray is not None:
+                t0 = time.perf_counter()
+                run_on_ray(self, self.config.ray)
+                self.timings["ray"] = time.perf_counter() - t0
+            else:
+                for suite in self.config.suites:
+                    for policy in self.config.policies:
+                        t0 = time.perf_counter()
+                        self._run_policy(suite, policy)
+                        self.timings[f"{policy}/{suite.name}"] = time.perf_counter() - t0
+            self.write(final=True)
+        finally:
+            if self._hold is not None:
+                self._hold.release()
         return self.records
+
+    def plan(self) -> set[str]:
+        """The digests of every cell this run asks for (each member built once for its fingerprint); cached."""
+        if self.planned is None:
+            planned: set[str] = set()
+            shard = self.config.shard
+            for suite in self.config.suites:
+                cells = _cells(suite, self.config.seeds)
+                for policy in self.config.policies:
+                    for member in registry.members(policy) if cells else []:
+                        if member not in self.fingerprints:
+                            self._controller(member, cells[0].entry.scenario)
+                        planned.update(d for c in cells
+                                       for d in [cellfiles.digest(self._key(suite, policy, member,
+                                                                            self.fingerprints[member], c))]
+                                       if shard is None or cellfiles.shard_of(d, shard[1]) == shard[0])
+            self.planned = planned
+        return self.planned
+
+    def kept(self) -> tuple[int, int]:
+        """(cells of this run's plan that are done and kept, cells planned): what an interrupted run reports."""
+        planned = self.plan() if self.planned is None else self.planned
+        return len(planned & set(self.cells)), len(planned)
 
     def _controller(self, policy: str, scenario: Scenario) -> Controller:
         controller = policies.make(policy, ControlContext.from_scenario(scenario),
@@ -324,7 +376,8 @@ class Runner:
         cells = _cells(suite, self.config.seeds)
         out: list[Job] = []
         for member in registry.members(policy) if cells else []:  # a policy trained with several seeds: every seed
-            self._controller(member, cells[0].entry.scenario)
+            if member not in self.fingerprints:
+                self._controller(member, cells[0].entry.scenario)
             todo = self._todo(suite, policy, member, cells, self.fingerprints[member])
             keys = {id(c): k for k, c in todo}
             for batch in _batches([c for _, c in todo], self.config.chunk):
@@ -352,8 +405,10 @@ class Runner:
         if policy in self.config.figures_for and self.config.out is not None:
             first = suite.entries[0].scenario
             traj = rollout(self._controller(policy, first), [first], [0])
-            folder = self.config.out / "figures" / suite.name / registry.folder_name(policy)
-            self._wrote(episode_figures(traj, 0, folder, policy))
+            into = f"figures/{suite.name}/{registry.folder_name(policy)}"
+            with tempfile.TemporaryDirectory(prefix="lf-evaluate-figures-") as staged:
+                episode_figures(traj, 0, Path(staged), policy)  # drawn apart, then installed with no link followed
+                outfolder.install(self.config.out, Path(staged), into)
 
     def leaderboards(self, records: list[dict[str, Any]] | None = None) -> dict[str, list[dict[str, Any]]]:
         """Leaderboard rows per suite and set of episodes (of ``records``: the merged cells unless given).
@@ -397,11 +452,6 @@ class Runner:
             cellfiles.sync(out, self.cells)
             self._write(out, final)
 
-    def _wrote(self, paths: list[Path]) -> None:
-        """List files in the folder's manifest (what ``--overwrite`` may remove)."""
-        if self.config.out is not None:
-            outfolder.record(self.config.out, paths)
-
     def _write(self, out: Path, final: bool) -> None:
         records = self.records  # the merge of the cells, once per write
         boards = self.leaderboards(records)
@@ -409,25 +459,35 @@ class Runner:
         meta = {**self.meta, "updated": updated, "complete": final, "timings_s": self.timings}
         tolerances = {s: self.tolerance(s) for s in {r["suite"] for r in records}}
         result = analysis.analyses(records, boards, tolerances, self.config.compare) if final else {}
-        self._wrote([out / name for name in outfolder.RESULT_FILES])
-        dump_json(out / "results.json", {**meta, "leaderboards": boards, **result, "records": records})
+        outfolder.write_text(out, "results.json", json.dumps({**meta, "leaderboards": boards, **result,
+                                                              "records": records}, indent=1, default=_plain,
+                                                             allow_nan=True))
         prov: dict[str, Any] = self.meta["provenance"]  # type: ignore[assignment]
         source = f"(commit {prov['git_commit'][:12]}, {updated[:10]}, seeds per noisy scenario: " \
                  f"{self.config.seeds})"
-        atomic_write_text(out / "leaderboard.md", "\n".join(
+        partial = "" if final else PARTIAL.format(done=self.kept()[0], total=self.kept()[1])
+        outfolder.write_text(out, "leaderboard.md", (f"**{partial}**\n\n" if partial else "") + "\n".join(
             markdown(rows, suite, source if " (episode set " not in suite else
                      f"{source}; these policies ran other episodes than those of the table "
                      f"**{suite.split(' (episode set ')[0]}**, so they are ranked only against each other")
             for suite, rows in boards.items()))
-        atomic_write_text(out / "leaderboard.csv", "".join(
+        outfolder.write_text(out, "leaderboard.csv", (f"# {partial}\n" if partial else "") + "".join(
             csv_text(rows, suite) if i == 0 else csv_text(rows, suite).split("\n", 1)[1]
             for i, (suite, rows) in enumerate(boards.items())))
         if final:
-            analysis.write(out, result, records, boards, tolerances, source, self._wrote)
-            for suite, rows in boards.items():
-                if rows and any(np.isfinite(r["iqm"]) for r in rows):
-                    path = out / f"leaderboard_{analysis.file_stem(suite)}.png"
-                    self._wrote([path])
-                    figures.leaderboard_dots(rows, suite, path)
-            if any(s.name == "robustness" for s in self.config.suites):
-                self._wrote(figures.robustness_curves(records, out, {k: v[1] for k, v in ROBUSTNESS_GRID.items()}))
+            with tempfile.TemporaryDirectory(prefix="lf-evaluate-tables-") as tmp:
+                staged = Path(tmp)  # drawn apart, then installed with no link below OUT followed
+                analysis.write(staged, result, records, boards, tolerances, source, lambda paths: None)
+                for suite, rows in boards.items():
+                    if rows and any(np.isfinite(r["iqm"]) for r in rows):
+                        figures.leaderboard_dots(rows, suite, staged / f"leaderboard_{analysis.file_stem(suite)}.png")
+                if any(s.name == "robustness" for s in self.config.suites):
+                    figures.robustness_curves(records, staged, {k: v[1] for k, v in ROBUSTNESS_GRID.items()})
+                outfolder.install(out, staged)
+
+
+def _plain(obj: Any) -> Any:
+    """JSON for numpy values (``tolist``)."""
+    if hasattr(obj, "tolist"):
+        return obj.tolist()
+    raise TypeError(f"not JSON serializable: {type(obj).__name__}")

@@ -187,8 +187,11 @@ def test_every_policy_name_gets_its_own_safe_folder():
 def test_figures_of_a_policy_named_like_a_path_stay_inside_out(tmp_path, monkeypatch):
     from harness import runner
 
-    drawn = []
-    monkeypatch.setattr(runner.figures, "paper_figures", lambda traj, b, folder, title: drawn.append(folder) or [])
+    def draw(traj, b, folder, title):
+        (folder / "fig3.png").write_bytes(b"png")
+        return [folder / "fig3.png"]
+
+    monkeypatch.setattr(runner.figures, "paper_figures", draw)
     for plot in ("leaderboard_dots", "performance_profiles"):  # not what this test is about
         monkeypatch.setattr(runner.figures, plot, lambda *args: [], raising=False)
     name = "../../../escape"
@@ -198,8 +201,9 @@ def test_figures_of_a_policy_named_like_a_path_stay_inside_out(tmp_path, monkeyp
         Runner(RunConfig([name], [_suite()], out=out, figures_for=[name])).run()
     finally:
         registry.unregister(name)
-    assert drawn == [out / "figures" / "t" / registry.folder_name(name)]
-    assert drawn[0].resolve().parent == (out / "figures" / "t").resolve()
+    drawn = out / "figures" / "t" / registry.folder_name(name) / "fig3.png"  # drawn apart, installed there
+    assert drawn.read_bytes() == b"png" and drawn.resolve().parent.parent == (out / "figures" / "t").resolve()
+    assert [p.name for p in tmp_path.rglob("fig3.png")] == ["fig3.png"] and not list(tmp_path.rglob("escape"))
 
 
 def test_an_entry_point_with_an_unsafe_name_is_refused(monkeypatch, capsys):
