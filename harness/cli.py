@@ -15,13 +15,16 @@ Examples::
 The primary score (lower is better) is the mean tracking RMSE over all robots and wheels,
 each robot against its own target; see ``evaluation/scoring.py``.  A user mistake (an unknown
 policy, a bad scenario file, an output folder that cannot be written) ends with one line on
-stderr and exit status 1, before anything is simulated.
+stderr and exit status 1, before anything is simulated.  Ctrl-C ends with one line (how many cells
+of the run are kept and the command that resumes it) and exit status 130; the tables written before
+it say they are partial.
 """
 
 from __future__ import annotations
 
 import argparse
 import re
+import shlex
 import sys
 from pathlib import Path
 from typing import Any
@@ -31,6 +34,13 @@ from envs.scenarios import MAX_FOLLOWERS
 from evaluation.suites import available_suites
 
 PROG = "lf-evaluate"
+
+#: Exit status after Ctrl-C (128 + SIGINT, what a shell reports for a process ended by it).
+INTERRUPTED = 130
+
+
+class Interrupted(Exception):
+    """Ctrl-C during a run: the one line to print (cells kept, how to resume)."""
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -180,10 +190,13 @@ def run(args: argparse.Namespace) -> int:
                        compare=[(registry.canonical(x), registry.canonical(y)) for x, y in args.compare],
                        allow_unverified=args.allow_unverified_models)
     runner = Runner(config)
-    if args.quiet or args.ray is not None:
-        runner.run()
-    else:
-        _run_with_progress(runner, console)
+    try:
+        if args.quiet or args.ray is not None:
+            runner.run()
+        else:
+            _run_with_progress(runner, console)
+    except KeyboardInterrupt:
+        raise Interrupted(_interrupted(runner, args)) from None
     for notice in runner.notices:
         console.print(notice, markup=False)
     boards = runner.leaderboards()  # every table's bootstrap, once
@@ -210,11 +223,37 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _interrupted(runner: Any, args: argparse.Namespace) -> str:
+    """What Ctrl-C leaves: the tables rewritten as partial, and the line saying how many cells are kept."""
+    if args.out is None:
+        return "interrupted: nothing is kept without --out"
+    try:
+        runner.write()  # the tables on disk say they are partial, with the cells kept up to now
+        kept, planned = runner.kept()
+    except (KeyboardInterrupt, ValueError, OSError):  # a second Ctrl-C, or a folder that cannot take the write
+        return f"interrupted: the cells finished are kept in {args.out}/cells/; resume with: {_resume_command(args)}"
+    return f"interrupted: {kept} of {planned} cells kept in {args.out}/; resume with: {_resume_command(args)}"
+
+
+def _resume_command(args: argparse.Namespace) -> str:
+    """The command line that continues this run (``--overwrite`` becomes ``--resume``)."""
+    argv = [a for a in (args.argv or []) if a != "--overwrite"]
+    return shlex.join([PROG, *argv, *([] if "--resume" in argv else ["--resume"])])
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: one line on stderr and exit status 1 for a user mistake."""
+    """Entry point: one line on stderr and exit status 1 for a user mistake, 130 after Ctrl-C."""
     args = parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)
     try:
         return run(args)
+    except Interrupted as stop:
+        print(f"{PROG}: {stop}", file=sys.stderr, flush=True)
+        return INTERRUPTED
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted before any cell ran{'' if args.out is None else ' (nothing new in --out)'}",
+              file=sys.stderr, flush=True)
+        return INTERRUPTED
     except ValueError as err:
         raise SystemExit(f"{PROG}: {err}") from None
     except OSError as err:  # a file or folder the run cannot use, found after the checks (a full disk, a race)

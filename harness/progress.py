@@ -124,8 +124,8 @@ class EvaluationProgress:
             self._rich.start()
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self._finish()
+    def __exit__(self, exc_type: object, *exc: object) -> None:
+        self._finish(summary=exc_type is None)  # a run stopped (Ctrl-C) does not read as finished
         if self._rich is not None:
             self._rich.stop()
 
@@ -158,12 +158,12 @@ class EvaluationProgress:
         print(f"lf-evaluate: {name}: {bar.summary(now) if done else bar.info(now)}", file=self.stream, flush=True)
         self.printed = now
 
-    def _finish(self) -> None:
-        """Close the current bar (a line saying it is done, when not interactive)."""
+    def _finish(self, summary: bool = True) -> None:
+        """Close the current bar (a line saying it is done, when not interactive and ``summary``)."""
         bar, self.bar = self.bar, None
         if bar is None:
             return
         if self._rich is not None:
             self._rich.remove_task(self._task)
-        else:
+        elif summary:
             self._line(bar, self.clock(), done=True)
