@@ -119,7 +119,7 @@ class ValidationCallback(BaseCallback):
 
 
 def _score_text(score: float, failure_rate: float) -> str:
-    return f"score {score:.4f} rad/s, {100 * failure_rate:.0f} % failed"
+    return f"score {score:.4f} rad/s, {100 * failure_rate:.0f} % diverged"  # the leaderboards' word
 
 
 def summary(run: Path) -> list[str]:

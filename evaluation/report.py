@@ -26,20 +26,24 @@ def _cell(value: float, spec: str) -> str:
     return format(value, spec) if np.isfinite(value) else "–"
 
 
-def agent_table(records: list[dict[str, Any]], suite: str) -> Any:
+def agent_table(records: list[dict[str, Any]], suite: str, title: str | None = None) -> Any:
     """Rich table: per policy × scenario × agent, RMSE per wheel, peak error, effort, chattering, b̂ error.
 
     A task with a table of its own (:data:`AGENT_TABLES`) gets it instead: for the formation task slot,
-    separation and bearing errors, the closest distance and collisions.
+    separation and bearing errors, the closest distance and collisions.  ``title``: what the table is
+    called (default the suite's name).
     """
     own = next((AGENT_TABLES[t] for r in records if r["suite"] == suite and (t := r.get("task")) in AGENT_TABLES),
                None)
     if own is not None:
-        return own(records, suite)
+        table = own(records, suite)
+        if title is not None:
+            table.title = f"{title}: per agent (mean over seeds)"
+        return table
 
-    t = _table(suite, "RMSE, peak |e| in rad/s; ∫τᵀτ dt in N²·m²·s; TV(τ) in N·m; b̂ RMSE in rad/s²; "
+    t = _table(title or suite, "RMSE, peak |e| in rad/s; ∫τᵀτ dt in N²·m²·s; TV(τ) in N·m; b̂ RMSE in rad/s²; "
                       "follower 'vs ref' is its error against the chain's original reference",
-               ("RMSE R", "RMSE L", "peak |e|", "∫τᵀτ dt", "TV(τ)", "b̂ RMSE", "vs ref", "failed"))
+               ("RMSE R", "RMSE L", "peak |e|", "∫τᵀτ dt", "TV(τ)", "b̂ RMSE", "vs ref", "diverged"))
     for (policy, scenario, agent), rs in _groups(records, suite).items():
         ok = [r for r in rs if not r["failed"]]
 
@@ -63,7 +67,7 @@ def _formation_table(records: list[dict[str, Any]], suite: str) -> Any:
                ("peak slot", "peak_slot_error"), ("min distance", "min_distance"), ("collisions", "collisions"))
     t = _table(suite, "slot, l errors and distances in m, ψ in rad (after the first 5 s, less 5 s after each formation "
                       "change); the leader's RMSE is its wheel tracking [rad/s]",
-               ("wheel RMSE", *(c for c, _ in columns), "failed"))
+               ("wheel RMSE", *(c for c, _ in columns), "diverged"))
     for (policy, scenario, agent), rs in _groups(records, suite).items():
         ok = [r["metrics"] for r in rs if not r["failed"]]
 

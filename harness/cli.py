@@ -35,6 +35,9 @@ from evaluation.suites import available_suites
 
 PROG = "lf-evaluate"
 
+#: The name of the suite that the ``--scenario`` arguments form (its cells' key and files: leaderboard_scenarios.png).
+ADHOC = "scenarios"
+
 #: Exit status after Ctrl-C (128 + SIGINT, what a shell reports for a process ended by it).
 INTERRUPTED = 130
 
@@ -135,6 +138,39 @@ def figure_policies(spec: str, policies: list[str]) -> list[str]:
     return names
 
 
+def title(board: str, suites: list[Any]) -> str:
+    """What the terminal calls a table: the ad-hoc suite by its scenarios (``paper (--scenario)``), others by name."""
+    name, sep, rest = board.partition(" (episode set ")
+    adhoc = next((s for s in suites if s.name == ADHOC), None)
+    if name != ADHOC or adhoc is None:
+        return board
+    names = [e.scenario.name for e in adhoc.entries]
+    shown = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
+    return f"{shown} (--scenario)" + (f" (episode set {rest}" if sep else "")
+
+
+def compare_pairs(pairs: list[tuple[str, str]], policies: list[str]) -> list[tuple[str, str]]:
+    """``--compare`` pairs by their rows' names (aliases resolved); a name not evaluated, or X with itself, raises."""
+    from policies import registry
+
+    out = []
+    for x, y in pairs:
+        names = []
+        for n in (x, y):
+            try:
+                name = registry.canonical(registry.resolve(n))
+            except ValueError as err:
+                raise ValueError(f"--compare {x},{y}: {err}") from None
+            if name not in policies:
+                raise ValueError(f"--compare {x},{y}: {n} is not among the evaluated policies ({', '.join(policies)})")
+            names.append(name)
+        if names[0] == names[1]:
+            raise ValueError(f"--compare {x},{y} compares {names[0]} with itself (an alias is its target's row); "
+                             f"name two different policies")
+        out.append((names[0], names[1]))
+    return out
+
+
 def build_suites(args: argparse.Namespace) -> list[Any]:
     """The suites of the run: named suites, then the ``--scenario`` arguments as the suite ``scenarios``."""
     from envs.scenarios import load_scenario
@@ -142,10 +178,16 @@ def build_suites(args: argparse.Namespace) -> list[Any]:
 
     suites = [load_suite(name, args.followers) for name in args.suite]
     if args.scenario:
-        scenarios = [load_scenario(s) for s in args.scenario]
+        named = [s for s in args.scenario if s in available_suites() and not Path(s).exists()]
+        try:
+            scenarios = [load_scenario(s) for s in args.scenario]
+        except ValueError as err:
+            if named:  # `--scenario robustness`: a suite's name given as a scenario
+                raise ValueError(f"{err}; {named[0]!r} is a suite: --suite {named[0]}") from None
+            raise
         if args.followers is not None:
             scenarios = [s.replace(followers=args.followers) for s in scenarios]
-        suites.append(Suite("scenarios", 0, "scenarios given on the command line",
+        suites.append(Suite(ADHOC, 0, "scenarios given on the command line",
                             tuple(SuiteEntry(s) for s in scenarios)))
     if not suites:
         raise ValueError("give --scenario NAME|FILE or --suite NAME")
@@ -172,7 +214,6 @@ def run(args: argparse.Namespace) -> int:
     from evaluation.report import agent_table, seeds_notes
     from harness.runner import RunConfig, Runner
     from harness.scale import for_scale
-    from policies import registry
     from policies.checks import check_policies
 
     plugins.set_timeout(args.plugin_timeout)
@@ -180,6 +221,7 @@ def run(args: argparse.Namespace) -> int:
     console = Console(width=None if sys.stdout.isatty() else 200)
     policies = resolve_policies(args.policy)
     suites = build_suites(args)
+    compare = compare_pairs(args.compare, policies)  # before anything runs: a typo is not found at the end
     check_policies(policies, [e.scenario for s in suites for e in s.entries])  # plug-ins act once, tasks match
     if args.out is None and args.figures not in ("first", "none"):
         console.print(f"--figures {args.figures}: figures are drawn into --out DIR/figures/; without --out none are",
@@ -187,7 +229,7 @@ def run(args: argparse.Namespace) -> int:
     config = RunConfig(policies, suites, args.seeds, args.out, args.resume, args.chunk,
                        figure_policies(args.figures, policies), overwrite=args.overwrite, shard=args.shard,
                        ray=args.ray, success_tolerance=args.success_tolerance,
-                       compare=[(registry.canonical(x), registry.canonical(y)) for x, y in args.compare],
+                       compare=compare,
                        allow_unverified=args.allow_unverified_models)
     runner = Runner(config)
     try:
@@ -201,9 +243,9 @@ def run(args: argparse.Namespace) -> int:
         console.print(notice, markup=False)
     boards = runner.leaderboards()  # every table's bootstrap, once
     for suite, rows in boards.items():
-        console.print(rich_table(rows, suite))
-        if " (episode set " not in suite and (suite == "scenarios" or len(runner.records) <= 4 * len(policies)):
-            console.print(agent_table(runner.records, suite))
+        console.print(rich_table(rows, title(suite, suites)))
+        if " (episode set " not in suite and (suite == ADHOC or len(runner.records) <= 4 * len(policies)):
+            console.print(agent_table(runner.records, suite, title(suite, suites)))
     for line in [*seeds_notes(config), *([scale] if (scale := for_scale(config)) else [])]:
         console.print(line, markup=False)
     for x, y in config.compare:

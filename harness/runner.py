@@ -197,7 +197,7 @@ class Runner:
     def __init__(self, config: RunConfig, progress: Callable[[str, int, int], None] | None = None) -> None:
         unknown = [p for p in config.policies if p not in policies.available()]
         if unknown:
-            raise ValueError(f"unknown policy {unknown}; available: {', '.join(policies.available())}")
+            raise ValueError(registry.unknown(unknown[0]))
         if config.seeds < 1:
             raise ValueError(f"--seeds must be at least 1, got {config.seeds}")
         if config.chunk < 1:

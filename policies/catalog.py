@@ -209,7 +209,16 @@ def group_budget(metas: list[dict[str, Any]]) -> str:
     steps = [int(m.get("steps_done") or m.get("timesteps") or 0) for m in metas]
     walls = [float(m.get("wall_time_s") or 0.0) for m in metas]
     cpus = metas[0].get("provenance", {}).get("cpus", "?")
-    return f"{len(metas)} seeds × {max(steps):,} steps, {np.mean(walls) / 60:.0f} min each on {cpus} cores"
+    text = f"{len(metas)} seeds × {max(steps):,} steps"
+    known = [w for w in walls if w > 0]  # a seed without a recorded wall time says nothing of it (not "0 min")
+    return text + (f", {wall_text(float(np.mean(known)))} each on {cpus} cores" if known else "")
+
+
+def wall_text(seconds: float) -> str:
+    """A wall time for the tables: ``40 s`` under a minute (never "0 min"), ``12 min``, ``2.5 h`` from 90 min."""
+    if seconds < 59.5:
+        return f"{seconds:.0f} s"
+    return f"{seconds / 60:.0f} min" if seconds < 5400 else f"{seconds / 3600:.1f} h"
 
 
 def budget(meta: dict[str, Any]) -> str:
@@ -218,5 +227,5 @@ def budget(meta: dict[str, Any]) -> str:
     wall = meta.get("wall_time_s")
     text = f"{int(steps):,} steps" if steps else ""
     if wall:
-        text += f", {wall / 60:.0f} min on {meta.get('provenance', {}).get('cpus', '?')} cores"
+        text += f", {wall_text(float(wall))} on {meta.get('provenance', {}).get('cpus', '?')} cores"
     return text

@@ -26,6 +26,7 @@ Where a name becomes a path (the figure folders), :func:`folder_name` makes it o
 from __future__ import annotations
 
 import ast
+import difflib
 import functools
 import hashlib
 import importlib
@@ -216,6 +217,14 @@ def available(aliases: bool = True) -> list[str]:
     return sorted([*_CLASSES, *factories, *(ALIASES if aliases else ())])
 
 
+def unknown(name: str) -> str:
+    """The one line for a policy name that is not registered: the closest names first, then every name."""
+    names = available()
+    close = difflib.get_close_matches(name, names, n=3, cutoff=0.6)
+    hint = f"; did you mean {' or '.join(close)}?" if close else ""
+    return f"unknown policy {name!r}{hint} (available: {', '.join(names)})"
+
+
 def resolve(spec: str) -> str:
     """The registry name of ``spec``, registering ``ALGO:PATH``, ``module:Name`` and ``SPEC(k=v)`` on first use."""
     _load_providers()
@@ -244,7 +253,7 @@ def resolve(spec: str) -> str:
     if sep:
         raise ValueError(f"policy {spec!r}: expected ALGO:PATH (ALGO one of {', '.join(ALGORITHMS)}) or "
                          f"package.module:ClassName")
-    raise ValueError(f"unknown policy {spec!r}; available: {', '.join(available())}")
+    raise ValueError(unknown(spec))
 
 
 def _register_formation(spec: str, wheel: str, law: bool = True) -> None:
@@ -369,4 +378,4 @@ def make(name: str, context: ControlContext | None = None, *, allow_unverified: 
         return _FACTORIES[name](context, partners=partners, allow_unverified=allow_unverified, **options)
     if name in _FACTORIES:
         return _FACTORIES[name](context, **options)
-    raise ValueError(f"unknown policy {name!r}; available: {', '.join(available())}")
+    raise ValueError(unknown(name))

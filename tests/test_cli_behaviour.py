@@ -63,3 +63,55 @@ def test_ctrl_c_is_one_line_exit_130_and_the_table_says_it_is_partial(tmp_path: 
     assert main([*cmd[1:], "--resume", "--quiet"]) == 0  # the command it prints completes the run
     assert not (out / "leaderboard.md").read_text().startswith("**PARTIAL")
     assert len(json.loads((out / "results.json").read_text())["records"]) == 2 * 3 * 2
+
+
+# Names checked up front (issue 34, item 14; issue 33, item 9) ---------------------------------------------
+
+def _no_simulation(monkeypatch: pytest.MonkeyPatch) -> None:
+    from harness import runner
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise AssertionError("simulated before the names were checked")
+
+    monkeypatch.setattr(runner.Runner, "run", refuse)
+
+
+@pytest.mark.parametrize("pair, match", [
+    ("pid,nope", "--compare pid,nope: unknown policy 'nope'"),
+    ("pid,dob", "--compare pid,dob: dob is not among the evaluated policies (pid, nominal-fl)"),
+    ("neurorobust-paper,neurorobust", "compares neurorobust with itself"),
+])
+def test_compare_names_are_checked_before_anything_runs(capsys, monkeypatch, pair: str, match: str) -> None:
+    _no_simulation(monkeypatch)
+    policy = "neurorobust,pid" if "neurorobust" in pair else "pid,nominal-fl"
+    _one_line(capsys, ["--policy", policy, "--scenario", "paper", "--compare", pair], match)
+
+
+def test_an_unknown_policy_suggests_the_closest_names(capsys, monkeypatch) -> None:
+    _no_simulation(monkeypatch)
+    message = _one_line(capsys, ["--policy", "nominal-lf", "--scenario", "paper"], "unknown policy 'nominal-lf'")
+    assert "did you mean nominal-fl" in message and message.index("did you mean") < message.index("available")
+
+
+def test_a_suite_given_as_a_scenario_hints_at_suite(capsys, monkeypatch) -> None:
+    _no_simulation(monkeypatch)
+    _one_line(capsys, ["--policy", "pid", "--scenario", "robustness"], "'robustness' is a suite: --suite robustness")
+
+
+# Words (issue 33, item 9) ----------------------------------------------------------------------------------
+
+def test_an_adhoc_run_is_titled_by_its_scenarios_and_divergence_is_one_word(tmp_path: Path, capsys) -> None:
+    files = _scenarios(tmp_path, 1)
+    assert main(["--policy", "pid", "--scenario", files[0], "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "s0 (--scenario): primary score" in printed and "s0 (--scenario): per agent" in printed
+    assert "scenarios:" not in printed and "failed" not in printed and "diverged" in printed
+
+
+def test_a_training_budget_under_a_minute_reads_in_seconds() -> None:
+    from policies.catalog import budget, group_budget, wall_text
+
+    assert [wall_text(s) for s in (20, 59, 61, 3000, 7200)] == ["20 s", "59 s", "1 min", "50 min", "2.0 h"]
+    meta = {"timesteps": 1000, "wall_time_s": 12.0, "provenance": {"cpus": 2}}
+    assert budget(meta) == "1,000 steps, 12 s on 2 cores"
+    assert group_budget([meta, {**meta, "wall_time_s": None}]) == "2 seeds × 1,000 steps, 12 s each on 2 cores"

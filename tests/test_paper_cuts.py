@@ -197,13 +197,13 @@ def test_training_prints_each_validation_and_the_final_and_best_scores(tmp_path,
     for steps in (0, 1000, 2000):
         callback.num_timesteps = steps
         callback._validate()
-    assert lines == ["validation at 0 steps: score 0.5000 rad/s, 25 % failed  (best so far)",
-                     "validation at 1,000 steps: score 0.0200 rad/s, 0 % failed  (best so far)",
-                     "validation at 2,000 steps: score 0.0300 rad/s, 0 % failed  (best: score 0.0200 rad/s, 0 % "
-                     "failed at 1,000)"]
+    assert lines == ["validation at 0 steps: score 0.5000 rad/s, 25 % diverged  (best so far)",
+                     "validation at 1,000 steps: score 0.0200 rad/s, 0 % diverged  (best so far)",
+                     "validation at 2,000 steps: score 0.0300 rad/s, 0 % diverged  (best: score 0.0200 rad/s, 0 % "
+                     "diverged at 1,000)"]
     assert validation.summary(tmp_path) == [
-        "final validation (2,000 steps): score 0.0300 rad/s, 0 % failed",
-        "best validation (1,000 steps): score 0.0200 rad/s, 0 % failed, kept as best_model.zip (what lf-evaluate "
+        "final validation (2,000 steps): score 0.0300 rad/s, 0 % diverged",
+        "best validation (1,000 steps): score 0.0200 rad/s, 0 % diverged, kept as best_model.zip (what lf-evaluate "
         "loads); lower is better"]
     assert validation.summary(tmp_path / "no-run") == []  # --eval-freq 0: nothing to say
     assert TrainConfig().print_validation  # lf-train prints them by default
