@@ -23,6 +23,7 @@ it say they are partial.
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import shlex
 import sys
@@ -34,6 +35,9 @@ from envs.scenarios import MAX_FOLLOWERS
 from evaluation.suites import available_suites
 
 PROG = "lf-evaluate"
+
+#: Shortest estimated run [s] whose estimate is printed before it starts (a paper scenario takes seconds).
+ESTIMATE_FROM_S = 10.0
 
 #: The name of the suite that the ``--scenario`` arguments form (its cells' key and files: leaderboard_scenarios.png).
 ADHOC = "scenarios"
@@ -212,6 +216,7 @@ def run(args: argparse.Namespace) -> int:
     from evaluation import paired
     from evaluation.leaderboard import rich_table
     from evaluation.report import agent_table, seeds_notes
+    from harness.estimate import estimate
     from harness.runner import RunConfig, Runner
     from harness.scale import for_scale
     from policies.checks import check_policies
@@ -233,6 +238,10 @@ def run(args: argparse.Namespace) -> int:
                        allow_unverified=args.allow_unverified_models)
     runner = Runner(config)
     try:
+        if not args.quiet:
+            told = estimate(runner)
+            if told.seconds >= ESTIMATE_FROM_S:
+                print(f"{PROG}: {told.line(os.cpu_count())}", file=sys.stderr, flush=True)
         if args.quiet or args.ray is not None:
             runner.run()
         else:

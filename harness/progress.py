@@ -26,7 +26,8 @@ from typing import IO, Any
 
 from policies import registry
 
-LABEL = re.compile(r"^(?P<member>.+) on (?P<suite>.+) \((?P<after>\d+)/(?P<total>\d+) episodes\)$")
+LABEL = re.compile(r"^(?P<member>.+) on (?P<suite>.+) \((?P<after>\d+)/(?P<total>\d+) episodes(?:, (?P<kept>\d+) "
+                   r"kept)?\)$")
 #: Steps of a batch between two looks at the clock (the callback runs every control step).
 EVERY_STEPS = 50
 
@@ -47,19 +48,30 @@ def _si(x: float) -> str:
 class _Bar:
     """The progress of one policy on one suite."""
 
-    def __init__(self, policy: str, suite: str, total: int, now: float) -> None:
+    def __init__(self, policy: str, suite: str, total: int, now: float, kept: int = 0) -> None:
         self.policy, self.suite, self.total, self.start = policy, suite, total, now
         self.member = policy
-        self.before = 0  # episodes of the finished batches
-        self.after = 0  # episodes done once the current batch ends
+        self.kept = kept  # episodes recorded before this run (--resume): done, but not this run's work
+        self.before = kept  # episodes of the finished batches
+        self.after = kept  # episodes done once the current batch ends
         self.steps_before = 0.0  # episode-steps of the finished batches
         self.k, self.T = 0, 1
+        self.stepping_s = 0.0  # seconds spent stepping the finished batches
+        self.finishing_s: list[float] = []  # seconds from a batch's last step to the next batch's first
+        self.batch_start = now
+        self.last_step: float | None = None  # when the current batch reached its last step
 
-    def advance(self, member: str, after: int, k: int, T: int) -> None:
-        if after != self.after:  # a new batch: the previous one is done
+    def advance(self, member: str, after: int, k: int, T: int, now: float) -> None:
+        if after != self.after:  # a new batch: the previous one is done (scored, stored, written)
             self.steps_before += (self.after - self.before) * self.T
+            if self.last_step is not None:
+                self.stepping_s += self.last_step - self.batch_start
+                self.finishing_s.append(now - self.last_step)
             self.before, self.after = self.after, after
+            self.batch_start, self.last_step = now, None
         self.member, self.k, self.T = member, k, max(T, 1)
+        if k >= T and self.last_step is None:
+            self.last_step = now
 
     @property
     def done(self) -> float:
@@ -67,10 +79,28 @@ class _Bar:
         return self.before + (self.after - self.before) * min(self.k, self.T) / self.T
 
     def rates(self, now: float) -> tuple[float, float]:
-        """(episodes/s, episode-steps/s) since the start."""
+        """(episodes/s, episode-steps/s) of this run since the start (episodes recorded before not counted)."""
         elapsed = max(now - self.start, 1e-9)
         steps = self.steps_before + (self.after - self.before) * self.k
-        return self.done / elapsed, steps / elapsed
+        return (self.done - self.kept) / elapsed, steps / elapsed
+
+    def left_s(self, now: float) -> float:
+        """Seconds left: the episode-steps left at the stepping rate, plus each batch's finish (scoring, writing).
+
+        A batch's finish is measured on the batches before it (none yet: as long as a tenth of its stepping).
+        """
+        stepping = self.stepping_s + ((self.last_step or now) - self.batch_start)
+        steps_done = self.steps_before + (self.after - self.before) * min(self.k, self.T)
+        if steps_done <= 0 or stepping <= 0:
+            return float("inf")
+        per_step = stepping / steps_done
+        size = max(self.after - self.before, 1)
+        steps_left = (self.after - self.before) * (self.T - min(self.k, self.T)) + (self.total - self.after) * self.T
+        batches_left = 1 + -(-(self.total - self.after) // size)  # this one's finish, then those to come
+        finish = (sum(self.finishing_s) / len(self.finishing_s) if self.finishing_s
+                  else 0.1 * size * self.T * per_step)
+        since = now - self.last_step if self.last_step is not None else 0.0
+        return steps_left * per_step + max(batches_left * finish - since, 0.0)
 
     @property
     def name(self) -> str:
@@ -85,10 +115,11 @@ class _Bar:
     def info(self, now: float) -> str:
         """Episodes done of the total, the rates and the time left."""
         per_s, steps_s = self.rates(now)
-        left = (self.total - self.done) / per_s if per_s > 0 else float("inf")
+        left = self.left_s(now)
         eta = _clock(left) if left != float("inf") else "?"
-        return (f"{int(self.done)}/{self.total} episodes ({100 * self.done / max(self.total, 1):.0f} %), "
-                f"{_si(per_s)}episodes/s ({_si(steps_s)}episode-steps/s), {eta} left")
+        finishing = ", scoring and writing the batch" if self.last_step is not None else ""
+        return (f"{int(self.done)}/{self.total} episodes ({100 * int(self.done) / max(self.total, 1):.0f} %), "
+                f"{_si(per_s)}episodes/s ({_si(steps_s)}episode-steps/s){finishing}, {eta} left")
 
 
 class EvaluationProgress:
@@ -135,19 +166,20 @@ class EvaluationProgress:
             return
         m = LABEL.match(label)
         if m is None:  # not the runner's label: shown as it is
-            member, suite, after, total = label, "", 0, 0
+            member, suite, after, total, kept = label, "", 0, 0, 0
         else:
             member, suite, after, total = m["member"], m["suite"], int(m["after"]), int(m["total"])
+            kept = int(m["kept"] or 0)
         policy = self.policy_of.get(member, member)
         now = self.clock()
         bar = self.bar
         if bar is None or (bar.policy, bar.suite, bar.total) != (policy, suite, total) or after < bar.after:
             self._finish()
-            bar = self.bar = _Bar(policy, suite, total, now)
+            bar = self.bar = _Bar(policy, suite, total, now, kept)
             self.printed = now  # the first line once there is a rate to tell
             if self._rich is not None:
                 self._task = self._rich.add_task(bar.name, total=max(total, 1), info="")
-        bar.advance(member, after, k, T)
+        bar.advance(member, after, k, T, now)
         if self._rich is not None:
             self._rich.update(self._task, description=bar.name, completed=bar.done, info=bar.info(now))
         elif now - self.printed >= self.every_s:

@@ -209,6 +209,7 @@ class Runner:
         self.notices: list[str] = []
         self.planned: set[str] | None = None
         """Digests of every cell this run asks for (:meth:`plan`; None until planned)."""
+        self._plan: dict[tuple[str, str], list[tuple[str, str, _Cell]]] = {}
         self._hold: outfolder.Hold | None = None
         if config.out is not None:
             self.notices += prepare_out(config.out, config.resume, config.overwrite, config.suites)
@@ -249,20 +250,31 @@ class Runner:
     def plan(self) -> set[str]:
         """The digests of every cell this run asks for (each member built once for its fingerprint); cached."""
         if self.planned is None:
-            planned: set[str] = set()
             shard = self.config.shard
+            self._plan = {}
             for suite in self.config.suites:
                 cells = _cells(suite, self.config.seeds)
                 for policy in self.config.policies:
+                    mine = self._plan.setdefault((suite.name, policy), [])
                     for member in registry.members(policy) if cells else []:
                         if member not in self.fingerprints:
                             self._controller(member, cells[0].entry.scenario)
-                        planned.update(d for c in cells
-                                       for d in [cellfiles.digest(self._key(suite, policy, member,
-                                                                            self.fingerprints[member], c))]
-                                       if shard is None or cellfiles.shard_of(d, shard[1]) == shard[0])
-            self.planned = planned
+                        mine += [(member, d, c) for c in cells
+                                 for d in [cellfiles.digest(self._key(suite, policy, member,
+                                                                      self.fingerprints[member], c))]
+                                 if shard is None or cellfiles.shard_of(d, shard[1]) == shard[0]]
+            self.planned = {d for cells in self._plan.values() for _, d, _ in cells}
         return self.planned
+
+    def left(self, suite: Suite, policy: str) -> list[tuple[str, _Cell]]:
+        """The planned cells of ``policy`` on ``suite`` not recorded yet, as (member, cell)."""
+        self.plan()
+        return [(m, c) for m, d, c in self._plan.get((suite.name, policy), []) if d not in self.cells]
+
+    def kept_of(self, suite: Suite, policy: str) -> int:
+        """How many planned cells of ``policy`` on ``suite`` are recorded (every member's)."""
+        self.plan()
+        return sum(d in self.cells for _, d, _ in self._plan.get((suite.name, policy), []))
 
     def kept(self) -> tuple[int, int]:
         """(cells of this run's plan that are done and kept, cells planned): what an interrupted run reports."""
@@ -386,12 +398,13 @@ class Runner:
         return out
 
     def _run_policy(self, suite: Suite, policy: str) -> None:
+        kept = self.kept_of(suite, policy)  # recorded before (--resume): counted as done, not as this run's rate
         jobs = self.jobs(suite, policy)
-        total, finished = sum(len(j.cells) for j in jobs), 0
+        total, finished = kept + sum(len(j.cells) for j in jobs), kept
         for group in stack_jobs(jobs, self.config.chunk, MEMORY_BUDGET):  # a seed group's members in one loop
             size = sum(len(j.cells) for j in group)
             label = f"{group[0].member if len(group) == 1 else policy} on {suite.name} ({finished + size}/{total} " \
-                    f"episodes)"
+                    f"episodes{f', {kept} kept' if kept else ''})"
             report = self.progress
             callback = (lambda k, T, label=label, report=report: report(label, k, T)) if report else None
             for key, records in run_group(group, callback):

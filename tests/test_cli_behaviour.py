@@ -115,3 +115,60 @@ def test_a_training_budget_under_a_minute_reads_in_seconds() -> None:
     meta = {"timesteps": 1000, "wall_time_s": 12.0, "provenance": {"cpus": 2}}
     assert budget(meta) == "1,000 steps, 12 s on 2 cores"
     assert group_budget([meta, {**meta, "wall_time_s": None}]) == "2 seeds × 1,000 steps, 12 s each on 2 cores"
+
+
+# Feedback on long work (issue 33, item 8) ------------------------------------------------------------------
+
+class _Clock:
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def _progress_lines(batches: list[tuple[str, int, float]], T: int = 100) -> list[str]:
+    """Lines of a non-interactive progress fed ``batches`` = [(label, k_stop, finish_s)]: 10 ms a step."""
+    import io
+
+    from harness.progress import EvaluationProgress
+
+    clock, out = _Clock(), io.StringIO()
+    with EvaluationProgress(["pid"], out, interactive=False, every_s=0.0, clock=clock) as progress:
+        for label, stop, finish in batches:
+            for k in range(1, stop + 1):
+                clock.now += 0.01
+                progress(label, k, T)
+            clock.now += finish  # scoring, storing and writing the batch
+    return out.getvalue().splitlines()
+
+
+def test_the_time_left_counts_each_batchs_scoring_and_writing() -> None:
+    lines = _progress_lines([("pid on robustness (2/6 episodes)", 100, 5.0), ("pid on robustness (4/6 episodes)",
+                                                                               100, 5.0),
+                             ("pid on robustness (6/6 episodes)", 100, 0.0)])
+    last = [line for line in lines if "scoring" in line][-1]
+    assert "6/6 episodes (100 %)" in last and last.endswith("scoring and writing the batch, 0:00:05 left"), lines
+    # (the old ETA read "0:00:00 left" for as long as the writing took)
+    halfway = next(line for line in lines if ": 5/6 episodes" in line)  # half the third batch's steps done
+    assert halfway.endswith(("0:00:05 left", "0:00:06 left")), halfway  # 0.5 s of steps and 5 s of writing
+
+
+def test_resumed_progress_counts_the_kept_episodes_and_reads_right() -> None:
+    lines = _progress_lines([("pid on robustness (5/5 episodes, 4 kept)", 50, 0.0)])
+    assert any(": 4/5 episodes (80 %), " in line for line in lines), lines  # was "4/5 episodes (86 %)"
+    assert all("(9" not in line for line in lines)
+
+
+def test_an_estimate_is_printed_before_a_long_run_starts(capsys, monkeypatch) -> None:
+    from harness import runner
+
+    monkeypatch.setattr(runner.Runner, "run", lambda self: [])
+    monkeypatch.setattr(runner.Runner, "leaderboards", lambda self, records=None: {})
+    assert main(["--policy", "pid,neurorobust", "--suite", "heldout", "--seeds", "2"]) == 0
+    err = capsys.readouterr().err
+    assert "lf-evaluate: 400 episodes to run in 2 batches: about " in err and "estimated from calibrated costs" in err
+    from harness.estimate import Estimate, clock
+
+    assert [clock(s) for s in (0.2, 40, 600, 5700)] == ["1 s", "40 s", "10 min", "1 h 35 min"]
+    assert "4 kept from before" in Estimate(10, 4, 1, 30.0).line(2)
