@@ -137,16 +137,21 @@ def confined_write_bytes(root: Path, relative: str | Path, data: bytes) -> Path:
                 raise LinkRefused(f"{Path(root) / relative} is a symbolic link; it is not written through (move "
                                   f"it away)")
         tmp = f".{name[:60]}.{os.urandom(6).hex()}.tmp"
-        handle = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | _NOFOLLOW, _umask_mode(), dir_fd=fd)
         try:
-            with os.fdopen(handle, "wb") as f:
-                f.write(data)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, name, src_dir_fd=fd, dst_dir_fd=fd)
-        except BaseException:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp, dir_fd=fd)
+            handle = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | _NOFOLLOW, _umask_mode(), dir_fd=fd)
+            try:
+                with os.fdopen(handle, "wb") as f:
+                    f.write(data)
+                    f.flush()
+                    os.fsync(f.fileno())
+                os.replace(tmp, name, src_dir_fd=fd, dst_dir_fd=fd)
+            except BaseException:
+                with contextlib.suppress(OSError):
+                    os.unlink(tmp, dir_fd=fd)
+                raise
+        except OSError as err:
+            if err.filename is None:  # "No space left on device" says which file it was writing
+                raise OSError(err.errno, err.strerror, str(Path(root) / relative)) from None
             raise
     return Path(root) / relative
 

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 import policies
-from common.io import provenance, scenario_hash
+from common.io import provenance, read_capped, scenario_hash
 from controllers.base import ControlContext, Controller
 from envs.scenarios import Scenario
 from evaluation import analysis, figures, memory
@@ -54,6 +54,9 @@ from policies import registry
 from policies.registry import kind, training_budget
 
 RESULTS_VERSION = 2
+
+#: Largest results.json read when importing a folder of the format before cells [bytes].
+MAX_RESULTS_BYTES = 2**30
 
 #: Memory one batch's logged trajectories may take [bytes] (:data:`evaluation.memory.MEMORY_BUDGET`).
 MEMORY_BUDGET = memory.MEMORY_BUDGET
@@ -129,7 +132,7 @@ def load_records(path: Path) -> list[dict[str, Any]]:
     if not path.is_file():
         return []
     try:
-        data = json.loads(path.read_text())
+        data = json.loads(read_capped(path, MAX_RESULTS_BYTES, "a results file", follow=False))
     except (ValueError, UnicodeDecodeError) as err:
         raise ValueError(f"{path} is not valid JSON ({err}); move it away or pass --overwrite") from None
     records = data.get("records") if isinstance(data, dict) else None

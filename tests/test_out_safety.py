@@ -233,3 +233,24 @@ def test_an_oversized_manifest_or_cell_is_one_line(tmp_path: Path) -> None:
     with open(out / outfolder.MANIFEST, "r+b") as f:
         f.truncate(outfolder.MAX_MANIFEST_BYTES + 1)
     _refused(_args(out, first, "--resume", "--figures", "none"), "is not this project's manifest")
+
+
+def test_a_full_disk_names_the_file_it_was_writing(tmp_path: Path, monkeypatch) -> None:
+    import errno
+
+    real = os.fdopen
+
+    def full(fd: int, *args: object, **kwargs: object):
+        handle = real(fd, *args, **kwargs)
+
+        def write(data: bytes) -> int:
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+        handle.write = write  # type: ignore[method-assign]
+        return handle
+
+    monkeypatch.setattr(os, "fdopen", full)
+    with pytest.raises(OSError) as err:
+        confined_write_bytes(tmp_path, "sub/leaderboard.md", b"table")
+    assert err.value.filename == str(tmp_path / "sub" / "leaderboard.md") and err.value.errno == errno.ENOSPC
+    assert not [p for p in (tmp_path / "sub").iterdir()]  # no half-written file, no temporary left
