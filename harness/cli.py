@@ -143,14 +143,14 @@ def figure_policies(spec: str, policies: list[str]) -> list[str]:
 
 
 def title(board: str, suites: list[Any]) -> str:
-    """What the terminal calls a table: the ad-hoc suite by its scenarios (``paper (--scenario)``), others by name."""
+    """What the terminal calls a table: the ad-hoc suite by its scenarios (``paper``; ``a, b, c and 2 more``)."""
     name, sep, rest = board.partition(" (episode set ")
     adhoc = next((s for s in suites if s.name == ADHOC), None)
     if name != ADHOC or adhoc is None:
         return board
     names = [e.scenario.name for e in adhoc.entries]
     shown = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
-    return f"{shown} (--scenario)" + (f" (episode set {rest}" if sep else "")
+    return shown + (f" (episode set {rest}" if sep else "")
 
 
 def compare_pairs(pairs: list[tuple[str, str]], policies: list[str]) -> list[tuple[str, str]]:

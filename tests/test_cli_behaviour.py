@@ -104,7 +104,7 @@ def test_an_adhoc_run_is_titled_by_its_scenarios_and_divergence_is_one_word(tmp_
     files = _scenarios(tmp_path, 1)
     assert main(["--policy", "pid", "--scenario", files[0], "--quiet"]) == 0
     printed = capsys.readouterr().out
-    assert "s0 (--scenario): primary score" in printed and "s0 (--scenario): per agent" in printed
+    assert "s0: primary score" in printed and "s0: per agent" in printed
     assert "scenarios:" not in printed and "failed" not in printed and "diverged" in printed
 
 
