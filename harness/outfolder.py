@@ -332,6 +332,9 @@ class Hold:
             os.close(self.fd)
             self.fd = None
 
+    def __del__(self) -> None:  # a runner dropped without running lets go of the folder
+        self.release()
+
     def __enter__(self) -> Hold:
         return self
 

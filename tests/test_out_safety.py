@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -240,7 +241,7 @@ def test_a_full_disk_names_the_file_it_was_writing(tmp_path: Path, monkeypatch) 
 
     real = os.fdopen
 
-    def full(fd: int, *args: object, **kwargs: object):
+    def full(fd: int, *args: Any, **kwargs: Any) -> Any:
         handle = real(fd, *args, **kwargs)
 
         def write(data: bytes) -> int:
