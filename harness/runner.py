@@ -120,6 +120,9 @@ def planned_files(suites: list[Suite]) -> list[str]:
 #: The first line of a leaderboard.md written before its run finished (and the comment line of its CSV).
 PARTIAL = "PARTIAL: {done} of {total} cells of this run are done (the run is still going, or was stopped: " \
           "--resume completes it); these tables rank only the episodes run so far."
+#: The same for the tables of one shard's run (``--shard I/N``).
+SHARD_PARTIAL = "PARTIAL: the cells of shard {shard} only; a last run with --resume and no --shard merges every " \
+                "shard's cells into the full tables."
 
 
 def fingerprint(policy: Any) -> str:
@@ -481,7 +484,10 @@ class Runner:
         prov: dict[str, Any] = self.meta["provenance"]  # type: ignore[assignment]
         source = f"(commit {prov['git_commit'][:12]}, {updated[:10]}, seeds per noisy scenario: " \
                  f"{self.config.seeds})"
-        partial = "" if final else PARTIAL.format(done=self.kept()[0], total=self.kept()[1])
+        done, total = self.kept()
+        partial = "" if final and done == total else PARTIAL.format(done=done, total=total)
+        if final and self.config.shard is not None:  # complete as a shard, partial as a table
+            partial = SHARD_PARTIAL.format(shard=f"{self.config.shard[0]}/{self.config.shard[1]}")
         outfolder.write_text(out, "leaderboard.md", (f"**{partial}**\n\n" if partial else "") + "\n".join(
             markdown(rows, suite, source if " (episode set " not in suite else
                      f"{source}; these policies ran other episodes than those of the table "

@@ -172,3 +172,14 @@ def test_an_estimate_is_printed_before_a_long_run_starts(capsys, monkeypatch) ->
 
     assert [clock(s) for s in (0.2, 40, 600, 5700)] == ["1 s", "40 s", "10 min", "1 h 35 min"]
     assert "4 kept from before" in Estimate(10, 4, 1, 30.0).line(2)
+
+
+def test_a_shards_tables_say_they_are_partial_until_the_merge(tmp_path: Path) -> None:
+    files = _scenarios(tmp_path, 3)
+    out = tmp_path / "out"
+    args = ["--policy", "pid", "--out", str(out), "--quiet", "--figures", "none", "--resume",
+            *[a for f in files for a in ("--scenario", f)]]
+    assert main([*args, "--shard", "0/2"]) == 0
+    assert (out / "leaderboard.md").read_text().startswith("**PARTIAL: the cells of shard 0/2 only")
+    assert main(args) == 0  # the merge
+    assert not (out / "leaderboard.md").read_text().startswith("**PARTIAL")
