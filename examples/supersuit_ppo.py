@@ -6,12 +6,15 @@
 ``pettingzoo_env_to_vec_env_v1`` makes each robot of the chain one slot of a vector env (parameter
 sharing: one policy, each robot its own observation) and ``concat_vec_envs_v1`` stacks copies of the
 chain.  The env is built with the learnable interface (``LEARNABLE``: error features, accelerations
-through the nominal An⁻¹, the bounded log reward; the README's "MARL clients" says why), episodes
+through the nominal An⁻¹, the bounded log reward; docs/reinforcement-learning.md, *Multi-agent clients*,
+says why), episodes
 are drawn from the training family (``--scenario random``, never a held-out seed), and the time
 limit reaches SB3 as ``TimeLimit.truncated``, so the cut-off at the end of an episode is bootstrapped.
 Two things of SuperSuit's ``ConcatVecEnv`` are avoided: ``PPO(..., seed=)`` (it calls the vec
 env's missing ``seed``; the copies are seeded through ``reset(seed=)`` instead) and ``get_attr``.
-The policy is written to ``<out>/policy.pt`` (:mod:`marl_policy`).
+The policy is written to ``<out>/policy.pt`` (:mod:`marl_policy`).  Progress goes to stderr every
+:data:`EVERY_S` seconds (robot-steps, the budget used, the mean episode return), and the run ends with
+the policy's score on the paper scenario, as ``train.py`` ends with its validation score.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import argparse
 import dataclasses
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -27,9 +31,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # marl_policy, when run from elsewhere
 
-from marl_policy import LEARNABLE, RUNS, save_policy, torch_layers  # noqa: E402
+from marl_policy import LEARNABLE, RUNS, MarlPolicy, save_policy, torch_layers  # noqa: E402
 
-#: The interface to train with (envs/interface.py): the README's "MARL clients" gives the numbers.
+#: Seconds between two progress lines on stderr.
+EVERY_S = 30.0
 
 
 @dataclasses.dataclass
@@ -82,9 +87,13 @@ def make_vec_env(options: Options) -> tuple[Any, list[str]]:
 
     chain = parallel_env(scenario=scenario_source(options.scenario), interface=LEARNABLE)
     env = ss.pettingzoo_env_to_vec_env_v1(chain)
-    venv = ss.concat_vec_envs_v1(env, options.n_envs, num_cpus=1, base_class="stable_baselines3")
-    venv.venv.reset(seed=options.seed)  # copy i from seed + i; SB3's later resets continue these RNGs
-    return VecNormalize(VecMonitor(venv), norm_obs=True, norm_reward=True, gamma=0.98), list(chain.possible_agents)
+    with warnings.catch_warnings():  # each SB3 wrapper asks the copies for a render_mode they lack, and uses None:
+        # right here (nothing is rendered)
+        warnings.filterwarnings("ignore", message="The `render_mode` attribute is not defined", category=UserWarning)
+        venv = ss.concat_vec_envs_v1(env, options.n_envs, num_cpus=1, base_class="stable_baselines3")
+        venv.venv.reset(seed=options.seed)  # copy i from seed + i; SB3's later resets continue these RNGs
+        wrapped = VecNormalize(VecMonitor(venv), norm_obs=True, norm_reward=True, gamma=0.98)
+    return wrapped, list(chain.possible_agents)
 
 
 def train(options: Options) -> Path:
@@ -94,14 +103,26 @@ def train(options: Options) -> Path:
     from stable_baselines3.common.callbacks import BaseCallback
 
     class Budget(BaseCallback):
-        """Stop the training once ``seconds`` of wall time have passed (mid-rollout: that rollout is not used)."""
+        """Stop the training once ``seconds`` of wall time have passed (mid-rollout: that rollout is not used).
+
+        Every :data:`EVERY_S` seconds a line on stderr: robot-steps, the budget used, the mean episode return.
+        """
 
         def __init__(self, seconds: float) -> None:
             super().__init__()
-            self.deadline = time.monotonic() + seconds
+            self.seconds, self.start = seconds, time.monotonic()
+            self.printed = self.start
 
         def _on_step(self) -> bool:
-            return time.monotonic() < self.deadline
+            now = time.monotonic()
+            if now - self.printed >= EVERY_S:
+                self.printed = now
+                returns = [e["r"] for e in self.model.ep_info_buffer or []]
+                ret = f", mean episode return {np.mean(returns):.4g}" if returns else ""
+                print(f"supersuit_ppo: {self.num_timesteps:,} robot-steps, {_clock(now - self.start)} of "
+                      f"{_clock(self.seconds)} ({100 * (now - self.start) / self.seconds:.0f} %){ret}",
+                      file=sys.stderr, flush=True)
+            return now < self.start + self.seconds
 
     torch.manual_seed(options.seed)
     venv, agents = make_vec_env(options)
@@ -122,14 +143,31 @@ def train(options: Options) -> Path:
                                                 "clip": venv.clip_obs},
                        meta={"client": "supersuit 3.11 + sb3 PPO", "steps": model.num_timesteps,
                              "wall_s": round(wall, 1), "scenario": options.scenario, "seed": options.seed})
-    print(f"{model.num_timesteps} robot-steps in {wall:.0f} s "
+    print(f"{model.num_timesteps:,} robot-steps in {wall:.0f} s "
           f"({model.num_timesteps / max(wall, 1e-9):.0f}/s); wrote {path}")
     return path
 
 
+def _clock(seconds: float) -> str:
+    s = int(round(seconds))
+    return f"{s // 60}:{s % 60:02d}"
+
+
+def score_line(path: Path) -> str:
+    """The trained policy's score on the paper scenario (the leaderboard's primary score), as one line."""
+    from agents.validation import validation_score
+    from controllers.base import ControlContext
+    from envs.scenarios import load_scenario
+    paper = load_scenario("paper")
+    score, diverged = validation_score(MarlPolicy(ControlContext.from_scenario(paper), path=path), [paper])
+    return (f"score on the paper scenario: {score:.4f} rad/s{' (diverged)' if diverged else ''}, lower is better; "
+            f"beside nominal-fl: PYTHONPATH=examples lf-evaluate --policy marl_policy:SuperSuitPPO,nominal-fl "
+            f"--scenario paper")
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Parse, train, write."""
-    train(parse(argv))
+    """Parse, train, write, score."""
+    print(score_line(train(parse(argv))))
     return 0
 
 

@@ -183,3 +183,21 @@ def test_a_shards_tables_say_they_are_partial_until_the_merge(tmp_path: Path) ->
     assert (out / "leaderboard.md").read_text().startswith("**PARTIAL: the cells of shard 0/2 only")
     assert main(args) == 0  # the merge
     assert not (out / "leaderboard.md").read_text().startswith("**PARTIAL")
+
+
+def test_the_supersuit_example_reports_progress_without_sb3s_render_mode_warning(tmp_path: Path, capsys,
+                                                                                 monkeypatch) -> None:
+    import importlib
+    import warnings
+
+    pytest.importorskip("supersuit")
+    monkeypatch.syspath_prepend(str(ROOT / "examples"))
+    example = importlib.import_module("supersuit_ppo")
+    monkeypatch.setattr(example, "EVERY_S", 0.0)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        example.train(example.parse(["--minutes", "0.01", "--n-envs", "2", "--n-steps", "16", "--out",
+                                     str(tmp_path)]))
+    assert not [w for w in caught if "render_mode" in str(w.message)]
+    err = capsys.readouterr().err
+    assert "supersuit_ppo: " in err and " robot-steps, 0:0" in err and " of 0:01 (" in err, err
