@@ -427,7 +427,8 @@ class Runner:
             into = f"figures/{suite.name}/{registry.folder_name(policy)}"
             with tempfile.TemporaryDirectory(prefix="lf-evaluate-figures-") as staged:
                 episode_figures(traj, 0, Path(staged), policy)  # drawn apart, then installed with no link followed
-                outfolder.install(self.config.out, Path(staged), into)
+                with outfolder.locked(self.config.out):  # the manifest has one writer at a time
+                    outfolder.install(self.config.out, Path(staged), into)
 
     def leaderboards(self, records: list[dict[str, Any]] | None = None) -> dict[str, list[dict[str, Any]]]:
         """Leaderboard rows per suite and set of episodes (of ``records``: the merged cells unless given).
