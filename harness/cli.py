@@ -16,13 +16,17 @@ Examples::
 The primary score (lower is better) is the mean tracking RMSE over all robots and wheels,
 each robot against its own target; see ``evaluation/scoring.py``.  A user mistake (an unknown
 policy, a bad scenario file, an output folder that cannot be written) ends with one line on
-stderr and exit status 1, before anything is simulated.
+stderr and exit status 1, before anything is simulated.  Ctrl-C ends with one line (how many cells
+of the run are kept and the command that resumes it) and exit status 130; the tables written before
+it say they are partial.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import re
+import shlex
 import sys
 from pathlib import Path
 from typing import Any
@@ -32,6 +36,19 @@ from envs.scenarios import MAX_FOLLOWERS
 from evaluation.suites import available_suites
 
 PROG = "lf-evaluate"
+
+#: Shortest estimated run [s] whose estimate is printed before it starts (a paper scenario takes seconds).
+ESTIMATE_FROM_S = 10.0
+
+#: The name of the suite that the ``--scenario`` arguments form (its cells' key and files: leaderboard_scenarios.png).
+ADHOC = "scenarios"
+
+#: Exit status after Ctrl-C (128 + SIGINT, what a shell reports for a process ended by it).
+INTERRUPTED = 130
+
+
+class Interrupted(Exception):
+    """Ctrl-C during a run: the one line to print (cells kept, how to resume)."""
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -130,6 +147,39 @@ def figure_policies(spec: str, policies: list[str]) -> list[str]:
     return names
 
 
+def title(board: str, suites: list[Any]) -> str:
+    """What the terminal calls a table: the ad-hoc suite by its scenarios (``paper``; ``a, b, c and 2 more``)."""
+    name, sep, rest = board.partition(" (episode set ")
+    adhoc = next((s for s in suites if s.name == ADHOC), None)
+    if name != ADHOC or adhoc is None:
+        return board
+    names = [e.scenario.name for e in adhoc.entries]
+    shown = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
+    return shown + (f" (episode set {rest}" if sep else "")
+
+
+def compare_pairs(pairs: list[tuple[str, str]], policies: list[str]) -> list[tuple[str, str]]:
+    """``--compare`` pairs by their rows' names (aliases resolved); a name not evaluated, or X with itself, raises."""
+    from policies import registry
+
+    out = []
+    for x, y in pairs:
+        names = []
+        for n in (x, y):
+            try:
+                name = registry.canonical(registry.resolve(n))
+            except ValueError as err:
+                raise ValueError(f"--compare {x},{y}: {err}") from None
+            if name not in policies:
+                raise ValueError(f"--compare {x},{y}: {n} is not among the evaluated policies ({', '.join(policies)})")
+            names.append(name)
+        if names[0] == names[1]:
+            raise ValueError(f"--compare {x},{y} compares {names[0]} with itself (an alias is its target's row); "
+                             f"name two different policies")
+        out.append((names[0], names[1]))
+    return out
+
+
 def build_suites(args: argparse.Namespace) -> list[Any]:
     """The suites of the run: named suites, then the ``--scenario`` arguments as the suite ``scenarios``."""
     from envs.scenarios import load_scenario
@@ -137,10 +187,16 @@ def build_suites(args: argparse.Namespace) -> list[Any]:
 
     suites = [load_suite(name, args.followers) for name in args.suite]
     if args.scenario:
-        scenarios = [load_scenario(s) for s in args.scenario]
+        named = [s for s in args.scenario if s in available_suites() and not Path(s).exists()]
+        try:
+            scenarios = [load_scenario(s) for s in args.scenario]
+        except ValueError as err:
+            if named:  # `--scenario robustness`: a suite's name given as a scenario
+                raise ValueError(f"{err}; {named[0]!r} is a suite: --suite {named[0]}") from None
+            raise
         if args.followers is not None:
             scenarios = [s.replace(followers=args.followers) for s in scenarios]
-        suites.append(Suite("scenarios", 0, "scenarios given on the command line",
+        suites.append(Suite(ADHOC, 0, "scenarios given on the command line",
                             tuple(SuiteEntry(s) for s in scenarios)))
     if not suites:
         raise ValueError("give --scenario NAME|FILE or --suite NAME")
@@ -191,9 +247,9 @@ def run(args: argparse.Namespace) -> int:
     from evaluation import paired
     from evaluation.leaderboard import rich_table
     from evaluation.report import agent_table, seeds_notes
+    from harness.estimate import estimate
     from harness.runner import RunConfig, Runner
     from harness.scale import for_scale
-    from policies import registry
     from policies.checks import check_policies
 
     plugins.set_timeout(args.plugin_timeout)
@@ -201,6 +257,7 @@ def run(args: argparse.Namespace) -> int:
     console = Console(width=None if sys.stdout.isatty() else 200)
     policies = resolve_policies(args.policy)
     suites = build_suites(args)
+    compare = compare_pairs(args.compare, policies)  # before anything runs: a typo is not found at the end
     check_policies(policies, [e.scenario for s in suites for e in s.entries])  # plug-ins act once, tasks match
     if args.out is None and args.figures not in ("first", "none"):
         console.print(f"--figures {args.figures}: figures are drawn into --out DIR/figures/; without --out none are",
@@ -208,20 +265,27 @@ def run(args: argparse.Namespace) -> int:
     config = RunConfig(policies, suites, args.seeds, args.out, args.resume, args.chunk,
                        figure_policies(args.figures, policies), overwrite=args.overwrite, shard=args.shard,
                        ray=args.ray, success_tolerance=args.success_tolerance,
-                       compare=[(registry.canonical(x), registry.canonical(y)) for x, y in args.compare],
+                       compare=compare,
                        allow_unverified=args.allow_unverified_models)
     runner = Runner(config)
-    if args.quiet or args.ray is not None:
-        runner.run()
-    else:
-        _run_with_progress(runner, console)
+    try:
+        if not args.quiet:
+            told = estimate(runner)
+            if told.seconds >= ESTIMATE_FROM_S:
+                print(f"{PROG}: {told.line(os.cpu_count())}", file=sys.stderr, flush=True)
+        if args.quiet or args.ray is not None:
+            runner.run()
+        else:
+            _run_with_progress(runner, console)
+    except KeyboardInterrupt:
+        raise Interrupted(_interrupted(runner, args)) from None
     for notice in runner.notices:
         console.print(notice, markup=False)
     boards = runner.leaderboards()  # every table's bootstrap, once
     for suite, rows in boards.items():
-        console.print(rich_table(rows, suite))
-        if " (episode set " not in suite and (suite == "scenarios" or len(runner.records) <= 4 * len(policies)):
-            console.print(agent_table(runner.records, suite))
+        console.print(rich_table(rows, title(suite, suites)))
+        if " (episode set " not in suite and (suite == ADHOC or len(runner.records) <= 4 * len(policies)):
+            console.print(agent_table(runner.records, suite, title(suite, suites)))
     for line in [*seeds_notes(config), *([scale] if (scale := for_scale(config)) else [])]:
         console.print(line, markup=False)
     for x, y in config.compare:
@@ -241,15 +305,41 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _interrupted(runner: Any, args: argparse.Namespace) -> str:
+    """What Ctrl-C leaves: the tables rewritten as partial, and the line saying how many cells are kept."""
+    if args.out is None:
+        return "interrupted: nothing is kept without --out"
+    try:
+        runner.write()  # the tables on disk say they are partial, with the cells kept up to now
+        kept, planned = runner.kept()
+    except (KeyboardInterrupt, ValueError, OSError):  # a second Ctrl-C, or a folder that cannot take the write
+        return f"interrupted: the cells finished are kept in {args.out}/cells/; resume with: {_resume_command(args)}"
+    return f"interrupted: {kept} of {planned} cells kept in {args.out}/; resume with: {_resume_command(args)}"
+
+
+def _resume_command(args: argparse.Namespace) -> str:
+    """The command line that continues this run (``--overwrite`` becomes ``--resume``)."""
+    argv = [a for a in (args.argv or []) if a != "--overwrite"]
+    return shlex.join([PROG, *argv, *([] if "--resume" in argv else ["--resume"])])
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: one line on stderr and exit status 1 for a user mistake."""
+    """Entry point: one line on stderr and exit status 1 for a user mistake, 130 after Ctrl-C."""
     args = parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)
     try:
         if args.recompute is not None:
             return recompute(args)
         if args.policy is None:
             raise ValueError("the following arguments are required: --policy (or --recompute DIR)")
         return run(args)
+    except Interrupted as stop:
+        print(f"{PROG}: {stop}", file=sys.stderr, flush=True)
+        return INTERRUPTED
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted before any cell ran{'' if args.out is None else ' (nothing new in --out)'}",
+              file=sys.stderr, flush=True)
+        return INTERRUPTED
     except ValueError as err:
         raise SystemExit(f"{PROG}: {err}") from None
     except OSError as err:  # a file or folder the run cannot use, found after the checks (a full disk, a race)

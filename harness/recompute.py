@@ -68,7 +68,7 @@ def recompute(folder: Path, out: Path | None = None, overwrite: bool = False, to
             "complete": context.complete}
     with outfolder.locked(out):
         # The records file keeps the simulation's provenance, not this process's: the same records, the same bytes.
-        boards = results.write(out, records, context, meta, lambda paths: outfolder.record(out, paths), origin)
+        boards = results.write(out, records, context, meta, origin)
     if (Path(folder) / "figures").is_dir():
         notices.append(f"{folder}/figures/ (the episode figures) is not remade: it is drawn from trajectories, which "
                        f"the records do not hold (evaluate the policy with --figures to draw them)")

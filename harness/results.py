@@ -11,13 +11,15 @@ bytes from the same records.  The context travels in the records file's header
 from __future__ import annotations
 
 import dataclasses
+import json
+import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from common.io import atomic_write_text, dump_json
+from common.io import json_default
 from evaluation import analysis, figures
 from evaluation.leaderboard import csv_text, episode_sets, markdown, table
 from evaluation.suites import ROBUSTNESS_GRID
@@ -125,32 +127,37 @@ RESULTS_VERSION = 2
 
 
 def write(out: Path, records: list[dict[str, Any]], context: Context, meta: dict[str, Any],
-          wrote: Callable[[list[Path]], None], simulation: dict[str, Any]) -> dict[str, list[dict[str, Any]]]:
-    """Write every result file of ``out`` from ``records`` (``wrote`` lists each in the manifest first); the boards.
+          simulation: dict[str, Any], partial: str = "") -> dict[str, list[dict[str, Any]]]:
+    """Write every result file of ``out`` from ``records``; the boards.
 
     ``results.json`` (``meta``, the boards, the analyses and the records), the records file,
-    ``leaderboard.md``/``.csv``; for a complete run also the paired comparisons, per-axis robustness
-    scores, performance profiles, leaderboard dots and (robustness suite) the per-axis curves.  The records
-    file's header holds ``context`` and ``simulation``, what it says of the run that simulated the records
-    (:data:`harness.records.HEADER_FIELDS`: provenance, code version, batch size, each suite's scenarios).
+    ``leaderboard.md``/``.csv`` (headed by ``partial``, the PARTIAL line of a run not finished, when given);
+    for a complete run also the paired comparisons, per-axis robustness scores, performance profiles,
+    leaderboard dots and (robustness suite) the per-axis curves, drawn into a private temporary folder and
+    installed.  Every file goes through :func:`harness.outfolder.write_bytes` (listed in the manifest first,
+    no link below ``out`` followed).  The records file's header holds ``context`` and ``simulation``, what
+    it says of the run that simulated the records (:data:`harness.records.HEADER_FIELDS`: provenance, code
+    version, batch size, each suite's scenarios).
     """
     header = {**simulation, "tables": context.as_dict()}
     boards = leaderboards(records, context)
     tolerances = {s: context.tolerances.get(s) for s in {r["suite"] for r in records}}
     result = analysis.analyses(records, boards, tolerances, list(context.compare)) if context.complete else {}
-    wrote([out / name for name in outfolder.RESULT_FILES])
-    dump_json(out / "results.json", {**meta, "leaderboards": boards, **result, "records": records})
-    records_file.write(out / records_file.RECORDS_FILE, header, records)
+    outfolder.write_text(out, "results.json", json.dumps({**meta, "leaderboards": boards, **result,
+                                                          "records": records}, indent=1, default=json_default,
+                                                         allow_nan=True))
+    outfolder.write_bytes(out, records_file.RECORDS_FILE, records_file.encode(header, records))
     md, csv = texts(boards, context)
-    atomic_write_text(out / "leaderboard.md", md)
-    atomic_write_text(out / "leaderboard.csv", csv)
+    outfolder.write_text(out, "leaderboard.md", (f"**{partial}**\n\n" if partial else "") + md)
+    outfolder.write_text(out, "leaderboard.csv", (f"# {partial}\n" if partial else "") + csv)
     if context.complete:
-        analysis.write(out, result, records, boards, tolerances, context.source, wrote)
-        for suite, rows in boards.items():
-            if rows and any(np.isfinite(r["iqm"]) for r in rows):
-                path = out / f"leaderboard_{analysis.file_stem(suite)}.png"
-                wrote([path])
-                figures.leaderboard_dots(rows, suite, path)
-        if "robustness" in context.suites:
-            wrote(figures.robustness_curves(records, out, {k: v[1] for k, v in ROBUSTNESS_GRID.items()}))
+        with tempfile.TemporaryDirectory(prefix="lf-evaluate-tables-") as tmp:
+            staged = Path(tmp)  # drawn apart, then installed with no link below OUT followed
+            analysis.write(staged, result, records, boards, tolerances, context.source, lambda paths: None)
+            for suite, rows in boards.items():
+                if rows and any(np.isfinite(r["iqm"]) for r in rows):
+                    figures.leaderboard_dots(rows, suite, staged / f"leaderboard_{analysis.file_stem(suite)}.png")
+            if "robustness" in context.suites:
+                figures.robustness_curves(records, staged, {k: v[1] for k, v in ROBUSTNESS_GRID.items()})
+            outfolder.install(out, staged)
     return boards

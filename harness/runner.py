@@ -27,20 +27,21 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import policies
-from common.io import provenance, scenario_hash
+from common.io import provenance, read_capped, scenario_hash
 from controllers.base import ControlContext, Controller
 from envs.scenarios import Scenario
-from evaluation import memory
+from evaluation import analysis, memory
 from evaluation.episode_figures import episode_figures
 from evaluation.rollout import rollout
 from evaluation.scoring import PRIMARY_SCORE_TEXT
-from evaluation.suites import Suite
+from evaluation.suites import ROBUSTNESS_GRID, Suite
 from harness import cells as cellfiles
 from harness import outfolder, results
 from harness import records as records_file
@@ -51,6 +52,9 @@ from policies import registry
 from policies.registry import kind, training_budget
 
 RESULTS_VERSION = results.RESULTS_VERSION
+
+#: Largest results.json read when importing a folder of the format before cells [bytes].
+MAX_RESULTS_BYTES = 2**30
 
 #: Memory one batch's logged trajectories may take [bytes] (:data:`evaluation.memory.MEMORY_BUDGET`).
 MEMORY_BUDGET = memory.MEMORY_BUDGET
@@ -88,13 +92,35 @@ class RunConfig:
     """Load model files whose sha256 is missing or differs (``--allow-unverified-models``)."""
 
 
-def prepare_out(out: Path, resume: bool, overwrite: bool) -> list[str]:
+def prepare_out(out: Path, resume: bool, overwrite: bool, suites: list[Suite] | None = None) -> list[str]:
     """Check ``out`` before anything is simulated (see :mod:`harness.outfolder`); returns notices.
 
-    A non-empty folder is refused unless resuming or overwriting; overwriting removes the files that
-    evaluations wrote there (its manifest) and nothing else; the folder is proved writable.
+    A folder this project did not make is refused unless empty; a non-empty one of its own unless
+    resuming or overwriting; overwriting removes the files that evaluations wrote there (its manifest)
+    and nothing else; a user's file at a name this run writes (``suites``' tables and figures) is
+    refused; the folder is proved writable.
     """
-    return outfolder.prepare(out, resume, overwrite)
+    return outfolder.prepare(out, resume, overwrite, planned_files(suites or []))
+
+
+def planned_files(suites: list[Suite]) -> list[str]:
+    """The top-level files a run of ``suites`` writes besides :data:`harness.outfolder.RESULT_FILES`."""
+    names = []
+    for suite in suites:
+        stem = analysis.file_stem(suite.name)
+        names += [f"leaderboard_{stem}.png", f"profile_{stem}.png", f"paired_{stem}.md", f"paired_{stem}.png"]
+        if suite.name == "robustness":
+            names += ["robustness_scores.md", "robustness_success.png"]
+            names += [f"robustness_{d}.png" for d in ROBUSTNESS_GRID]
+    return names
+
+
+#: The first line of a leaderboard.md written before its run finished (and the comment line of its CSV).
+PARTIAL = "PARTIAL: {done} of {total} cells of this run are done (the run is still going, or was stopped: " \
+          "--resume completes it); these tables rank only the episodes run so far."
+#: The same for the tables of one shard's run (``--shard I/N``).
+SHARD_PARTIAL = "PARTIAL: the cells of shard {shard} only; a last run with --resume and no --shard merges every " \
+                "shard's cells into the full tables."
 
 
 def fingerprint(policy: Any) -> str:
@@ -107,7 +133,7 @@ def load_records(path: Path) -> list[dict[str, Any]]:
     if not path.is_file():
         return []
     try:
-        data = json.loads(path.read_text())
+        data = json.loads(read_capped(path, MAX_RESULTS_BYTES, "a results file", follow=False))
     except (ValueError, UnicodeDecodeError) as err:
         raise ValueError(f"{path} is not valid JSON ({err}); move it away or pass --overwrite") from None
     records = data.get("records") if isinstance(data, dict) else None
@@ -175,7 +201,7 @@ class Runner:
     def __init__(self, config: RunConfig, progress: Callable[[str, int, int], None] | None = None) -> None:
         unknown = [p for p in config.policies if p not in policies.available()]
         if unknown:
-            raise ValueError(f"unknown policy {unknown}; available: {', '.join(policies.available())}")
+            raise ValueError(registry.unknown(unknown[0]))
         if config.seeds < 1:
             raise ValueError(f"--seeds must be at least 1, got {config.seeds}")
         if config.chunk < 1:
@@ -185,8 +211,13 @@ class Runner:
         self.cells: dict[str, dict[str, Any]] = {}
         """Every cell of the output folder (and of this run) by digest: {"key", "records"}."""
         self.notices: list[str] = []
+        self.planned: set[str] | None = None
+        """Digests of every cell this run asks for (:meth:`plan`; None until planned)."""
+        self._plan: dict[tuple[str, str], list[tuple[str, str, _Cell]]] = {}
+        self._hold: outfolder.Hold | None = None
         if config.out is not None:
-            self.notices += prepare_out(config.out, config.resume, config.overwrite)
+            self.notices += prepare_out(config.out, config.resume, config.overwrite, config.suites)
+            self._hold = outfolder.hold(config.out)  # shared while this run writes: --overwrite waits for it
             if config.resume:
                 self.cells = cellfiles.read_cells(config.out)
                 if not self.cells:  # a folder of the previous format, or a committed one (its records file only):
@@ -209,18 +240,57 @@ class Runner:
 
     def run(self) -> list[dict[str, Any]]:
         """Run everything not yet recorded (serially, or on Ray); returns all records."""
-        if self.config.ray is not None:
-            t0 = time.perf_counter()
-            run_on_ray(self, self.config.ray)
-            self.timings["ray"] = time.perf_counter() - t0
-        else:
-            for suite in self.config.suites:
-                for policy in self.config.policies:
-                    t0 = time.perf_counter()
-                    self._run_policy(suite, policy)
-                    self.timings[f"{policy}/{suite.name}"] = time.perf_counter() - t0
-        self.write(final=True)
+        try:
+            self.plan()
+            if self.config.ray is not None:
+                t0 = time.perf_counter()
+                run_on_ray(self, self.config.ray)
+                self.timings["ray"] = time.perf_counter() - t0
+            else:
+                for suite in self.config.suites:
+                    for policy in self.config.policies:
+                        t0 = time.perf_counter()
+                        self._run_policy(suite, policy)
+                        self.timings[f"{policy}/{suite.name}"] = time.perf_counter() - t0
+            self.write(final=True)
+        finally:
+            if self._hold is not None:
+                self._hold.release()
         return self.records
+
+    def plan(self) -> set[str]:
+        """The digests of every cell this run asks for (each member built once for its fingerprint); cached."""
+        if self.planned is None:
+            shard = self.config.shard
+            self._plan = {}
+            for suite in self.config.suites:
+                cells = _cells(suite, self.config.seeds)
+                for policy in self.config.policies:
+                    mine = self._plan.setdefault((suite.name, policy), [])
+                    for member in registry.members(policy) if cells else []:
+                        if member not in self.fingerprints:
+                            self._controller(member, cells[0].entry.scenario)
+                        mine += [(member, d, c) for c in cells
+                                 for d in [cellfiles.digest(self._key(suite, policy, member,
+                                                                      self.fingerprints[member], c))]
+                                 if shard is None or cellfiles.shard_of(d, shard[1]) == shard[0]]
+            self.planned = {d for cells in self._plan.values() for _, d, _ in cells}
+        return self.planned
+
+    def left(self, suite: Suite, policy: str) -> list[tuple[str, _Cell]]:
+        """The planned cells of ``policy`` on ``suite`` not recorded yet, as (member, cell)."""
+        self.plan()
+        return [(m, c) for m, d, c in self._plan.get((suite.name, policy), []) if d not in self.cells]
+
+    def kept_of(self, suite: Suite, policy: str) -> int:
+        """How many planned cells of ``policy`` on ``suite`` are recorded (every member's)."""
+        self.plan()
+        return sum(d in self.cells for _, d, _ in self._plan.get((suite.name, policy), []))
+
+    def kept(self) -> tuple[int, int]:
+        """(cells of this run's plan that are done and kept, cells planned): what an interrupted run reports."""
+        planned = self.plan() if self.planned is None else self.planned
+        return len(planned & set(self.cells)), len(planned)
 
     def _controller(self, policy: str, scenario: Scenario) -> Controller:
         controller = policies.make(policy, ControlContext.from_scenario(scenario),
@@ -329,7 +399,8 @@ class Runner:
         cells = _cells(suite, self.config.seeds)
         out: list[Job] = []
         for member in registry.members(policy) if cells else []:  # a policy trained with several seeds: every seed
-            self._controller(member, cells[0].entry.scenario)
+            if member not in self.fingerprints:
+                self._controller(member, cells[0].entry.scenario)
             todo = self._todo(suite, policy, member, cells, self.fingerprints[member])
             keys = {id(c): k for k, c in todo}
             for batch in _batches([c for _, c in todo], self.config.chunk):
@@ -338,12 +409,13 @@ class Runner:
         return out
 
     def _run_policy(self, suite: Suite, policy: str) -> None:
+        kept = self.kept_of(suite, policy)  # recorded before (--resume): counted as done, not as this run's rate
         jobs = self.jobs(suite, policy)
-        total, finished = sum(len(j.cells) for j in jobs), 0
+        total, finished = kept + sum(len(j.cells) for j in jobs), kept
         for group in stack_jobs(jobs, self.config.chunk, MEMORY_BUDGET):  # a seed group's members in one loop
             size = sum(len(j.cells) for j in group)
             label = f"{group[0].member if len(group) == 1 else policy} on {suite.name} ({finished + size}/{total} " \
-                    f"episodes)"
+                    f"episodes{f', {kept} kept' if kept else ''})"
             report = self.progress
             callback = (lambda k, T, label=label, report=report: report(label, k, T)) if report else None
             for key, records in run_group(group, callback):
@@ -357,8 +429,11 @@ class Runner:
         if policy in self.config.figures_for and self.config.out is not None:
             first = suite.entries[0].scenario
             traj = rollout(self._controller(policy, first), [first], [0])
-            folder = self.config.out / "figures" / suite.name / registry.folder_name(policy)
-            self._wrote(episode_figures(traj, 0, folder, policy))
+            into = f"figures/{suite.name}/{registry.folder_name(policy)}"
+            with tempfile.TemporaryDirectory(prefix="lf-evaluate-figures-") as staged:
+                episode_figures(traj, 0, Path(staged), policy)  # drawn apart, then installed with no link followed
+                with outfolder.locked(self.config.out):  # the manifest has one writer at a time
+                    outfolder.install(self.config.out, Path(staged), into)
 
     def leaderboards(self, records: list[dict[str, Any]] | None = None) -> dict[str, list[dict[str, Any]]]:
         """Leaderboard rows per suite and set of episodes (of ``records``: the merged cells unless given).
@@ -401,13 +476,12 @@ class Runner:
             cellfiles.sync(out, self.cells)
             self._write(out, final)
 
-    def _wrote(self, paths: list[Path]) -> None:
-        """List files in the folder's manifest (what ``--overwrite`` may remove)."""
-        if self.config.out is not None:
-            outfolder.record(self.config.out, paths)
-
     def _write(self, out: Path, final: bool) -> None:
         records = self.records  # the merge of the cells, once per write
         updated = time.strftime("%Y-%m-%dT%H:%M:%S")
         meta = {**self.meta, "updated": updated, "complete": final, "timings_s": self.timings}
-        results.write(out, records, self.context(records, updated, final), meta, self._wrote, self.simulation)
+        done, total = self.kept()
+        partial = "" if final and done == total else PARTIAL.format(done=done, total=total)
+        if final and self.config.shard is not None:  # complete as a shard, partial as a table
+            partial = SHARD_PARTIAL.format(shard=f"{self.config.shard[0]}/{self.config.shard[1]}")
+        results.write(out, records, self.context(records, updated, final), meta, self.simulation, partial)

@@ -268,7 +268,15 @@ def group_budget(metas: list[dict[str, Any]]) -> str:
     text = f"{len(metas)} seeds × {max(steps):,} steps"
     if any(k is not None for k in kept):
         text += " (kept " + " / ".join("final" if k is None else f"{k:,}" for k in kept) + ")"
-    return text + f", {np.mean(walls) / 60:.0f} min each on {cpus} cores"
+    known = [w for w in walls if w > 0]  # a seed without a recorded wall time says nothing of it (not "0 min")
+    return text + (f", {wall_text(float(np.mean(known)))} each on {cpus} cores" if known else "")
+
+
+def wall_text(seconds: float) -> str:
+    """A wall time for the tables: ``40 s`` under a minute (never "0 min"), ``12 min``, ``2.5 h`` from 90 min."""
+    if seconds < 59.5:
+        return f"{seconds:.0f} s"
+    return f"{seconds / 60:.0f} min" if seconds < 5400 else f"{seconds / 3600:.1f} h"
 
 
 def budget(meta: dict[str, Any]) -> str:
@@ -280,5 +288,5 @@ def budget(meta: dict[str, Any]) -> str:
     if text and kept is not None:
         text += f" (kept {kept:,})"
     if wall:
-        text += f", {wall / 60:.0f} min on {meta.get('provenance', {}).get('cpus', '?')} cores"
+        text += f", {wall_text(float(wall))} on {meta.get('provenance', {}).get('cpus', '?')} cores"
     return text
