@@ -113,7 +113,8 @@ def test_recompute_mistakes_are_one_line(tiny, tmp_path):
     assert "no such folder" in error("--recompute", str(tmp_path / "missing"))
     assert "--policy, --seeds do not apply" in error("--recompute", str(tiny), "--policy", "pid", "--seeds", "2")
     assert "is the folder being recomputed" in error("--recompute", str(tiny), "--out", str(tiny))
-    assert "is not empty" in error("--recompute", str(tiny), "--out", str(tmp_path / "old"))
+    # a folder lf-evaluate did not make (no manifest) is refused, naming a file it holds
+    assert "holds leaderboard.csv" in error("--recompute", str(tiny), "--out", str(tmp_path / "old"))
     assert "required: --policy" in error("--scenario", "paper")
 
 
