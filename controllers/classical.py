@@ -21,6 +21,8 @@ from controllers.base import ControlContext, Controller, ControllerBase
 from controllers.dob import DOB
 from controllers.feedback_linearization import NominalFL, Oracle
 from controllers.formation import FormationController
+from controllers.l1_adaptive import L1Adaptive
+from controllers.mpc import MPC
 from controllers.neurorobust import (
     NeuroRobust,
     NeuroRobustLP,
@@ -35,7 +37,7 @@ GAINS_FILE = Path(__file__).with_name("gains.yaml")
 
 CLASSES: dict[str, type[ControllerBase]] = {c.name: c for c in (
     NeuroRobust, NeuroRobustLP, NeuroRobustLPFixedGain, NeuroRobustNoLearn, NeuroRobustSP, NominalFL, Oracle, PID,
-    ADRC, DOB, SMC, SuperTwisting)}
+    ADRC, DOB, SMC, SuperTwisting, MPC, L1Adaptive)}
 
 #: Other names of the same policy: ``neurorobust`` *is* the paper's form (see controllers/neurorobust.py).
 ALIASES: dict[str, str] = {"neurorobust-paper": "neurorobust"}

@@ -49,6 +49,15 @@ gains:
     gain_eps: 25.0
     gain_max: 10.0
     gain_min: 0.25
+  mpc:
+    q: 150.0
+    horizon: 20.0
+    obs_x: 1000.0
+    obs_d: 10.0
+  l1-adaptive:
+    k: 10.0
+    omega_c: 10.0
+    a_s: 1.0
 scores:
   nominal-fl:
     score: 0.090336
