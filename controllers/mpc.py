@@ -223,7 +223,7 @@ class MPC(ControllerBase):
 
 
 def _times(x: np.ndarray, M: np.ndarray) -> np.ndarray:
-    """x Mᵀ over the last axis, ``(..., m)`` → ``(..., k)`` for M (k, m), summed in a fixed order per element."""
+    """The product M x per row: ``(..., m)`` → ``(..., k)`` for M (k, m), summed in a fixed order per element."""
     out = np.zeros(x.shape[:-1] + (M.shape[0],))
     for j in range(M.shape[1]):
         out += x[..., j, None] * M[:, j]
