@@ -9,7 +9,10 @@ the wall time of whoever it preempts, not the CPU time).
 Then, in this process, the per-step QP time of ``mpc`` on the same suite (``MPC.solve_seconds``: each
 control step's QP stage for every robot of the batch, the exact unconstrained region and the OSQP
 solves together) and how often the torque box was active (``MPC.osqp_solves``), per group of episodes
-the runner batches together (same torque limit and chain length).
+the runner batches together (same torque limit and chain length); the suite's limits never bind on
+its plants, so the same is measured on the paper scenario at 3 mN·m, where the box is active during
+the disturbance window and OSQP runs.  A step's time includes the process being preempted: on a shared
+machine the tail (p99, max) is the scheduler's.
 
 Usage (the full measurement takes a few minutes)::
 
@@ -34,10 +37,13 @@ from machine import ROOT, write_results
 
 import controllers
 from controllers.base import ControlContext
+from envs.scenarios import paper_scenario
 from evaluation.rollout import rollout
 from evaluation.suites import load_suite
 
 TARGET = 10.0
+SATURATED_LIMIT = 0.003
+"""Torque limit [N·m] of the paper scenario whose QP timing has the box active."""
 
 
 def whole_process(policy: str, suite: str) -> tuple[float, float]:
@@ -51,22 +57,22 @@ def whole_process(policy: str, suite: str) -> tuple[float, float]:
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
-def solve_times(suite_name: str) -> dict[str, Any]:
-    """Per-step QP times of ``mpc`` on the suite, its episodes batched as the runner batches them."""
+def solve_times(scenarios: list[Any]) -> dict[str, Any]:
+    """Per-step QP times of ``mpc`` on ``scenarios``, batched as the runner batches them (same limit and chain)."""
     groups: dict[tuple[float, float, int], list[Any]] = {}
-    for s in load_suite(suite_name, None).scenarios:
+    for s in scenarios:
         groups.setdefault((s.control_dt, s.torque_limit, s.followers), []).append(s)
     steps, per_robot, active, rows = [], [], [], []
-    for (_, limit, followers), scenarios in groups.items():
-        policy = controllers.make("mpc", ControlContext.from_scenario(scenarios[0]))
-        rollout(policy, scenarios)
-        robots = len(scenarios) * (followers + 1)
+    for (_, limit, followers), batch in groups.items():
+        policy = controllers.make("mpc", ControlContext.from_scenario(batch[0]))
+        rollout(policy, batch)
+        robots = len(batch) * (followers + 1)
         seconds = np.asarray(policy.solve_seconds)  # type: ignore[attr-defined]
         solves = np.asarray(policy.osqp_solves)  # type: ignore[attr-defined]
         steps.append(seconds)
         per_robot.append(seconds / robots)
         active.append(solves / robots)
-        rows.append({"torque_limit": limit, "followers": followers, "episodes": len(scenarios), "robots": robots,
+        rows.append({"torque_limit": limit, "followers": followers, "episodes": len(batch), "robots": robots,
                      "steps": int(seconds.size), "step_ms_median": 1e3 * float(np.median(seconds)),
                      "step_ms_p99": 1e3 * float(np.percentile(seconds, 99)),
                      "box_active_share": float(np.mean(solves / robots))})
@@ -100,15 +106,20 @@ def main() -> None:
     for k in median:
         print(f"{k:>4s}: {median[k]:7.2f} s wall, {median_cpu[k]:7.2f} s CPU (whole process, --suite {args.suite})")
     print(f"mpc/pid: {ratio:.2f} wall, {ratio_cpu:.2f} CPU (target <= {TARGET:g})")
-    qp = solve_times(args.suite)
-    print(f"QP per control step: median {qp['step_ms']['median']:.3f} ms, p99 {qp['step_ms']['p99']:.3f} ms, "
-          f"max {qp['step_ms']['max']:.2f} ms; per robot median {qp['per_robot_us']['median']:.1f} us; "
-          f"box active on {100 * qp['box_active_share']:.2f} % of robot-steps")
+    qp = solve_times(load_suite(args.suite, None).scenarios)
+    # The suite's torque limits never bind on its plants; the paper scenario at 3 mN·m does (its 7.5 rad/s²
+    # step needs 3.9 mN·m on the right wheel), which times OSQP itself.
+    saturated = solve_times([paper_scenario().replace(torque_limit=SATURATED_LIMIT)])
+    for label, q in ((args.suite, qp), (f"paper at {SATURATED_LIMIT * 1e3:g} mN·m", saturated)):
+        print(f"QP per control step on {label}: median {q['step_ms']['median']:.3f} ms, p99 "
+              f"{q['step_ms']['p99']:.3f} ms, max {q['step_ms']['max']:.2f} ms; per robot median "
+              f"{q['per_robot_us']['median']:.1f} us; box active on {100 * q['box_active_share']:.3f} % of robot-steps")
     results: dict[str, Any] = {"suite": args.suite, "suite_version": load_suite(args.suite, None).version,
                                "rounds": args.rounds, "seconds": median, "cpu_seconds": median_cpu,
                                "rounds_s": wall, "rounds_cpu_s": cpu,
                                "ratio": {"of": "mpc/pid", "value": ratio, "cpu": ratio_cpu, "target": TARGET},
-                               "qp": qp, "wall_s": time.perf_counter() - t0, "load_average_before": load,
+                               "qp": qp, "qp_saturated": saturated, "saturated_torque_limit": SATURATED_LIMIT,
+                               "wall_s": time.perf_counter() - t0, "load_average_before": load,
                                "load_average_after": os.getloadavg()}
     if args.out:  # the machine, the command and the commit are recorded beside the numbers (machine.py)
         write_results(args.out, results)
