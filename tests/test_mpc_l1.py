@@ -160,11 +160,16 @@ def test_l1_filter_bandwidth_is_the_delay_trade():
     assert score(40.0, delayed) > 3 * score(10.0, delayed)
 
 
-@pytest.mark.parametrize("name", ["mpc", "l1-adaptive"])
-def test_tracks_the_paper_scenario_at_half_of_nominal_fl(name):
+@pytest.fixture(scope="module")
+def paper_scores():
     paper = paper_scenario()
-    ours = episode_metrics(rollout(controllers.make(name), [paper]), 0)
-    base = episode_metrics(rollout(controllers.make("nominal-fl"), [paper]), 0)
+    return {name: episode_metrics(rollout(controllers.make(name), [paper]), 0)
+            for name in ("mpc", "l1-adaptive", "nominal-fl")}
+
+
+@pytest.mark.parametrize("name", ["mpc", "l1-adaptive"])
+def test_tracks_the_paper_scenario_at_half_of_nominal_fl(paper_scores, name):
+    ours, base = paper_scores[name], paper_scores["nominal-fl"]
     assert not ours["failed"]
     assert ours["score"] <= 0.5 * base["score"], (ours["score"], base["score"])
 
