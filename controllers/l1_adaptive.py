@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from controllers.base import ControllerBase
+from controllers.base import ControlContext, ControllerBase
 
 
 class L1Adaptive(ControllerBase):
@@ -42,6 +42,12 @@ class L1Adaptive(ControllerBase):
 
     name = "l1-adaptive"
     defaults: dict[str, Any] = {"k": 10.0, "omega_c": 10.0, "a_s": 1.0}
+
+    def __init__(self, context: ControlContext | None = None, **options: Any) -> None:
+        super().__init__(context, **options)
+        for key in ("k", "omega_c", "a_s"):
+            if np.any(np.asarray(self.opt(key)) < 0) or (key == "omega_c" and np.any(np.asarray(self.opt(key)) == 0)):
+                raise ValueError(f"l1-adaptive: {key} must be {'positive' if key == 'omega_c' else 'non-negative'}")
 
     def _reset_state(self, shape: tuple[int, ...]) -> None:
         self.z_hat: np.ndarray | None = None

@@ -47,11 +47,15 @@ Options: ``q`` [1/s²] tracking weight over the acceleration weight (k_eff ≈ �
 from __future__ import annotations
 
 import time
+from collections import deque
 from typing import Any
 
 import numpy as np
 
 from controllers.base import ControlContext, ControllerBase
+
+RECORD_STEPS = 100_000
+"""How many control steps' solve times a controller keeps (a long training run would otherwise grow them)."""
 
 
 def input_blocks(horizon: int) -> tuple[int, ...]:
@@ -110,6 +114,8 @@ class MPC(ControllerBase):
             raise ValueError(f"mpc: horizon must be a whole number of steps >= 1, got {horizon:g}")
         if not self.opt("q") > 0 or not self.opt("eps") > 0:
             raise ValueError("mpc: q and eps must be positive")
+        if np.any(np.asarray(self.opt("obs_x")) <= 0) or np.any(np.asarray(self.opt("obs_d")) <= 0):
+            raise ValueError("mpc: the observer rates obs_x and obs_d must be positive")
         dt = self.context.control_dt
         px, pd = np.exp(-np.asarray(self.opt("obs_x")) * dt), np.exp(-np.asarray(self.opt("obs_d")) * dt)
         self._Lx, self._Ld = 1.0 - px * pd, (1.0 - px) * (1.0 - pd) / dt
@@ -127,10 +133,10 @@ class MPC(ControllerBase):
         self._h1 = H.sum(axis=1) / self._scale  # H·1: the constant offset's weight per block
         self._g = g / self._scale
         self._P1_inv = np.linalg.inv(self._P1)
-        self.solve_seconds: list[float] = []
-        """Wall time of each control step's QP stage, every robot of the batch [s]."""
-        self.osqp_solves: list[int] = []
-        """How many robots needed OSQP (the box active) at each control step."""
+        self.solve_seconds: deque[float] = deque(maxlen=RECORD_STEPS)
+        """Wall time of each control step's QP stage, every robot of the batch [s] (the latest steps)."""
+        self.osqp_solves: deque[int] = deque(maxlen=RECORD_STEPS)
+        """How many robots needed OSQP (the box active) at each control step (the latest steps)."""
 
     def _reset_state(self, shape: tuple[int, ...]) -> None:
         self.omega_hat: np.ndarray | None = None

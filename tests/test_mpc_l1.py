@@ -101,7 +101,7 @@ def test_mpc_unconstrained_first_move_is_feedback_linearization_with_the_disturb
     e0 = np.array([[0.01, -0.02], [0.0, 0.005], [-0.01, 0.0]])[:, None]
     c = np.array([[0.2, -0.1], [0.0, 0.3], [0.1, 0.1]])[:, None]
     u = mpc.solve(e0, c)
-    assert mpc.osqp_solves == [0]  # inside the box: the unconstrained optimum is the QP's
+    assert list(mpc.osqp_solves) == [0]  # inside the box: the unconstrained optimum is the QP's
     k = unconstrained_gain(20, mpc.opt("q"), DT)
     tau = mpc.model.torque(-c - k * e0)  # τ = An⁻¹(ṙ − b − d̂ − k e)
     np.testing.assert_allclose(u[..., :2] * mpc.context.torque_limit, tau, rtol=1e-9)
@@ -202,3 +202,14 @@ def test_mpc_robustness_suite_within_ten_times_pid():
                         "--quiet"], check=True, cwd=ROOT, env=env, capture_output=True)
         seconds[name] = time.perf_counter() - start
     assert seconds["mpc"] <= 10 * seconds["pid"], seconds
+
+
+def test_bad_options_are_one_line_errors():
+    with pytest.raises(ValueError, match="horizon"):
+        controllers.make("mpc", horizon=2.5)
+    with pytest.raises(ValueError, match="one number"):
+        controllers.make("mpc", q=np.array([100.0, 200.0]))
+    with pytest.raises(ValueError, match="obs_d"):
+        controllers.make("mpc", obs_d=0.0)
+    with pytest.raises(ValueError, match="omega_c"):
+        controllers.make("l1-adaptive", omega_c=0.0)
