@@ -18,6 +18,7 @@ from typing import Any
 
 from common.io import atomic_write_text
 from evaluation import figures, paired, robustness_scores
+from evaluation.palette import Palette
 from evaluation.suites import ROBUSTNESS_GRID
 from evaluation.tasks import get_scoring
 
@@ -47,13 +48,20 @@ def analyses(records: list[dict[str, Any]], boards: dict[str, list[dict[str, Any
         kinds = {r["policy"]: r["kind"] for r in robust}
         chosen = [r for r in records if r["suite"] == "robustness" and r["policy"] in kinds]
         out["robustness_scores"] = robustness_scores.table(chosen, kinds, ROBUSTNESS_GRID,
-                                                           tolerances.get("robustness"))
+                                                           tolerances.get("robustness"),
+                                                           {r["policy"]: r["rank"] for r in robust})
     return out
 
 
 def write(out: Path, result: dict[str, Any], records: list[dict[str, Any]], boards: dict[str, list[dict[str, Any]]],
-          tolerances: dict[str, float | None], source: str, wrote: Callable[[list[Path]], None]) -> None:
-    """Write the analyses' files into ``out`` (``wrote`` lists each in the folder's manifest first)."""
+          tolerances: dict[str, float | None], source: str, wrote: Callable[[list[Path]], None],
+          palette: Palette | None = None) -> None:
+    """Write the analyses' files into ``out`` (``wrote`` lists each in the folder's manifest first).
+
+    The figures draw each policy in ``palette``'s style (default: one of every policy in ``records``), so
+    that it reads alike in every figure of the run.
+    """
+    palette = palette or Palette.of_records(records)
     for board, rows in boards.items():
         if not rows:
             continue
@@ -68,11 +76,12 @@ def write(out: Path, result: dict[str, Any], records: list[dict[str, Any]], boar
         names = [r["policy"] for r in rows]
         chosen = [r for r in records if r["suite"] == suite and r["policy"] in names]
         wrote([out / f"profile_{stem}.png"])
-        figures.performance_profiles(chosen, suite, out / f"profile_{stem}.png", names)
+        figures.performance_profiles(chosen, suite, out / f"profile_{stem}.png", names, palette)
     if result["robustness_scores"]:
         wrote([out / "robustness_scores.md", out / "robustness_success.png"])
         atomic_write_text(out / "robustness_scores.md",
-                          robustness_scores.markdown(result["robustness_scores"], ROBUSTNESS_GRID, source))
+                          robustness_scores.markdown(result["robustness_scores"], ROBUSTNESS_GRID, source,
+                                                     ranked=True))
         names = [r["policy"] for r in boards["robustness"]]
         figures.robustness_success(records, out / "robustness_success.png", ROBUSTNESS_GRID, names,
-                                   tolerances.get("robustness"))
+                                   tolerances.get("robustness"), palette)

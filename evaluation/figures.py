@@ -14,8 +14,7 @@ from typing import Any
 import numpy as np
 
 from common.io import atomic_write_bytes
-from common.kinds import is_learned
-from evaluation.leaderboard import reads_truth
+from evaluation.palette import Palette, label, line_style
 from evaluation.rollout import Trajectory
 from evaluation.tasks import get_scoring
 
@@ -117,13 +116,15 @@ def paper_figures(traj: Trajectory, b: int, out_dir: Path, policy: str) -> list[
 def _fig3(ep: _Episode) -> Any:
     """Wheel speeds against their targets, and the errors with insets at the event edges."""
     traj, b, t, n = ep.traj, ep.b, ep.t, ep.n
-    # Per robot: speeds, errors, then a row of zooms on their own axes (not over the error axis' ticks).
-    fig = _blank((9, 6.2 * len(ep.agents)))
-    grid = fig.add_gridspec(3 * len(ep.agents), _ZOOMS, height_ratios=[3.0, 2.0, 1.5] * len(ep.agents))
+    # Per robot: speeds, errors, then a row of zooms on their own axes (not over the error axis' ticks);
+    # no zoom row without events (it was an empty band under every robot).
+    rows = 3 if ep.edges else 2
+    fig = _blank((9, (6.2 if ep.edges else 4.8) * len(ep.agents)))
+    grid = fig.add_gridspec(rows * len(ep.agents), _ZOOMS, height_ratios=[3.0, 2.0, 1.5][:rows] * len(ep.agents))
     for i, name in enumerate(ep.agents):
-        ax = fig.add_subplot(grid[3 * i, :])
-        ax_e = fig.add_subplot(grid[3 * i + 1, :], sharex=ax)
-        zooms = [fig.add_subplot(grid[3 * i + 2, j]) for j in range(_ZOOMS)]
+        ax = fig.add_subplot(grid[rows * i, :])
+        ax_e = fig.add_subplot(grid[rows * i + 1, :], sharex=ax)
+        zooms = [fig.add_subplot(grid[rows * i + 2, j]) for j in range(_ZOOMS)] if ep.edges else []
         series = []
         for w, color in enumerate(_COLORS):
             ax.plot(t, traj.omega[:n, b, i, w], color=color, lw=_DATA_WIDTH, alpha=0.8, label=f"ω {_WHEELS[w]}")
@@ -139,7 +140,8 @@ def _fig3(ep: _Episode) -> Any:
         ax_e.set_xlabel("t [s]")
         ax.legend(loc="lower right", fontsize=7)
         ax_e.legend(loc="lower right", fontsize=7)
-    fig.suptitle(f"Fig. 3 — wheel speeds, targets and errors, zoomed at the events ({ep.title})", fontsize=9)
+    zoomed = ", zoomed at the events" if ep.edges else ""
+    fig.suptitle(f"Fig. 3 — wheel speeds, targets and errors{zoomed} ({ep.title})", fontsize=9)
     return fig
 
 
@@ -243,67 +245,98 @@ def _fig7(ep: _Episode) -> Any:
     return fig
 
 
-def robustness_curves(records: list[dict[str, Any]], out_dir: Path, units: dict[str, str]) -> list[Path]:
+def robustness_curves(records: list[dict[str, Any]], out_dir: Path, units: dict[str, str],
+                      palette: Palette | None = None) -> list[Path]:
     """One PNG per robustness dimension: primary score (median over seeds) against the value, a line per policy.
 
-    Failed episodes are drawn as crosses on the top edge.
+    A sweep point whose median episode diverged is drawn as a cross on the top edge; the title and the
+    legend say so only on a dimension where that happens.  The legend sits right of the axes, off the
+    data.  Colours and markers are ``palette``'s (default: one of ``records``' policies), line styles
+    :func:`evaluation.palette.line_style`'s.
     """
     by_dim: dict[str, dict[str, dict[float, list[float]]]] = defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
     kinds = {r["policy"]: r.get("kind", "") for r in records}
+    palette = palette or Palette.of_records(records)
     for r in records:
         if r["suite"] != "robustness" or r["agent"] != "leader" or r.get("dimension") is None:
             continue
         by_dim[r["dimension"]][r["policy"]][r["value"]].append(np.inf if r["failed"] else r["score"])
     written = []
     for dim, policies in by_dim.items():
-        fig, axes = _figure(1, 1, (7, 4.2))
+        fig, axes = _figure(1, 1, (8.5, 4.2))
         ax = axes[0, 0]
         finite = [v for pol in policies.values() for vals in pol.values() for v in vals if np.isfinite(v)]
         top = max(finite) * 2 if finite else 1.0
-        from matplotlib import colormaps
-
-        palette = colormaps["tab20"].colors  # type: ignore[attr-defined]
-        for j, policy in enumerate(sorted(policies)):
+        diverged = False
+        for policy in sorted(policies):
             xs = sorted(policies[policy])
             ys = [float(np.median(policies[policy][x])) for x in xs]
-            style = "--" if is_learned(kinds.get(policy, "")) else "-"  # learned policies dashed
-            line = ax.plot(xs, [y if np.isfinite(y) else np.nan for y in ys], "o" + style, ms=3, lw=1,
-                           color=palette[j % len(palette)], label=policy)[0]
+            style = palette[policy]
+            ax.plot(xs, [y if np.isfinite(y) else np.nan for y in ys], ls=line_style(policy, kinds.get(policy, "")),
+                    marker=style.marker, ms=3.5, lw=1, color=style.color, label=label(policy))
             fails = [x for x, y in zip(xs, ys, strict=True) if not np.isfinite(y)]
             if fails:
-                ax.plot(fails, [top] * len(fails), "x", color=line.get_color(), ms=7)
+                diverged = True
+                ax.plot(fails, [top] * len(fails), "x", color=style.color, ms=7, mew=1.5)
+        if diverged:
+            ax.plot([], [], "x", color="k", ms=7, mew=1.5, label="diverged (× on the top edge)")
         ax.set_yscale("log")
         ax.set_xlabel(f"{dim} [{units.get(dim, '')}]")
         ax.set_ylabel("score: mean tracking RMSE [rad/s]")
-        ax.set_title(f"robustness: {dim} (x on top: diverged)", fontsize=9)
-        ax.legend(fontsize=6, ncol=2)
+        ax.set_title(f"robustness: {dim}" + (" (× on top: diverged)" if diverged else ""), fontsize=9)
+        handles, labels = ax.get_legend_handles_labels()
+        fig.legend(handles, labels, fontsize=6, loc="outside right upper", ncol=1 + (len(handles) > _LEGEND_ROWS))
         written.append(_save(fig, Path(out_dir) / f"robustness_{dim}.png"))
     return written
 
 
-def leaderboard_dots(rows: list[dict[str, Any]], suite: str, path: Path) -> Path:
+#: Most entries of a one-column legend beside an axis (more: two columns).
+_LEGEND_ROWS = 24
+
+
+def success_range(rows: list[dict[str, Any]]) -> tuple[float, float]:
+    """The success axis [%] of :func:`leaderboard_dots`, from the data: the lowest rate or CI bound to 100.
+
+    The start is rounded down to 5 % (and is 90 at most), with a margin of 1.5 points each side so
+    that no point sits on the frame.
+
+    Points, unlike bars, need no zero; on a fixed 0–100 axis the committed suites' rates (89–100 %) took a
+    tenth of the panel.  The other choice, the failure rate on a log axis, cannot place a 0 % failure
+    (the oracle's, and any policy's that always succeeds): the points the reader looks for first.
+    """
+    low = [100 * float(v) for r in rows for v in (r["success_rate"], *r["success_ci"]) if np.isfinite(v)]
+    start = min(5.0 * np.floor(min(low, default=100.0) / 5.0), 90.0)
+    return float(start) - 1.5, 101.5
+
+
+def leaderboard_dots(rows: list[dict[str, Any]], suite: str, path: Path, palette: Palette | None = None) -> Path:
     """Each policy's success rate and score IQM as points with 95 % CI whiskers, in table order (best on top).
 
     A dot plot, not bars: on the log axis of the score a bar's length would depend on where the axis
-    starts, a point's position does not.  The score is in its task's unit (formation: m, wheel speed: rad/s).
+    starts, a point's position does not; for the same reason the success axis spans the data
+    (:func:`success_range`).  The score is in its task's unit (formation: m, wheel speed: rad/s).  Each
+    policy's colour and marker are ``palette``'s (default: one of ``rows``), as in the run's other figures.
     """
     rows = list(rows)[::-1]
+    palette = palette or Palette.of_records(rows)
     unit = get_scoring(str(rows[0].get("task", "wheel_speed")) if rows else "wheel_speed").unit
     fig, axes = _figure(1, 2, (9, 0.3 * len(rows) + 1.6))
     y = np.arange(len(rows))
-    colors = ["tab:gray" if reads_truth(r["policy"]) else "tab:blue" for r in rows]
-    for ax, key, label in ((axes[0, 0], "success_rate", "success rate [%]"), (axes[0, 1], "iqm", "score IQM")):
+    for ax, key, name in ((axes[0, 0], "success_rate", "success rate [%]"), (axes[0, 1], "iqm", "score IQM")):
         scale = 100.0 if key == "success_rate" else 1.0
         value = np.array([r[key] for r in rows], dtype=float) * scale
         ci = np.array([r["success_ci" if key == "success_rate" else "iqm_ci"] for r in rows], dtype=float) * scale
         err = np.vstack([np.maximum(value - ci[:, 0], 0), np.maximum(ci[:, 1] - value, 0)])
         ok = np.isfinite(value)
         ax.errorbar(value[ok], y[ok], xerr=err[:, ok], fmt="none", ecolor="0.4", capsize=2, lw=1)
-        ax.scatter(value[ok], y[ok], c=[c for c, k in zip(colors, ok, strict=True) if k], s=18, zorder=3)
+        for k in np.flatnonzero(ok):
+            style = palette[rows[k]["policy"]]
+            ax.scatter(value[k], y[k], color=style.color, marker=style.marker, s=22, zorder=3,
+                       edgecolors="0.2", linewidths=0.4)
         ax.grid(axis="x", which="both", alpha=0.3)
-        ax.set_xlabel(label + ("" if key == "success_rate" else f" [{unit}]"), fontsize=8)
-    axes[0, 0].set_xlim(-3, 103)
-    axes[0, 0].set_yticks(y, [r["policy"] + ("*" if reads_truth(r["policy"]) else "") for r in rows], fontsize=7)
+        ax.set_xlabel(name + ("" if key == "success_rate" else f" [{unit}]"), fontsize=8)
+    axes[0, 0].set_xlim(*success_range(rows))
+    axes[0, 0].set_yticks(y, [label(r["policy"]) for r in rows], fontsize=7)
     axes[0, 1].set_yticks(y, [""] * len(rows))
     axes[0, 1].set_xscale("log")
     fig.suptitle(f"leaderboard: {suite} (95 % CIs; * reads ground truth)", fontsize=9)
@@ -311,16 +344,16 @@ def leaderboard_dots(rows: list[dict[str, Any]], suite: str, path: Path) -> Path
 
 
 def performance_profiles(records: list[dict[str, Any]], suite: str, path: Path, policies: list[str],
-                         resamples: int = 200) -> Path:
+                         palette: Palette | None = None, resamples: int = 200) -> Path:
     """Performance profiles (rliable): the fraction of episodes whose score is at most τ, against τ (log axis).
 
     One curve per policy (in ``policies`` order: over every run, episode × training seed), with a 95 % band
     from the bootstrap of :func:`evaluation.aggregate.profile` (episodes and seeds resampled crossed);
     diverged episodes count at their cap (:func:`evaluation.success.capped_score`), so a curve that stops
-    short of 1 shows the share of divergences.  Higher and further left is better.
+    short of 1 shows the share of divergences.  Higher and further left is better.  Colours and markers
+    are ``palette``'s (default: one of ``policies``), so that a policy reads alike in the run's figures; the
+    markers are spread along each curve at offsets of their own, the legend sits right of the axes.
     """
-    from matplotlib import colormaps
-
     from evaluation.aggregate import episode_matrix, profile
     from evaluation.leaderboard import episodes_of
     from evaluation.success import capped_score
@@ -332,15 +365,16 @@ def performance_profiles(records: list[dict[str, Any]], suite: str, path: Path, 
     positive = finite[finite > 0]
     low = float(positive.min()) / 2 if positive.size else 1e-4
     taus = np.geomspace(low, float(finite.max()) * 1.05, 200)
-    fig, axes = _figure(1, 1, (7, 4.2))
+    palette = palette or Palette(policies)
+    kinds = {p: next((str(r.get("kind", "")) for r in eps[p].values()), "") for p in scores}
+    fig, axes = _figure(1, 1, (8.5, 4.6))
     ax = axes[0, 0]
-    palette = colormaps["tab20"].colors  # type: ignore[attr-defined]
     for j, (policy, x) in enumerate(scores.items()):
         curve, band = profile(x, taus, resamples=resamples)
-        color = palette[j % len(palette)]
-        style = "--" if reads_truth(policy) else "-"
-        ax.plot(taus, curve, style, color=color, lw=1.2, label=policy + ("*" if reads_truth(policy) else ""))
-        ax.fill_between(taus, band[0], band[1], color=color, alpha=0.15, lw=0)
+        style = palette[policy]
+        ax.plot(taus, curve, ls=line_style(policy, kinds[policy]), color=style.color, lw=1.2, marker=style.marker,
+                ms=3.5, markevery=(3 * j % 25, 25), label=label(policy))
+        ax.fill_between(taus, band[0], band[1], color=style.color, alpha=0.12, lw=0)
     ax.set_xscale("log")
     ax.set_ylim(-0.02, 1.02)
     task = next((t for e in eps.values() for r in e.values() if (t := r.get("task", "wheel_speed")) != "wheel_speed"),
@@ -349,7 +383,7 @@ def performance_profiles(records: list[dict[str, Any]], suite: str, path: Path, 
     ax.set_ylabel("fraction of episodes with score ≤ τ")
     ax.set_title(f"performance profiles: {suite} (95 % bootstrap bands)", fontsize=9)
     ax.grid(which="both", alpha=0.3)
-    ax.legend(fontsize=6, ncol=2, loc="lower right")
+    fig.legend(fontsize=6, loc="outside right upper", ncol=1 + (len(scores) > _LEGEND_ROWS))
     return _save(fig, path)
 
 
@@ -379,34 +413,57 @@ def paired_matrix(comparisons: list[dict[str, Any]], suite: str, path: Path) -> 
     return _save(fig, path)
 
 
-def robustness_success(records: list[dict[str, Any]], path: Path, grid: dict[str, tuple[tuple[float, ...], str]],
-                       policies: list[str], tolerance: float | None = None) -> Path:
-    """The curves the per-axis robustness scores summarize: success fraction against each axis' sweep value."""
-    from matplotlib import colormaps
+#: The vertical spread [percentage points] over which :func:`robustness_success` offsets its policies' lines.
+SUCCESS_SPREAD = 8.0
 
+
+def robustness_success(records: list[dict[str, Any]], path: Path, grid: dict[str, tuple[tuple[float, ...], str]],
+                       policies: list[str], tolerance: float | None = None, palette: Palette | None = None) -> Path:
+    """The curves the per-axis robustness scores summarize: success fraction against each axis' sweep value.
+
+    Most policies succeed everywhere on most axes, so their lines coincide at 100 % and only the last one
+    drawn showed: each policy's line is offset vertically by its own share of :data:`SUCCESS_SPREAD`
+    (in ``policies`` order, first on top; the figure says so), so equal rates show as a band of every
+    colour.  Colours and markers are ``palette``'s (default: one of ``policies``).
+    """
     from evaluation.leaderboard import episodes_of
     from evaluation.success import succeeded
 
     wins: dict[str, dict[str, dict[float, list[bool]]]] = defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
+    kinds: dict[str, str] = {}
     for policy, eps in episodes_of(records, "robustness").items():
         for r in eps.values():
+            kinds.setdefault(policy, str(r.get("kind", "")))
             if r.get("dimension") is not None:
                 wins[r["dimension"]][policy][r["value"]].append(succeeded(r, tolerance))
+    palette = palette or Palette(policies)
+    drawn = [p for p in policies if any(p in wins[a] for a in wins)]
+    step = SUCCESS_SPREAD / max(len(drawn) - 1, 1)
+    offset = {p: SUCCESS_SPREAD / 2 - j * step for j, p in enumerate(drawn)}
     axes_names = [a for a in grid if a in wins]
     cols = 4
     rows = max(1, -(-len(axes_names) // cols))
     fig, axes = _figure(rows, cols, (12, 2.6 * rows + 0.8))
-    palette = colormaps["tab20"].colors  # type: ignore[attr-defined]
     for k, axis in enumerate(axes_names):
         ax = axes[k // cols, k % cols]
-        for j, policy in enumerate(p for p in policies if p in wins[axis]):
+        for policy in (p for p in drawn if p in wins[axis]):
             xs = sorted(wins[axis][policy])
-            ax.plot(xs, [100 * np.mean(wins[axis][policy][x]) for x in xs], "o-", ms=2.5, lw=1,
-                    color=palette[j % len(palette)], label=policy)
+            style = palette[policy]
+            ax.plot(xs, [100 * np.mean(wins[axis][policy][x]) + offset[policy] for x in xs],
+                    ls=line_style(policy, kinds.get(policy, "")), marker=style.marker, ms=2.5, lw=0.9,
+                    color=style.color, label=label(policy))
         ax.set_title(f"{axis} [{grid[axis][1].split(':')[0]}]", fontsize=7)
-        ax.set_ylim(-5, 105)
+        ax.set_ylim(-5 - SUCCESS_SPREAD / 2, 105 + SUCCESS_SPREAD / 2)
+        ax.set_yticks([0, 25, 50, 75, 100])
         ax.tick_params(labelsize=6)
-    handles, labels = axes[0, 0].get_legend_handles_labels()
+        if k % cols == 0:
+            ax.set_ylabel("success [%]", fontsize=7)
+    from matplotlib.lines import Line2D
+
+    # every drawn policy, whichever panels it has (the first panel's legend missed the others')
+    handles = [Line2D([], [], ls=line_style(p, kinds.get(p, "")), marker=palette.marker(p), ms=2.5, lw=0.9,
+                      color=palette.color(p)) for p in drawn]
+    labels = [label(p) for p in drawn]
     if len(axes_names) < rows * cols:  # the legend in the first free panel, so it covers no curve
         spare = axes[len(axes_names) // cols, len(axes_names) % cols]
         spare.axis("off")
@@ -415,7 +472,8 @@ def robustness_success(records: list[dict[str, Any]], path: Path, grid: dict[str
         fig.legend(handles, labels, fontsize=6, ncol=6, loc="outside lower center")
     for k in range(len(axes_names) + 1, rows * cols):
         axes[k // cols, k % cols].set_visible(False)
-    fig.suptitle("robustness: success rate [%] against each axis' value (what the per-axis scores average)",
+    fig.suptitle("robustness: success rate [%] against each axis' value (what the per-axis scores average); each "
+                 f"policy's line offset by up to ±{SUCCESS_SPREAD / 2:g} points so that equal rates stay visible",
                  fontsize=9)
     return _save(fig, path)
 
@@ -432,7 +490,8 @@ def learning_curves(curves: dict[str, list[list[dict[str, Any]]]], path: Path,
     """
     fig, grid = _figure(1, 2, (11, 4))
     axes = grid[0]
-    for i, (label, runs) in enumerate(curves.items()):
+    palette = Palette(curves)
+    for name, runs in curves.items():
         runs = [r for r in runs if r]
         if not runs:
             continue
@@ -441,13 +500,13 @@ def learning_curves(curves: dict[str, list[list[dict[str, Any]]]], path: Path,
         steps = np.array([row["timesteps"] for row in runs[0][:n]], dtype=float)
         walls = [[row.get("wall_time_s", np.nan) for row in r[:n]] for r in runs]
         wall = np.nanmean(np.array(walls, dtype=float), axis=0) / 60
-        color = f"C{i % 10}"
+        color = palette.color(name)
         for ax, x in ((axes[0], steps), (axes[1], wall)):
             if not np.isfinite(x).all():
                 continue
             with np.errstate(invalid="ignore"):
                 seeds = f"{len(runs)} seed" + ("s" if len(runs) > 1 else "")
-                ax.plot(x, np.nanmean(score, axis=0), color=color, label=f"{label} ({seeds})")
+                ax.plot(x, np.nanmean(score, axis=0), color=color, label=f"{name} ({seeds})")
                 if len(runs) > 1:
                     ax.fill_between(x, np.nanmin(score, axis=0), np.nanmax(score, axis=0), color=color, alpha=0.2)
     for j, (name, value) in enumerate(sorted((references or {}).items(), key=lambda kv: kv[1])):

@@ -20,6 +20,7 @@ import numpy as np
 from common.io import atomic_write_text, dump_json
 from evaluation import analysis, figures
 from evaluation.leaderboard import csv_text, episode_sets, markdown, table
+from evaluation.palette import Palette
 from evaluation.suites import ROBUSTNESS_GRID
 from harness import outfolder
 from harness import records as records_file
@@ -145,12 +146,13 @@ def write(out: Path, records: list[dict[str, Any]], context: Context, meta: dict
     atomic_write_text(out / "leaderboard.md", md)
     atomic_write_text(out / "leaderboard.csv", csv)
     if context.complete:
-        analysis.write(out, result, records, boards, tolerances, context.source, wrote)
+        palette = Palette([*context.policies, *(r["policy"] for r in records)])  # one for every figure of the run
+        analysis.write(out, result, records, boards, tolerances, context.source, wrote, palette)
         for suite, rows in boards.items():
             if rows and any(np.isfinite(r["iqm"]) for r in rows):
                 path = out / f"leaderboard_{analysis.file_stem(suite)}.png"
                 wrote([path])
-                figures.leaderboard_dots(rows, suite, path)
+                figures.leaderboard_dots(rows, suite, path, palette)
         if "robustness" in context.suites:
-            wrote(figures.robustness_curves(records, out, {k: v[1] for k, v in ROBUSTNESS_GRID.items()}))
+            wrote(figures.robustness_curves(records, out, {k: v[1] for k, v in ROBUSTNESS_GRID.items()}, palette))
     return boards
