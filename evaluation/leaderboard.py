@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import io
+import re
 from collections import defaultdict
 from typing import Any
 
@@ -38,6 +39,19 @@ FORMATION_COLUMNS = ("separation_rmse", "bearing_rmse", "min_distance", "collisi
 def reads_truth(policy: str) -> bool:
     """True for the oracle, alone or under the formation law: a bound, starred in every table."""
     return policy == "oracle" or policy.endswith(":oracle")
+
+
+def code(name: str) -> str:
+    """``name`` as Markdown inline code (a table cell's policy name: the site does not wrap code mid-word).
+
+    A name already in backticks is kept; one holding a backtick gets a fence one backtick longer than its
+    longest run, padded with spaces (CommonMark's rule).
+    """
+    if len(name) > 1 and name.startswith("`") and name.endswith("`"):
+        return name
+    run = max((len(ticks) for ticks in re.findall("`+", name)), default=0)
+    fence = "`" * (run + 1)
+    return f"{fence} {name} {fence}" if run else f"`{name}`"
 
 
 def _nanmean(values: list[float]) -> float:
@@ -214,7 +228,8 @@ def _cell(r: dict[str, Any], c: str, main: bool) -> str:
 
 def _markdown_table(rows: list[dict[str, Any]], cols: list[str], headers: dict[str, str], main: bool) -> list[str]:
     lines = ["| " + " | ".join(headers[c].replace("|", "\\|") for c in cols) + " |", "|" + "---|" * len(cols)]
-    lines += ["| " + " | ".join(_cell(r, c, main) for c in cols) + " |" for r in rows]
+    lines += ["| " + " | ".join(code(_cell(r, c, main)) if c == "policy" else _cell(r, c, main) for c in cols) + " |"
+              for r in rows]
     return lines
 
 

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from evaluation.aggregate import CHUNK, CONFIDENCE, RESAMPLES, iqm, row_statistic, seed_means
-from evaluation.leaderboard import episodes_of, reads_truth
+from evaluation.leaderboard import code, episodes_of, reads_truth
 from evaluation.success import capped_score
 
 #: How many of a suite's best policies (not counting the oracle) the comparison matrix holds.
@@ -156,6 +156,6 @@ def markdown(comparisons: list[dict[str, Any]], suite: str, units: str = "rad/s"
     for c in comparisons:
         p, (plo, phi) = c["p_better"], c["p_better_ci"]
         d, (dlo, dhi) = c["delta_iqm"], c["delta_iqm_ci"]
-        lines.append(f"| {c['x']} | {c['y']} | {c['episodes']} | {p:.2f} [{plo:.2f}, {phi:.2f}] | "
+        lines.append(f"| {code(c['x'])} | {code(c['y'])} | {c['episodes']} | {p:.2f} [{plo:.2f}, {phi:.2f}] | "
                      f"{d:+.3g} [{dlo:+.3g}, {dhi:+.3g}] | {verdict(c)} |")
     return "\n".join(lines + [""])

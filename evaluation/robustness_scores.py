@@ -4,7 +4,8 @@ For each perturbation axis of the robustness suite (:data:`evaluation.suites.ROB
 parameter swept over a grid from the nominal plant, nothing else perturbed) a policy's **axis score**
 is its success fraction over the axis' sweep points × noise seeds (× training seeds for a learned
 policy); its **overall robustness score** is the equal-weight mean of its axis scores.  Success is the
-suite's rule (:mod:`evaluation.success`).  The table sorts by the overall score.
+suite's rule (:mod:`evaluation.success`).  The table's rows keep the suite's main table's order and
+rank (its ``#``), so a policy sits on the same line in both; without one they sort by the overall score.
 
 Learned policies were trained on the heldout family (:data:`envs.randomize.PERTURBATION_FAMILY`);
 :func:`training_range` states, per axis, the values that family reaches, and the table marks with † an
@@ -19,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from common.kinds import is_learned
-from evaluation.leaderboard import episodes_of, reads_truth
+from evaluation.leaderboard import code, episodes_of, reads_truth
 from evaluation.success import succeeded
 
 
@@ -62,8 +63,17 @@ def axis_scores(records: list[dict[str, Any]], tolerance: float | None = None,
 
 
 def table(records: list[dict[str, Any]], kinds: dict[str, str], grid: dict[str, tuple[tuple[float, ...], str]],
-          tolerance: float | None = None) -> list[dict[str, Any]]:
-    """Rows ``{"policy", "kind", "overall", "axes": {axis: fraction}, "outside": [axes]}``, best overall first."""
+          tolerance: float | None = None, ranks: dict[str, int] | None = None) -> list[dict[str, Any]]:
+    """Rows ``{"rank", "policy", "kind", "overall", "axes": {axis: fraction}, "outside": [axes]}``.
+
+    Args:
+        records: the robustness suite's episode records (those without an axis are ignored).
+        kinds: every policy's kind (learned policies get the † of :func:`training_range`).
+        grid: the axes and their sweep points (:data:`evaluation.suites.ROBUSTNESS_GRID`).
+        tolerance: the suite's success tolerance (None: its task's default).
+        ranks: the main table's rank of each policy (its ``#``): the rows keep that order and number,
+            policies it does not rank after them; None: best overall first, numbered from 1.
+    """
     scores = axis_scores(records, tolerance)
     axes = [a for a in grid if any(a in s for s in scores.values())]
     rows: list[dict[str, Any]] = []
@@ -74,7 +84,13 @@ def table(records: list[dict[str, Any]], kinds: dict[str, str], grid: dict[str, 
         rows.append({"policy": policy, "kind": kinds.get(policy, ""), "axes": per, "outside": outside,
                      "overall": float(np.mean(values)) if values else float("nan")})
     rows.sort(key=lambda r: (-r["overall"], r["policy"]))
-    return rows
+    if ranks is None:
+        for i, r in enumerate(rows, start=1):
+            r["rank"] = i
+        return rows
+    for r in rows:
+        r["rank"] = ranks.get(r["policy"])
+    return sorted(rows, key=lambda r: (r["rank"] is None, r["rank"] or 0))  # stable: unranked ones by overall
 
 
 def _leaves(axis: str, values: tuple[float, ...]) -> bool:
@@ -82,17 +98,26 @@ def _leaves(axis: str, values: tuple[float, ...]) -> bool:
     return span is not None and any(v < span[0] - 1e-12 or v > span[1] + 1e-12 for v in values)
 
 
-def markdown(rows: list[dict[str, Any]], grid: dict[str, tuple[tuple[float, ...], str]], source: str = "") -> str:
-    """The per-axis table: a column per axis, the overall score, † where a learned policy extrapolates."""
+def markdown(rows: list[dict[str, Any]], grid: dict[str, tuple[tuple[float, ...], str]], source: str = "",
+             ranked: bool = False) -> str:
+    """The per-axis table: a column per axis, the overall score, † where a learned policy extrapolates.
+
+    ``ranked``: the rows are in the main table's order with its ranks (:func:`table` given ``ranks``),
+    which the table's header then says.
+    """
     axes = [a for a in grid if any(a in r["axes"] for r in rows)]
     lines = ["**robustness** — per-axis robustness scores: the success fraction over each axis' sweep points × "
-             "seeds, and their equal-weight mean (overall)." + (f" {source}" if source else ""), "",
+             "seeds, and their equal-weight mean (overall)" + ("; rows in the main table's order, # its rank"
+                                                                 if ranked else "; best overall first")
+             + "." + (f" {source}" if source else ""), "",
              "| # | policy | kind | overall | " + " | ".join(axes) + " |", "|" + "---|" * (4 + len(axes))]
     for i, r in enumerate(rows, start=1):
-        name = r["policy"] + ("*" if reads_truth(r["policy"]) else "")
+        name = code(r["policy"] + ("*" if reads_truth(r["policy"]) else ""))
         cells = [f"{100 * r['axes'][a]:.0f} %" + (" †" if a in r["outside"] else "") if a in r["axes"] else "–"
                  for a in axes]
-        lines.append(f"| {i} | {name} | {r['kind']} | {100 * r['overall']:.0f} % | " + " | ".join(cells) + " |")
+        number = r.get("rank", i)  # a results.json of before the rank was kept: the row's position
+        lines.append(f"| {'–' if number is None else number} | {name} | {r['kind']} | {100 * r['overall']:.0f} % | "
+                     + " | ".join(cells) + " |")
     notes = []
     for a in axes:
         span = training_range(a)
