@@ -358,6 +358,7 @@ def test_built_site_renders_in_headless_chromium(tmp_path: Path) -> None:
         rows = _evaluate(tools, session, "[...document.querySelectorAll('article table tr')].length")
         assert rows > 10  # the policies of the committed leaderboard, not an empty page
         first = (ROOT / "docs/results/paper/leaderboard.md").read_text().split("\n| 1 | ", 1)[1].split(" |")[0]
+        first = first.strip("`")  # the name is code in the Markdown; the page shows it without the backticks
         assert first in _evaluate(tools, session, "document.querySelector('article table').innerText")
         images = _evaluate(tools, session, "Promise.all([...document.querySelectorAll('article img')].map("
                                            "i => i.decode().then(() => [i.getAttribute('src'), i.naturalWidth],"
