@@ -414,7 +414,7 @@ def paired_matrix(comparisons: list[dict[str, Any]], suite: str, path: Path) -> 
 
 
 #: The vertical spread [percentage points] over which :func:`robustness_success` offsets its policies' lines.
-SUCCESS_SPREAD = 8.0
+SUCCESS_SPREAD = 12.0
 
 
 def robustness_success(records: list[dict[str, Any]], path: Path, grid: dict[str, tuple[tuple[float, ...], str]],
