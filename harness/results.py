@@ -22,6 +22,7 @@ import numpy as np
 from common.io import json_default
 from evaluation import analysis, figures
 from evaluation.leaderboard import csv_text, episode_sets, markdown, table
+from evaluation.palette import Palette
 from evaluation.suites import ROBUSTNESS_GRID
 from harness import outfolder
 from harness import records as records_file
@@ -151,13 +152,15 @@ def write(out: Path, records: list[dict[str, Any]], context: Context, meta: dict
     outfolder.write_text(out, "leaderboard.md", (f"**{partial}**\n\n" if partial else "") + md)
     outfolder.write_text(out, "leaderboard.csv", (f"# {partial}\n" if partial else "") + csv)
     if context.complete:
+        palette = Palette([*context.policies, *(r["policy"] for r in records)])  # one for every figure of the run
         with tempfile.TemporaryDirectory(prefix="lf-evaluate-tables-") as tmp:
             staged = Path(tmp)  # drawn apart, then installed with no link below OUT followed
-            analysis.write(staged, result, records, boards, tolerances, context.source, lambda paths: None)
+            analysis.write(staged, result, records, boards, tolerances, context.source, lambda paths: None, palette)
             for suite, rows in boards.items():
                 if rows and any(np.isfinite(r["iqm"]) for r in rows):
-                    figures.leaderboard_dots(rows, suite, staged / f"leaderboard_{analysis.file_stem(suite)}.png")
+                    figures.leaderboard_dots(rows, suite, staged / f"leaderboard_{analysis.file_stem(suite)}.png",
+                                             palette)
             if "robustness" in context.suites:
-                figures.robustness_curves(records, staged, {k: v[1] for k, v in ROBUSTNESS_GRID.items()})
+                figures.robustness_curves(records, staged, {k: v[1] for k, v in ROBUSTNESS_GRID.items()}, palette)
             outfolder.install(out, staged)
     return boards
