@@ -26,6 +26,7 @@ def _rec(policy: str, score: float, *, failed: bool = False, h: str = "s0", seed
     return {"policy": policy, "member": policy, "kind": KINDS.get(policy, "classical"), "suite": suite,
             "task": "wheel_speed", "scenario": h, "scenario_hash": h, "seed": seed, "agent": "leader",
             "failed": failed, "score": float("nan") if failed else score, "reference_rms": 7.0,
+            "window_error": float("nan") if failed else score,
             "episode_collisions": 0, "scenario_spec": SPEC, "dimension": dimension, "value": value,
             "metrics": {"rmse_mean": score, "peak_error": [0.0, 0.0], "control_energy": 0.0,
                         "torque_variation": [0.0, 0.0]}}

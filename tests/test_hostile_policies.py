@@ -185,15 +185,15 @@ def test_every_policy_name_gets_its_own_safe_folder():
 
 
 def test_figures_of_a_policy_named_like_a_path_stay_inside_out(tmp_path, monkeypatch):
-    from harness import runner
+    from evaluation import figures  # the runner draws through evaluation.episode_figures and harness.results
 
     def draw(traj, b, folder, title):
         (folder / "fig3.png").write_bytes(b"png")
         return [folder / "fig3.png"]
 
-    monkeypatch.setattr(runner.figures, "paper_figures", draw)
+    monkeypatch.setattr(figures, "paper_figures", draw)
     for plot in ("leaderboard_dots", "performance_profiles"):  # not what this test is about
-        monkeypatch.setattr(runner.figures, plot, lambda *args: [], raising=False)
+        monkeypatch.setattr(figures, plot, lambda *args: [], raising=False)
     name = "../../../escape"
     registry.register(name, lambda context=None, **o: controllers.make("pid", context, **o), kind="test")
     try:
