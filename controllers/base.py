@@ -17,6 +17,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from controllers.search_space import SearchSpace
 from envs.dynamics import coriolis, input_matrix, model_coefficients
 from envs.fields import OBS
 from envs.params import PlantParams
@@ -134,6 +135,12 @@ def _apply(M: np.ndarray, x: np.ndarray) -> np.ndarray:
     return out
 
 
+#: Information tiers: the law runs on the nominal model (with observers of a lumped disturbance over it),
+#: identifies part of the plant online (adapted weights, an input gain), or reads the ground truth (the bound).
+NOMINAL_MODEL, IDENTIFIED_ONLINE, GROUND_TRUTH = "nominal model", "identified online", "ground truth"
+INFORMATION_TIERS = (NOMINAL_MODEL, IDENTIFIED_ONLINE, GROUND_TRUTH)
+
+
 class ControllerBase:
     """Shared plumbing: the context, the nominal model, option checking, observation fields.
 
@@ -150,6 +157,10 @@ class ControllerBase:
 
     name = "base"
     uses_ground_truth = False
+    information = NOMINAL_MODEL
+    """What the law knows of the plant (:data:`INFORMATION_TIERS`), for the tables' information column."""
+    search_space: SearchSpace = {}
+    """The options the tuning protocol searches (:mod:`agents.gain_tuning`) and their ranges; empty: not tuned."""
     defaults: dict[str, Any] = {}
     fixed: dict[str, Any] = {}
     """An ablation's options held at these values (a different value is refused by name)."""

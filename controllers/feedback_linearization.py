@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from controllers.base import ControllerBase
+from controllers.base import GROUND_TRUTH, ControllerBase
+from controllers.search_space import BANDWIDTH_CEILING, Range
 from envs.dynamics import input_matrix
 from envs.fields import TRUTH
 from envs.params import PlantParams
@@ -29,6 +30,7 @@ class NominalFL(ControllerBase):
 
     name = "nominal-fl"
     defaults: dict[str, Any] = {"k": 20.0}
+    search_space = {"k": Range(5.0, BANDWIDTH_CEILING, log=True)}
 
     def _control(self, omega: np.ndarray, ref: np.ndarray, ref_dot: np.ndarray, last_tau: np.ndarray,
                  truth: np.ndarray | None) -> np.ndarray:
@@ -49,6 +51,7 @@ class Oracle(ControllerBase):
 
     name = "oracle"
     uses_ground_truth = True
+    information = GROUND_TRUTH  # not tuned: the bound, k = 20 (docs/model.md §7)
     defaults: dict[str, Any] = {"k": 20.0, "chain": 1.0}
 
     def _control(self, omega: np.ndarray, ref: np.ndarray, ref_dot: np.ndarray, last_tau: np.ndarray,

@@ -20,9 +20,10 @@ from typing import Any
 
 import numpy as np
 
-from controllers.base import ControllerBase
+from controllers.base import IDENTIFIED_ONLINE, NOMINAL_MODEL, ControllerBase
 from controllers.input_gain import InputGainIdentifier, scale_modes
 from controllers.rhonn import RHONN
+from controllers.search_space import BANDWIDTH_CEILING, Range
 
 
 class _NeuroRobustBase(ControllerBase):
@@ -95,6 +96,10 @@ class NeuroRobust(_NeuroRobustBase):
 
     name = "neurorobust"
     form = "paper"
+    information = IDENTIFIED_ONLINE
+    # λΔ in [0.1, 1] around the analysis' 0.5; γ spans the learning loop gain g ≈ γΔ²‖ζ‖² from 0.01 to 1
+    search_space = {"k": Range(5.0, BANDWIDTH_CEILING, log=True), "lam": Range(10.0, 100.0, log=True),
+                    "gamma": Range(100.0, 10000.0, log=True)}
     defaults: dict[str, Any] = {"k": 20.0, "lam": 50.0, "gamma": 5000.0, "s_z": 100.0, "s_u": 1.0,
                                 "normalized": False, "w_max": float("inf"), "sigma": 0.0}
 
@@ -110,6 +115,7 @@ class NeuroRobustNoLearn(NeuroRobust):
     name = "neurorobust-nolearn"
     gains_from = "neurorobust"
     ablation = "γ = 0"
+    information = NOMINAL_MODEL  # γ = 0: the network never adapts, b̂ is its fixed start
     fixed: dict[str, Any] = {"gamma": 0.0}
 
 
@@ -124,6 +130,10 @@ class NeuroRobustSP(_NeuroRobustBase):
 
     name = "neurorobust-sp"
     form = "sp"
+    information = IDENTIFIED_ONLINE
+    # the normalized gradient's loop gain γ is stable below 2 (controllers/rhonn.py)
+    search_space = {"k": Range(5.0, BANDWIDTH_CEILING, log=True), "lam": Range(10.0, 100.0, log=True),
+                    "gamma": Range(0.05, 1.0, log=True)}
     defaults: dict[str, Any] = {"k": 20.0, "lam": 50.0, "gamma": 0.5, "s_z": 20.0, "s_u": 1.0,
                                 "normalized": True, "w_max": 1e4, "sigma": 0.0}
 
@@ -158,6 +168,11 @@ class NeuroRobustLP(NeuroRobust):
     """
 
     name = "neurorobust-lp"
+    # σ, w_max, the filter order and the identifier's ε and bounds stay fixed (reasons above and in
+    # controllers/input_gain.py); p is the low-pass pole (0.8 today), μ the identifier's rate
+    search_space = {"k": Range(5.0, BANDWIDTH_CEILING, log=True), "lam": Range(25.0, 100.0, log=True),
+                    "p": Range(0.5, 0.95), "gamma": Range(100.0, 2000.0, log=True),
+                    "gain_rate": Range(0.01, 0.3, log=True)}
     defaults: dict[str, Any] = {**NeuroRobust.defaults, "p": 0.8, "order": 1, "sigma": 1e-4, "w_max": 100.0,
                                 "gain_rate": 0.1, "gain_eps": 25.0, "gain_max": 10.0, "gain_min": 0.25}
     _state_objects: tuple[str, ...] = ("net", "gains")

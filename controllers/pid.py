@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from controllers.base import ControllerBase
+from controllers.search_space import BANDWIDTH_CEILING, Range
 
 
 class PID(ControllerBase):
@@ -25,6 +26,8 @@ class PID(ControllerBase):
 
     name = "pid"
     defaults: dict[str, Any] = {"kp": 20.0, "ki": 100.0, "kd": 0.0, "td_filter": 0.02, "t_track": 0.1}
+    search_space = {"kp": Range(5.0, BANDWIDTH_CEILING, log=True), "ki": Range(10.0, 1000.0, log=True),
+                    "kd": Range(0.0, 0.05)}  # kd may be 0 (a PI), so linear
 
     def _reset_state(self, shape: tuple[int, ...]) -> None:
         self.integral = np.zeros(shape + (2,))

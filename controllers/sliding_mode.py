@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from controllers.base import ControllerBase
+from controllers.search_space import BANDWIDTH_CEILING, Range
 
 
 def _sat(x: np.ndarray) -> np.ndarray:
@@ -33,6 +34,14 @@ class SMC(ControllerBase):
 
     name = "smc"
     defaults: dict[str, Any] = {"k": 20.0, "eta": 10.0, "phi": 0.1}
+    # A sliding-mode design, not a relabelled proportional law (issue 33 item 9: the paper-scenario tuning's
+    # φ = 0.35 rad/s held |s| inside the layer, where k + η/φ = 30 is nominal FL's k): the layer is at most
+    # 0.1 rad/s, under the paper's 2 % band (0.14 rad/s) and half the family's typical error (nominal FL's
+    # validation IQM, 0.2 rad/s), so the switching term saturates through the disturbance windows; inside
+    # it the switching slope η/φ ≥ 10 s⁻¹.  Thinner layers chatter on the family's sensor noise (std up to
+    # 0.05 rad/s) past the protocol's torque-variation bound.  k alone sets the linear bandwidth.
+    search_space = {"k": Range(5.0, BANDWIDTH_CEILING, log=True), "eta": Range(1.0, 20.0, log=True),
+                    "phi": Range(0.01, 0.1, log=True)}
 
     def _control(self, omega: np.ndarray, ref: np.ndarray, ref_dot: np.ndarray, last_tau: np.ndarray,
                  truth: np.ndarray | None) -> np.ndarray:
@@ -48,6 +57,8 @@ class SuperTwisting(ControllerBase):
 
     name = "super-twisting"
     defaults: dict[str, Any] = {"k": 20.0, "k1": 3.0, "k2": 300.0, "phi": 0.01}
+    search_space = {"k": Range(5.0, BANDWIDTH_CEILING, log=True), "k1": Range(0.1, 10.0, log=True),
+                    "k2": Range(10.0, 1000.0, log=True), "phi": Range(0.001, 0.1, log=True)}
 
     def _reset_state(self, shape: tuple[int, ...]) -> None:
         self.v = np.zeros(shape + (2,))
