@@ -29,6 +29,23 @@ from common.io import atomic_write_text, path_component
 FAILURE_PENALTY = 10.0
 #: Validation scores are capped here [rad/s] (a validation where every episode failed scores inf).
 SCORE_CAP = 100.0
+#: Trials of the search that chose the shipped PPO configuration (docs/results/tuning/ppo_trials.md); the
+#: classical gains' protocol (:mod:`agents.gain_tuning`) gets the same budget.
+SEARCH_TRIALS = 8
+
+
+def search_sampler(seed: int) -> Any:
+    """The search's sampler: Optuna's TPE with its defaults (10 random start-up trials), seeded."""
+    import optuna
+
+    return optuna.samplers.TPESampler(seed=seed)
+
+
+def search_pruner() -> Any:
+    """The search's pruner: the median rule after 3 complete trials, never at a trial's first report."""
+    import optuna
+
+    return optuna.pruners.MedianPruner(n_startup_trials=3, n_warmup_steps=1)
 
 
 def _value(score: float, failure_rate: float) -> float:
@@ -99,8 +116,7 @@ def tune(config: TrainConfig, n_trials: int, study_name: str | None = None) -> P
     try:
         storage = JournalStorage(JournalFileBackend(str(journal)))
         study = optuna.create_study(study_name=name, storage=storage, direction="minimize", load_if_exists=True,
-                                    sampler=optuna.samplers.TPESampler(seed=config.seed),
-                                    pruner=optuna.pruners.MedianPruner(n_startup_trials=3, n_warmup_steps=1))
+                                    sampler=search_sampler(config.seed), pruner=search_pruner())
         study.trials  # noqa: B018 - replays the whole journal now, not in the middle of a trial
     except Exception as err:  # noqa: BLE001 - Optuna replays a journal's ops with whatever error they cause
         raise ValueError(f"{journal} is not a readable Optuna journal ({type(err).__name__}: {str(err)[:160]}); "
