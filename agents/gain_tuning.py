@@ -17,8 +17,10 @@ What a learned policy gets, a classical or neuro-robust gain set gets too:
   log-uniform where gains span decades; the top of each bandwidth gain's range is the 30 rad/s ceiling.
 * **Admissibility** (physical, kept from the paper-scenario procedure): the torque's total variation
   (chattering, wear of the actuator) over the episodes so far at most :data:`TV_FACTOR` × that of nominal
-  feedback linearization with its class gain (k = 20) on the same episodes.  An inadmissible trial scores
-  :data:`INADMISSIBLE` (every episode counted as diverged) and is recorded so.
+  feedback linearization with its class gain (k = 20) on the same episodes; and the margins the class
+  declares (``tuning_margins``: delay and actuator gain on the paper scenario, each run not failing and
+  scoring at most :data:`MARGIN_SCORE`).  An inadmissible trial scores :data:`INADMISSIBLE` (every
+  episode counted as diverged) and ends pruned.
 
 A new controller joins by declaring its ``search_space`` and one line in :data:`TUNABLE`.
 """
@@ -49,6 +51,8 @@ VALIDATION_EPISODES = 16
 TV_FACTOR = 3.0
 #: The objective of an inadmissible trial [rad/s]: every episode counted as diverged (ω_max).
 INADMISSIBLE = 100.0
+#: A margin run passes at or below this score [rad/s]: untuned nominal FL (k = 20) on the paper scenario.
+MARGIN_SCORE = 0.135
 #: Every controller the protocol tunes (the oracle is the bound, untuned; ablations run their base's gains).
 TUNABLE = ("nominal-fl", "pid", "adrc", "dob", "smc", "super-twisting", "neurorobust", "neurorobust-sp",
            "neurorobust-lp")
@@ -123,14 +127,31 @@ def _episodes(cls: type[ControllerBase], gains: dict[str, float], scenarios: lis
     return [episode_metrics(traj, b) for b in range(len(scenarios))]
 
 
+def margins_hold(cls: type[ControllerBase], gains: dict[str, float]) -> bool:
+    """Whether ``cls(gains)`` keeps every margin the class declares (``tuning_margins``) on the paper scenario.
+
+    An actuator gain factor g is the plant receiving g × every torque commanded (the controller is told a
+    torque limit 1/g of the real one).
+    """
+    paper = paper_scenario()
+    context = ControlContext.from_scenario(paper)
+    for delay, gain in cls.tuning_margins:
+        scaled = dataclasses.replace(context, torque_limit=context.torque_limit / gain)
+        rec = _episodes(cls, gains, [paper.replace(measurement_delay=delay)], scaled)[0]
+        if rec["failed"] or not rec["score"] <= MARGIN_SCORE:
+            return False
+    return True
+
+
 def search(name: str, protocol: Protocol = Protocol(), start: Mapping[str, float] | None = None) -> Any:
     """The protocol's Optuna study of controller ``name`` after its trials.
 
-    Each trial's ``user_attrs`` hold ``admissible``, ``failure_rate`` and ``tv_ratio`` (its torque variation
-    over nominal FL's).  An inadmissible trial reports :data:`INADMISSIBLE` and ends pruned, so that the
-    median pruner compares a trial only with admissible ones.  ``start`` (the incumbent gains, e.g. the
-    paper-scenario ones) is the first trial, clipped into the declared ranges, one of the budget's trials:
-    the search keeps it unless it finds better on validation.
+    Each trial's ``user_attrs`` hold ``admissible`` and, unless a margin failed (``margins``: False),
+    ``failure_rate`` and ``tv_ratio`` (its torque variation over nominal FL's).  An inadmissible trial
+    reports :data:`INADMISSIBLE` and ends pruned, so that the median pruner compares a trial only with
+    admissible ones.  ``start`` (the incumbent gains, e.g. the paper-scenario ones) is the first trial,
+    clipped into the declared ranges, one of the budget's trials: the search keeps it unless it finds
+    better on validation.
     """
     import optuna
 
@@ -142,6 +163,11 @@ def search(name: str, protocol: Protocol = Protocol(), start: Mapping[str, float
 
     def objective(trial: Any) -> float:
         gains = {key: trial.suggest_float(key, r.low, r.high, log=r.log) for key, r in cls.search_space.items()}
+        if not margins_hold(cls, gains):
+            trial.set_user_attr("admissible", False)
+            trial.set_user_attr("margins", False)
+            trial.report(INADMISSIBLE, 0)
+            raise optuna.TrialPruned()
         records: list[dict[str, Any]] = []
         for step, end in enumerate(bounds):
             records += _episodes(cls, gains, scenarios[len(records):end], context)
@@ -190,7 +216,8 @@ def tune(name: str, protocol: Protocol = Protocol(), start: Mapping[str, float] 
     paper = paper_scenario()
     paper_rec = _episodes(cls, gains, [paper], ControlContext.from_scenario(paper))[0]
     trials = [{"number": t.number, "state": t.state.name.lower(), "value": t.value, "params": dict(t.params),
-               "admissible": t.user_attrs.get("admissible"), "tv_ratio": t.user_attrs.get("tv_ratio")}
+               "admissible": t.user_attrs.get("admissible"), "tv_ratio": t.user_attrs.get("tv_ratio"),
+               "margins": t.user_attrs.get("margins", True)}
               for t in study.trials]
     return Result(name, gains, iqm([capped_score(r) for r in records]), float(np.mean([r["failed"] for r in records])),
                   float(np.mean([_tv(r) for r in records])), capped_score(paper_rec), trials, time.time() - t0,
@@ -202,10 +229,12 @@ def procedure_text(protocol: Protocol) -> str:
     return (f"agents/gain_tuning.py (scripts/tune_gains.py): Optuna over each controller's declared search space "
             f"(its search_space), {protocol.trials} trials (the RL search's), TPE sampler seed {protocol.seed}, "
             f"median pruner (3 start-up trials, reports after 1/4, 1/2 and all episodes), the first trial the "
-            f"paper-scenario gains of controllers/gains_paper.yaml; objective the IQM of the capped score over "
+            f"previous procedure's gains (controllers/gains_paper.yaml); objective the IQM of the capped score over "
             f"{protocol.episodes} validation episodes of the training family (envs.randomize.VALIDATION_SEEDS, "
             f"never the heldout seeds); admissible if the torque total variation <= {TV_FACTOR:g} x "
-            f"nominal-fl(k=20)'s on the same episodes; lowest objective wins.")
+            f"nominal-fl(k=20)'s on the same episodes and the class's declared margins hold (neurorobust-lp: "
+            f"2 steps of delay, actuator gain x3, both; each not failing and scoring <= {MARGIN_SCORE:g} on the "
+            f"paper scenario); lowest objective wins.")
 
 
 def gains_record(results: list[Result], protocol: Protocol, previous: Mapping[str, Any] | None = None

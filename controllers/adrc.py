@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from controllers.base import ControllerBase
-from controllers.search_space import BANDWIDTH_CEILING, Range
+from controllers.search_space import BANDWIDTH_CEILING, OBSERVER_CEILING, Range
 
 
 class ADRC(ControllerBase):
@@ -32,8 +32,8 @@ class ADRC(ControllerBase):
 
     name = "adrc"
     defaults: dict[str, Any] = {"omega_c": 20.0, "omega_o": 80.0}
-    # the observer's own sampled limit is omega_o Δ < 2 (the old grid's top, 240 rad/s, is inside it)
-    search_space = {"omega_c": Range(5.0, BANDWIDTH_CEILING, log=True), "omega_o": Range(20.0, 240.0, log=True)}
+    search_space = {"omega_c": Range(5.0, BANDWIDTH_CEILING, log=True),
+                    "omega_o": Range(10.0, OBSERVER_CEILING, log=True)}
 
     def _reset_state(self, shape: tuple[int, ...]) -> None:
         self.z: np.ndarray | None = None  # (B, n, 2 wheels, 2 states)

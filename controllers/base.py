@@ -161,6 +161,10 @@ class ControllerBase:
     """What the law knows of the plant (:data:`INFORMATION_TIERS`), for the tables' information column."""
     search_space: SearchSpace = {}
     """The options the tuning protocol searches (:mod:`agents.gain_tuning`) and their ranges; empty: not tuned."""
+    tuning_margins: tuple[tuple[int, float], ...] = ()
+    """Margins a tuned gain set must keep, as (steps of measurement delay, actuator gain factor) on the paper
+    scenario: each run must not fail and must track at least as well as untuned nominal FL (the protocol's
+    admissibility; a design requirement the validation IQM cannot see, as it trims the worst quarter)."""
     defaults: dict[str, Any] = {}
     fixed: dict[str, Any] = {}
     """An ablation's options held at these values (a different value is refused by name)."""

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from controllers.base import ControllerBase
-from controllers.search_space import BANDWIDTH_CEILING, Range
+from controllers.search_space import BANDWIDTH_CEILING, OBSERVER_CEILING, Range
 
 
 class DOB(ControllerBase):
@@ -29,7 +29,7 @@ class DOB(ControllerBase):
 
     name = "dob"
     defaults: dict[str, Any] = {"k": 20.0, "l": 50.0}
-    search_space = {"k": Range(5.0, BANDWIDTH_CEILING, log=True), "l": Range(5.0, 200.0, log=True)}
+    search_space = {"k": Range(5.0, BANDWIDTH_CEILING, log=True), "l": Range(5.0, OBSERVER_CEILING, log=True)}
 
     def _reset_state(self, shape: tuple[int, ...]) -> None:
         self.z: np.ndarray | None = None

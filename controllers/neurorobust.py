@@ -173,6 +173,9 @@ class NeuroRobustLP(NeuroRobust):
     search_space = {"k": Range(5.0, BANDWIDTH_CEILING, log=True), "lam": Range(25.0, 100.0, log=True),
                     "p": Range(0.5, 0.95), "gamma": Range(100.0, 2000.0, log=True),
                     "gain_rate": Range(0.01, 0.3, log=True)}
+    # what the design is for: the heldout family's corners, two steps of delay and an input gain ×3 (a trial
+    # that trades them for a lower IQM on 16 episodes, e.g. a 10x slower identifier, is not this design)
+    tuning_margins = ((2, 1.0), (0, 3.0), (2, 3.0))
     defaults: dict[str, Any] = {**NeuroRobust.defaults, "p": 0.8, "order": 1, "sigma": 1e-4, "w_max": 100.0,
                                 "gain_rate": 0.1, "gain_eps": 25.0, "gain_max": 10.0, "gain_min": 0.25}
     _state_objects: tuple[str, ...] = ("net", "gains")

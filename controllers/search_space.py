@@ -5,7 +5,8 @@ A controller class sets ``search_space = {option: Range(low, high, log)}``; the 
 ``log``: gains that span decades).  Undeclared options keep their class defaults.  The range's top of the
 gain that sets a law's linear feedback bandwidth is the bandwidth ceiling (30 rad/s, a twentieth of the
 100 Hz sampling rate in rad/s: because this plant's differential-mode input gain grows fourfold when d
-halves, 4 × 30 rad/s × Δ = 1.2 stays inside the sampled loop's limit of 2).
+halves, 4 × 30 rad/s × Δ = 1.2 stays inside the sampled loop's limit of 2); an observer's bandwidth has
+its own ceiling, set by the training family's measurement delay (:data:`OBSERVER_CEILING`).
 """
 
 from __future__ import annotations
@@ -15,6 +16,10 @@ import math
 
 #: The linear feedback bandwidth ceiling [rad/s] (module docstring): the top of every bandwidth gain's range.
 BANDWIDTH_CEILING = 30.0
+#: The ceiling of an observer's bandwidth [rad/s] (ADRC's ω_o, DOB's l): a one-step estimate fed back through
+#: D steps of measurement delay closes z^D(z − 1) + ωΔ = 0, stable for ωΔ < 2, 1, 0.618 at D = 0, 1, 2
+#: (controllers/stability.py); the training family has D up to 2, so 0.6/Δ = 60 rad/s.
+OBSERVER_CEILING = 60.0
 
 
 @dataclasses.dataclass(frozen=True)

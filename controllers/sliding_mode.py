@@ -37,11 +37,13 @@ class SMC(ControllerBase):
     # A sliding-mode design, not a relabelled proportional law (issue 33 item 9: the paper-scenario tuning's
     # φ = 0.35 rad/s held |s| inside the layer, where k + η/φ = 30 is nominal FL's k): the layer is at most
     # 0.1 rad/s, under the paper's 2 % band (0.14 rad/s) and half the family's typical error (nominal FL's
-    # validation IQM, 0.2 rad/s), so the switching term saturates through the disturbance windows; inside
-    # it the switching slope η/φ ≥ 10 s⁻¹.  Thinner layers chatter on the family's sensor noise (std up to
-    # 0.05 rad/s) past the protocol's torque-variation bound.  k alone sets the linear bandwidth.
-    search_space = {"k": Range(5.0, BANDWIDTH_CEILING, log=True), "eta": Range(1.0, 20.0, log=True),
-                    "phi": Range(0.01, 0.1, log=True)}
+    # validation IQM, 0.18 rad/s), so the switching term saturates through the disturbance windows.  It is
+    # at least 0.03 rad/s because the family's sensor noise (std up to 0.05 rad/s) flips sat(s/φ) inside a
+    # thinner one, and η ≤ 5 rad/s² (a third of the family's largest disturbance) because the torque then
+    # chatters by about η on that noise, past the protocol's torque-variation bound.  k alone sets the
+    # linear bandwidth.
+    search_space = {"k": Range(5.0, BANDWIDTH_CEILING, log=True), "eta": Range(0.5, 5.0, log=True),
+                    "phi": Range(0.03, 0.1, log=True)}
 
     def _control(self, omega: np.ndarray, ref: np.ndarray, ref_dot: np.ndarray, last_tau: np.ndarray,
                  truth: np.ndarray | None) -> np.ndarray:
