@@ -36,11 +36,14 @@ from importlib import metadata
 from typing import Any
 
 from agents.algorithms import ALGORITHMS
+from common.kinds import is_learned
 from controllers import plugins
 from controllers.base import ControlContext, Controller
 from controllers.classical import ALIASES, FORMATION_PREFIX, VELOCITY_PREFIX, canonical, formation_of
 from controllers.classical import CLASSES as _CLASSES
+from controllers.classical import information as classical_information
 from controllers.classical import make as make_classical
+from controllers.classical import tuning as classical_tuning
 from policies import catalog
 
 ENTRY_POINT_GROUP = "leader_follower.controllers"
@@ -195,7 +198,8 @@ def kind(name: str) -> str:
     if name == "oracle":
         return "oracle (ground truth)"
     if name in _CLASSES and _CLASSES[name].ablation:
-        return f"neuro-robust (ablation: {_CLASSES[name].ablation})"
+        family = "neuro-robust" if name.startswith("neurorobust") else "classical"
+        return f"{family} (ablation: {_CLASSES[name].ablation})"
     if name.startswith("neurorobust") and name in _CLASSES:
         return "neuro-robust"
     if name in _CLASSES:
@@ -207,6 +211,40 @@ def training_budget(name: str) -> str:
     """The training budget of a learned policy ('' for model-based ones)."""
     _load_providers()
     return _INFO.get(canonical(name), {}).get("training", "")
+
+
+def information(name: str) -> str:
+    """What policy ``name`` knows of the plant, for the tables' information column ('' when not known).
+
+    A model-based controller's tier (:data:`controllers.base.INFORMATION_TIERS`: nominal model, identified
+    online, ground truth); a learned policy's is ``learned (training family)``; ``formation:NAME`` its
+    wheel controller's.
+    """
+    _load_providers()
+    name = canonical(name)
+    prefix, sep, wheel = name.partition(":")
+    if sep and prefix in (FORMATION_PREFIX, VELOCITY_PREFIX):
+        return information(wheel)
+    if name in _CLASSES:
+        return classical_information(name)
+    return "learned (training family)" if is_learned(_INFO.get(name, {}).get("kind", "")) else ""
+
+
+def tuning(name: str) -> str:
+    """How policy ``name`` was tuned or trained (data, trials or budget), for the tables' tuning column.
+
+    A model-based controller's gains (:func:`controllers.classical.tuning`); a learned policy's training
+    budget on the training family; ``formation:NAME`` its wheel controller's; '' when not known.
+    """
+    _load_providers()
+    name = canonical(name)
+    prefix, sep, wheel = name.partition(":")
+    if sep and prefix in (FORMATION_PREFIX, VELOCITY_PREFIX):
+        return tuning(wheel)
+    if name in _CLASSES:
+        return classical_tuning(name)
+    budget = training_budget(name)
+    return f"training family, {budget}" if budget else ""
 
 
 def available(aliases: bool = True) -> list[str]:
