@@ -31,6 +31,13 @@ def test_tune_gains_reproduces_the_committed_gains(tmp_path):
     assert fresh["scores"]["nominal-fl"] == committed["scores"]["nominal-fl"]
 
 
+def test_tune_gains_refuses_an_untunable_controller_in_one_line(tmp_path):
+    out = tmp_path / "gains.yaml"
+    proc = _script(ROOT / "scripts" / "tune_gains.py", "--only", "oracle", "--out", out)
+    assert proc.returncode == 2 and "declares no search space" in proc.stderr.strip().splitlines()[-1]
+    assert "Traceback" not in proc.stderr and not out.exists()
+
+
 def test_ship_model_copies_only_the_verified_files_meta_names(tmp_path, short_validation):
     run = train(TrainConfig(algo="ppo", timesteps=128, n_envs=2, out=tmp_path, name="r", eval_freq=64,
                             eval_episodes=1, checkpoint_freq=0, progress_bar=False, tensorboard=False,
