@@ -16,8 +16,8 @@ What a learned policy gets, a classical or neuro-robust gain set gets too:
 * **Search space**: what the controller class declares (``search_space``, :mod:`controllers.search_space`),
   log-uniform where gains span decades; the top of each bandwidth gain's range is the 30 rad/s ceiling.
 * **Admissibility** (physical, kept from the paper-scenario procedure): the torque's total variation
-  (chattering, wear of the actuator) over the episodes so far at most :data:`TV_FACTOR` × that of nominal
-  feedback linearization with its class gain (k = 20) on the same episodes; and the margins the class
+  (chattering, wear of the actuator) over all the validation episodes at most :data:`TV_FACTOR` × that of
+  nominal feedback linearization with its class gain (k = 20) on the same episodes; and the margins the class
   declares (``tuning_margins``: delay and actuator gain on the paper scenario, each run not failing and
   scoring at most :data:`MARGIN_SCORE`).  An inadmissible trial scores :data:`INADMISSIBLE` (every
   episode counted as diverged) and ends pruned.
@@ -171,8 +171,9 @@ def search(name: str, protocol: Protocol = Protocol(), start: Mapping[str, float
         records: list[dict[str, Any]] = []
         for step, end in enumerate(bounds):
             records += _episodes(cls, gains, scenarios[len(records):end], context)
+            # chatter is judged on all the episodes, as the objective is: a trial is not refused on its first few
             ratio = float(np.mean([_tv(r) for r in records])) / float(np.mean(reference[:end]))
-            admissible = math.isfinite(ratio) and ratio <= TV_FACTOR
+            admissible = end < protocol.episodes or (math.isfinite(ratio) and ratio <= TV_FACTOR)
             value = iqm([capped_score(r) for r in records]) if admissible else INADMISSIBLE
             trial.set_user_attr("admissible", admissible)
             trial.set_user_attr("failure_rate", float(np.mean([r["failed"] for r in records])))

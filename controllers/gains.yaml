@@ -26,10 +26,10 @@ gains:
     eta: 3.707
     phi: 0.09746
   super-twisting:
-    k: 13.84
-    k1: 7.099
-    k2: 13.87
-    phi: 0.001494
+    k: 28.87
+    k1: 3.966
+    k2: 83.74
+    phi: 0.0364
   neurorobust:
     k: 14.0
     lam: 50.0
@@ -86,10 +86,10 @@ scores:
     torque_variation: 7.048155
     paper_score: 0.06523
   super-twisting:
-    validation_iqm: 0.080363
+    validation_iqm: 0.065942
     validation_failure_rate: 0.0
-    torque_variation: 5.753959
-    paper_score: 0.018395
+    torque_variation: 7.469575
+    paper_score: 0.007151
   neurorobust:
     validation_iqm: 0.507799
     validation_failure_rate: 0.0

@@ -21,14 +21,34 @@ def _script(*args, timeout=300):
                           timeout=timeout)
 
 
+@pytest.mark.slow
 def test_tune_gains_reproduces_the_committed_gains(tmp_path):
+    """The protocol's full budget (8 trials x 16 episodes, half a minute): the committed gains come back."""
     out = tmp_path / "gains.yaml"
-    proc = _script(ROOT / "scripts" / "tune_gains.py", "--only", "nominal-fl", "--out", out)
+    proc = _script(ROOT / "scripts" / "tune_gains.py", "--only", "nominal-fl", "dob", "--out", out)
     assert proc.returncode == 0, proc.stderr
     committed = yaml.safe_load((ROOT / "controllers" / "gains.yaml").read_text())
     fresh = yaml.safe_load(out.read_text())
-    assert fresh["gains"]["nominal-fl"] == committed["gains"]["nominal-fl"]
-    assert fresh["scores"]["nominal-fl"] == committed["scores"]["nominal-fl"]
+    for name in ("nominal-fl", "dob"):
+        assert fresh["gains"][name] == committed["gains"][name]
+        assert fresh["scores"][name] == committed["scores"][name]
+        assert fresh["tuning"][name] == committed["tuning"][name]
+    assert fresh["procedure"] == committed["procedure"]
+
+
+def test_tune_gains_updates_one_controller_and_keeps_the_others(tmp_path):
+    out = tmp_path / "gains.yaml"
+    shutil.copy(ROOT / "controllers" / "gains.yaml", out)
+    proc = _script(ROOT / "scripts" / "tune_gains.py", "--only", "pid", "--trials", "2", "--episodes", "2",
+                   "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    committed = yaml.safe_load((ROOT / "controllers" / "gains.yaml").read_text())
+    fresh = yaml.safe_load(out.read_text())
+    assert fresh["tuning"]["pid"].startswith("training family, 2 validation episodes x 2 trials")
+    assert {k: v for k, v in fresh["gains"].items() if k != "pid"} == \
+        {k: v for k, v in committed["gains"].items() if k != "pid"}
+    assert set(fresh["scores"]["pid"]) == {"validation_iqm", "validation_failure_rate", "torque_variation",
+                                           "paper_score"}
 
 
 def test_tune_gains_refuses_an_untunable_controller_in_one_line(tmp_path):
