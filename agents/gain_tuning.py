@@ -225,6 +225,50 @@ def tune(name: str, protocol: Protocol = Protocol(), start: Mapping[str, float] 
                   kept_start=not done)
 
 
+def scores(name: str, gains: Mapping[str, float], protocol: Protocol = Protocol()) -> dict[str, float]:
+    """Gain set ``gains`` of controller ``name`` scored as the protocol scores its winner (no search).
+
+    Returns validation_iqm [rad/s], validation_failure_rate, tv_ratio (torque variation over nominal FL's
+    with k = 20 on the same episodes) and paper_score [rad/s].
+    """
+    cls = tunable(name)
+    own = {key: float(gains[key]) for key in cls.search_space if key in gains}
+    scenarios = validation_scenarios(protocol.episodes)
+    context = ControlContext.from_scenario(scenarios[0])
+    records = _episodes(cls, own, scenarios, context)
+    reference = _episodes(CLASSES["nominal-fl"], {}, scenarios, context)
+    paper = paper_scenario()
+    paper_rec = _episodes(cls, own, [paper], ControlContext.from_scenario(paper))[0]
+    return {"validation_iqm": iqm([capped_score(r) for r in records]),
+            "validation_failure_rate": float(np.mean([r["failed"] for r in records])),
+            "tv_ratio": float(np.mean([_tv(r) for r in records])) / float(np.mean([_tv(r) for r in reference])),
+            "paper_score": capped_score(paper_rec)}
+
+
+def comparison_table(names: list[str], tuned: Mapping[str, Mapping[str, float]],
+                     paper: Mapping[str, Mapping[str, float]], protocol: Protocol = Protocol()) -> str:
+    """A markdown table of each controller's protocol gains against its paper-scenario gains, both scored."""
+    def text(gains: Mapping[str, float]) -> str:
+        return ", ".join(f"{k} = {v:g}" for k, v in gains.items())
+
+    lines = ["| controller | protocol gains | validation IQM | TV / FL | paper score | paper-scenario gains | "
+             "validation IQM | TV / FL | paper score |", "|---|---|---|---|---|---|---|---|---|"]
+    for name in names:
+        space = tunable(name).search_space
+        new = {k: float(v) for k, v in tuned[name].items() if k in space}
+        old = {k: float(v) for k, v in paper.get(name, {}).items() if k in space}
+        a = scores(name, new, protocol)
+        row = (f"| `{name}` | {text(new)} | {a['validation_iqm']:.4f} | {a['tv_ratio']:.2f} | "
+               f"{a['paper_score']:.4f} | ")
+        if old == new or not old:
+            row += "the same | | | |"
+        else:
+            b = scores(name, old, protocol)
+            row += (f"{text(old)} | {b['validation_iqm']:.4f} | {b['tv_ratio']:.2f} | {b['paper_score']:.4f} |")
+        lines.append(row)
+    return "\n".join(lines)
+
+
 def procedure_text(protocol: Protocol) -> str:
     """The procedure of a gains file written under ``protocol``, in words."""
     return (f"agents/gain_tuning.py (scripts/tune_gains.py): Optuna over each controller's declared search space "

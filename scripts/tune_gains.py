@@ -8,7 +8,9 @@ and their validation and paper scores; the paper-scenario gains stay frozen in
 ``controllers/gains_paper.yaml`` (the ``NAME-papertuned`` ablation rows where they differ), the first
 trial of each search.
 
-Usage: ``python scripts/tune_gains.py [--only NAME ...] [--trials N] [--episodes N] [--out FILE]``.
+Usage: ``python scripts/tune_gains.py [--only NAME ...] [--trials N] [--episodes N] [--out FILE]``;
+``--compare`` tunes nothing and prints the table of docs/controllers.md (Gains): the committed gains
+against the paper-scenario ones, each scored as the protocol scores its winner.
 """
 
 from __future__ import annotations
@@ -19,11 +21,11 @@ from pathlib import Path
 
 import yaml
 
-from agents.gain_tuning import TUNABLE, Protocol, gains_record, tunable, tune
+from agents.gain_tuning import TUNABLE, Protocol, comparison_table, gains_record, tunable, tune
 from agents.tuning import SEARCH_TRIALS
 from common.io import atomic_write_text
 from common.safe_yaml import load_yaml
-from controllers.classical import GAINS_FILE, paper_gains
+from controllers.classical import GAINS_FILE, paper_gains, tuned_gains
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -35,6 +37,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--episodes", type=int, default=Protocol.episodes, help="validation episodes per trial")
     parser.add_argument("--seed", type=int, default=0, help="the TPE sampler's seed")
     parser.add_argument("--out", type=Path, default=GAINS_FILE, help="gains file to update (default: the shipped one)")
+    parser.add_argument("--compare", action="store_true",
+                        help="tune nothing: print the committed gains against the paper-scenario ones, scored")
     args = parser.parse_args(argv)
     try:
         protocol = Protocol(args.trials, args.episodes, args.seed)
@@ -42,6 +46,9 @@ def main(argv: list[str] | None = None) -> None:
             tunable(name)
     except ValueError as err:
         parser.error(str(err))
+    if args.compare:
+        print(comparison_table(args.only, tuned_gains(), paper_gains(), protocol))
+        return
     t0 = time.time()
     results = []
     for name in args.only:

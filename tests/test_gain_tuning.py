@@ -6,7 +6,7 @@ import yaml
 
 import agents.training
 import controllers
-from agents.gain_tuning import TUNABLE, Protocol, gains_record, tunable, tune
+from agents.gain_tuning import TUNABLE, Protocol, comparison_table, gains_record, tunable, tune
 from agents.training import validation_scenarios
 from agents.tuning import SEARCH_TRIALS
 from controllers import classical
@@ -122,3 +122,12 @@ def test_the_tuned_smc_is_a_sliding_mode_design_not_nominal_fl():
     ours = np.array([episode_metrics(smc, b)["score"] for b in range(4)])
     theirs = np.array([episode_metrics(linear, b)["score"] for b in range(4)])
     assert np.all(np.abs(ours - theirs) > 0.05 * theirs), (ours, theirs)
+
+
+def test_the_comparison_table_scores_both_gain_sets_or_says_they_are_the_same():
+    table = comparison_table(["nominal-fl", "smc"], classical.tuned_gains(), classical.paper_gains(),
+                             Protocol(trials=1, episodes=2))
+    header, _, fl, smc = table.splitlines()
+    assert header.count("validation IQM") == 2 and fl.endswith("the same | | | |")
+    assert "phi = 0.35" in smc and f"phi = {classical.tuned_gains()['smc']['phi']:g}" in smc
+    assert all(cell.strip() for cell in smc.strip("|").split("|")), smc
