@@ -12,6 +12,7 @@ from agents.tuning import SEARCH_TRIALS
 from controllers import classical
 from controllers.base import INFORMATION_TIERS, ControlContext
 from controllers.search_space import BANDWIDTH_CEILING
+from controllers.sliding_mode import SMC
 from envs.randomize import HELDOUT_SEEDS, VALIDATION_SEEDS
 from evaluation.rollout import rollout
 from evaluation.scoring import episode_metrics
@@ -97,7 +98,7 @@ def test_papertuned_rows_run_the_frozen_paper_gains_which_differ_from_the_protoc
                    if k in tunable(base).search_space), base
 
 
-class _SMCProbe(classical.CLASSES["smc"]):
+class _SMCProbe(SMC):
     """smc counting the control steps where the sliding variable is outside the boundary layer."""
 
     outside = 0
