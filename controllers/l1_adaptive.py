@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from controllers.base import ControlContext, ControllerBase
+from controllers.search_space import BANDWIDTH_CEILING, OBSERVER_CEILING, Range
 
 
 class L1Adaptive(ControllerBase):
@@ -42,6 +43,9 @@ class L1Adaptive(ControllerBase):
 
     name = "l1-adaptive"
     defaults: dict[str, Any] = {"k": 10.0, "omega_c": 10.0, "a_s": 1.0}
+    # the baseline's bandwidth under the bandwidth ceiling, the filter's under the observer ceiling (it closes
+    # the same one-step estimate through the delay: controllers/search_space.py); the predictor pole stays
+    search_space = {"k": Range(3.0, BANDWIDTH_CEILING, log=True), "omega_c": Range(2.0, OBSERVER_CEILING, log=True)}
 
     def __init__(self, context: ControlContext | None = None, **options: Any) -> None:
         super().__init__(context, **options)

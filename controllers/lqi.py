@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from controllers.base import ControllerBase
+from controllers.search_space import Range
 
 
 @functools.cache
@@ -75,6 +76,9 @@ class LQI(ControllerBase):
 
     name = "lqi"
     defaults: dict[str, Any] = {"q_int": 2.0e5, "q_err": 0.0, "t_track": 0.1}
+    # q_int sets both gains at q_err = 0 (k_e = 29.7 rad/s at 2e5): its top keeps k_e at the bandwidth ceiling
+    # (controllers/search_space.py); q_err would only raise k_e further, so it stays 0
+    search_space = {"q_int": Range(1.0e3, 2.0e5, log=True)}
 
     def _reset_state(self, shape: tuple[int, ...]) -> None:
         q_int, q_err = (np.broadcast_to(np.asarray(self.opt(k), dtype=float), shape + (2,)) for k in

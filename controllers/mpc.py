@@ -53,6 +53,7 @@ from typing import Any
 import numpy as np
 
 from controllers.base import ControlContext, ControllerBase
+from controllers.search_space import BANDWIDTH_CEILING, OBSERVER_CEILING, Range
 
 RECORD_STEPS = 100_000
 """How many control steps' solve times a controller keeps (a long training run would otherwise grow them)."""
@@ -103,6 +104,9 @@ class MPC(ControllerBase):
 
     name = "mpc"
     defaults: dict[str, Any] = {"q": 150.0, "horizon": 20.0, "obs_x": 1000.0, "obs_d": 10.0, "eps": 1e-6}
+    # k_eff ≈ √q: q up to the bandwidth ceiling squared; the disturbance observer's rate below the observer
+    # ceiling (controllers/search_space.py); the horizon, the state observer and OSQP's tolerance stay fixed
+    search_space = {"q": Range(25.0, BANDWIDTH_CEILING**2, log=True), "obs_d": Range(2.0, OBSERVER_CEILING, log=True)}
 
     def __init__(self, context: ControlContext | None = None, **options: Any) -> None:
         super().__init__(context, **options)
