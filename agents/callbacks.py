@@ -5,7 +5,8 @@
 * :class:`Heartbeat`: rewrites ``wall_time_s`` and ``steps_done`` every
   :data:`HEARTBEAT_S` seconds;
 * :class:`HashedCheckpoints`: SB3's ``CheckpointCallback`` that records the sha256 of every
-  file of a checkpoint as soon as it is written (resume loads only verified checkpoints).
+  file of a checkpoint as soon as it is written (resume loads only verified checkpoints); the
+  normalization is saved as JSON (:mod:`agents.normalization`), never as SB3's pickle.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
+from agents import normalization
 from agents.runs import CHECKPOINTS, checkpoint_files, record_hashes, write_meta
 
 #: Seconds between the updates of a running run's wall time and step count in meta.json.
@@ -95,12 +97,16 @@ class HashedCheckpoints(CheckpointCallback):
     def __init__(self, run: Path, meta: dict[str, Any], clock: WallClock, save_freq: int,
                  save_replay_buffer: bool, save_vecnormalize: bool) -> None:
         super().__init__(save_freq, str(run / CHECKPOINTS), "ckpt", save_replay_buffer=save_replay_buffer,
-                         save_vecnormalize=save_vecnormalize)
+                         save_vecnormalize=False)  # SB3 would pickle it: written as JSON below
         self.run, self.meta, self.clock = run, meta, clock
+        self.save_normalization = save_vecnormalize
 
     def _on_step(self) -> bool:
         result = super()._on_step()
         if self.n_calls % self.save_freq == 0:
+            vn = self.model.get_vec_normalize_env()
+            if self.save_normalization and vn is not None:
+                normalization.write(vn, self.run / checkpoint_files(self.num_timesteps)["vecnormalize"])
             self.meta.update(wall_time_s=self.clock.total(), steps_done=int(self.num_timesteps))
             record_hashes(self.run, self.meta, list(checkpoint_files(self.num_timesteps).values()))
         return result

@@ -70,7 +70,7 @@ class SB3Policy:
         self.context = context
         self.interface = interface if interface is not None else Interface()
         self.io: AgentInterface | None = None
-        self.recurrent = type(model).__name__ == "RecurrentPPO"
+        self.recurrent = bool(getattr(model, "recurrent", False)) or type(model).__name__ == "RecurrentPPO"
         self.actor: NumpyActor | None = None if self.recurrent else numpy_actor(model)
         """The numpy computation of ``model.predict(obs, deterministic=True)`` (None: ``predict`` is called)."""
         self._lstm: Any = None
@@ -107,8 +107,8 @@ class SB3Policy:
         normalizer at every call; a normalizer of another shape (dict observations) is asked itself.
         """
         vn = self.normalizer
-        # VecNormalize(norm_obs=False) normalizes only rewards and has no obs_rms: asked for one, an unpickled one
-        # (no env below it) recursed in VecEnvWrapper.__getattr__ and every episode failed at its first step
+        # VecNormalize(norm_obs=False) normalizes only rewards and has no obs_rms: asked for one, a VecNormalize
+        # without an env below it recursed in VecEnvWrapper.__getattr__ and every episode failed at its first step
         if vn is None or getattr(vn, "__dict__", {}).get("norm_obs") is False:
             return np.asarray(rows, dtype=np.float32)
         rms: Any = getattr(vn, "obs_rms", None)

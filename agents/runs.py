@@ -1,19 +1,20 @@
 """Run folders: their metadata, the sha256 of every file they hold, and verified reads.
 
 A run folder (written by :func:`agents.training.train`, or shipped under ``agents/pretrained``)
-holds ``meta.json`` and pickled files: SB3 model zips, ``VecNormalize`` and replay-buffer
-``.pkl`` files.  Unpickling runs code, so every such file is recorded in ``meta.json``'s
+holds ``meta.json``, SB3 model zips, the normalization statistics as JSON and, for off-policy
+algorithms, replay-buffer ``.pkl`` files.  Every such file is recorded in ``meta.json``'s
 ``sha256`` map (path relative to the folder → hex digest) when it is written, and read back
-only through :func:`read_verified`, which hashes the bytes it returns: what is unpickled is
-exactly what was hashed, never the path opened a second time.  A file with no recorded hash is
-refused unless the caller explicitly allows unverified files.
+only through :func:`read_verified`, which hashes the bytes it returns: what is loaded is
+exactly what was hashed, never the path opened a second time.  Scoring unpickles nothing
+(:mod:`agents.loading`), so there a hash is an integrity check; resuming a run goes through
+SB3's loader, which unpickles, and refuses a file with no recorded hash.
 
 Layout of a run folder::
 
     meta.json                       configuration, provenance, status, steps, wall time, sha256
-    model.zip, vecnormalize.pkl     final model and its observation normalization
-    best_model.zip, best_vecnormalize.pkl   best validation score so far
-    checkpoints/ckpt_<N>_steps.zip, ckpt_vecnormalize_<N>_steps.pkl, ckpt_replay_buffer_<N>_steps.pkl
+    model.zip, vecnormalize.json    final model and its observation normalization
+    best_model.zip, best_vecnormalize.json  best validation score so far
+    checkpoints/ckpt_<N>_steps.zip, ckpt_vecnormalize_<N>_steps.json, ckpt_replay_buffer_<N>_steps.pkl
     validation.json, tb/
 
 Sizes are checked before anything is read whole: a pickle larger than :data:`MAX_FILE_BYTES`, a
@@ -149,11 +150,15 @@ def record_hashes(folder: Path, meta: dict[str, Any], files: list[str]) -> None:
     write_meta(folder, meta)
 
 
-def read_verified(folder: Path, rel: str, meta: dict[str, Any], allow_unverified: bool = False) -> bytes:
+def read_verified(folder: Path, rel: str, meta: dict[str, Any], allow_unverified: bool = False,
+                  unrecorded_ok: bool = False) -> bytes:
     """The bytes of ``folder/rel``, checked against ``meta['sha256'][rel]`` before they are returned.
 
     Raises ``ValueError`` (one line, naming the file) when the file is missing, when no hash is
     recorded for it, or when the hash differs; the last two only unless ``allow_unverified``.
+    ``unrecorded_ok``: a file with no recorded hash is returned (what :mod:`agents.loading` reads is
+    never unpickled, so the hash is an integrity check there, not a safety one); a differing one is
+    still refused.
     """
     contained(rel, Path(folder) / META, "the file")
     path = Path(folder) / rel
@@ -162,10 +167,14 @@ def read_verified(folder: Path, rel: str, meta: dict[str, Any], allow_unverified
     data = _read_capped(path, MAX_FILE_BYTES, "a model or pickle file")
     expected = (meta.get("sha256") or {}).get(rel)
     if expected is None:
-        if not allow_unverified:
+        if not (allow_unverified or unrecorded_ok):
             raise ValueError(f"{path}: no sha256 is recorded for it in {Path(folder) / META}; it is a pickle that "
                              f"runs code when loaded, so it is refused (pass --allow-unverified-models if you "
                              f"trust it)")
+    elif sha256_bytes(data) != expected and unrecorded_ok:
+        raise ValueError(f"{path}: sha256 {sha256_bytes(data)[:16]}… does not match {expected[:16]}… recorded in "
+                         f"{Path(folder) / META}: it is not the file the run wrote (restore it, or remove its sha256 "
+                         f"entry to score it as it is)")
     elif sha256_bytes(data) != expected and not allow_unverified:
         raise ValueError(f"{path}: sha256 {sha256_bytes(data)[:16]}… does not match {expected[:16]}… recorded in "
                          f"{Path(folder) / META}; refusing to unpickle it (pass --allow-unverified-models to load it "
@@ -194,7 +203,7 @@ def check_unzipped_size(data: bytes, path: Path) -> None:
 def checkpoint_files(step: int) -> dict[str, str]:
     """Relative paths of the files of the checkpoint at ``step``: model, vecnormalize, replay_buffer."""
     return {"model": f"{CHECKPOINTS}/ckpt_{step}_steps.zip",
-            "vecnormalize": f"{CHECKPOINTS}/ckpt_vecnormalize_{step}_steps.pkl",
+            "vecnormalize": f"{CHECKPOINTS}/ckpt_vecnormalize_{step}_steps.json",
             "replay_buffer": f"{CHECKPOINTS}/ckpt_replay_buffer_{step}_steps.pkl"}
 
 

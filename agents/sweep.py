@@ -141,7 +141,7 @@ def _tag(hyperparams: dict[str, Any]) -> str:
 def _snapshot(run: Path, steps: int, into: Path) -> None:
     """Copy what resuming ``run`` at ``steps`` needs into ``into``: meta, validation, best model, this chunk's files."""
     (into / CHECKPOINTS).mkdir(parents=True)
-    for name in ("meta.json", "validation.json", "best_model.zip", "best_vecnormalize.pkl"):
+    for name in ("meta.json", "validation.json", "best_model.zip", "best_vecnormalize.json"):
         if (run / name).is_file():
             shutil.copy2(run / name, into / name)
     for path in (run / CHECKPOINTS).glob(f"*_{steps}_steps.*"):

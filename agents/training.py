@@ -28,7 +28,6 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
-import pickle
 import shlex
 import shutil
 import sys
@@ -38,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from agents import normalization
 from agents.algorithms import DEFAULT_POLICY, algo_class
 from agents.hyperparameters import load_hyperparams, sb3_policy_kwargs, schedule
 from agents.initialization import zero_output
@@ -300,9 +300,8 @@ def _resume_model(plan: _Plan, run: Path, meta: dict[str, Any]) -> tuple[Any, An
     env: Any = make_env(plan.config, plan.n_envs, plan.config.seed + 7919 * step, plan.interface)
     check_sizes(plan.config.algo, plan.n_envs, env.num_envs // plan.n_envs, plan.algo_kwargs)
     if plan.normalize is not None:
-        normalizer = pickle.loads(read_verified(run, files["vecnormalize"], meta))  # noqa: S301 - verified
-        normalizer.set_venv(env)
-        env = normalizer
+        saved = normalization.parse(read_verified(run, files["vecnormalize"], meta), run / files["vecnormalize"])
+        env = normalization.restore(saved, env)
     model = load_model(plan.config.algo, read_verified(run, files["model"], meta), run / files["model"], env=env)
     if plan.config.algo in OFF_POLICY:
         model.load_replay_buffer(io.BytesIO(read_verified(run, files["replay_buffer"], meta)))
@@ -403,8 +402,8 @@ def train(config: TrainConfig, report: Any = None) -> Path:
     model.save(str(run / "model.zip"))
     files = ["model.zip"]
     if plan.normalize is not None:
-        env.save(str(run / "vecnormalize.pkl"))
-        files.append("vecnormalize.pkl")
+        normalization.write(env, run / "vecnormalize.json")
+        files.append("vecnormalize.json")
     best = (meta.get("sha256") or {}).get("best_model.zip")
     stopped = model.num_timesteps < plan.timesteps
     meta.update(status="stopped" if stopped else "done", wall_time_s=clock.total(),

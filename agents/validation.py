@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+from agents import normalization
 from agents.policy import SB3Policy
 from agents.runs import record_hashes
 from common.io import atomic_write_text
@@ -103,8 +104,8 @@ class ValidationCallback(BaseCallback):
             self.model.save(str(self.run / "best_model.zip"))
             files = ["best_model.zip"]
             if vn is not None:
-                vn.save(str(self.run / "best_vecnormalize.pkl"))
-                files.append("best_vecnormalize.pkl")
+                normalization.write(vn, self.run / "best_vecnormalize.json")
+                files.append("best_vecnormalize.json")
             self.meta["best"] = {"timesteps": int(self.num_timesteps), "score": score, "failure_rate": failed}
             record_hashes(self.run, self.meta, files)
         if self.echo is not None:

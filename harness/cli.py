@@ -77,8 +77,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--quiet", action="store_true",
                    help="no progress on stderr (default: a bar on a terminal, else a line every 15 s and per policy)")
     p.add_argument("--allow-unverified-models", action="store_true",
-                   help="load RL models whose sha256 is not recorded or does not match (they are pickles: only for "
-                        "files you trust)")
+                   help="deprecated, does nothing: models are loaded without unpickling anything (agents/loading.py)")
     p.add_argument("--plugin-timeout", type=float, default=60.0, metavar="SECONDS",
                    help="most seconds one call into a plug-in (module:Class, an entry point) may take: building it, "
                         "reset, act; past it the call fails (its episodes are scored failed). 0: no limit (a "
@@ -166,6 +165,9 @@ def run(args: argparse.Namespace) -> int:
     from policies.checks import check_policies
 
     plugins.set_timeout(args.plugin_timeout)
+    if args.allow_unverified_models:
+        print("lf-evaluate: --allow-unverified-models is deprecated and does nothing (models are loaded without "
+              "running any code of theirs)", file=sys.stderr)
     core.set_threads(args.threads)  # a bad --threads or LF_THREADS is one line before anything runs
     console = Console(width=None if sys.stdout.isatty() else 200)
     policies = resolve_policies(args.policy)

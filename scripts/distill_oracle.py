@@ -176,19 +176,19 @@ def ship(folder: Path, policy: Any, meta: dict[str, Any]) -> None:
     """Write ``folder``: the student's :func:`as_policy` as a shipped model, ``meta.json`` holding both files' sha256.
 
     ``model.zip`` is its SB3 PPO model (the actor is the student; the rest is PPO's initialization, unused);
-    ``vecnormalize.pkl`` its ``VecNormalize``, pickled as ``VecNormalize.save`` pickles one (without the env).
+    ``vecnormalize.json`` its ``VecNormalize``'s statistics (:mod:`agents.normalization`).
     """
     import io
-    import pickle
 
+    from agents import normalization
     from agents.runs import record_hashes
 
     folder.mkdir(parents=True)
     buffer = io.BytesIO()
     policy.model.save(buffer)
     (folder / "model.zip").write_bytes(buffer.getvalue())
-    (folder / "vecnormalize.pkl").write_bytes(pickle.dumps(policy.normalizer))
-    record_hashes(folder, meta, ["model.zip", "vecnormalize.pkl"])
+    normalization.write(policy.normalizer, folder / "vecnormalize.json")
+    record_hashes(folder, meta, ["model.zip", "vecnormalize.json"])
 
 
 def score(policy: Any) -> dict[str, float]:

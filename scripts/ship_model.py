@@ -1,12 +1,12 @@
 """Copy a finished run's chosen model into agents/pretrained/<name>/ with its metadata and sha256.
 
 Usage: ``python scripts/ship_model.py runs/<run> <name> [--dest FOLDER]`` (e.g. ``sac``,
-``neurorobust+sac``).  The shipped folder holds ``model.zip``, ``vecnormalize.pkl`` (when the run
+``neurorobust+sac``).  The shipped folder holds ``model.zip``, ``vecnormalize.json`` (when the run
 normalized observations) and ``meta.json``: the run's metadata, the command that made it, its
 validation history and the files' sha256.  The files copied are the ones the run's meta.json
 names (``policy_file``: the best validation model, else the final one), read once and checked
 against the hashes the run recorded, and written from those bytes: nothing else in the run
-folder is shipped.  Loading verifies the hashes again before unpickling anything.
+folder is shipped.  Loading checks the hashes again (and unpickles nothing: :mod:`agents.loading`).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ def ship(run: Path, name: str, dest: Path = PRETRAINED) -> Path:
     model_rel = str(meta.get("policy_file", "model.zip"))
     files = {"model.zip": read_verified(run, model_rel, meta)}
     if (meta.get("hyperparams") or {}).get("normalize"):
-        files["vecnormalize.pkl"] = read_verified(run, normalizer_file(model_rel), meta)
+        files["vecnormalize.json"] = read_verified(run, normalizer_file(model_rel), meta)
     folder = dest / name
     if folder.exists():
         raise ValueError(f"{folder} already exists; remove it first to ship a new model under that name")

@@ -50,7 +50,7 @@ def test_short_training_run_writes_a_complete_run_folder(tmp_path, algo, short_v
     meta = json.loads((run / "meta.json").read_text())
     assert meta["status"] == "done" and meta["steps_done"] >= 600 and meta["algo"] == algo
     assert meta["provenance"]["git_commit"] and meta["command"] and meta["wall_time_s"] > 0
-    for f in ("model.zip", "vecnormalize.pkl", "best_model.zip", "validation.json"):
+    for f in ("model.zip", "vecnormalize.json", "best_model.zip", "validation.json"):
         assert (run / f).is_file(), f
     policy = load_policy(algo, run)
     traj = rollout(policy, [paper_scenario().truncate(1.0)])
@@ -140,17 +140,18 @@ def test_tampered_shipped_model_is_refused(tmp_path):
     run = train(_config(tmp_path, "ppo", "ship"))
     folder = tmp_path / "pretrained" / "fake"
     folder.mkdir(parents=True)
-    for f in ("model.zip", "vecnormalize.pkl"):
+    for f in ("model.zip", "vecnormalize.json"):
         shutil.copy(run / f, folder / f)
     meta = json.loads((run / "meta.json").read_text())
-    meta["sha256"] = {f: sha256(folder / f) for f in ("model.zip", "vecnormalize.pkl")}
+    meta["sha256"] = {f: sha256(folder / f) for f in ("model.zip", "vecnormalize.json")}
     (folder / "meta.json").write_text(json.dumps(meta))
     load_policy("fake", folder)  # hashes match
     with open(folder / "model.zip", "ab") as f:
         f.write(b"tampered")
     with pytest.raises(ValueError, match="sha256"):
         load_policy("fake", folder)
-    load_policy("fake", folder, allow_unverified=True)  # the explicit flag
+    with pytest.raises(ValueError, match="sha256"):  # the old flag is a no-op: a changed file is never the run's
+        load_policy("fake", folder, allow_unverified=True)
 
 
 def test_evaluate_takes_a_run_folder(tmp_path, capsys):
@@ -187,7 +188,7 @@ def test_resume_skips_a_checkpoint_cut_short_by_a_kill(tmp_path):
     ckpts = sorted((run / "checkpoints").glob("ckpt_*_steps.zip"), key=lambda p: int(p.name.split("_")[1]))
     newest = int(ckpts[-1].name.split("_")[1])
     previous = int(ckpts[-2].name.split("_")[1])
-    (run / "checkpoints" / f"ckpt_vecnormalize_{newest}_steps.pkl").unlink()  # killed before it was written
+    (run / "checkpoints" / f"ckpt_vecnormalize_{newest}_steps.json").unlink()  # killed before it was written
     (run / "checkpoints" / f"ckpt_replay_buffer_{previous}_steps.pkl").write_bytes(b"cut short")  # half-written
     (run / "model.zip").unlink()
     meta = json.loads((run / "meta.json").read_text())

@@ -40,9 +40,9 @@ def test_ship_model_copies_only_the_verified_files_meta_names(tmp_path, short_va
     proc = _script(ROOT / "scripts" / "ship_model.py", run, "tiny", "--dest", dest)
     assert proc.returncode == 0, proc.stderr
     folder = dest / "tiny"
-    assert sorted(p.name for p in folder.iterdir()) == ["meta.json", "model.zip", "vecnormalize.pkl"]
+    assert sorted(p.name for p in folder.iterdir()) == ["meta.json", "model.zip", "vecnormalize.json"]
     meta = read_meta(folder)
-    assert meta["checkpoint"] == "best validation score" and set(meta["sha256"]) == {"model.zip", "vecnormalize.pkl"}
+    assert meta["checkpoint"] == "best validation score" and set(meta["sha256"]) == {"model.zip", "vecnormalize.json"}
     assert (folder / "model.zip").read_bytes() == (run / "best_model.zip").read_bytes()
     load_policy("tiny", folder)  # verified
     # the refusals in this process (a process costs seconds of imports): a message is exit status 1, one line
@@ -201,4 +201,4 @@ def test_a_distilled_student_ships_and_scores_as_it_was_validated(tmp_path, monk
     np.testing.assert_allclose(score, best["paper"], rtol=1e-6)
     with pytest.raises(SystemExit, match="already exists"):
         distill_oracle.main()
-    assert json.loads((folder / "meta.json").read_text())["sha256"].keys() == {"model.zip", "vecnormalize.pkl"}
+    assert json.loads((folder / "meta.json").read_text())["sha256"].keys() == {"model.zip", "vecnormalize.json"}

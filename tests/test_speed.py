@@ -4,7 +4,7 @@
   float32 round-off (:data:`ATOL`, :data:`RTOL`) for the shipped models and every algorithm's actor, and
   ``predict`` itself for the models it does not know;
 * :meth:`agents.policy.SB3Policy.normalize`: ``VecNormalize.normalize_obs`` bit for bit;
-* :mod:`agents.loading`: a model is unpickled once per process, still verified every time.
+* :mod:`agents.loading`: a model is loaded once per process, still verified every time.
 """
 
 from __future__ import annotations
@@ -120,11 +120,24 @@ def test_unknown_actors_keep_predict(algo):
     assert inference.numpy_actor(object()) is None
 
 
+def _vecnormalize(saved):
+    """SB3's own ``VecNormalize`` holding the statistics of ``saved`` (a ``Normalization``)."""
+    from stable_baselines3.common.running_mean_std import RunningMeanStd
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    vn = VecNormalize.__new__(VecNormalize)  # no env below it: only normalize_obs is called
+    rms = RunningMeanStd(shape=saved.obs_rms.mean.shape)
+    rms.mean, rms.var = saved.obs_rms.mean, saved.obs_rms.var
+    vn.__dict__.update(norm_obs=True, obs_rms=rms, epsilon=saved.epsilon, clip_obs=saved.clip_obs)
+    return vn
+
+
 def test_the_normalization_is_vecnormalize_bit_for_bit():
     policy = policies.make("ppo@seed2", ControlContext())
     x = _observations(policy, rows=0)  # already normalized rows: undo nothing, just use them as raw inputs
     x = np.concatenate([x * 40.0, np.full((1, x.shape[1]), 1e6, np.float32)])  # the ±clip_obs edge too
-    np.testing.assert_array_equal(policy.normalize(x), policy.normalizer.normalize_obs(x))
+    np.testing.assert_array_equal(policy.normalize(x), _vecnormalize(policy.normalizer).normalize_obs(x))
+    np.testing.assert_array_equal(policy.normalizer.normalize_obs(x), _vecnormalize(policy.normalizer).normalize_obs(x))
 
 
 def test_torch_threads_are_restored():
@@ -137,12 +150,12 @@ def test_torch_threads_are_restored():
     assert inference.threads_for(10) == 1
 
 
-def test_a_model_is_unpickled_once_and_verified_every_time(monkeypatch, tmp_path):
+def test_a_model_is_loaded_once_and_verified_every_time(monkeypatch, tmp_path):
     import shutil
 
     calls = []
-    real = loading.load_model
-    monkeypatch.setattr(loading, "load_model", lambda *a, **k: calls.append(a[2]) or real(*a, **k))
+    real = loading.load_zip
+    monkeypatch.setattr(loading, "load_zip", lambda *a, **k: calls.append(a[2]) or real(*a, **k))
     monkeypatch.setattr(loading, "_LOADED", type(loading._LOADED)())
     folder = tmp_path / "ppo"
     shutil.copytree(PRETRAINED / "ppo" / "seed0", folder)
