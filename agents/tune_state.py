@@ -12,7 +12,7 @@ the sweep folder → sha256) and checked before a resume:
   right after Tune saved its experiment state (a file whose size or modification time changed is
   hashed again, a file Tune removed is dropped), and once more when each experiment ends;
 * verified by :func:`verify` before Ray is even started: a file with no recorded hash or another
-  hash refuses the resume with one line naming it.
+  hash, or any symbolic link in the state, refuses the resume with one line naming it.
 
 Only the logs a trial appends to and Tune never unpickles are left out (:data:`UNHASHED`).  A driver
 killed in the instant between Tune's write and the hash leaves a file without its hash: the resume
@@ -90,9 +90,29 @@ def record(root: Path, seen: dict[str, tuple[int, int]] | None = None) -> None:
         atomic_write_text(path, json.dumps({"sha256": current}, indent=1, sort_keys=True))
 
 
+def symlinks(root: Path) -> list[Path]:
+    """Every symbolic link in ``root/tune`` (``root/tune`` itself included), never entering a linked folder."""
+    tune = Path(root) / TUNE
+    if tune.is_symlink():
+        return [tune]
+    out: list[Path] = []
+    for folder, dirs, files in os.walk(tune):  # followlinks=False: a linked folder is listed here, not entered
+        out += [Path(folder) / name for name in sorted(dirs + files) if (Path(folder) / name).is_symlink()]
+    return out
+
+
 def verify(root: Path) -> None:
-    """``ValueError`` (one line naming the file) unless every tracked file under ``root/tune`` matches its hash."""
+    """``ValueError`` (one line naming the file) unless every tracked file under ``root/tune`` matches its hash.
+
+    A symbolic link anywhere in the state (a file, a folder, ``tune`` itself) is refused first: Tune would
+    read what it points to, which the hashes of the files inside the folder do not cover.
+    """
     root = Path(root)
+    links = symlinks(root)
+    if links:
+        raise ValueError(f"{links[0]} is a symbolic link; Ray Tune would read what it points to, outside the "
+                         f"verified state, so the resume is refused (replace it by the file itself, or remove "
+                         f"{root / TUNE} to restart the experiments from the run folders)")
     files = _tracked(root)
     if not files:
         return

@@ -434,6 +434,35 @@ def test_a_sweep_whose_tune_state_changed_is_not_resumed(tmp_path: Path, tamper:
     assert not marker.exists()
 
 
+@pytest.mark.parametrize("link", ["tuner.pkl", "the experiment folder", "a checkpoint folder", "tune itself"])
+def test_a_symlink_in_the_tune_state_refuses_the_resume(tmp_path: Path, link: str,
+                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    """A link to a payload elsewhere (file or folder) is refused before Tune could read it (issue 34, item 1)."""
+    import pickle
+
+    from agents.sweep import run_sweep
+    from agents.train_cli import main
+
+    file, root = _fake_sweep(tmp_path)
+    marker = tmp_path / "pwned"
+    elsewhere = tmp_path / "elsewhere"
+    experiment = root / "tune" / "ppo"
+    target = {"tuner.pkl": experiment / "tuner.pkl", "the experiment folder": experiment,
+              "a checkpoint folder": experiment / "trial_1" / "checkpoint_000000", "tune itself": root / "tune"}[link]
+    shutil.move(target, elsewhere)
+    if elsewhere.is_dir():
+        (elsewhere / "searcher-state-x.pkl").write_bytes(pickle.dumps(_Payload(marker)))
+    else:
+        elsewhere.write_bytes(pickle.dumps(_Payload(marker)))
+    target.symlink_to(elsewhere, target_is_directory=elsewhere.is_dir())
+    pattern = rf"{target.name} is a symbolic link; Ray Tune would read what it points to"
+    with pytest.raises(ValueError, match=pattern):
+        run_sweep(file, resume=root)
+    code, err = _cli(main, ["--sweep", str(file), "--resume", str(root)], capsys)
+    _assert_one_line(code, err, pattern)
+    assert not marker.exists()
+
+
 @pytest.mark.slow
 def test_a_real_sweep_resumes_verified_and_refuses_a_planted_tuner_pkl(tmp_path: Path) -> None:
     """End to end on Ray Tune: the recorded state lets a finished sweep resume; a payload in tuner.pkl does not run."""
