@@ -23,6 +23,7 @@ import numpy as np
 from envs import kernel
 from envs.dynamics import input_matrix
 from envs.fields import CONFIG, TRUTH
+from envs.memory import check_batch
 from envs.params import PARAM_NAMES, PlantParams
 from envs.scenarios import Scenario
 from envs.tasks import TaskState, get_task
@@ -252,8 +253,10 @@ class LeaderFollowerCore:
     def __init__(self, scenarios: Scenario | Sequence[Scenario] | ScenarioSampler, num_envs: int = 1, *,
                  effort_weight: float = 1e-3, derivative_filter: float = 0.05,
                  nominal: PlantParams | None = None) -> None:
-        if not isinstance(num_envs, int | np.integer) or num_envs < 1:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if isinstance(scenarios, Scenario):  # refused at once, before a list of B entries or any array exists
+            check_batch(scenarios, int(num_envs))
         if not effort_weight >= 0:
             raise ValueError(f"effort_weight must be >= 0, got {effort_weight}")
         if not derivative_filter > 0:
@@ -266,11 +269,14 @@ class LeaderFollowerCore:
             self.scenarios = [scenarios] * B
         elif callable(scenarios):
             self._sampler = scenarios
-            self.scenarios = [scenarios(np.random.default_rng(b)) for b in range(B)]
+            first = scenarios(np.random.default_rng(0))
+            check_batch(first, B)  # before sampling the other B - 1
+            self.scenarios = [first, *(scenarios(np.random.default_rng(b)) for b in range(1, B))]
         else:
             self.scenarios = list(scenarios)
             if len(self.scenarios) != B:
                 raise ValueError(f"got {len(self.scenarios)} scenarios for {B} episodes")
+            check_batch(self.scenarios[0], B)
         first = self.scenarios[0]
         self.followers = first.followers
         self.control_dt = first.control_dt
@@ -316,6 +322,9 @@ class LeaderFollowerCore:
         self._before = np.zeros(B, dtype=np.int64)
 
     def _check_compatible(self, scenarios: Sequence[Scenario]) -> None:
+        first = scenarios[0] if len(scenarios) else None
+        if all(s is first for s in scenarios):  # one scenario for every episode: checked once
+            scenarios = [first] if first is not None else []
         for s in scenarios:
             if (s.followers, s.control_dt, s.physics_dt) != (self.followers, self.control_dt, self.physics_dt):
                 raise ValueError(

@@ -43,6 +43,8 @@ class LeaderFollowerEnv(gym.Env[np.ndarray, np.ndarray]):
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (dim,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (2 * n,), np.float32)
         self._done = True
+        self._started = False
+        self._closed = False
 
     @property
     def scenario(self) -> Scenario:
@@ -61,9 +63,11 @@ class LeaderFollowerEnv(gym.Env[np.ndarray, np.ndarray]):
         ``ValueError`` unless ``seed`` is None or a non-negative integer.
         """
         seed = check_seed(seed)
+        if self._closed:
+            raise RuntimeError("reset() called after close(); make a new env")
         super().reset(seed=seed)
         self.core.reset(seeds=[seed])
-        self._done = False
+        self._done, self._started = False, True
         if self._view is not None:
             self._view.start(self.core)
         obs = self.core.obs[0] if self._io is None else self._io.start()[0]
@@ -72,6 +76,8 @@ class LeaderFollowerEnv(gym.Env[np.ndarray, np.ndarray]):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Apply the concatenated action; ``ValueError`` on bad input (state unchanged)."""
         if self._done:
+            if self._closed:
+                raise RuntimeError("step() called after close(); make a new env")
             raise RuntimeError("step() called on a finished episode (or before reset()); call reset() first")
         n = self.core.num_robots
         u = check_action(action, (2 * n,), "LeaderFollower-v0").reshape(n, 2)
@@ -92,10 +98,17 @@ class LeaderFollowerEnv(gym.Env[np.ndarray, np.ndarray]):
         return obs.reshape(-1).copy(), float(rewards.sum()), terminated, truncated, self._info(rewards)
 
     def render(self) -> np.ndarray | None:  # type: ignore[override]
-        """Draw robots, their paths and the reference in the plane (the paper's Figure 7)."""
+        """Draw robots, their paths and the reference in the plane (the paper's Figure 7).
+
+        ``RuntimeError`` before the first :meth:`reset` (there is no episode to draw) or after :meth:`close`.
+        """
+        if self._view is not None and (self._closed or not self._started):
+            raise RuntimeError("render() called after close(); make a new env" if self._closed else
+                               "render() called before reset(); call reset() first")
         return self._view.frame(self.core) if self._view is not None else None
 
     def close(self) -> None:
-        """Release the renderer's figure."""
+        """Release the renderer's figure; the env cannot be stepped or reset after it."""
         if self._view is not None:
             self._view.close()
+        self._done, self._closed = True, True

@@ -186,6 +186,8 @@ class LeaderFollowerParallelEnv(ParallelEnv):
         self._io = core_interface(self.interface, self.core)
         self.possible_agents: list[str] = list(self.core.agents)
         self.agents: list[str] = []
+        self._started = False
+        self._closed = False
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         # views of episode 0's action, observation and reward rows (the core never reallocates these arrays)
         self._rows = (self.core.action[0], self.core.obs[0], self.core.reward[0])
@@ -224,8 +226,12 @@ class LeaderFollowerParallelEnv(ParallelEnv):
 
         ``ValueError`` unless ``seed`` is None or a non-negative integer.
         """
-        self.core.reset(seeds=[check_seed(seed)])
+        seed = check_seed(seed)
+        if self._closed:
+            raise RuntimeError("reset() called after close(); make a new env")
+        self.core.reset(seeds=[seed])
         self.agents = self.possible_agents[:]
+        self._started = True
         last = self.core.num_steps.item(0)
         self._last_step = last if self.max_cycles is None else min(last, self.max_cycles)
         if self._view is not None:
@@ -241,6 +247,8 @@ class LeaderFollowerParallelEnv(ParallelEnv):
                                                      dict[str, bool], dict[str, dict[str, Any]]]:
         """Apply one action per live agent; raises ``ValueError`` on bad input, leaving the state as it was."""
         if not self.agents:
+            if self._closed:
+                raise RuntimeError("step() called after close(); make a new env")
             raise RuntimeError("step() called on a finished episode (or before reset()); call reset() first")
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict of agent name -> action for {self.possible_agents}, "
@@ -288,13 +296,20 @@ class LeaderFollowerParallelEnv(ParallelEnv):
         return obs, rewards, terms, truncs, infos
 
     def render(self) -> np.ndarray | None:  # type: ignore[override]
-        """Draw robots, their paths and the reference in the plane (the paper's Figure 7)."""
+        """Draw robots, their paths and the reference in the plane (the paper's Figure 7).
+
+        ``RuntimeError`` before the first :meth:`reset` (there is no episode to draw) or after :meth:`close`.
+        """
+        if self._view is not None and (self._closed or not self._started):
+            raise RuntimeError("render() called after close(); make a new env" if self._closed else
+                               "render() called before reset(); call reset() first")
         return self._view.frame(self.core) if self._view is not None else None
 
     def close(self) -> None:
-        """Release the renderer's figure."""
+        """Release the renderer's figure; the env cannot be stepped or reset after it."""
         if self._view is not None:
             self._view.close()
+        self.agents, self._closed = [], True
 
 
 def parallel_env(**kwargs: Any) -> LeaderFollowerParallelEnv:

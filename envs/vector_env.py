@@ -81,6 +81,8 @@ class LeaderFollowerVectorEnv(gym.vector.VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._needs_reset = np.zeros(num_envs, dtype=bool)
+        self._started = False
+        self._closed = False
 
     def _info(self, rewards: np.ndarray | None = None) -> dict[str, Any]:
         return {"time": self.core.time.copy(), "rewards": (self.core.reward if rewards is None else rewards).copy(),
@@ -122,12 +124,27 @@ class LeaderFollowerVectorEnv(gym.vector.VectorEnv):
     def reset(self, *, seed: int | Sequence[int | None] | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset every episode; an int seed s seeds episode b with s + b."""
-        self.core.reset(seeds=_seeds(seed, self.num_envs))
+        seeds = _seeds(seed, self.num_envs)
+        if self._closed:
+            raise RuntimeError("reset() called after close(); make a new env")
+        self.core.reset(seeds=seeds)
         self._needs_reset[:] = False
+        self._started = True
         return self.features(np.arange(self.num_envs)), self._info()
 
+    def close(self, **kwargs: Any) -> None:
+        """Close the batch: it cannot be stepped or reset after it."""
+        self._closed = True
+        super().close(**kwargs)
+
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """Step every episode; those that ended on the previous step are reset instead."""
+        """Step every episode; those that ended on the previous step are reset instead.
+
+        ``RuntimeError`` before the first :meth:`reset` (Gymnasium's order) or after :meth:`close`.
+        """
+        if self._closed or not self._started:
+            raise RuntimeError("step() called after close(); make a new env" if self._closed else
+                               "step() called before reset(); call reset() first")
         n = self.core.num_robots
         acts = check_action(actions, (self.num_envs, 2 * n), "LeaderFollowerVectorEnv", batch="env")
         self.apply(acts)

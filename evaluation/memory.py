@@ -26,8 +26,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from envs import kernel
-from envs.tasks import get_task
+from envs import memory as env_memory
+from envs.memory import core_bytes
 from evaluation.rollout import LOGGED_FLOATS_PER_ROBOT
 from evaluation.tasks import get_scoring
 from evaluation.tasks.formation import SCORING_BYTES_PER_PAIR
@@ -36,34 +36,17 @@ __all__ = ["SCORING_BYTES_PER_PAIR", "SCORING_BYTES_PER_ROBOT", "check_episode",
            "log_bytes", "scoring_bytes"]
 
 #: Memory one evaluation batch may take [bytes] (the batch is split to fit; an episode that alone exceeds it
-#: is refused with its size).
-MEMORY_BUDGET = 2 * 1024**3
+#: is refused with its size).  The core's own budget (:data:`envs.memory.MEMORY_BUDGET`): one number.
+MEMORY_BUDGET = env_memory.MEMORY_BUDGET
 
 #: Bytes of scoring's scratch per robot and logged entry (float64 copies of the log; measured about 150).
 SCORING_BYTES_PER_ROBOT = 160
-
-#: float64 values the core keeps per robot of an episode, besides events and the delay buffer: state,
-#: base (5 each), filters (4), action (2), reward (1), truth, and float32 observations counted as half.
-_CORE_FLOATS_PER_ROBOT = 5 + 5 + 4 + 2 + 1 + len(kernel.TRUTH_FIELDS) + len(kernel.OBS_FIELDS) // 2 + 1
-
-#: The core's values per episode whatever its size: the reference curve (12), the configuration (5), the
-#: noise key, step counts, status, the formation sensor's constants and bookkeeping, rounded up.
-_CORE_FLOATS_PER_EPISODE = 32
 
 
 def log_bytes(scenario: Any) -> int:
     """Bytes the rollout logs for one episode of ``scenario``: float32 ``(T + 1, R, k)`` (module docstring)."""
     floats = LOGGED_FLOATS_PER_ROBOT + get_scoring(scenario.task).log_fields
     return (scenario.num_steps + 1) * (scenario.followers + 1) * floats * 4
-
-
-def core_bytes(scenario: Any) -> int:
-    """Bytes of the batched core's arrays for one episode of ``scenario`` (its row of every array)."""
-    robots, delay = scenario.followers + 1, scenario.measurement_delay + 1
-    events = max(1, len(scenario.events))
-    floats = _CORE_FLOATS_PER_EPISODE + robots * _CORE_FLOATS_PER_ROBOT + events * (kernel.EVENT_COLUMNS + robots) \
-        + delay * robots * 2
-    return 8 * (floats + get_task(scenario.task).state_floats(scenario))
 
 
 def scoring_bytes(scenario: Any) -> int:
