@@ -1,21 +1,23 @@
 """Plug-ins under guard: the user's code is timed, kept out of the standard library, and never exits the run.
 
 A *plug-in* is a controller this project did not write: a ``package.module:Name`` spec or an entry
-point of the group ``leader_follower.controllers`` (:mod:`policies.registry`).  The registry
-builds it through :func:`build` and hands out a :class:`Guarded` view of it, so that
+point of the group ``leader_follower.controllers`` (:mod:`policies.registry`).  The registry runs each
+plug-in policy it builds in a worker process of its own (:mod:`controllers.plugin_process`), so that
 
 * every call into its code (importing it, building it, ``reset``, ``act``) returns within
-  :data:`TIMEOUT_S` seconds or raises :class:`PluginTimeout` (``lf-evaluate --plugin-timeout``);
-  the built-in controllers and this project's trained models are never timed;
-* ``sys.exit`` in its code is an error of the plug-in (:class:`PluginError`), not the end of the run;
+  :data:`TIMEOUT_S` seconds or its process is killed and :class:`PluginTimeout` raised
+  (``lf-evaluate --plugin-timeout``); the built-in controllers and this project's trained models are
+  never timed;
+* ``sys.exit``, ``os._exit`` or ``os.chdir`` in its code are the plug-in's errors or its own business
+  (:class:`PluginError`), never the end of the run or a change to it;
 * a name from the Python standard library (``os:system``, ``sys:exit``, ``builtins:input``,
   ``code:interact``) is refused before anything is imported or called: none of it is a controller.
 
-The limit is a ``SIGALRM`` timer (``signal.setitimer``) armed in the main thread around each call
-and disarmed after it; no thread is started or killed.  Where there is no ``SIGALRM`` (Windows),
-outside the main thread, or while another timer of the process runs, calls are not timed.  The
-exception raised in the plug-in's code is not an ``Exception`` (its ``except Exception`` does not
-swallow it); one that swallows every ``BaseException`` in a loop defeats it.
+This module holds what both sides share: the limit, the errors, the standard-library check and
+:func:`build`.  Where processes cannot be forked (Windows), plug-ins run in-process behind :class:`Guarded`,
+timed by a ``SIGALRM`` timer (:func:`deadline`) armed in the main thread around each call: there a plug-in
+that ignores the signal, clears the timer or holds the GIL in a C loop defeats the limit, and
+``os._exit`` ends the run.
 """
 
 from __future__ import annotations
@@ -44,11 +46,16 @@ class PluginTimeout(PluginError, TimeoutError):
     """A call into a plug-in did not return within :data:`TIMEOUT_S` seconds."""
 
 
+#: The longest limit accepted [s] (a day); a longer one would overflow the timers it is given to.
+MAX_TIMEOUT_S = 86_400.0
+
+
 def set_timeout(seconds: float) -> None:
-    """Set :data:`TIMEOUT_S` (``--plugin-timeout``); ``ValueError`` unless a finite number >= 0."""
+    """Set :data:`TIMEOUT_S` (``--plugin-timeout``); ``ValueError`` unless a number in [0, :data:`MAX_TIMEOUT_S`]."""
     global TIMEOUT_S
-    if not (isinstance(seconds, (int, float)) and np.isfinite(seconds) and seconds >= 0):
-        raise ValueError(f"--plugin-timeout must be a number of seconds >= 0 (0: no limit), got {seconds!r}")
+    if not (isinstance(seconds, (int, float)) and np.isfinite(seconds) and 0 <= seconds <= MAX_TIMEOUT_S):
+        raise ValueError(f"--plugin-timeout must be a number of seconds in [0, {MAX_TIMEOUT_S:g}] (0: no limit), "
+                         f"got {seconds!r}")
     TIMEOUT_S = float(seconds)
 
 
@@ -165,3 +172,19 @@ def build(name: str, factory: Callable[..., Any], *args: Any, **options: Any) ->
         raise ValueError(f"policy {name!r}: cannot build it as factory(context, **options): {err}") from None
     except Exception as err:  # noqa: BLE001 - the user's constructor failing is their one-line error
         raise ValueError(f"policy {name!r}: building it raised {type(err).__name__}: {err}") from None
+
+
+#: ``lf-evaluate``'s exit status when the run finished but a plug-in's process was killed at the time limit
+#: or ended during it (its episodes are scored failed, every other row is written).
+EXIT_PLUGIN_STOPPED = 3
+
+
+def stopped_plugins(records: Sequence[dict[str, Any]]) -> list[str]:
+    """One line per policy of ``records`` whose plug-in process was killed at the limit or ended, with the count."""
+    found: dict[str, list[str]] = {}
+    for record in records:
+        reason = str(record.get("reason") or "")
+        if record.get("failed") and ("PluginTimeout:" in reason or "PluginExited:" in reason):
+            found.setdefault(str(record.get("policy")), []).append(reason)
+    return [f"policy {name!r}: its plug-in process was stopped ({reasons[0].split(': ', 2)[-1]}); "
+            f"{len(reasons)} episode(s) scored failed" for name, reasons in found.items()]

@@ -209,7 +209,10 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         console.print(f"results in {args.out}/ (results.json, leaderboard.md, leaderboard.csv, paired comparisons, "
                       f"figures)", markup=False)
-    return 0
+    stopped = plugins.stopped_plugins(runner.records)  # a plug-in killed or ended: exit status 3 says so
+    for line in stopped:
+        print(f"{PROG}: {line}", file=sys.stderr)
+    return plugins.EXIT_PLUGIN_STOPPED if stopped else 0
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -86,6 +86,8 @@ def _load_providers() -> None:
 def _lazy(name: str, where: str, load: Callable[[], Any]) -> Callable[..., Controller]:
     def factory(context: ControlContext | None = None, **options: Any) -> Controller:
         plugins.refuse_standard_library(name, module=where.partition(":")[0].strip())
+        if _out_of_process():
+            return _start(name, functools.partial(_load_entry_point, name, where, load), context, **options)
         try:
             with plugins.deadline(f"policy {name!r}: loading {where}"):
                 obj = load()
@@ -95,16 +97,55 @@ def _lazy(name: str, where: str, load: Callable[[], Any]) -> Callable[..., Contr
     return factory
 
 
+def _out_of_process() -> bool:
+    """Whether plug-ins run in worker processes here (:mod:`controllers.plugin_process`; not where there is no fork)."""
+    from controllers import plugin_process
+
+    return plugin_process.available()
+
+
+def _start(name: str, load: Callable[[], Any], context: ControlContext | None, **options: Any) -> Controller:
+    """Plug-in ``name`` built in its own worker process from what ``load()`` returns there."""
+    from controllers import plugin_process
+
+    return plugin_process.start(name, load, context if context is not None else ControlContext(),  # type: ignore
+                                options)
+
+
+def _load_entry_point(name: str, where: str, load: Callable[[], Any]) -> Any:
+    """``load()`` of an entry point (in the plug-in's process); its failure as the one-line ``ValueError``."""
+    try:
+        return load()
+    except BaseException as err:  # noqa: BLE001 - a broken plug-in (even one that exits) is a one-line error
+        raise ValueError(f"policy {name!r}: cannot load {where} ({type(err).__name__}: {err})") from None
+
+
+def _import_attr(spec: str) -> Any:
+    """The object ``module:attr`` names, imported (in the plug-in's process); ``ValueError`` naming it otherwise."""
+    module_name, _, attr = spec.partition(":")
+    try:
+        obj: Any = importlib.import_module(module_name)
+    except BaseException as err:  # noqa: BLE001 - the user's module failing to import is their one-line error
+        raise ValueError(f"policy {spec!r}: cannot import {module_name} ({type(err).__name__}: {err})") from None
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise ValueError(f"policy {spec!r}: {module_name} has no attribute {attr!r}")
+        obj = getattr(obj, part)
+    return obj
+
+
 def construct(name: str, obj: Any, context: ControlContext | None, **options: Any) -> Controller:
-    """Build plug-in ``name`` from a class or factory ``obj``, behind :class:`controllers.plugins.Guarded`.
+    """Build plug-in ``name`` from a class or factory ``obj``, in its own process (:mod:`controllers.plugin_process`).
 
     ``ValueError`` naming it if ``obj`` is not callable or comes from the standard library, if building
     it raises (or takes longer than :data:`controllers.plugins.TIMEOUT_S`), or if what it builds is not a
-    :class:`Controller`.
+    :class:`Controller`.  Where there is no ``fork`` it is built here, behind :class:`controllers.plugins.Guarded`.
     """
     if not callable(obj):
         raise ValueError(f"policy {name!r}: {obj!r} is neither a class nor a factory")
     plugins.refuse_standard_library(name, obj)
+    if _out_of_process():
+        return _start(name, functools.partial(_given, obj), context, **options)
     policy = plugins.build(name, obj, context if context is not None else ControlContext(), **options)
     missing = [m for m in ("name", "uses_ground_truth", "estimate", "reset", "act") if not hasattr(policy, m)]
     if missing:
@@ -218,6 +259,11 @@ def available(aliases: bool = True) -> list[str]:
 
 def resolve(spec: str) -> str:
     """The registry name of ``spec``, registering ``ALGO:PATH``, ``module:Name`` and ``SPEC(k=v)`` on first use."""
+    return _resolve(spec)
+
+
+def _resolve(spec: str, check: bool = True) -> str:
+    """:func:`resolve`; ``check=False`` registers a ``module:Name`` without building it once."""
     _load_providers()
     if spec in _CLASSES or spec in _FACTORIES or spec in ALIASES:
         return spec
@@ -239,7 +285,7 @@ def resolve(spec: str) -> str:
     if with_options is not None:
         return _register_with_options(spec, *with_options)
     if sep and _MODULE_SPEC.fullmatch(spec):
-        _register_module_spec(spec)
+        _register_module_spec(spec, check)
         return spec
     if sep:
         raise ValueError(f"policy {spec!r}: expected ALGO:PATH (ALGO one of {', '.join(ALGORITHMS)}) or "
@@ -273,9 +319,24 @@ def _register_formation(spec: str, wheel: str, law: bool = True) -> None:
              plugin=plugin, partners=True)
 
 
-def _register_module_spec(spec: str) -> None:
+def _given(obj: Any) -> Any:
+    return obj
+
+
+def _register_module_spec(spec: str, check: bool = True) -> None:
+    """Register ``module:Name``; ``check``: build it once now (not when options follow: it may need them)."""
     module_name, _, attr = spec.partition(":")
     plugins.refuse_standard_library(spec, module=module_name)  # before importing: `antigravity` opens a browser
+    if _out_of_process():  # imported in the plug-in's own process, never in the run's
+        load = functools.partial(_import_attr, spec)
+        label = None
+        if check:
+            built = _start(spec, load, None)  # fail now, not in the middle of a run
+            label = getattr(built, "name", None)
+            built.close()  # type: ignore[attr-defined]
+        kind = f"user ({label})" if isinstance(label, str) and label and label != spec else "user"
+        register(spec, functools.partial(_start, spec, load), kind=kind, training="", plugin=True)
+        return
     try:
         with plugins.deadline(f"policy {spec!r}: importing {module_name}"):
             obj: Any = importlib.import_module(module_name)
@@ -332,7 +393,7 @@ def builder(name: str) -> Callable[[ControlContext], Controller]:
 
 def _register_with_options(spec: str, base: str, options: dict[str, Any]) -> str:
     """Register plug-in ``base`` built with ``options`` as the policy ``base(key=value, ...)``; returns that name."""
-    base = canonical(resolve(base))
+    base = canonical(_resolve(base, check=False))  # built below with its options, never without them
     if not is_plugin(base) or base.startswith((FORMATION_PREFIX + ":", VELOCITY_PREFIX + ":")):
         raise ValueError(f"policy {spec!r}: options in parentheses are for a plug-in (module:Class or an entry "
                          f"point); {base!r} is not one")

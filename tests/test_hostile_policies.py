@@ -323,8 +323,10 @@ def test_a_plugin_that_hangs_is_stopped_by_the_time_limit(plugin, timeout):
 
 
 def test_only_plugins_are_timed_and_the_limit_is_checked(plugin, timeout):
-    assert not isinstance(policies.make("pid"), plugins.Guarded)
-    assert isinstance(policies.make(plugin(Plain)), plugins.Guarded)
+    from controllers.plugin_process import Worker
+
+    assert not isinstance(policies.make("pid"), (plugins.Guarded, Worker))
+    assert isinstance(policies.make(plugin(Plain)), Worker)  # in a process of its own
     assert cli.parse_args(["--policy", "pid", "--plugin-timeout", "0"]).plugin_timeout == 0
     timeout(0)
     with plugins.deadline("x"):
