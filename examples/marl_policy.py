@@ -93,8 +93,55 @@ def save_policy(path: str | os.PathLike[str], nets: dict[str, list[tuple[Any, ..
     return path
 
 
+#: The keys of a ``policy.pt``.
+_KEYS = ("format", "nets", "agents", "interface", "output", "obs_norm", "meta")
+
+
+def _array(tensor: Any, what: str, path: Path, dims: int) -> np.ndarray:
+    """The real, finite float64 array of ``tensor`` (``dims`` dimensions); ``ValueError`` naming ``what``."""
+    import torch
+
+    if not isinstance(tensor, torch.Tensor) or tensor.is_complex() or not tensor.is_floating_point():
+        raise ValueError(f"{path}: {what} must be a real floating-point tensor")
+    array = tensor.detach().cpu().double().numpy()
+    if array.ndim != dims or 0 in array.shape or not np.isfinite(array).all():
+        raise ValueError(f"{path}: {what} must be a non-empty {dims}-d array of finite values, got shape "
+                         f"{array.shape}")
+    return array
+
+
+def _network(name: str, layers: Any, path: Path) -> list[tuple[Any, ...]]:
+    """A network's layers as numpy, checked: known layers, shapes that chain, at least one linear layer."""
+    if not isinstance(layers, (list, tuple)) or not layers:
+        raise ValueError(f"{path}: network {name!r} must be a non-empty list of layers")
+    out: list[tuple[Any, ...]] = []
+    width = None
+    for k, layer in enumerate(layers):
+        kind = layer[0] if isinstance(layer, (list, tuple)) and layer else None
+        if kind == "linear" and len(layer) == 3:
+            w = _array(layer[1], f"network {name!r} layer {k} weight", path, 2)
+            b = _array(layer[2], f"network {name!r} layer {k} bias", path, 1)
+            if b.shape != (w.shape[0],) or (width is not None and w.shape[1] != width):
+                raise ValueError(f"{path}: network {name!r} layer {k}: weight {w.shape} and bias {b.shape} do not "
+                                 f"follow the previous width {width}")
+            width = w.shape[0]
+            out.append(("linear", w, b))
+        elif kind in ACTIVATIONS and len(layer) == 1:
+            out.append((kind,))
+        else:
+            raise ValueError(f"{path}: network {name!r} layer {k} is {str(kind)[:40]!r}; a layer is ('linear', W, b), "
+                             f"{', '.join(repr((a,)) for a in ACTIVATIONS)}")
+    if width is None or width < 2:
+        raise ValueError(f"{path}: network {name!r} needs a linear layer and at least 2 outputs (the wheel actions)")
+    return out
+
+
 def load_policy(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """The contents of a ``policy.pt`` as numpy arrays; ``ValueError`` naming the file if it is not one."""
+    """The contents of a ``policy.pt`` as numpy arrays; ``ValueError`` (one line) naming the file if it is not one.
+
+    Only plain tensors are read (``torch.load(weights_only=True)``: a pickle of anything else is refused, never
+    loaded); every key, layer, shape and value is checked (finite, real), ``output`` is ``clip`` or ``tanh``.
+    """
     import torch
 
     path = Path(path)
@@ -103,19 +150,43 @@ def load_policy(path: str | os.PathLike[str]) -> dict[str, Any]:
     try:
         data = torch.load(path, weights_only=True)
     except Exception as err:  # noqa: BLE001 - any unreadable file is the same one-line error
-        raise ValueError(f"{path}: not a policy file ({type(err).__name__}: {err})") from None
+        first = next((line.strip() for line in str(err).splitlines() if line.strip()), "")
+        raise ValueError(f"{path}: not a policy file of plain tensors ({type(err).__name__}: {first[:160]}); it "
+                         f"is not loaded (a pickle of anything else could run code)") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise ValueError(f"{path}: not a {FORMAT} file")
-    nets = {name: [(layer[0], *(t.numpy() for t in layer[1:])) for layer in layers]
-            for name, layers in data["nets"].items()}
-    for name, layers in nets.items():
-        for layer in layers:
-            if layer[0] not in ("linear", *ACTIVATIONS):
-                raise ValueError(f"{path}: network {name!r} has an unknown layer {layer[0]!r}")
+    missing = [k for k in _KEYS if k not in data]
+    if missing or set(data) - set(_KEYS):
+        raise ValueError(f"{path}: a {FORMAT} file holds {list(_KEYS)}; missing {missing}, unknown "
+                         f"{sorted(set(data) - set(_KEYS))}")
+    if data["output"] not in ("clip", "tanh"):
+        raise ValueError(f"{path}: output must be 'clip' or 'tanh', got {str(data['output'])[:40]!r}")
+    if not isinstance(data["nets"], dict) or not data["nets"]:
+        raise ValueError(f"{path}: nets must map network names to their layers")
+    nets = {str(name): _network(str(name), layers, path) for name, layers in data["nets"].items()}
+    agents = data["agents"]
+    if not isinstance(agents, dict) or "leader" not in agents or not all(
+            isinstance(a, str) and isinstance(n, str) and n in nets for a, n in agents.items()):
+        raise ValueError(f"{path}: agents must map every robot (the leader included) to one of the networks "
+                         f"{sorted(nets)}")
+    if not isinstance(data["interface"], dict):
+        raise ValueError(f"{path}: interface must be a mapping of Interface options")
+    try:
+        Interface(**data["interface"])
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{path}: interface: {err}") from None
     norm = data["obs_norm"]
     if norm is not None:
-        norm = {**norm, "mean": norm["mean"].numpy(), "var": norm["var"].numpy()}
-    return {**data, "nets": nets, "obs_norm": norm}
+        if not isinstance(norm, dict) or set(norm) != {"mean", "var", "epsilon", "clip"}:
+            raise ValueError(f"{path}: obs_norm must be null or hold mean, var, epsilon and clip")
+        mean, var = _array(norm["mean"], "obs_norm.mean", path, 1), _array(norm["var"], "obs_norm.var", path, 1)
+        scalars = [norm[k] for k in ("epsilon", "clip")]
+        if mean.shape != var.shape or (var < 0).any() or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) and v >= 0 for v in scalars):
+            raise ValueError(f"{path}: obs_norm: mean and var of one length, var >= 0, epsilon and clip finite >= 0")
+        norm = {**norm, "mean": mean, "var": var}
+    meta = data["meta"] if isinstance(data["meta"], dict) else {}
+    return {**data, "nets": nets, "obs_norm": norm, "meta": {str(k): str(v) for k, v in meta.items()}}
 
 
 def forward(layers: Sequence[tuple[Any, ...]], x: np.ndarray) -> np.ndarray:

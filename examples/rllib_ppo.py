@@ -12,7 +12,6 @@ is the mean, clipped to [-1, 1], as RLlib's deterministic action on the Box(-1, 
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import sys
 import time
@@ -21,6 +20,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # marl_policy, when run from elsewhere
 
+from example_options import parse_options  # noqa: E402
 from marl_policy import LEARNABLE, RUNS, save_policy, torch_layers  # noqa: E402
 
 
@@ -48,10 +48,7 @@ class Options:
 
 def parse(argv: list[str] | None = None) -> Options:
     """The options from the command line."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    for f in dataclasses.fields(Options):
-        parser.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default)
-    return Options(**vars(parser.parse_args(argv)))
+    return parse_options(Options, argv, __doc__.splitlines()[0])
 
 
 def make_env(config: dict[str, Any]) -> Any:

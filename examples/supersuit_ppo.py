@@ -16,7 +16,6 @@ The policy is written to ``<out>/policy.pt`` (:mod:`marl_policy`).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import sys
 import time
@@ -27,6 +26,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # marl_policy, when run from elsewhere
 
+from example_options import parse_options  # noqa: E402
 from marl_policy import LEARNABLE, RUNS, save_policy, torch_layers  # noqa: E402
 
 #: The interface to train with (envs/interface.py): the README's "MARL clients" gives the numbers.
@@ -54,10 +54,7 @@ class Options:
 
 def parse(argv: list[str] | None = None) -> Options:
     """The options from the command line (``--minutes 0.5 --out /tmp/x``)."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    for f in dataclasses.fields(Options):
-        parser.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default)
-    return Options(**vars(parser.parse_args(argv)))
+    return parse_options(Options, argv, __doc__.splitlines()[0])
 
 
 def scenario_source(name: str) -> Any:

@@ -15,7 +15,6 @@ The actors' means are written to ``<out>/policy.pt`` (:mod:`marl_policy`; the ac
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import sys
 import time
@@ -24,6 +23,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # marl_policy, when run from elsewhere
 
+from example_options import parse_options  # noqa: E402
 from marl_policy import LEARNABLE, RUNS, save_policy, torch_layers  # noqa: E402
 
 
@@ -53,11 +53,7 @@ class Options:
 
 def parse(argv: list[str] | None = None) -> Options:
     """The options from the command line; ``--critic`` is ``centralised`` or ``local``."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    for f in dataclasses.fields(Options):
-        kwargs: dict[str, Any] = {"choices": ["centralised", "local"]} if f.name == "critic" else {}
-        parser.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default, **kwargs)
-    return Options(**vars(parser.parse_args(argv)))
+    return parse_options(Options, argv, __doc__.splitlines()[0], {"critic": ["centralised", "local"]})
 
 
 def make_env(options: Options) -> Any:
