@@ -111,13 +111,16 @@ def standard_library(module: str) -> bool:
     return module.partition(".")[0] in sys.stdlib_module_names
 
 
-def refuse_standard_library(name: str, obj: Any = None, module: str | None = None) -> None:
-    """``ValueError`` if policy ``name`` points into the standard library (``module``, or where ``obj`` is from)."""
+def refuse_standard_library(name: str, obj: Any = None, module: str | None = None, attr: str | None = None) -> None:
+    """``ValueError`` if policy ``name`` points into the standard library (``module``, or where ``obj`` is from).
+
+    ``attr``: what in ``module`` it names (an entry point's ``os:system`` is ``os.system``, whatever its name).
+    """
     if isinstance(obj, functools.partial):
         obj = obj.func
     where = module if module is not None else str(getattr(obj, "__module__", None) or "")
     if where and standard_library(where):
-        label = getattr(obj, "__qualname__", None) or name.partition(":")[2] or name
+        label = attr or getattr(obj, "__qualname__", None) or name.partition(":")[2] or name
         raise ValueError(f"policy {name!r}: {where}.{label} is part of Python's standard library, not a controller "
                          f"(expected package.module:ClassName of your own code)")
 

@@ -85,7 +85,8 @@ def _load_providers() -> None:
 
 def _lazy(name: str, where: str, load: Callable[[], Any]) -> Callable[..., Controller]:
     def factory(context: ControlContext | None = None, **options: Any) -> Controller:
-        plugins.refuse_standard_library(name, module=where.partition(":")[0].strip())
+        module, _, attr = where.partition(":")
+        plugins.refuse_standard_library(name, module=module.strip(), attr=attr.strip() or None)
         if _out_of_process():
             return _start(name, functools.partial(_load_entry_point, name, where, load), context, **options)
         try:

@@ -159,3 +159,22 @@ def test_options_reach_a_class_that_needs_them_on_its_first_build(folder):
 def test_the_plugin_time_limit_is_bounded():
     with pytest.raises(ValueError, match=r"--plugin-timeout must be a number of seconds in \[0, 86400\]"):
         plugins.set_timeout(1e10)
+
+
+def test_an_entry_point_into_the_standard_library_names_what_it_points_to(monkeypatch):
+    """``os-system = os:system`` read "os.os-system is part of Python's standard library" (the name, not the target)."""
+    from importlib import metadata
+
+    import policies
+    from policies import registry
+
+    points = [metadata.EntryPoint("os-system", "os:system", registry.ENTRY_POINT_GROUP)]
+    monkeypatch.setattr(registry, "_loaded", False)
+    monkeypatch.setattr(registry, "_PROVIDERS", ())
+    monkeypatch.setattr(registry.metadata, "entry_points", lambda group: points)
+    try:
+        registry._load_providers()
+        with pytest.raises(ValueError, match=r"policy 'os-system': os\.system is part of Python's standard library"):
+            policies.make("os-system")
+    finally:
+        registry.unregister("os-system")
