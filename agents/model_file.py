@@ -117,11 +117,35 @@ def _members(data: bytes, path: Path) -> tuple[dict[str, Any], Any]:
     return fields, state
 
 
-def _policy_kwargs(fields: dict[str, Any], meta: dict[str, Any], path: Path) -> dict[str, Any]:
-    """The ``policy_kwargs`` the zip records, a serialized ``activation_fn`` rebuilt from the configuration."""
+#: Off-policy algorithms whose policy takes ``use_sde`` in ``policy_kwargs`` (SB3's ``sde_support``).
+_SDE_IN_KWARGS = ("sac", "tqc", "crossq")
+
+
+def _configured_kwargs(algo: str, fields: dict[str, Any], meta: dict[str, Any], path: Path) -> dict[str, Any]:
+    """``policy_kwargs`` as training built them from the configuration (when the zip pickled them whole)."""
+    configured = (meta.get("hyperparams") or {}).get("policy_kwargs") or {}
+    if not isinstance(configured, dict):
+        raise ValueError(f"{path}: meta.json's hyperparams.policy_kwargs is not a mapping")
+    out = sb3_policy_kwargs(configured)
+    interface = Interface.from_mapping(meta.get("interface"))
+    if interface.privileged:
+        out["hidden"] = interface.privileged_columns(meta.get("task", "wheel_speed"))
+    if algo in _SDE_IN_KWARGS and isinstance(fields.get("use_sde"), bool):
+        out["use_sde"] = fields["use_sde"]
+    return out
+
+
+def _policy_kwargs(algo: str, fields: dict[str, Any], meta: dict[str, Any], path: Path) -> dict[str, Any]:
+    """The ``policy_kwargs`` the zip records, a serialized ``activation_fn`` rebuilt from the configuration.
+
+    SB3 pickles the whole mapping when a value is a class (``activation_fn``): it is then rebuilt as training
+    built it (:func:`_configured_kwargs`).
+    """
     recorded = fields.get("policy_kwargs", {})
-    if not isinstance(recorded, dict) or not _plain(recorded):
-        raise ValueError(f"{path}: its policy_kwargs are pickled; they cannot be read without running them")
+    if isinstance(recorded, dict) and not _plain(recorded):
+        return _configured_kwargs(algo, fields, meta, path)
+    if not isinstance(recorded, dict):
+        raise ValueError(f"{path}: its policy_kwargs are not a mapping")
     configured = ((meta.get("hyperparams") or {}).get("policy_kwargs")) or {}
     out: dict[str, Any] = {}
     for key, value in recorded.items():
@@ -169,9 +193,9 @@ def load_zip(algo: str, data: bytes, path: Path, meta: dict[str, Any]) -> Loaded
     recorded_module = (fields.get("policy_class") or {}).get("__module__") if isinstance(
         fields.get("policy_class"), dict) else None
     if recorded_module is not None and recorded_module != cls.__module__:
-        raise ValueError(f"{path}: its policy class is from {recorded_module!r:.60}, but meta.json's configuration "
-                         f"gives {cls.__module__}.{cls.__name__}")
-    kwargs = _policy_kwargs(fields, meta, path)
+        raise ValueError(f"{path}: cannot load it as a {algo} model (its policy class is from {recorded_module!r:.60}, "
+                         f"a {algo} policy from {cls.__module__})")
+    kwargs = _policy_kwargs(algo, fields, meta, path)
     if algo in _ON_POLICY:
         use_sde = fields.get("use_sde", False)
         kwargs["use_sde"] = use_sde if isinstance(use_sde, bool) else False

@@ -34,6 +34,7 @@ import hashlib
 import json
 import os
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -97,6 +98,9 @@ class Sweep:
         if not isinstance(raw, list) or not raw or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0
                                                             for s in raw):
             raise ValueError(f"{path}: seeds must be a non-empty list of non-negative integers, got {raw!r:.100}")
+        if len(set(raw)) != len(raw):
+            twice = sorted({s for s in raw if raw.count(s) > 1})
+            raise ValueError(f"{path}: seeds {twice} are listed more than once; each seed is one run folder")
         seeds = tuple(raw)
         numbers = {}
         for key, default, low in (("samples", 0, 0), ("timesteps", None, 1), ("chunk", None, 1)):
@@ -181,7 +185,10 @@ def _trainable(config: dict[str, Any]) -> None:
     if (run / "meta.json").is_file():
         from agents.runs import read_meta
 
-        if read_meta(run).get("status") == "done":
+        meta = read_meta(run)
+        if meta.get("status") == "done":  # a finished run (its Tune state lost or removed): its result, again
+            last = finished_result(run, meta)
+            report(last["steps"], last["score"], last["failure_rate"])
             return
         train(resume_config(run, progress_bar=False, tensorboard=False), report=report)
         return
@@ -190,6 +197,59 @@ def _trainable(config: dict[str, Any]) -> None:
            "tensorboard": False, "command": f"python train.py --sweep {sweep['file']}  # {config['algo']} seed {seed}"}
     base = {**{k: v for k, v in sweep["config"].items() if k != "hyperparams"}, **cell}
     train(TrainConfig(**base, **own, hyperparams=hyperparams), report=report)
+
+
+def finished_result(run: Path, meta: dict[str, Any]) -> dict[str, Any]:
+    """The last validation of a finished run (what its trial reported last): steps, score, failure rate.
+
+    A Tune trial must report before it returns; one restored after its Tune state was removed (as a refusal
+    advises) finds its run done and reports this instead of training again.
+    """
+    history: Any = []
+    path = run / "validation.json"
+    if path.is_file():
+        try:
+            history = json.loads(path.read_text())
+        except (ValueError, OSError):
+            history = []
+    entries = [h for h in history if isinstance(h, dict) and {"timesteps", "score", "failure_rate"} <= set(h)] \
+        if isinstance(history, list) else []
+    last = entries[-1] if entries else {"timesteps": meta.get("steps_done", 0), "score": 1e6, "failure_rate": 1.0}
+    return {"steps": int(last["timesteps"]), "score": float(last["score"]), "failure_rate": float(last["failure_rate"])}
+
+
+def check_trials(sweep: Sweep, file: Path, root: Path) -> None:
+    """``ValueError`` (one line, naming the experiment) for the first trial configuration training would refuse.
+
+    Checked before Ray starts: every algorithm × grid combination with the sweep's ``config`` goes through the
+    checks a run does before anything is built (options, hyperparameters, interface, sizes, the scenario).
+    """
+    from agents.training import TrainConfig, check_sizes, plan_for
+
+    for algo, combination in [(a, c) for a in sweep.algorithms for c in sweep.combinations()]:
+        where = f"{file}: {algo}" + (f" {_grid_tag(combination)}" if combination else "")
+        base = {**{k: v for k, v in sweep.config.items() if k != "hyperparams"}, **combination}
+        try:
+            config = TrainConfig(**base, algo=algo, seed=sweep.seeds[0], timesteps=sweep.timesteps,
+                                 eval_freq=sweep.chunk, checkpoint_freq=sweep.chunk, out=root, name="check",
+                                 hyperparams=dict(sweep.config.get("hyperparams") or {}))
+            plan, robots = plan_for(config)
+            check_sizes(algo, plan.n_envs, robots, plan.algo_kwargs)
+        except (ValueError, TypeError) as err:
+            raise ValueError(f"{where}: {err}") from None
+
+
+def check_results(results: Any, name: str) -> str | None:
+    """``ValueError`` if every trial of experiment ``name`` failed; a one-line note if some did, else None."""
+    errors = list(getattr(results, "errors", []) or [])
+    if not errors:
+        return None
+    first = str(errors[0]).strip().splitlines()
+    text = (first[-1] if first else type(errors[0]).__name__)[:200]
+    if len(errors) >= len(results):
+        raise ValueError(f"every trial of experiment {name} failed ({len(errors)} of {len(results)}); the first: "
+                         f"{text}")
+    return f"{len(errors)} of {len(results)} trials of experiment {name} failed; the first: {text}"
 
 
 def _grid_tag(combination: dict[str, Any]) -> str:
@@ -244,6 +304,7 @@ def run_sweep(file: Path, out: Path = Path("runs"), address: str | None = None, 
     if resume is None and Path(out).exists() and not Path(out).is_dir():
         raise ValueError(f"--out {out} is a file; it must be the folder the sweep folder goes in")
     root = root.resolve()
+    check_trials(sweep, file, root)  # a configuration training refuses: one line before Ray starts
     if resume is not None:
         tune_state.verify(root)  # nothing of Tune's is unpickled unverified
     tune_state.activate(root)
@@ -280,5 +341,8 @@ def _run(sweep: Sweep, file: Path, root: Path, address: str | None, resume: bool
                                               checkpoint_config=tune.CheckpointConfig(num_to_keep=2),
                                               callbacks=[HashTuneState()]))
             tune_state.record(root)  # tuner.pkl, written as the Tuner is made
-            tuner.fit()
+            results = tuner.fit()
             tune_state.record(root)
+            note = check_results(results, name)  # every trial failed: the sweep fails (exit status 1)
+            if note:
+                print(f"lf-train: {note}", file=sys.stderr)

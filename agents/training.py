@@ -252,6 +252,21 @@ def _plan(config: TrainConfig) -> _Plan:
                  None if final_log_std is None else float(final_log_std))
 
 
+def plan_for(config: TrainConfig) -> tuple[_Plan, int]:
+    """The checked plan of ``config`` and its learning robots per episode, without building anything (a sweep's check).
+
+    ``ValueError`` naming the first option, hyperparameter, interface option or scenario training would refuse.
+    """
+    from agents.vec_env import controlled_robots
+
+    plan = _plan(config)
+    source = training_scenarios(plan.config)
+    first = source if isinstance(source, Scenario) else source[0] if isinstance(source, list) and source else \
+        source(np.random.default_rng(0)) if callable(source) else None
+    robots = len(controlled_robots(config.agent, first.followers + 1)) if isinstance(first, Scenario) else 1
+    return plan, robots
+
+
 def make_env(config: TrainConfig, n_envs: int, seed: int, interface: Interface) -> AgentVecEnv:
     """The training VecEnv: learning slots over the batched core (normalization is added by the caller)."""
     return AgentVecEnv(n_envs, training_scenarios(config), config.agent,

@@ -189,7 +189,7 @@ def test_edited_run_folders_are_one_line(case: str, tmp_path: Path, capsys: pyte
     (tmp_path / "outside").mkdir()
     shutil.copy(PRETRAINED / "ppo" / "seed0" / "model.zip", tmp_path / "outside" / "model.zip")
     argv = ["--policy", build(tmp_path), "--scenario", str(_scenario(tmp_path)), "--out", str(tmp_path / "o"),
-            "--quiet", "--figures", "none", "--allow-unverified-models"]
+            "--quiet", "--figures", "none"]  # no flag: loading runs no code, whatever the folder
     code, err = _cli(main, argv, capsys)
     _assert_one_line(code, err, pattern)
 

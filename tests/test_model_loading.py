@@ -264,3 +264,53 @@ def test_a_pickled_folder_is_converted_once_with_the_same_actions(run, tmp_path)
     np.testing.assert_array_equal(before.predict(before.normalize(x)), after.predict(after.normalize(x)))
     (folder / "vecnormalize.pkl").write_bytes(io.BytesIO(b"").getvalue())
     assert convert_models.convert(folder) == []  # an unrecorded pickle is not converted (nor unpickled)
+
+
+@pytest.mark.parametrize("algo, policy_kwargs, interface", [
+    ("ppo", {"net_arch": [16, 16], "activation_fn": "relu"}, {"observation": "tracking"}),  # kwargs pickled whole
+    ("ppo", {"net_arch": [16]}, {"observation": "tracking", "privileged": True}),  # the asymmetric critic's actor
+    ("sac", {"net_arch": [16, 16]}, {"observation": "tracking"}),
+    ("td3", {"net_arch": [16]}, {"observation": "tracking"}),
+    ("recurrentppo", {"net_arch": [16], "lstm_hidden_size": 8}, {"observation": "tracking"}),
+])
+def test_each_algorithm_is_rebuilt_from_its_configuration_as_sb3_loads_it(algo, policy_kwargs, interface, tmp_path):
+    """Untrained models of every kind the project trains, saved by SB3: our load predicts what SB3's load does."""
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.algorithms import algo_class
+    from agents.hyperparameters import sb3_policy_kwargs
+    from agents.model_file import load_zip
+    from envs.interface import Interface
+    from envs.kernel import OBS_BOUND
+
+    chosen = Interface.from_mapping(interface)
+    dim = chosen.obs_dim("wheel_speed")
+
+    class _Env(gym.Env):
+        observation_space = gym.spaces.Box(-OBS_BOUND, OBS_BOUND, (dim,), np.float32)
+        action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+    kwargs = sb3_policy_kwargs(policy_kwargs)
+    policy = "MlpLstmPolicy" if algo == "recurrentppo" else "MlpPolicy"
+    if chosen.privileged:
+        from agents.asymmetric import AsymmetricActorCriticPolicy
+
+        policy, kwargs["hidden"] = AsymmetricActorCriticPolicy, chosen.privileged_columns()
+    extra = {"n_steps": 8, "batch_size": 8} if algo in ("ppo", "recurrentppo") else {"learning_starts": 0}
+    model = algo_class(algo)(policy, DummyVecEnv([_Env]), policy_kwargs=kwargs, device="cpu", seed=3, **extra)
+    buffer = io.BytesIO()
+    model.save(buffer)
+    meta = {"algo": algo, "hyperparams": {"policy_kwargs": policy_kwargs}, "interface": interface}
+    ours = load_zip(algo, buffer.getvalue(), tmp_path / "model.zip", meta)
+    theirs = algo_class(algo).load(io.BytesIO(buffer.getvalue()), device="cpu")
+    x = np.random.default_rng(0).standard_normal((64, dim)).astype(np.float32)
+    if algo == "recurrentppo":
+        starts = np.ones(64, dtype=bool)
+        a, state_a = ours.predict(x, None, starts, deterministic=True)
+        b, state_b = theirs.predict(x, None, starts, deterministic=True)
+        np.testing.assert_array_equal(state_a[0], state_b[0])
+    else:
+        a, _ = ours.predict(x, deterministic=True)
+        b, _ = theirs.predict(x, deterministic=True)
+    np.testing.assert_array_equal(a, b)

@@ -56,7 +56,7 @@ def test_a_sweep_runs_a_killed_trial_resumes_and_its_models_score(tmp_path: Path
     out = tmp_path / "board"
     group = root / "ppo" / "all" / "default"
     assert main(["--policy", f"ppo:{group}", "--scenario", "nominal", "--out", str(out), "--quiet",
-                 "--figures", "none", "--allow-unverified-models"]) == 0
+                 "--figures", "none"]) == 0  # no flag needed: loading a model unpickles nothing
     records = json.loads((out / "results.json").read_text())["records"]
     assert {r["member"].rsplit("@", 1)[1] for r in records} == {"seed0", "seed1"}
 
