@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -77,6 +79,49 @@ def objective_value(meta: dict[str, Any]) -> float:
     return _value(best["score"], best["failure_rate"])
 
 
+#: How far back from a journal's end a torn last line is looked for [bytes] (an op is a few hundred bytes).
+_TAIL_BYTES = 2**20
+
+
+def drop_torn_tail(journal: Path) -> int:
+    """Cut a half-written last line off an Optuna journal (a search killed while writing it); the bytes dropped.
+
+    The last line is torn when it has no newline, or does not parse as JSON: Optuna skips it on reading, but the
+    next op would be appended to it and the journal then refused whole.  Only that line goes; every complete op
+    before it stays.  Done under the journal's own lock (Optuna's ``JournalFileSymlinkLock``), so a process
+    appending beside is not cut.  0 when the journal ends with a whole op (or is empty or missing).
+    """
+    import json as _json
+
+    from optuna.storages.journal import JournalFileSymlinkLock
+
+    if not journal.is_file() or journal.stat().st_size == 0:
+        return 0
+    lock = JournalFileSymlinkLock(str(journal))
+    lock.acquire()
+    try:
+        with open(journal, "rb+") as f:
+            size = os.fstat(f.fileno()).st_size
+            back = min(size, _TAIL_BYTES)
+            f.seek(size - back)
+            tail = f.read(back)
+            body = tail[:-1] if tail.endswith(b"\n") else tail
+            start = body.rfind(b"\n") + 1  # the last line's first byte in tail (0: the window's first line)
+            if start == 0 and back < size:
+                return 0  # a last line longer than the window: not a torn op, leave it to Optuna's reading
+            try:
+                if tail.endswith(b"\n"):
+                    _json.loads(body[start:])
+                    return 0
+            except ValueError:
+                pass
+            keep = size - back + start
+            f.truncate(keep)
+            return size - keep
+    finally:
+        lock.release()
+
+
 def tune(config: TrainConfig, n_trials: int, study_name: str | None = None) -> Path:
     """Run ``n_trials`` more trials of the study for ``config``; returns the study folder."""
     import optuna
@@ -96,6 +141,10 @@ def tune(config: TrainConfig, n_trials: int, study_name: str | None = None) -> P
     if journal.exists() and not journal.is_file():
         raise ValueError(f"{journal} is not a file; it must be the study's Optuna journal")
     folder.mkdir(parents=True, exist_ok=True)
+    dropped = drop_torn_tail(journal)
+    if dropped:
+        print(f"lf-train: {journal}: dropped its half-written last line ({dropped} bytes, a search killed while "
+              f"writing it); the complete trials before it are kept", file=sys.stderr)
     try:
         storage = JournalStorage(JournalFileBackend(str(journal)))
         study = optuna.create_study(study_name=name, storage=storage, direction="minimize", load_if_exists=True,
