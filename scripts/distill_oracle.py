@@ -1,6 +1,7 @@
 """Learning offline what the RHONN learns online, by supervision: a residual over nominal FL distilled from the truth.
 
     python scripts/distill_oracle.py [--teacher lumped|oracle] [--lumped] [--iterations 5] [--steps 3000] [--width 64]
+                                     [--out runs/distill_oracle] [--commit]
 
 A residual over ``nominal-fl`` (β = 1.0 and the interface of the shipped ``nominal-fl+ppo``: tracking observation,
 accelerations through An⁻¹; ``--lumped`` adds the one-step measured lumped uncertainty to what it observes) can be
@@ -20,7 +21,10 @@ runs the next iteration with the student in the loop (iteration 0 with the teach
 
 Each iteration's student is scored as the leaderboard scores a policy (:func:`evaluation.scoring.episode_metrics`
 of an :class:`agents.policy.SB3Policy` holding it) on the paper scenario and the ``nominal`` one, and its fit on
-its own data is reported as R² (1 − MSE / variance of u*).  Results: ``docs/results/distill_oracle.{json,md}``.
+its own data is reported as R² (1 − MSE / variance of u*).  A run writes its rows to ``--out``
+(``distill_oracle.{json,md}`` there, default ``runs/distill_oracle``); the committed results,
+``docs/results/distill_oracle.{json,md}``, change only with ``--commit`` (an explicit step, never a side effect
+of trying options).  ``--iterations`` is an integer >= 0, ``--steps``, ``--width`` integers >= 1, ``--seed`` >= 0.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from common.cli_args import OneLineParser, nonnegative_int, positive_int
 from common.io import atomic_write_text
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -204,20 +209,28 @@ def score(policy: Any) -> dict[str, float]:
     return out
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     """Run DAgger and record each iteration (module docstring)."""
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--iterations", type=int, default=5, help="DAgger iterations after behaviour cloning (default 5)")
-    p.add_argument("--steps", type=int, default=3000, help="control steps of 64 episodes per iteration")
+    p = OneLineParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--iterations", type=nonnegative_int, default=5,
+                   help="DAgger iterations after behaviour cloning (default 5)")
+    p.add_argument("--steps", type=positive_int, default=3000, help="control steps of 64 episodes per iteration")
     p.add_argument("--lumped", action="store_true", help="the one-step measured lumped uncertainty observed too")
     p.add_argument("--teacher", choices=("lumped", "oracle"), default="lumped", help="what labels a state")
-    p.add_argument("--width", type=int, default=64, help="hidden layer width of the student (default 64, PPO's)")
+    p.add_argument("--width", type=positive_int, default=64,
+                   help="hidden layer width of the student (default 64, PPO's)")
+    p.add_argument("--out", type=Path, default=Path("runs") / "distill_oracle",
+                   help="folder of this run's rows (distill_oracle.json, .md; default runs/distill_oracle)")
+    p.add_argument("--commit", action="store_true",
+                   help="write the rows into the committed docs/results/distill_oracle.{json,md} instead of --out")
     p.add_argument("--ship", action="store_true",
                    help="instead of a results row: keep the iteration of the best validation score (the 16 validation "
                         "episodes) and write it to --dest/seed<--seed> as a shipped model")
-    p.add_argument("--seed", type=int, default=0, help="with --ship: the training seed (data and fit)")
+    p.add_argument("--seed", type=nonnegative_int, default=0, help="with --ship: the training seed (data and fit)")
     p.add_argument("--dest", type=Path, default=ROOT / "agents" / "pretrained" / "nominal-fl+dagger")
-    args = p.parse_args()
+    args = p.parse_args(argv)
+    if args.out.exists() and not args.out.is_dir():
+        p.error(f"argument --out: {args.out} is a file, not a folder")
     import torch
 
     from agents.training import validation_scenarios
@@ -257,7 +270,10 @@ def main() -> None:
                + (f" --steps {args.steps}" if args.steps != 3000 else "")
                + (f" --width {args.width}" if args.width != 64 else ""))
     if not args.ship:
-        write(variant, {"command": command, "rows": rows})
+        folder = ROOT / "docs" / "results" if args.commit else args.out
+        write(variant, {"command": command, "rows": rows}, folder)
+        print(f"rows written to {folder / 'distill_oracle.json'}" + ("" if args.commit else
+              " (the committed results change only with --commit)"))
         return
     assert best is not None
     (failed, value), kept, policy = best
@@ -282,12 +298,14 @@ def main() -> None:
     print(f"kept iteration {kept} (validation {value:.4f}); shipped to {folder}")
 
 
-def write(variant: str, result: dict[str, Any]) -> None:
-    """Merge ``result`` into docs/results/distill_oracle.json (locked: variants run side by side), and the table."""
+def write(variant: str, result: dict[str, Any], folder: Path) -> None:
+    """Merge ``result`` into ``folder/distill_oracle.json`` (locked: variants run side by side), and the table."""
     from filelock import FileLock
 
-    path = ROOT / "docs" / "results" / "distill_oracle.json"
-    lock = ROOT / "runs" / "distill_oracle.lock"
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "distill_oracle.json"
+    committed = folder.resolve() == (ROOT / "docs" / "results").resolve()
+    lock = (ROOT / "runs" if committed else folder) / "distill_oracle.lock"  # never a lock file among the results
     lock.parent.mkdir(exist_ok=True)
     with FileLock(str(lock)):
         results = {**(json.loads(path.read_text()) if path.is_file() else {}), variant: result}

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 from filelock import FileLock
 
+from common.cli_args import OneLineParser, positive_int
 from common.io import atomic_write_text
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -285,11 +286,24 @@ def table(results: dict[str, dict[str, float]]) -> str:
     return "\n".join(lines)
 
 
-def main() -> None:
+def _policy_names(parser: argparse.ArgumentParser, flag: str, text: str) -> list[str]:
+    """The policy names of ``--windows``/``--episodes`` (a,b,...), each one the registry knows; else one line."""
+    from policies import registry
+
+    names = [n.strip() for n in text.split(",")]
+    if not all(names):
+        parser.error(f"argument {flag}: expected policy names a,b,..., got {text!r}")
+    try:
+        return [registry.resolve(n) for n in names]
+    except ValueError as err:
+        parser.error(f"argument {flag}: {err}")
+
+
+def main(argv: list[str] | None = None) -> None:
     """Train and score every row, writing the results after each (module docstring)."""
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = OneLineParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--design", choices=sorted(DESIGNS), default="ppo", help="the shipped design (default ppo)")
-    p.add_argument("--timesteps", type=int, default=1_500_000)
+    p.add_argument("--timesteps", type=positive_int, default=1_500_000)
     p.add_argument("--rows", nargs="*", default=None, help="row slugs to run (default: all)")
     p.add_argument("--windows", default=None, metavar="NAMES",
                    help="instead: print the paper scenario's error by window of these --policy names (a,b,...)")
@@ -298,14 +312,18 @@ def main() -> None:
     p.add_argument("--refresh", action="store_true",
                    help="instead: add each recorded row's lowest validation after step 0 (from its run folder) and "
                         "rewrite the table")
-    args = p.parse_args()
-    if args.windows:
-        print_windows(args.windows.split(","))
+    args = p.parse_args(argv)
+    if args.windows is not None:
+        print_windows(_policy_names(p, "--windows", args.windows))
         return
-    if args.episodes:
-        print_episodes(args.episodes.split(","), 16 if args.design != "ppo" else 8)
+    if args.episodes is not None:
+        print_episodes(_policy_names(p, "--episodes", args.episodes), 16 if args.design != "ppo" else 8)
         return
     design = DESIGNS[args.design]
+    known = [slug(r[0]) for r in design.rows]
+    unknown = [r for r in args.rows or [] if r not in known]
+    if unknown or args.rows == []:
+        p.error(f"argument --rows: {unknown or 'no row'} of design {design.name}; its rows are {', '.join(known)}")
     if args.refresh:
         refresh(design)
         return

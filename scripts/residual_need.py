@@ -20,6 +20,7 @@ import argparse
 
 import numpy as np
 
+from common.cli_args import OneLineParser, int_between, positive_float
 from controllers import make
 from envs.dynamics import input_matrix
 from envs.params import PlantParams
@@ -38,14 +39,16 @@ def needed_correction(scenarios: list, seeds: list[int]) -> np.ndarray:
     return delta
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     """Print the quantiles of the needed correction and what each residual scale covers (module docstring)."""
-    from agents.training import validation_scenarios
+    from agents.training import VALIDATION_SEEDS, validation_scenarios
 
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--episodes", type=int, default=16)
-    p.add_argument("--scale", type=float, nargs="*", default=[0.05, 0.1, 0.15, 0.2, 0.3])
-    args = p.parse_args()
+    p = OneLineParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--episodes", type=int_between(1, len(VALIDATION_SEEDS)), default=16,
+                   help="validation episodes (at most the validation seeds)")
+    p.add_argument("--scale", type=positive_float, nargs="+", default=[0.05, 0.1, 0.15, 0.2, 0.3],
+                   help="residual scales β (finite, > 0)")
+    args = p.parse_args(argv)
     sets = {"validation": validation_scenarios(args.episodes), "paper": [paper_scenario()]}
     for name, scenarios in sets.items():
         d = needed_correction(scenarios, [0] * len(scenarios))
