@@ -19,7 +19,9 @@ import csv
 import re
 import sys
 from pathlib import Path
+from typing import Any
 
+from common.io import atomic_write_text
 from common.kinds import is_learned
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -77,6 +79,27 @@ def _percent(fraction: float) -> str:
     return text[:-2] if text.endswith(".0") else text
 
 
+def _checked_rows(path: Path, reader: Any) -> list[dict[str, str]]:
+    """The rows of a leaderboard.csv, each with a rank, kind, policy and finite IQM; ``ValueError`` naming the row."""
+    import math
+
+    rows = []
+    for line, row in enumerate(reader, start=2):
+        missing = [k for k in ("rank", "kind", "policy", "iqm") if not row.get(k)]
+        try:
+            if missing:
+                raise ValueError(f"no {', '.join(missing)}")
+            int(row["rank"])
+            values = [float(row["iqm"])] + ([float(row["success_rate"])] if row.get("success_rate") else [])
+            if not all(math.isfinite(v) for v in values):
+                raise ValueError("a value that is not finite")
+        except (ValueError, TypeError) as err:
+            raise ValueError(f"{path}: line {line} is not a leaderboard row ({err}); regenerate it with "
+                             f"evaluate.py") from None
+        rows.append(row)
+    return rows
+
+
 def headline_table(root: Path = ROOT) -> str:
     """The best-ranked policy of each kind on each suite: name, success rate and score IQM (leaderboard.csv)."""
     lines = ["| suite (score, lower is better) | oracle* (bound) | best classical | best neuro-robust | best learned |",
@@ -87,7 +110,7 @@ def headline_table(root: Path = ROOT) -> str:
             continue
         with path.open(newline="") as f:
             # the suite's own table (a folder that also ran other episodes has "SUITE (episode set 2)" rows)
-            rows = sorted((r for r in csv.DictReader(f) if r.get("suite", suite) == suite),
+            rows = sorted((r for r in _checked_rows(path, csv.DictReader(f)) if r.get("suite", suite) == suite),
                           key=lambda r: int(r["rank"]))
         best: dict[str, dict[str, str]] = {}
         for row in rows:
@@ -117,6 +140,11 @@ def updated(text: str, root: Path = ROOT) -> str:
     blocks["shipped"] = shipped_table()
     blocks["headline"] = headline_table(root)
     for name, body in blocks.items():
+        start, end = f"<!-- table:{name} -->", f"<!-- /table:{name} -->"
+        if text.count(start) != text.count(end) or text.count(start) > 1 or (
+                start in text and text.index(end) < text.index(start)):
+            raise ValueError(f"README.md: the {name} table needs one {start} followed by one {end} (found "
+                             f"{text.count(start)} and {text.count(end)}); fix the markers by hand")
         pattern = re.compile(rf"<!-- table:{name} -->.*?<!-- /table:{name} -->", re.S)
         block = f"<!-- table:{name} -->\n{body}\n<!-- /table:{name} -->"
         text = pattern.sub(block.replace("\\", "\\\\"), text)  # the block literally (escape backslashes)
@@ -130,13 +158,16 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     readme = ROOT / "README.md"
     text = readme.read_text()
-    new = updated(text)
+    try:
+        new = updated(text)
+    except ValueError as err:
+        raise SystemExit(f"update_readme.py: {err}") from None
     if args.check:
         if new != text:
             print("README.md tables differ from docs/results/*/leaderboard.md: run python scripts/update_readme.py")
             return 1
         return 0
-    readme.write_text(new)
+    atomic_write_text(readme, new)
     return 0
 
 

@@ -157,3 +157,19 @@ def test_experiment_scripts_refuse_bad_flags_in_one_line(script, argv, message, 
         module.main(argv)
     err = capsys.readouterr().err.strip()
     assert stop.value.code == 2 and "\n" not in err and re.search(message, err), err
+
+
+def test_update_readme_refuses_a_garbage_leaderboard_and_a_missing_end_marker(tmp_path, monkeypatch):
+    """A garbage CSV was written as "–" cells, and a README without an end marker was left as it was, both silently."""
+    monkeypatch.syspath_prepend(str(ROOT / "scripts"))
+    import update_readme
+
+    suite = tmp_path / "docs" / "results" / "paper"
+    suite.mkdir(parents=True)
+    (suite / "leaderboard.csv").write_text("rank,kind,policy,iqm,success_rate\n1,classical,pid,abc,1.0\n")
+    with pytest.raises(ValueError, match=r"leaderboard\.csv: line 2 is not a leaderboard row"):
+        update_readme.headline_table(tmp_path)
+    (suite / "leaderboard.csv").write_text("rank,kind,policy,iqm,success_rate\n1,classical,pid,0.004,1.0\n")
+    assert "`pid` 100 % · 0.0040" in update_readme.headline_table(tmp_path)
+    with pytest.raises(ValueError, match="the headline table needs one <!-- table:headline --> followed by one"):
+        update_readme.updated("intro\n<!-- table:headline -->\nold rows, no end marker\n", tmp_path)
