@@ -18,4 +18,5 @@ if "LeaderFollower-v0" not in gym.registry:
         id="LeaderFollower-v0",
         entry_point="envs.gym_env:LeaderFollowerEnv",
         vector_entry_point="envs.vector_env:LeaderFollowerVectorEnv",
+        order_enforce=False,  # the env enforces the order itself: RuntimeError, as documented, not ResetNeeded
     )

@@ -6,7 +6,9 @@ the per-agent normalized torques concatenated the same way.  Reward: the sum of 
 rewards.  Terminated: divergence; truncated: the scenario's duration (the env truncates
 itself, so the registration sets no ``max_episode_steps``).  ``info``: ``time`` [s],
 ``rewards`` per agent (N,), and ``truth``: agent name → ground-truth dict
-(:meth:`envs.core.LeaderFollowerCore.agent_infos`).
+(:meth:`envs.core.LeaderFollowerCore.agent_infos`).  ``step`` before ``reset`` or after the episode ended,
+``render`` before ``reset``, and ``step``/``reset`` after ``close`` raise ``RuntimeError`` (the env keeps the
+order itself: it is registered with ``order_enforce=False``).
 """
 
 from __future__ import annotations

@@ -78,6 +78,17 @@ def test_the_single_envs_refuse_step_after_close_and_render_before_reset():
     single.close()
 
 
+def test_gym_make_keeps_the_documented_runtime_error():
+    env = gym.make("LeaderFollower-v0")
+    with pytest.raises(RuntimeError, match=r"step\(\) called on a finished episode \(or before reset\(\)\)"):
+        env.step(_zeros(env))
+    drawn = gym.make("LeaderFollower-v0", render_mode="rgb_array")
+    with pytest.raises(RuntimeError, match=r"render\(\) called before reset\(\)"):
+        drawn.render()
+    env.reset(seed=0)
+    env.step(_zeros(env))
+
+
 def test_complex_actions_are_refused_without_a_warning():
     import warnings
 
