@@ -401,6 +401,8 @@ class LeaderFollowerCore:
         idx = np.arange(self.num_envs) if indices is None else np.asarray(indices, dtype=np.int64)
         if seeds is not None and len(seeds) != len(idx):
             raise ValueError(f"got {len(seeds)} seeds for {len(idx)} episodes")
+        packed: dict[int, int] = {}  # id of a scenario packed in this reset -> its row
+        copies: dict[int, list[int]] = {}  # that row -> the rows of the same scenario, copied from it below
         for n, b in enumerate(idx):
             seed = None if seeds is None else seeds[n]
             if seed is not None:
@@ -411,7 +413,15 @@ class LeaderFollowerCore:
                 self._check_compatible([scenario])
                 self.scenarios[b] = scenario
             self.key[b] = rng.integers(0, 2**63, dtype=np.uint64)
-            self._pack(int(b), self.scenarios[b])
+            first = packed.get(id(self.scenarios[b]))
+            if first is None or self.task_state is not None:
+                self._pack(int(b), self.scenarios[b])
+                packed[id(self.scenarios[b])] = int(b)
+            else:  # one scenario for many episodes (gym.make_vec of one name): packed once, its rows copied
+                copies.setdefault(first, []).append(int(b))
+        for first, rows in copies.items():
+            for array in (self.base, self.events, self.curve, self.config, self.num_steps):
+                array[rows] = array[first]
         mask = np.zeros(self.num_envs, dtype=np.bool_)
         mask[idx] = True
         self._reset_kernel(mask, self.state, self.base, self.events, self.curve, self.config, self.key,

@@ -98,3 +98,18 @@ def test_complex_actions_are_refused_without_a_warning():
         warnings.simplefilter("error")
         with pytest.raises(ValueError, match="floating dtype, got complex128"):
             env.step(np.zeros(env.action_space.shape) + 1j)
+
+
+def test_one_scenario_for_many_episodes_is_packed_once_and_copied_bit_for_bit():
+    import dataclasses
+
+    scenario = paper_scenario()
+    shared = LeaderFollowerCore(scenario, 3)
+    apart = LeaderFollowerCore([dataclasses.replace(scenario) for _ in range(3)], 3)  # three objects: packed each
+    for core in (shared, apart):
+        core.reset(seeds=[5, 6, 7])
+    for name in ("base", "events", "curve", "config", "num_steps", "key", "state", "obs", "truth"):
+        np.testing.assert_array_equal(getattr(shared, name), getattr(apart, name), err_msg=name)
+    shared.reset(indices=[1], seeds=[9])
+    apart.reset(indices=[1], seeds=[9])
+    np.testing.assert_array_equal(shared.obs, apart.obs)
