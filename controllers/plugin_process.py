@@ -188,7 +188,8 @@ def _serve(conn: Any, other_end: Any, parent: int, label: str, load: Callable[[]
             elif method == "reset":
                 result = policy.reset(*args)
             elif method == "setattr":
-                result = setattr(policy, *args)
+                setattr(policy, *args)
+                result = None
             else:
                 name, positional, keywords = args
                 result = getattr(policy, name)(*positional, **keywords)
