@@ -17,9 +17,9 @@ goes on; a later batch builds the policy again in a fresh process.  The child im
 Protocol: the parent sends ``pickle((method, args))`` (``act``, ``reset``, ``setattr``, ``call``); the child
 answers with a JSON header and raw array bytes, which the parent reads without unpickling anything of the
 plug-in's.  A reply to ``act`` carries the returned value (an array, None, a number or string, else only its
-type's name) and the current ``estimate``; other replies carry the plug-in's simple attributes too (``name``,
-``uses_ground_truth``, ``fingerprint``, …), which the proxy then answers from.  A call costs a pipe round
-trip (about 0.1 ms), once per control step for the whole batch.
+type's name) and the current ``estimate``; other replies carry the plug-in's attributes of plain values too
+(``name``, ``uses_ground_truth``, ``fingerprint``, its options, …), which the proxy then answers from.  A call
+costs a pipe round trip (about 0.1 ms), once per control step for the whole batch.
 
 Where ``fork`` is unavailable (Windows, macOS' default aside), :func:`start` is not used and plug-ins run
 in-process under :class:`controllers.plugins.Guarded`.
@@ -54,6 +54,8 @@ MAX_REPLY_BYTES = 512 * 2**20
 _MAX_HEADER = 4 * 2**20
 #: Longest text value of an attribute passed back (a plug-in's ``name``, ``fingerprint``).
 _MAX_TEXT = 10_000
+#: Most items of a list or map attribute passed back (its gains, limits); a tuple comes back as a list.
+_MAX_ITEMS = 1_000
 #: Seconds the child waits for a request before checking that the run's process is still there.
 _PARENT_CHECK_S = 1.0
 
@@ -69,14 +71,24 @@ def available() -> bool:
 
 # --- the child's side -------------------------------------------------------------------------------------------
 
-def _simple(value: Any) -> bool:
-    return value is None or isinstance(value, (bool, int, float)) or (isinstance(value, str) and
-                                                                       len(value) <= _MAX_TEXT)
+def _simple(value: Any, depth: int = 0) -> bool:
+    """True for a value JSON carries as it is: None, a number, a short text, or small lists and maps of them."""
+    if value is None or isinstance(value, (bool, int, float)):
+        return True
+    if isinstance(value, str):
+        return len(value) <= _MAX_TEXT
+    if depth >= 4:
+        return False
+    if isinstance(value, (list, tuple)):
+        return len(value) <= _MAX_ITEMS and all(_simple(v, depth + 1) for v in value)
+    if isinstance(value, dict):
+        return len(value) <= _MAX_ITEMS and all(isinstance(k, str) and _simple(v, depth + 1) for k, v in value.items())
+    return False
 
 
 def _encode(value: Any) -> tuple[dict[str, Any], bytes | None]:
     """(description, raw bytes or None) of a value the plug-in returned or holds."""
-    if _simple(value):
+    if _simple(value) and not isinstance(value, (list, tuple, dict)):  # a returned list is an array below
         return {"kind": "value", "value": value}, None
     try:
         array = np.asarray(value)
@@ -249,8 +261,9 @@ class Worker:
         context: the :class:`~controllers.base.ControlContext` it is built for; options: its keyword options.
 
     ``reset`` and ``act`` are the plug-in's, each within :data:`controllers.plugins.TIMEOUT_S`; other public
-    methods are called through; attributes of simple values (and ``estimate``) are the plug-in's as of its
-    last call; setting one sets it in the child.  ``ValueError`` (one line) when it cannot be built.
+    methods are called through; attributes of plain values (numbers, text, small lists and maps of them) and
+    ``estimate`` are the plug-in's as of its last call; setting one sets it in the child.  ``ValueError`` (one
+    line) when it cannot be built.
     """
 
     _own = ("_label", "_process", "_conn", "_attributes", "_methods", "_stopped", "_finalizer", "__weakref__")

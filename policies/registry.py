@@ -404,10 +404,14 @@ def _register_with_options(spec: str, base: str, options: dict[str, Any]) -> str
             return make(base, context, **{**options, **more})
 
         try:
-            factory(None)  # a wrong option is a one-line error now, not in the middle of a run
+            built = factory(None)  # a wrong option is a one-line error now, not in the middle of a run
         except ValueError as err:
             why = str(err).split(": ", 1)[-1] if str(err).startswith("policy ") else str(err)
             raise ValueError(f"policy {spec!r}: {why}") from None
+        label = getattr(built, "name", None)
+        getattr(built, "close", lambda: None)()  # its worker process, if it has one
+        if kind(base) == "user" and isinstance(label, str) and label and label != base:
+            _INFO[base]["kind"] = f"user ({label})"  # a module:Name first built here, with its options
         register(name, factory, kind=kind(base), training="", plugin=True)
     return name
 
