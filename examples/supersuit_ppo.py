@@ -19,7 +19,6 @@ the policy's score on the paper scenario, as ``train.py`` ends with its validati
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import sys
 import time
@@ -31,6 +30,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # marl_policy, when run from elsewhere
 
+from example_options import parse_options  # noqa: E402
 from marl_policy import LEARNABLE, RUNS, MarlPolicy, save_policy, torch_layers  # noqa: E402
 
 #: Seconds between two progress lines on stderr.
@@ -59,10 +59,7 @@ class Options:
 
 def parse(argv: list[str] | None = None) -> Options:
     """The options from the command line (``--minutes 0.5 --out /tmp/x``)."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    for f in dataclasses.fields(Options):
-        parser.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default)
-    return Options(**vars(parser.parse_args(argv)))
+    return parse_options(Options, argv, __doc__.splitlines()[0])
 
 
 def scenario_source(name: str) -> Any:
