@@ -91,8 +91,9 @@ def test_training_writes_no_pickle_for_the_normalization_and_hashes_every_file(r
 def test_the_safe_loader_acts_as_sb3s_own_load_bit_for_bit(run):
     from stable_baselines3 import PPO
 
+    untrained = PRETRAINED.parents[1] / "tests" / "data" / "untrained"  # a formation model (moved: kept step 0)
     for folder, model in ((run, run / "best_model.zip"), (PRETRAINED / "ppo" / "seed0", None),
-                          (PRETRAINED / "formation-pid+ppo" / "seed1", None)):
+                          (untrained / "formation-pid+ppo" / "seed1", None)):
         policy = load_policy("x", folder)
         sb3 = PPO.load(model or folder / "model.zip", device="cpu")
         x = policy.normalize(_rows(policy))

@@ -28,7 +28,8 @@ SCORES = RNG.lognormal(-4.5, 0.8, 70)  # one model's 70 episode scores (a suite'
 def _rec(policy: str, member: str, k: int, score: float) -> dict:
     return {"policy": policy, "member": member, "kind": "RL", "suite": "t", "task": "wheel_speed",
             "scenario": f"s{k}", "scenario_hash": f"s{k}", "seed": 0, "agent": "leader", "failed": False,
-            "score": score, "reference_rms": 7.0, "episode_collisions": 0, "scenario_spec": {"omega_max": 100.0},
+            "score": score, "reference_rms": 7.0, "window_error": score, "episode_collisions": 0,
+            "scenario_spec": {"omega_max": 100.0},
             "dimension": None, "value": None,
             "metrics": {"rmse_mean": score, "peak_error": [0.0, 0.0], "control_energy": 0.0,
                         "torque_variation": [0.0, 0.0]}}
