@@ -9,7 +9,8 @@ copy of a result:
   (``paired_<suite>.md``) and the per-axis robustness scores (``robustness_scores.md``) where they
   exist, and every figure (PNG, GIF) found under the folder. A suite without its ``leaderboard.md``
   fails the build (a ``PluginError`` naming the file).
-* ``on_files`` also makes ``api/<package>.md`` (likewise in place of its stand-in) for each package of :data:`API_PACKAGES`: the package's
+* ``on_files`` also makes ``api/<package>.md`` (likewise in place of its stand-in) for each package of
+  :data:`API_PACKAGES`: the package's
   docstring, then one mkdocstrings block per module found in its folder now (a new module gets its
   section without anyone editing a page).
 * ``on_page_markdown`` fills every ``<!-- table:NAME -->…<!-- /table:NAME -->`` block of a page with

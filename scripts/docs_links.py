@@ -35,7 +35,7 @@ def _target(page_uri: str, path: str) -> str:
 
 
 def rewrite(markdown: str, page_uri: str, suites: set[str]) -> str:
-    """Links from ``page_uri`` to a suite's raw tables become links to that suite's page (``leaderboards/<suite>.md``)."""
+    """Links from ``page_uri`` to a suite's raw tables become links to its page, ``leaderboards/<suite>.md``."""
     def swap(m: re.Match[str]) -> str:
         path = _relative(m.group("url"))
         if path is None:
@@ -80,7 +80,7 @@ def broken(markdown: str, page_uri: str, served: set[str], excluded: set[str]) -
 
 
 def on_page_markdown(markdown: str, page: Any, config: Any, files: Any) -> str:
-    """Rewrite links to raw suite tables (:func:`rewrite`), then refuse any link the site would break (:func:`broken`)."""
+    """Rewrite links to raw suite tables (:func:`rewrite`), then refuse any link the site breaks (:func:`broken`)."""
     from mkdocs.exceptions import PluginError
 
     uri = page.file.src_uri

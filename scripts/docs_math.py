@@ -3,7 +3,7 @@
 The pages keep plain TeX between ``$$`` lines, which a code host renders as it is. On the site, each block
 becomes MathML (``latex2mathml``, pure Python), which the browser typesets itself: no MathJax or KaTeX
 script, nothing fetched at view time. The TeX is taken out of the page *before* Markdown runs (Markdown would
-eat the ``\\\\`` row breaks of a matrix and read ``_`` as emphasis), replaced by a token of letters and digits
+eat the double-backslash row breaks of a matrix and read ``_`` as emphasis), replaced by a token of letters and digits
 that Markdown leaves alone, and the token is replaced by the MathML after the page is HTML. A block that
 does not convert fails the build (``PluginError`` naming the page and the block's first line).
 
