@@ -44,6 +44,10 @@ plugins:
             merge_init_into_class: true
             show_signature_annotations: true
             separate_signature: true
+            # cross-references are Markdown links: [`name`][] resolves name in the docstring's scope (its
+            # module's names and imports), [`shown`][full.path] anywhere; undocumented names get an anchor too
+            scoped_crossrefs: true
+            show_if_no_docstring: true
 
 markdown_extensions:
   - tables

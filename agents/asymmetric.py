@@ -2,12 +2,12 @@
 
 A standard sim-to-real device (Pinto et al., 2018, "Asymmetric actor critic for image-based robot learning"):
 in simulation the value function may use what no real controller has (here the true lumped uncertainty, the
-disturbance, the plant's parameters: :data:`envs.interface.PRIVILEGED` fields, interface option
+disturbance, the plant's parameters: [`envs.interface.PRIVILEGED`][] fields, interface option
 ``privileged``), which makes the advantages the actor learns from less noisy, while the policy itself acts on
 the measured observation alone, so it stays a fair contestant.
 
-:class:`AsymmetricActorCriticPolicy` is SB3's ``ActorCriticPolicy`` with separate feature extractors: the
-critic's flattens the whole observation, the actor's (:class:`MaskedFlatten`) multiplies the ``hidden``
+[`AsymmetricActorCriticPolicy`][] is SB3's ``ActorCriticPolicy`` with separate feature extractors: the
+critic's flattens the whole observation, the actor's ([`MaskedFlatten`][]) multiplies the ``hidden``
 columns (after normalization) by zero.  The actor's output therefore cannot depend on them: an evaluation,
 which has no ground truth, leaves those fields zero and acts exactly as the policy did in training
 (``tests/test_asymmetric.py`` checks both).

@@ -1,12 +1,12 @@
 """Training callbacks that keep a run folder's meta.json true while training runs.
 
-* :class:`WallClock`: the wall time of every segment of a run (killed ones included, up to
+* [`WallClock`][]: the wall time of every segment of a run (killed ones included, up to
   their last heartbeat);
-* :class:`Heartbeat`: rewrites ``wall_time_s`` and ``steps_done`` every
-  :data:`HEARTBEAT_S` seconds;
-* :class:`HashedCheckpoints`: SB3's ``CheckpointCallback`` that records the sha256 of every
+* [`Heartbeat`][]: rewrites ``wall_time_s`` and ``steps_done`` every
+  [`HEARTBEAT_S`][] seconds;
+* [`HashedCheckpoints`][]: SB3's ``CheckpointCallback`` that records the sha256 of every
   file of a checkpoint as soon as it is written (resume loads only verified checkpoints); the
-  normalization is saved as JSON (:mod:`agents.normalization`), never as SB3's pickle.
+  normalization is saved as JSON ([`agents.normalization`][]), never as SB3's pickle.
 """
 
 from __future__ import annotations

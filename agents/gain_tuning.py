@@ -2,27 +2,28 @@
 
 What a learned policy gets, a classical or neuro-robust gain set gets too:
 
-* **Data**: the family RL trains on (:func:`agents.training.training_spec`, 20 s episodes), scored on
-  its validation seeds only (:func:`agents.training.validation_scenarios`, the first
-  :data:`VALIDATION_EPISODES` of :data:`envs.randomize.VALIDATION_SEEDS`: what the shipped policies select
+* **Data**: the family RL trains on ([`agents.training.training_spec`][], 20 s episodes), scored on
+  its validation seeds only ([`agents.training.validation_scenarios`][], the first
+  [`VALIDATION_EPISODES`][] of [`envs.randomize.VALIDATION_SEEDS`][]: what the shipped policies select
   their kept model on); the heldout seeds are never drawn.  One episode per scenario from reset seed 0,
   the leaderboard's rollout and score.
-* **Budget**: the Optuna search of ``train.py --tune`` (:mod:`agents.tuning`): :data:`~agents.tuning.SEARCH_TRIALS`
+* **Budget**: the Optuna search of ``train.py --tune`` ([`agents.tuning`][]):
+[`SEARCH_TRIALS`][agents.tuning.SEARCH_TRIALS]
   trials, its seeded TPE sampler and its median pruner.  A trial reports its running objective after a
-  quarter, half and all of its episodes (:func:`stages`), so the pruner can stop it after the half.
+  quarter, half and all of its episodes ([`stages`][]), so the pruner can stop it after the half.
 * **Objective**: the IQM of the capped score over the validation episodes (a diverged episode counts as
-  its scenario's divergence bound, :func:`evaluation.success.capped_score`): the leaderboard's ranking
+  its scenario's divergence bound, [`evaluation.success.capped_score`][]): the leaderboard's ranking
   statistic.  Lower is better.
-* **Search space**: what the controller class declares (``search_space``, :mod:`controllers.search_space`),
+* **Search space**: what the controller class declares (``search_space``, [`controllers.search_space`][]),
   log-uniform where gains span decades; the top of each bandwidth gain's range is the 30 rad/s ceiling.
 * **Admissibility** (physical, kept from the paper-scenario procedure): the torque's total variation
-  (chattering, wear of the actuator) over all the validation episodes at most :data:`TV_FACTOR` × that of
+  (chattering, wear of the actuator) over all the validation episodes at most [`TV_FACTOR`][] × that of
   nominal feedback linearization with its class gain (k = 20) on the same episodes; and the margins the class
   declares (``tuning_margins``: delay and actuator gain on the paper scenario, each run not failing and
-  scoring at most :data:`MARGIN_SCORE`).  An inadmissible trial scores :data:`INADMISSIBLE` (every
+  scoring at most [`MARGIN_SCORE`][]).  An inadmissible trial scores [`INADMISSIBLE`][] (every
   episode counted as diverged) and ends pruned.
 
-A new controller joins by declaring its ``search_space`` and one line in :data:`TUNABLE`.
+A new controller joins by declaring its ``search_space`` and one line in [`TUNABLE`][].
 """
 
 from __future__ import annotations
@@ -65,7 +66,7 @@ class Protocol:
     trials: int = SEARCH_TRIALS
     """Optuna trials (the RL search's count)."""
     episodes: int = VALIDATION_EPISODES
-    """Validation episodes per trial, the first of :data:`envs.randomize.VALIDATION_SEEDS`."""
+    """Validation episodes per trial, the first of [`envs.randomize.VALIDATION_SEEDS`][]."""
     seed: int = 0
     """The TPE sampler's seed (the RL search seeds it with the run's seed, 0 by default)."""
 
@@ -148,7 +149,7 @@ def search(name: str, protocol: Protocol = Protocol(), start: Mapping[str, float
 
     Each trial's ``user_attrs`` hold ``admissible`` and, unless a margin failed (``margins``: False),
     ``failure_rate`` and ``tv_ratio`` (its torque variation over nominal FL's).  An inadmissible trial
-    reports :data:`INADMISSIBLE` and ends pruned, so that the median pruner compares a trial only with
+    reports [`INADMISSIBLE`][] and ends pruned, so that the median pruner compares a trial only with
     admissible ones.  ``start`` (the incumbent gains, e.g. the paper-scenario ones) is the first trial,
     clipped into the declared ranges, one of the budget's trials: the search keeps it unless it finds
     better on validation.
@@ -193,7 +194,7 @@ def search(name: str, protocol: Protocol = Protocol(), start: Mapping[str, float
 
 
 def tune(name: str, protocol: Protocol = Protocol(), start: Mapping[str, float] | None = None) -> Result:
-    """Tune controller ``name``'s declared options under ``protocol`` (module docstring, :func:`search`).
+    """Tune controller ``name``'s declared options under ``protocol`` (module docstring, [`search`][]).
 
     Deterministic for a protocol.  When no trial is admissible the result keeps ``start`` (``kept_start``;
     ``RuntimeError`` without one).

@@ -2,15 +2,15 @@
 
 ``agents/hyperparams/<algo>.yml`` holds one block per env id; ``--hyperparams key=value``
 overrides a key, the value parsed as YAML.  Every key must be one the algorithm's constructor
-takes or one of this project's (:data:`PROJECT_KEYS`), and every value of a known key must have
+takes or one of this project's ([`PROJECT_KEYS`][]), and every value of a known key must have
 the right type and range, so that a typo or a bad value is refused by name before a run folder
 exists, not hours into training.
 
 ``policy_kwargs`` is checked the same way: its keys are those of the algorithm's policy class
 (less the ones that take a Python class, which a file cannot name, and those training sets),
 ``net_arch`` is a list of layer widths (or a mapping of ``pi``/``vf``/``qf`` to such lists),
-``activation_fn`` is one of :data:`ACTIVATIONS` by name, and the networks it describes may hold at
-most :data:`MAX_PARAMETERS` weights each (counted before anything is allocated).
+``activation_fn`` is one of [`ACTIVATIONS`][] by name, and the networks it describes may hold at
+most [`MAX_PARAMETERS`][] weights each (counted before anything is allocated).
 """
 
 from __future__ import annotations

@@ -4,21 +4,21 @@
 switches over every module, ``obs_to_tensor``, a torch ``Distribution`` built and validated, numpy ↔ torch),
 while the 64×64 actor itself is three small matrix products.  Evaluation calls it once per control step,
 6 000 times an episode, so that overhead was most of a learned policy's evaluation time
-(``benchmarks/bench_eval.py``).  :class:`NumpyActor` computes what ``predict`` returns for the actors it
+(``benchmarks/bench_eval.py``).  [`NumpyActor`][] computes what ``predict`` returns for the actors it
 recognizes, reading the layers' weights in place (numpy views of the torch parameters, so a model that
 keeps training is always read as it is now):
 
 * PPO / A2C (``ActorCriticPolicy``, diagonal Gaussian): ``clip(action_net(policy_net(x)), low, high)``;
 * SAC / TQC (squashed Gaussian, gSDE or not): ``unscale(tanh(mu(latent_pi(x))))``;
 * TD3 (``mu`` ending in tanh): ``unscale(mu(x))``,
-* the asymmetric critic's actor (:mod:`agents.asymmetric`): PPO's, its input's hidden columns zeroed first,
+* the asymmetric critic's actor ([`agents.asymmetric`][]): PPO's, its input's hidden columns zeroed first,
 
 with ``unscale(a) = low + 0.5 (a + 1)(high − low)`` as in SB3, for a flat ``Box`` observation through
 SB3's ``FlattenExtractor`` and hidden layers of ``Linear``, ``Tanh``, ``ReLU`` and ``Identity``.  The
 arithmetic is float32 as torch's, in another summation order: actions agree with ``predict`` to float32
 round-off (``tests/test_speed.py`` states the tolerance), not bit for bit.  Anything else (a recurrent
 policy, another extractor or layer, CrossQ's batch renormalization) gives ``None`` from
-:func:`numpy_actor`, and the caller keeps ``predict``.
+[`numpy_actor`][], and the caller keeps ``predict``.
 """
 
 from __future__ import annotations
@@ -69,7 +69,7 @@ class NumpyActor:
     Args:
         layers: ``("linear", W, b)`` (W ``(out, in)``, b ``(out,)``, float32, read at every call), ``("mask", m)``
             (the input times ``m`` (in,) float32) or
-            ``(name,)`` with name one of :data:`_ACTIVATIONS`, in order.
+            ``(name,)`` with name one of `_ACTIVATIONS`, in order.
         low, high: the action space's bounds ``(action_dim,)`` float32.
         squash: True for actors whose output is in [−1, 1] and is mapped onto [low, high] (SAC, TD3);
             False for PPO's Gaussian mean, clipped to [low, high].
@@ -100,7 +100,7 @@ class NumpyActor:
 
 
 def _layers(modules: list[Any]) -> list[tuple[Any, ...]] | None:
-    """The :class:`NumpyActor` layers of torch ``modules`` (Sequentials flattened), None for one it does not know."""
+    """The [`NumpyActor`][] layers of torch ``modules`` (Sequentials flattened), None for one it does not know."""
     import torch
 
     out: list[tuple[Any, ...]] = []
@@ -124,7 +124,7 @@ def _layers(modules: list[Any]) -> list[tuple[Any, ...]] | None:
 
 
 def numpy_actor(model: Any) -> NumpyActor | None:
-    """A :class:`NumpyActor` computing ``model.predict(obs, deterministic=True)``, or None if it is not one it knows."""
+    """A [`NumpyActor`][] computing ``model.predict(obs, deterministic=True)``, or None if it is not one it knows."""
     try:
         import torch
         from gymnasium import spaces

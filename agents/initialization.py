@@ -1,6 +1,6 @@
 """Output-layer initialization: a residual policy starts as its base, not as a random perturbation of it.
 
-:func:`zero_output` sets the last layer of the policy's action mean to zero (weights and bias),
+[`zero_output`][] sets the last layer of the policy's action mean to zero (weights and bias),
 so the deterministic action is exactly 0 for every observation: the residual's correction is
 zero, and the residual policy's first evaluation equals its base bit for bit (a test checks it).
 Exploration starts small: the Gaussian's log-std (PPO, RecurrentPPO: the state-independent

@@ -2,7 +2,7 @@
 
 Nothing is ever unpickled: the policy's weights come from the zip's ``policy.pth`` through
 ``torch.load(weights_only=True)``, its class and spaces from the run's configuration
-(:mod:`agents.model_file`), the observation normalization from JSON (:mod:`agents.normalization`).
+([`agents.model_file`][]), the observation normalization from JSON ([`agents.normalization`][]).
 Any folder is therefore safe to score, shipped, trained here or someone else's.  Which files are read
 is decided by the run's ``meta.json`` alone, never by what else lies in the folder; a file whose
 sha256 ``meta.json`` records is checked against it (a differing file is refused: it is not the one the
@@ -77,7 +77,7 @@ def load_model(algo: str, data: bytes, path: Path, **kwargs: Any) -> Any:
     """The SB3 model of algorithm ``algo`` from the (verified) zip bytes ``data`` of ``path``, through SB3's loader.
 
     SB3's ``load`` unpickles the zip: this is for resuming one's own training run only (its checkpoints'
-    hashes recorded as they were written); scoring reads models with :func:`agents.model_file.load_zip`.
+    hashes recorded as they were written); scoring reads models with [`agents.model_file.load_zip`][].
     A zip of another algorithm, or one SB3 cannot read, is a one-line ``ValueError`` naming the file.
     """
     import io
@@ -90,7 +90,7 @@ def load_model(algo: str, data: bytes, path: Path, **kwargs: Any) -> Any:
         raise ValueError(f"{path}: cannot load it as a {algo} model ({type(err).__name__}: {str(err)[:160]})") from None
 
 
-#: Models :func:`load_policy` built, by (algorithm, sha256 of the model's bytes, sha256 of the normalization's):
+#: Models [`load_policy`][] built, by (algorithm, sha256 of the model's bytes, sha256 of the normalization's):
 #: an evaluation builds a policy for every batch of every seed, and loading one zip costs 0.3–1 s (a suite of 9
 #: batches loaded each of ``ppo``'s 3 models 10 times).  The bytes are still read and verified every time; the
 #: objects are shared by the policies made of the same bytes, which only read them (scoring never trains).
@@ -99,7 +99,7 @@ _LOADED_MAX = 16
 
 
 def _loaded(algo: str, model_bytes: bytes, norm_bytes: bytes, load: Any) -> tuple[Any, Any]:
-    """``load()`` = (model, normalizer) for these bytes, once per process (the :data:`_LOADED` cache, LRU)."""
+    """``load()`` = (model, normalizer) for these bytes, once per process (the `_LOADED` cache, LRU)."""
     key = (algo, sha256_bytes(model_bytes), sha256_bytes(norm_bytes))
     if key in _LOADED:
         _LOADED.move_to_end(key)
@@ -113,13 +113,13 @@ def _loaded(algo: str, model_bytes: bytes, norm_bytes: bytes, load: Any) -> tupl
 def load_policy(name: str, path: Path, algo: str | None = None, context: ControlContext | None = None,
                 allow_unverified: bool = False,
                 make: Callable[[str, ControlContext], Controller] = classical.make) -> SB3Policy:
-    """An :class:`SB3Policy` from a run folder, a shipped folder or a model zip.
+    """An [`SB3Policy`][] from a run folder, a shipped folder or a model zip.
 
     ``algo`` (the ``ALGO:`` of ``--policy ALGO:PATH``) must agree with the algorithm meta.json
     records; it is required when there is no meta.json.  ``allow_unverified`` is accepted and ignored (nothing
     loaded runs code, so there is nothing left to allow).  ``make(name, context)`` builds the controllers
     meta.json names (a residual's base, the other robots' driver): the classical ones by default,
-    any policy when :mod:`policies.registry` passes its own ``make``.
+    any policy when [`policies.registry`][] passes its own ``make``.
     """
     folder, model_rel, meta = resolve_model(path)
     recorded = meta.get("algo")

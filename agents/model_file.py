@@ -3,15 +3,15 @@
 ``BaseAlgorithm.load`` unpickles two things from a model zip: the ``data`` JSON's ``:serialized:`` fields
 (cloudpickles of the policy class, the spaces, the schedules, the last observation, …) and every ``.pth``
 member (``torch.load(weights_only=False)``, SB3's ``save_util.load_from_zip_file``).  Either runs whatever
-code the file names.  :func:`load_zip` reads the same zip safely by construction:
+code the file names.  [`load_zip`][] reads the same zip safely by construction:
 
 * the weights: the ``policy.pth`` member through ``torch.load(weights_only=True)`` (tensors and plain
   containers only; a pickle naming anything else is refused by torch before it is built);
 * the policy class: from ``meta.json``'s configuration, as training chose it (the algorithm's
-  ``policy_aliases[hyperparams.policy]``, or :class:`agents.asymmetric.AsymmetricActorCriticPolicy` for a
+  ``policy_aliases[hyperparams.policy]``, or [`agents.asymmetric.AsymmetricActorCriticPolicy`][] for a
   ``privileged`` interface), checked against the module name the zip records in plain text;
 * the spaces: the training env's, ``Box(±OBS_BOUND, (F,))`` observations and ``Box(−1, 1, (2,))`` actions
-  (:class:`agents.vec_env.AgentVecEnv`), with F the ``_shape`` the zip records as plain JSON;
+  ([`agents.vec_env.AgentVecEnv`][]), with F the ``_shape`` the zip records as plain JSON;
 * ``policy_kwargs`` and ``use_sde``: the plain JSON the zip records, a serialized ``activation_fn`` replaced by
   the class its configuration names.  Any other serialized field is ignored (it only matters for training).
 
@@ -139,7 +139,7 @@ def _policy_kwargs(algo: str, fields: dict[str, Any], meta: dict[str, Any], path
     """The ``policy_kwargs`` the zip records, a serialized ``activation_fn`` rebuilt from the configuration.
 
     SB3 pickles the whole mapping when a value is a class (``activation_fn``): it is then rebuilt as training
-    built it (:func:`_configured_kwargs`).
+    built it (`_configured_kwargs`).
     """
     recorded = fields.get("policy_kwargs", {})
     if isinstance(recorded, dict) and not _plain(recorded):
@@ -164,7 +164,7 @@ def _policy_kwargs(algo: str, fields: dict[str, Any], meta: dict[str, Any], path
 
 
 def _spaces(fields: dict[str, Any], path: Path) -> tuple[Any, Any]:
-    """The training env's observation and action spaces (:class:`agents.vec_env.AgentVecEnv`'s)."""
+    """The training env's observation and action spaces ([`agents.vec_env.AgentVecEnv`][]'s)."""
     from gymnasium import spaces
 
     from envs.kernel import OBS_BOUND

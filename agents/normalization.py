@@ -10,8 +10,8 @@ run folder therefore stores the statistics as plain JSON (``vecnormalize.json``,
      "ret_rms": {"mean": 0.0, "var": 1.0, "count": 1e-4}}
 
 Python writes a float64 as the shortest text that reads back to the same bits, so the statistics round-trip
-exactly and a model scores bit for bit as with its pickle.  :class:`Normalization` applies them to
-observations (what scoring needs, ``VecNormalize.normalize_obs``'s arithmetic); :func:`restore` puts them
+exactly and a model scores bit for bit as with its pickle.  [`Normalization`][] applies them to
+observations (what scoring needs, ``VecNormalize.normalize_obs``'s arithmetic); [`restore`][] puts them
 into a fresh ``VecNormalize`` over a training env (what resuming needs).
 """
 
@@ -71,7 +71,7 @@ class Normalization:
 
 
 def as_json(vn: Any) -> str:
-    """The JSON text of ``vn``'s statistics (a ``VecNormalize`` or a :class:`Normalization`; flat observations)."""
+    """The JSON text of ``vn``'s statistics (a ``VecNormalize`` or a [`Normalization`][]; flat observations)."""
     obs = vn.obs_rms if vn.norm_obs else None
     if isinstance(obs, dict):
         raise ValueError("a VecNormalize over dict observations cannot be saved as JSON by this project")
@@ -122,7 +122,7 @@ def _stats(doc: Any, what: str, path: Path, vector: bool) -> RunningStats:
 
 
 def parse(data: bytes, path: Path) -> Normalization:
-    """The :class:`Normalization` of the JSON bytes ``data`` of ``path``; one-line ``ValueError`` if malformed."""
+    """The [`Normalization`][] of the JSON bytes ``data`` of ``path``; one-line ``ValueError`` if malformed."""
     try:
         doc = json.loads(data, object_pairs_hook=unique_keys)
     except (ValueError, UnicodeDecodeError, RecursionError) as err:

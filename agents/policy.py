@@ -1,15 +1,15 @@
-"""A trained stable-baselines3 model behind the :class:`~controllers.base.Controller` Protocol.
+"""A trained stable-baselines3 model behind the [`Controller`][controllers.base.Controller] Protocol.
 
 One ``predict`` call serves every learning robot of every episode.  Observation normalization
 (SB3 ``VecNormalize`` statistics saved with the model) is applied exactly as in training, with
 frozen statistics.  Robots the model does not drive are driven by the controller named in its
 metadata; a residual model adds its correction to its base controller's action (both are built by the
-caller, :func:`agents.loading.load_policy`, and handed in as objects).  The model's
-observation and action mapping are its run's :class:`~envs.interface.Interface` (recorded in
-meta.json), applied by the same :class:`~envs.interface.AgentInterface` as in training.  A recurrent
-model (RecurrentPPO) keeps its LSTM state per episode, restarted by :meth:`SB3Policy.reset`.
+caller, [`agents.loading.load_policy`][], and handed in as objects).  The model's
+observation and action mapping are its run's [`Interface`][envs.interface.Interface] (recorded in
+meta.json), applied by the same [`AgentInterface`][envs.interface.AgentInterface] as in training.  A recurrent
+model (RecurrentPPO) keeps its LSTM state per episode, restarted by [`SB3Policy.reset`][].
 
-Speed: the actors :mod:`agents.inference` knows (PPO, A2C, SAC, TQC, TD3 MLPs) are computed with numpy
+Speed: the actors [`agents.inference`][] knows (PPO, A2C, SAC, TQC, TD3 MLPs) are computed with numpy
 float32 instead of ``model.predict`` (equal to float32 round-off, 10–40× cheaper a call), and the frozen
 normalization is applied with the ``VecNormalize``'s own arithmetic without its per-call deep copy (bit for
 bit).  Other models (recurrent ones, other layers, test doubles) go through ``predict`` as before.
@@ -44,12 +44,12 @@ class SB3Policy:
         interface: the observation and action options the model was trained with.
         task: ``wheel_speed`` or ``formation``, the task it was trained for (a formation model is given
             the formation task's whole observation, and passes its drivers what each observes).
-        residual_level: ``torque`` or ``command`` (:mod:`agents.residual`).
+        residual_level: ``torque`` or ``command`` ([`agents.residual`][]).
     """
 
     uses_ground_truth = False
     fingerprint = ""
-    """sha256 prefix of the model's and normalizer's bytes (set by :func:`agents.loading.load_policy`)."""
+    """sha256 prefix of the model's and normalizer's bytes (set by [`agents.loading.load_policy`][])."""
 
     def __init__(self, name: str, model: Any, normalizer: Any, agent: str, driver: Controller | None,
                  base: Controller | None, residual_scale: float,
@@ -58,7 +58,7 @@ class SB3Policy:
         self.name = name
         self.task = task
         self.observes_task = bool(get_task(task).obs_fields)
-        """Given the task's whole observation (:func:`controllers.base.observation_for`): the formation task's."""
+        """Given the task's whole observation ([`controllers.base.observation_for`][]): the formation task's."""
         self.model = model
         self.normalizer = normalizer
         self.agent = agent

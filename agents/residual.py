@@ -4,13 +4,13 @@
 
 with a_base the base controller's normalized action, a_rl the policy's output and β the
 ``residual_scale`` (the largest correction, in normalized action units).  Training
-(:mod:`agents.vec_env`) and evaluation (:mod:`agents.policy`) both call :func:`residual_action`,
+([`agents.vec_env`][]) and evaluation ([`agents.policy`][]) both call [`residual_action`][],
 so a residual policy is scored exactly as it was trained.
 
 A *command-level* residual (``residual_level="command"``, the formation task) corrects the formation
 layer's follower command instead: its base is ``formation:NAME`` or ``velocity:NAME``
-(:class:`controllers.formation.FormationController`) and :func:`command_correction` gives the
-(v [m/s], ω [rad/s]) added to the law's, β·clip(a_rl, −1, 1)·:data:`~controllers.formation.COMMAND_SCALE`.
+([`controllers.formation.FormationController`][]) and [`command_correction`][] gives the
+(v [m/s], ω [rad/s]) added to the law's, β·clip(a_rl, −1, 1)·[`COMMAND_SCALE`][controllers.formation.COMMAND_SCALE].
 """
 
 from __future__ import annotations

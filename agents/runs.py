@@ -1,12 +1,12 @@
 """Run folders: their metadata, the sha256 of every file they hold, and verified reads.
 
-A run folder (written by :func:`agents.training.train`, or shipped under ``agents/pretrained``)
+A run folder (written by [`agents.training.train`][], or shipped under ``agents/pretrained``)
 holds ``meta.json``, SB3 model zips, the normalization statistics as JSON and, for off-policy
 algorithms, replay-buffer ``.pkl`` files.  Every such file is recorded in ``meta.json``'s
 ``sha256`` map (path relative to the folder → hex digest) when it is written, and read back
-only through :func:`read_verified`, which hashes the bytes it returns: what is loaded is
+only through [`read_verified`][], which hashes the bytes it returns: what is loaded is
 exactly what was hashed, never the path opened a second time.  Scoring unpickles nothing
-(:mod:`agents.loading`), so there a hash is an integrity check; resuming a run goes through
+([`agents.loading`][]), so there a hash is an integrity check; resuming a run goes through
 SB3's loader, which unpickles, and refuses a file with no recorded hash.
 
 Layout of a run folder::
@@ -17,11 +17,11 @@ Layout of a run folder::
     checkpoints/ckpt_<N>_steps.zip, ckpt_vecnormalize_<N>_steps.json, ckpt_replay_buffer_<N>_steps.pkl
     validation.json, tb/
 
-Sizes are checked before anything is read whole: a pickle larger than :data:`MAX_FILE_BYTES`, a
-zip whose members add up to more than :data:`MAX_UNZIPPED_BYTES` uncompressed (what SB3's loader
-would inflate), and a ``meta.json`` larger than :data:`MAX_META_BYTES` are refused by name.
+Sizes are checked before anything is read whole: a pickle larger than [`MAX_FILE_BYTES`][], a
+zip whose members add up to more than [`MAX_UNZIPPED_BYTES`][] uncompressed (what SB3's loader
+would inflate), and a ``meta.json`` larger than [`MAX_META_BYTES`][] are refused by name.
 Hashes are computed over chunks, never over a whole file in memory.  ``meta.json`` itself is
-checked on reading (:func:`check_meta`): known keys only, each of its type, and every file it
+checked on reading ([`check_meta`][]): known keys only, each of its type, and every file it
 names inside the run folder.
 """
 
@@ -121,7 +121,7 @@ def contained(rel: Any, meta_path: Path, key: str) -> str:
 def read_meta(folder: Path) -> dict[str, Any]:
     """``folder/meta.json`` as a dict; ``ValueError`` naming the file if it is missing, too large or not valid.
 
-    Valid: a JSON object of known keys, each of its type (:func:`check_meta`).
+    Valid: a JSON object of known keys, each of its type ([`check_meta`][]).
     """
     path = Path(folder) / META
     if not path.is_file():
@@ -156,7 +156,7 @@ def read_verified(folder: Path, rel: str, meta: dict[str, Any], allow_unverified
 
     Raises ``ValueError`` (one line, naming the file) when the file is missing, when no hash is
     recorded for it, or when the hash differs; the last two only unless ``allow_unverified``.
-    ``unrecorded_ok``: a file with no recorded hash is returned (what :mod:`agents.loading` reads is
+    ``unrecorded_ok``: a file with no recorded hash is returned (what [`agents.loading`][] reads is
     never unpickled, so the hash is an integrity check there, not a safety one); a differing one is
     still refused.
     """
@@ -185,9 +185,9 @@ def read_verified(folder: Path, rel: str, meta: dict[str, Any], allow_unverified
 
 
 def check_unzipped_size(data: bytes, path: Path) -> None:
-    """``ValueError`` unless ``data`` is a zip whose members add up to at most :data:`MAX_UNZIPPED_BYTES`.
+    """``ValueError`` unless ``data`` is a zip whose members add up to at most [`MAX_UNZIPPED_BYTES`][].
 
-    The sizes are those of the zip's directory, which Python's :mod:`zipfile` (SB3's reader) does
+    The sizes are those of the zip's directory, which Python's `zipfile` (SB3's reader) does
     not read past, so a zip bomb is refused before anything is inflated.
     """
     try:

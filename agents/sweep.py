@@ -11,7 +11,7 @@ A sweep file (YAML; unknown keys refused by name)::
     grid: {agent: [shared, follower], task: [wheel_speed]}  # TrainConfig fields swept as a grid (optional)
     config: {n_envs: 2, eval_episodes: 2}   # any other TrainConfig field, for every trial
 
-Each trial is a function trainable around this project's training (:func:`agents.training.train`):
+Each trial is a function trainable around this project's training ([`agents.training.train`][]):
 it trains ``timesteps`` steps in chunks of ``chunk``, and at every chunk it checkpoints, validates
 and reports the score to Tune with a Tune checkpoint holding what resuming needs (meta.json, this
 chunk's model, normalizer and replay buffer, the best model), so a trial restored on a node that
@@ -19,9 +19,9 @@ lacks its run folder rebuilds it from there.  The run folder keeps today's layou
 ``<out>/<name>/<algo>/<grid>/<config>/seed<k>/`` (so ``evaluate.py --policy ppo:<out>/<name>/ppo/all/default`` scores
 the configuration's seeds as one row, with a confidence interval over them, and
 ``scripts/ship_model.py`` ships a seed).  A trial that is killed continues from its last chunk: the
-restored trial resumes its run folder from the newest checkpoint (:func:`agents.training.resume_config`).
+restored trial resumes its run folder from the newest checkpoint ([`agents.training.resume_config`][]).
 ``samples > 0`` searches with Optuna through Ray's ``OptunaSearch`` (the search spaces of
-:func:`agents.tuning.sample_params`, rl-baselines3-zoo's), each drawn configuration repeated over the
+[`agents.tuning.sample_params`][], rl-baselines3-zoo's), each drawn configuration repeated over the
 seeds (``Repeater``); validation seeds only, never the heldout ones.  Each combination of ``grid``
 values (agent modes, tasks, scenario families, …) is its own experiment per algorithm, its runs under
 ``<out>/<name>/<algo>/<field>=<value>+…/<config>/seed<k>/``.  Ray is imported only here.
@@ -277,7 +277,7 @@ def _searcher(sweep: Sweep, algo: str) -> Any:
 
 @dataclasses.dataclass(frozen=True)
 class _Space:
-    """Optuna's define-by-run space of ``algo`` (:func:`agents.tuning.sample_params`), picklable for Tune's state."""
+    """Optuna's define-by-run space of ``algo`` ([`agents.tuning.sample_params`][]), picklable for Tune's state."""
 
     algo: str
 
@@ -291,7 +291,7 @@ def run_sweep(file: Path, out: Path = Path("runs"), address: str | None = None, 
     """Run (or, with ``resume``, restore and finish) the sweep of ``file``; returns its folder.
 
     Tune's state is hashed as it is written and, on resume, verified before Ray starts
-    (:mod:`agents.tune_state`): a file with no hash or another hash refuses the resume.
+    ([`agents.tune_state`][]): a file with no hash or another hash refuses the resume.
     """
     from agents import tune_state
 

@@ -20,7 +20,7 @@ formation task) is printed as training goes, the final and best ones and the run
 evaluate it with
 ``lf-evaluate --policy ALGO:RUN_FOLDER --suite heldout`` (e.g. ``ppo:runs/ppo_shared_random_s0_…``).
 
-The run's options are generated from :class:`agents.train_config.TrainConfig` (:func:`parser`):
+The run's options are generated from [`agents.train_config.TrainConfig`][] ([`parser`][]):
 a field is a flag, its docstring the flag's help, so an option is written once.
 """
 
@@ -48,7 +48,7 @@ _READERS: dict[tuple[type, str | None], Any] = {(int, "positive"): positive_int,
 
 
 def option_fields(config: type = TrainConfig) -> list[dataclasses.Field[Any]]:
-    """The fields of ``config`` that are flags (of :class:`~agents.train_config.TrainConfig`: all but ``command``)."""
+    """The fields of ``config`` that are flags ([`TrainConfig`][agents.train_config.TrainConfig]: not ``command``)."""
     return [f for f in dataclasses.fields(config) if f.metadata["cli"]]
 
 
@@ -112,7 +112,7 @@ def _argument(field: dataclasses.Field[Any], hint: Any, help_text: str) -> dict[
 
 
 def add_options(group: Any, config: type = TrainConfig) -> None:
-    """One flag per :func:`option_fields` field of dataclass ``config`` on ``group`` (a parser or argument group).
+    """One flag per [`option_fields`][] field of dataclass ``config`` on ``group`` (a parser or argument group).
 
     ``TypeError`` naming the field when one has no docstring or no command-line reading (a field type
     other than str, Path, a bounded int or float, a dict of ``KEY=VALUE`` items, or a bool switch).
@@ -127,7 +127,7 @@ def add_options(group: Any, config: type = TrainConfig) -> None:
 
 
 def parser(config: type = TrainConfig) -> argparse.ArgumentParser:
-    """The command line: one flag per :func:`option_fields` field of ``config``, then the search and sweep modes."""
+    """The command line: one flag per [`option_fields`][] field of ``config``, then the search and sweep modes."""
     description = re.sub(r":\w+:`~?([^`]*)`", r"\1", (__doc__ or "").replace("``", ""))
     p = OneLineParser(prog="lf-train", description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_options(p.add_argument_group("options of the run (agents.train_config.TrainConfig)"), config)

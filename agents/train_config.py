@@ -1,10 +1,10 @@
-"""The options of one training run, written once: :class:`TrainConfig`.
+"""The options of one training run, written once: [`TrainConfig`][].
 
-``lf-train``'s flags are generated from these fields (:mod:`agents.train_cli`): a field ``n_envs``
+``lf-train``'s flags are generated from these fields ([`agents.train_cli`][]): a field ``n_envs``
 is the flag ``--n-envs``, its docstring is the flag's help, its default is the flag's default, and its
-metadata (:func:`defining`, :func:`setting`) gives the flag's choices, bounds and value name.  A
+metadata ([`defining`][], [`setting`][]) gives the flag's choices, bounds and value name.  A
 ``bool`` field whose default is True is the switch ``--no-NAME`` (help: "do not " + its docstring).
-:data:`DEFINING` (what a run's ``meta.json`` records and a resume never changes) is derived from the
+[`DEFINING`][] (what a run's ``meta.json`` records and a resume never changes) is derived from the
 same fields, so a new option is one field here.
 
 Importing this module imports neither torch nor stable-baselines3 (``lf-train --help`` stays fast).
@@ -28,7 +28,7 @@ AGENT_MODES = ("leader", "follower", "shared")
 
 def defining(default: Any, *, choices: tuple[str, ...] | None = None,
              bound: Literal["positive", "nonnegative"] | None = None, metavar: str | None = None) -> Any:
-    """A field that defines the run (in :data:`DEFINING`), with its command-line reading.
+    """A field that defines the run (in [`DEFINING`][]), with its command-line reading.
 
     ``choices``: the values allowed (this project's constants); ``bound``: ``"positive"`` (> 0) or
     ``"nonnegative"`` (>= 0) for a number; ``metavar``: the value's name in ``--help``.  A ``dict``

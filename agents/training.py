@@ -1,6 +1,6 @@
 """Training RL policies with stable-baselines3 on the batched env (the logic behind ``train.py``).
 
-A run folder ``runs/<algo>_<agent>_<scenario>_s<seed>_<time>/`` (layout in :mod:`agents.runs`)
+A run folder ``runs/<algo>_<agent>_<scenario>_s<seed>_<time>/`` (layout in [`agents.runs`][])
 is created only once the configuration, the environment and the model have been built, and
 never over an existing folder: a second run with the same ``--name`` is refused, and a start
 that fails before the first step leaves nothing behind.  Every pickle written into it is
@@ -17,10 +17,10 @@ from the checkpoint's step and the RNG streams of torch and SB3 restart from the
 resumed run is not bit for bit the uninterrupted one (the README says so); it trains to the
 same number of steps.
 
-Sizes are counted before anything is built (:func:`check_sizes`): at most :data:`MAX_SLOTS`
+Sizes are counted before anything is built ([`check_sizes`][]): at most [`MAX_SLOTS`][]
 learning slots (SB3 keeps Python objects per slot and per step), and the rollout or replay buffer
-the hyperparameters ask for within :data:`BUFFER_BUDGET`; the network sizes are checked with the
-hyperparameters (:func:`agents.hyperparameters.check_policy_kwargs`).
+the hyperparameters ask for within [`BUFFER_BUDGET`][]; the network sizes are checked with the
+hyperparameters ([`agents.hyperparameters.check_policy_kwargs`][]).
 """
 
 from __future__ import annotations
@@ -102,10 +102,10 @@ def check_config(config: TrainConfig) -> None:
 
 
 def check_sizes(algo: str, n_envs: int, slots_per_episode: int, algo_kwargs: dict[str, Any]) -> None:
-    """``ValueError`` naming the size when the slots or the buffer exceed :data:`MAX_SLOTS` / :data:`BUFFER_BUDGET`.
+    """``ValueError`` naming the size when the slots or the buffer exceed [`MAX_SLOTS`][] / [`BUFFER_BUDGET`][].
 
     The buffer is counted as SB3 allocates it: on-policy ``n_steps`` × slots rows, off-policy
-    ``buffer_size`` rows (each at most :data:`_ROW` float32 values: observation, next observation, action).
+    ``buffer_size`` rows (each at most `_ROW` float32 values: observation, next observation, action).
     """
     slots = n_envs * slots_per_episode
     if slots > MAX_SLOTS:
@@ -220,7 +220,7 @@ class _Plan:
     zero_init: bool
     init_log_std: float | None
     final_log_std: float | None
-    """log σ at the end of training, reached linearly (:class:`agents.callbacks.LogStdSchedule`); None: learned."""
+    """log σ at the end of training, reached linearly ([`agents.callbacks.LogStdSchedule`][]); None: learned."""
 
 
 def _plan(config: TrainConfig) -> _Plan:

@@ -1,4 +1,4 @@
-"""The Tune callback that records a sweep's Tune state as Tune writes it (:mod:`agents.tune_state`; imports Ray)."""
+"""The Tune callback that records a sweep's Tune state as Tune writes it ([`agents.tune_state`][]; imports Ray)."""
 
 from __future__ import annotations
 

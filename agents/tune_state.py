@@ -5,16 +5,16 @@ the newest ``experiment_state-*.json`` (trials and controller state as hex-encod
 the searcher's state (``searcher-state-*.pkl``, Optuna's sampler), callback state, and a failed
 trial's ``error.pkl`` when the results are gathered; a trial restored on another node copies its
 run folder out of its Tune checkpoint.  Unpickling runs code, so, like a run folder's models
-(:mod:`agents.runs`), every such file is recorded in ``<sweep>/tune_sha256.json`` (path relative to
+([`agents.runs`][]), every such file is recorded in ``<sweep>/tune_sha256.json`` (path relative to
 the sweep folder → sha256) and checked before a resume:
 
-* recorded by the driver (:class:`agents.tune_callback.HashTuneState`, a Tune callback): at every step of Tune's loop,
+* recorded by the driver ([`agents.tune_callback.HashTuneState`][], a Tune callback): at every step of Tune's loop,
   right after Tune saved its experiment state (a file whose size or modification time changed is
   hashed again, a file Tune removed is dropped), and once more when each experiment ends;
-* verified by :func:`verify` before Ray is even started: a file with no recorded hash or another
+* verified by [`verify`][] before Ray is even started: a file with no recorded hash or another
   hash, or any symbolic link in the state, refuses the resume with one line naming it.
 
-Only the logs a trial appends to and Tune never unpickles are left out (:data:`UNHASHED`).  A driver
+Only the logs a trial appends to and Tune never unpickles are left out ([`UNHASHED`][]).  A driver
 killed in the instant between Tune's write and the hash leaves a file without its hash: the resume
 is refused like a tampered one, and removing ``<sweep>/tune`` restarts the experiments from the run
 folders, whose finished runs are kept and whose unfinished runs continue from their own verified
@@ -134,18 +134,18 @@ def verify(root: Path) -> None:
                              f"folders)")
 
 
-#: The sweep folder whose Tune state the driver is recording (set by :func:`activate`).  What Tune pickles of
+#: The sweep folder whose Tune state the driver is recording (set by [`activate`][]).  What Tune pickles of
 #: the callback holds no path: a restored callback records the folder being resumed, wherever it was moved.
 ACTIVE: Path | None = None
 
 
 def activate(root: Path | None) -> None:
-    """Make ``root`` the sweep folder :class:`agents.tune_callback.HashTuneState` records (None: none)."""
+    """Make ``root`` the sweep folder [`agents.tune_callback.HashTuneState`][] records (None: none)."""
     global ACTIVE
     ACTIVE = None if root is None else Path(root)
 
 
 def record_active(seen: dict[str, tuple[int, int]]) -> None:
-    """:func:`record` the :data:`ACTIVE` sweep folder, if any."""
+    """[`record`][] the [`ACTIVE`][] sweep folder, if any."""
     if ACTIVE is not None and os.path.isdir(ACTIVE):
         record(ACTIVE, seen)

@@ -2,7 +2,7 @@
 
 Each trial trains one run (the given configuration with sampled hyperparameters, ``--timesteps``
 steps) into ``<out>/<study>/trial_<k>/`` and is scored on the **validation** scenarios only
-(:data:`envs.randomize.VALIDATION_SEEDS`; the heldout suite never takes part).  The objective is
+([`envs.randomize.VALIDATION_SEEDS`][]; the heldout suite never takes part).  The objective is
 the best validation score [rad/s] (capped at 100) plus 10 rad/s per unit of validation failure
 rate, so a trial that diverges never beats one that does not.  Sampled values override
 ``--hyperparams``.  Trials report every validation to Optuna's median pruner, which stops the
@@ -32,7 +32,7 @@ FAILURE_PENALTY = 10.0
 #: Validation scores are capped here [rad/s] (a validation where every episode failed scores inf).
 SCORE_CAP = 100.0
 #: Trials of the search that chose the shipped PPO configuration (docs/results/tuning/ppo_trials.md); the
-#: classical gains' protocol (:mod:`agents.gain_tuning`) gets the same budget.
+#: classical gains' protocol ([`agents.gain_tuning`][]) gets the same budget.
 SEARCH_TRIALS = 8
 
 

@@ -1,7 +1,7 @@
 """Periodic validation during training: the current policy on held-apart scenarios, best model kept.
 
 Validation uses this project's own evaluation (the same rollout and primary score as the
-leaderboard) on randomized scenarios from :data:`envs.randomize.VALIDATION_SEEDS`, seeds that
+leaderboard) on randomized scenarios from [`envs.randomize.VALIDATION_SEEDS`][], seeds that
 neither training nor the heldout suite draw.  The best model's files are hashed into meta.json
 with its score (``best``), so a resumed run only replaces it with a better one.
 """

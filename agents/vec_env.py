@@ -7,15 +7,15 @@ Each of its sub-environments is one *learning slot*: one controlled robot of one
 * ``agent="follower"``: every follower learns (one shared policy), the leader is driven;
 * ``agent="shared"``: every robot learns with one shared policy (parameter sharing).
 
-The reward is the env's (:mod:`envs.leader_follower`) minus ``divergence_penalty`` (100: as
+The reward is the env's ([`envs.leader_follower`][]) minus ``divergence_penalty`` (100: as
 much as 5 000 steps, 50 s, at 0.1 rad/s of error on both wheels) on the step an
 episode diverges, so that ending an episode early by diverging never pays.
 
 With B episodes and k learning robots per episode there are B·k slots.  What a slot observes,
 how its 2 outputs become torques and what it is rewarded are the ``interface`` options
-(:mod:`envs.interface`; the default is the robot's 8 raw observations, normalized torques and the
+([`envs.interface`][]; the default is the robot's 8 raw observations, normalized torques and the
 kernel's reward).  With ``residual`` set, a slot's mapped output is a correction added to the
-``residual`` controller's action by :func:`agents.residual.residual_action`
+``residual`` controller's action by [`agents.residual.residual_action`][]
 (``a = clip(a_base + β a_rl, −1, 1)``, β = ``residual_scale``), and the slot also observes
 ``a_base`` (2 more observations).  The driver and the residual base are each one controller for the
 whole batch; an episode that ends resets its rows alone (``reset(indices)``).
@@ -90,9 +90,9 @@ class AgentVecEnv(VecEnv):
         residual: base controller of a residual policy (None: plain RL).
         residual_scale: β, the largest correction in normalized action units.
         seed: seeds episode b with ``seed + b`` at the first reset.
-        interface: observation, action and reward options (:class:`envs.interface.Interface` or a dict).
+        interface: observation, action and reward options ([`envs.interface.Interface`][] or a dict).
         residual_level: ``torque`` (the residual corrects the base's action) or ``command`` (the formation
-            task: it corrects the formation layer's follower velocity, :mod:`agents.residual`).
+            task: it corrects the formation layer's follower velocity, [`agents.residual`][]).
     """
 
     def __init__(self, num_episodes: int, scenario: Scenario | Sequence[Scenario] | ScenarioSampler,
@@ -151,7 +151,7 @@ class AgentVecEnv(VecEnv):
         return slot_observation(features, self.robots, self._base)
 
     def reset(self) -> np.ndarray:
-        """Reset all episodes (seeds from :meth:`seed`, else ``seed + b`` the first time)."""
+        """Reset all episodes (seeds from `seed`, else ``seed + b`` the first time)."""
         seeds: list[int | None] = list(self._seeds)
         if self._first and all(s is None for s in seeds):
             seeds = [self._base_seed + b for b in range(self.episodes)]

@@ -1,7 +1,7 @@
 """Evaluation speed of learned policies against a classical controller on one suite, in one run.
 
 Each policy is evaluated as ``lf-evaluate --policy NAME --suite SUITE --seeds 1`` does (a fresh
-:class:`harness.runner.Runner`, no output folder), and the time reported is the runner's own
+[`harness.runner.Runner`][], no output folder), and the time reported is the runner's own
 ``timings_s`` entry for it: building the controllers (loading a model and checking its sha256), every
 batch's rollout and scoring; not the process start-up, nor numba's compilation (a warm-up round on a
 short cut of the suite runs first).  The cache of loaded models is emptied before every policy, so a
@@ -9,8 +9,8 @@ learned policy pays its loading as in a process of its own.
 
 Target (issue 21): ``ppo`` (3 seeds) on the robustness suite at most 3× ``pid``'s time, same run.
 ``--predict`` also times every learned policy through SB3's ``model.predict`` (the path before
-:mod:`agents.inference`), as ``NAME (predict)``, for a before/after in the same run (the seed group still
-steps in one rollout, :mod:`harness.group`, and models are still loaded once).
+[`agents.inference`][]), as ``NAME (predict)``, for a before/after in the same run (the seed group still
+steps in one rollout, [`harness.group`][], and models are still loaded once).
 
 Rounds alternate between the policies; the median round is reported (shared, noisy machines), with the
 CPU seconds beside the wall ones (a busy machine stretches the wall time of whoever it preempts).
@@ -62,7 +62,7 @@ def cut(suite: Suite, duration: float | None) -> Suite:
 
 @contextlib.contextmanager
 def through_predict(enabled: bool) -> Iterator[None]:
-    """While ``enabled``, learned policies act through SB3's ``model.predict`` (no :mod:`agents.inference`)."""
+    """While ``enabled``, learned policies act through SB3's ``model.predict`` (no [`agents.inference`][])."""
     if not enabled:
         yield
         return

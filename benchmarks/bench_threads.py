@@ -3,7 +3,7 @@
 10 000 episodes of the paper scenario (1 follower, 10 RK4 sub-steps per control step), constant actions,
 stepped by the serial build of the kernel and by the multi-threaded build on 1, 2 (and on every count up to
 numba's ``NUMBA_NUM_THREADS``) threads, in alternating rounds; the median round is reported in episode-steps/s, with
-``auto`` (:class:`envs.core.ThreadChoice`: what ``lf-evaluate`` uses by default) beside them and the load
+``auto`` ([`envs.core.ThreadChoice`][]: what ``lf-evaluate`` uses by default) beside them and the load
 average before and after (``os.getloadavg``, what ``uptime`` prints).  Target (issue 21): two threads at
 least 1.6× one thread on an idle machine; on a shared one a second thread can lose, which is why ``auto``
 measures.  "one thread" is the multi-threaded build on one thread, what large batches run on one thread once

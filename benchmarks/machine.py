@@ -1,8 +1,8 @@
 """What a benchmark's numbers were measured on, recorded in its results file beside them.
 
-:func:`describe_machine` names the machine (CPU model, cores, memory, OS, Python, platform);
-:func:`provenance` adds where the numbers came from (the command, the commit, the date);
-:func:`write_results` writes a benchmark's JSON with both, atomically.  The benchmarks import this
+`describe_machine` names the machine (CPU model, cores, memory, OS, Python, platform);
+`provenance` adds where the numbers came from (the command, the commit, the date);
+`write_results` writes a benchmark's JSON with both, atomically.  The benchmarks import this
 module as ``machine`` (they run as scripts, so ``benchmarks/`` is on ``sys.path``).
 
 Linux is read from ``/proc/cpuinfo``, ``/proc/meminfo`` and ``/etc/os-release``; elsewhere a value that
@@ -22,7 +22,7 @@ from typing import Any
 
 UNKNOWN = "unknown"
 
-#: The keys of :func:`describe_machine`, in the order they are written.
+#: The keys of `describe_machine`, in the order they are written.
 MACHINE_KEYS = ("cpu_model", "cpus", "memory_gib", "os", "python", "platform")
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -59,7 +59,7 @@ def memory_gib(meminfo: str | None = None) -> float | str:
 
 
 def os_name() -> str:
-    """The OS's pretty name (``/etc/os-release``), else ``system release`` from :mod:`platform`."""
+    """The OS's pretty name (``/etc/os-release``), else ``system release`` from `platform`."""
     try:
         release = platform.freedesktop_os_release()
         name = release.get("PRETTY_NAME") or release.get("NAME")
@@ -71,7 +71,7 @@ def os_name() -> str:
 
 
 def describe_machine() -> dict[str, Any]:
-    """The machine this process runs on: :data:`MACHINE_KEYS` (``cpus`` is ``os.cpu_count()``)."""
+    """The machine this process runs on: `MACHINE_KEYS` (``cpus`` is ``os.cpu_count()``)."""
     return {"cpu_model": cpu_model(), "cpus": os.cpu_count() or UNKNOWN, "memory_gib": memory_gib(),
             "os": os_name(), "python": platform.python_version(), "platform": platform.platform()}
 
@@ -89,14 +89,14 @@ def _commit() -> str:
 
 
 def provenance(argv: list[str] | None = None) -> dict[str, Any]:
-    """Where a run's numbers come from: ``machine`` (:func:`describe_machine`), ``command``, ``commit``, ``date``."""
+    """Where a run's numbers come from: ``machine`` (`describe_machine`), ``command``, ``commit``, ``date``."""
     args = sys.argv if argv is None else argv
     return {"machine": describe_machine(), "command": " ".join(["python", *args]), "commit": _commit(),
             "date": time.strftime("%Y-%m-%d")}
 
 
 def write_results(path: Path, results: dict[str, Any], indent: int = 2) -> dict[str, Any]:
-    """Write ``results`` with :func:`provenance` added (its keys win) to ``path`` as JSON, atomically; returns it."""
+    """Write ``results`` with `provenance` added (its keys win) to ``path`` as JSON, atomically; returns it."""
     record = {**results, **provenance()}
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -21,7 +21,7 @@ def nonnegative_int(text: str) -> int:
 
 
 def seed_count(text: str) -> int:
-    """``--seeds``: an integer in [1, :data:`MAX_SEEDS`]."""
+    """``--seeds``: an integer in [1, [`MAX_SEEDS`][]]."""
     return _int_at_least(text, 1, MAX_SEEDS)
 
 

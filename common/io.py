@@ -1,12 +1,12 @@
 """Result files: atomic writes, writes confined to a folder (no symbolic link followed), and provenance.
 
-:func:`atomic_write_bytes` writes any path atomically.  The ``confined_*`` functions write, replace and
+[`atomic_write_bytes`][] writes any path atomically.  The ``confined_*`` functions write, replace and
 remove files *inside* a root folder (an evaluation's ``--out``) without following a symbolic link below
 the root: every folder between the root and the file is opened with ``O_NOFOLLOW`` relative to its
 parent's descriptor, so a link planted at ``OUT/figures/x`` (to a user's folder) or a manifest that is a
 link makes the call raise instead of writing or deleting outside the root.  The root itself may be a
 link (the user named it).  Every relative path is checked component by component with
-:func:`path_component`.
+[`path_component`][].
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ def _umask_mode() -> int:
 
 
 PATH_COMPONENT_MAX = 100
-"""Longest user-supplied name (characters) that :func:`path_component` accepts as one folder or file name."""
+"""Longest user-supplied name (characters) that [`path_component`][] accepts as one folder or file name."""
 
 
 def path_component(text: str, what: str) -> str:
@@ -43,7 +43,7 @@ def path_component(text: str, what: str) -> str:
 
     A user string that becomes a folder or file name (a sweep name, a study, a policy's figure folder) must
     stay inside the folder it is joined to: refused are the empty string, ``.``, ``..``, any ``/`` or ``\``,
-    NUL and other control characters, and names longer than :data:`PATH_COMPONENT_MAX` characters.
+    NUL and other control characters, and names longer than [`PATH_COMPONENT_MAX`][] characters.
     """
     if not isinstance(text, str):
         raise ValueError(f"{what} must be a string, got {type(text).__name__}")
@@ -80,7 +80,7 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
 
 
 def atomic_write_text(path: Path, text: str) -> None:
-    """Text twin of :func:`atomic_write_bytes` (UTF-8)."""
+    """Text twin of [`atomic_write_bytes`][] (UTF-8)."""
     atomic_write_bytes(path, text.encode())
 
 
@@ -93,7 +93,7 @@ _DIRECTORY = getattr(os, "O_DIRECTORY", 0)
 
 
 def _parts(relative: str | Path) -> list[str]:
-    """The components of ``relative``, each checked by :func:`path_component` (no ``..``, no absolute path)."""
+    """The components of ``relative``, each checked by [`path_component`][] (no ``..``, no absolute path)."""
     text = Path(relative).as_posix() if isinstance(relative, Path) else relative
     if not text or text.startswith("/"):
         raise ValueError(f"{text!r} is not a path inside the folder")
@@ -128,7 +128,7 @@ def confined_write_bytes(root: Path, relative: str | Path, data: bytes) -> Path:
     """Write ``data`` to ``root/relative`` atomically, following no link below ``root``; returns the path.
 
     Missing folders are made; a folder on the way or the file itself that is a symbolic link raises
-    :class:`LinkRefused` (the link, and what it points to, are left as they were).
+    [`LinkRefused`][] (the link, and what it points to, are left as they were).
     """
     *folders, name = _parts(relative)
     with _confined_folder(Path(root), folders, create=True) as fd:
@@ -159,7 +159,7 @@ def confined_write_bytes(root: Path, relative: str | Path, data: bytes) -> Path:
 def confined_unlink(root: Path, relative: str | Path) -> bool:
     """Remove the file (or symbolic link itself) ``root/relative``, following no link below ``root``.
 
-    Returns False when it does not exist; a folder on the way that is a link raises :class:`LinkRefused`.
+    Returns False when it does not exist; a folder on the way that is a link raises [`LinkRefused`][].
     A folder at that name is left alone (False).
     """
     *folders, name = _parts(relative)

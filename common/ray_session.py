@@ -3,7 +3,7 @@
 ``address`` is ``local`` (a Ray started for the block and stopped after it, no dashboard), ``auto`` (the
 cluster this machine is part of) or ``ray://HOST:PORT``; if Ray is already initialized in this process
 (a test, a notebook) that instance is used.  A ``HOST:PORT`` or ``ray://HOST:PORT`` address is first
-tried with a plain TCP connection of at most :data:`CONNECT_TIMEOUT_S` seconds, so an address where
+tried with a plain TCP connection of at most [`CONNECT_TIMEOUT_S`][] seconds, so an address where
 nothing listens fails at once with one line (Ray itself retries such an address for minutes).
 """
 

@@ -2,14 +2,14 @@
 
 ``yaml.safe_load`` still expands aliases, so a few hundred bytes of nested ``*a`` references
 (a "billion laughs" file) grow to gigabytes when the document is walked or printed.  No file of
-this project needs aliases, so :func:`load_yaml` refuses them before anything is built: the
+this project needs aliases, so [`load_yaml`][] refuses them before anything is built: the
 document's size is then bounded by the text's.
 
 The other limits, each a one-line ``ValueError`` naming the file:
 
-* a file is at most :data:`MAX_FILE_BYTES` (16 MiB) long, checked before it is read
-  (:func:`read_text`): a multi-gigabyte (or sparse) file is never loaded into memory;
-* a document nests at most :data:`MAX_DEPTH` (64) mappings and lists deep, checked while it is
+* a file is at most [`MAX_FILE_BYTES`][] (16 MiB) long, checked before it is read
+  ([`read_text`][]): a multi-gigabyte (or sparse) file is never loaded into memory;
+* a document nests at most [`MAX_DEPTH`][] (64) mappings and lists deep, checked while it is
   parsed (YAML) or right after (JSON): no ``RecursionError``;
 * a mapping names each key once: a second ``duration:`` is refused, naming the key (and the line
   in YAML), instead of silently replacing the first.
@@ -31,7 +31,7 @@ MAX_DEPTH = 64
 
 
 class _NoAliasLoader(yaml.SafeLoader):
-    """``SafeLoader`` that raises at the first alias, past :data:`MAX_DEPTH` and at a repeated key."""
+    """``SafeLoader`` that raises at the first alias, past [`MAX_DEPTH`][] and at a repeated key."""
 
     _depth = 0
 

@@ -1,7 +1,7 @@
-"""Controllers behind one Protocol (:class:`controllers.base.Controller`) and their name table.
+"""Controllers behind one Protocol ([`controllers.base.Controller`][]) and their name table.
 
-``controllers.make`` builds the classical controllers (:mod:`controllers.classical`); every policy name,
-learned ones and plug-ins included, is built by :func:`policies.make`.
+``controllers.make`` builds the classical controllers ([`controllers.classical`][]); every policy name,
+learned ones and plug-ins included, is built by [`policies.make`][policies.registry.make].
 """
 
 from controllers.base import ControlContext, Controller

@@ -1,7 +1,7 @@
 """The one interface every policy of this project implements, and what a controller is told.
 
 Observations are the env's per-agent observations stacked over episodes and robots,
-``obs`` shaped ``(B, n, 8)`` (fields in :data:`envs.kernel.OBS_FIELDS`), and actions are
+``obs`` shaped ``(B, n, 8)`` (fields in [`envs.kernel.OBS_FIELDS`][]), and actions are
 normalized torques ``(B, n, 2)`` in [-1, 1].  The same object drives 1 or 10 000 episodes;
 its internal state (integrators, observers, network weights) is allocated at the first
 ``act`` after ``reset()`` and cleared by it; ``reset(indices)`` clears the state of those
@@ -61,17 +61,17 @@ class Controller(Protocol):
     """A policy: ``reset`` clears its state, ``act`` maps observations to normalized actions.
 
     ``uses_ground_truth`` is True only for the oracle, which reads ``truth``
-    (``(B, n, 20)``, named in :data:`envs.fields.TRUTH`); every other policy ignores it.
+    (``(B, n, 20)``, named in [`envs.fields.TRUTH`][]); every other policy ignores it.
     ``estimate`` is the lumped uncertainty ω̇ − An·τ [rad/s²] the controller assumed for its last
     action, ``(B, n, 2)``, or None when it forms no such estimate.  A policy with a true attribute
     ``observes_task`` (or its older name ``observes_formation``) is given the task's whole observation,
     the 8 wheel fields and the task's after them (``(B, n, 17)`` for the formation task,
-    :attr:`envs.core.LeaderFollowerCore.observation`); every other policy the 8 wheel fields.
+    [`envs.core.LeaderFollowerCore.observation`][]); every other policy the 8 wheel fields.
 
     Evaluation holds every policy to these shapes: ``act`` returning anything but an array
     ``(B, n, 2)``, or an ``estimate`` other than None or ``(B, n, 2)``, fails the batch's episodes
-    with that reason (:func:`evaluation.rollout.rollout`), and a plug-in doing so on its first
-    observation is refused before anything is simulated (:func:`policies.checks.check_policies`).
+    with that reason ([`evaluation.rollout.rollout`][]), and a plug-in doing so on its first
+    observation is refused before anything is simulated ([`policies.checks.check_policies`][]).
     """
 
     name: str
@@ -109,7 +109,7 @@ class NominalModel:
         self._m1, self._m2, self._c = m1, m2, c
 
     def drift(self, omega: np.ndarray) -> np.ndarray:
-        """b_n(ω), the nominal Coriolis drift of :func:`envs.dynamics.coriolis`, shaped like ``omega``."""
+        """b_n(ω), the nominal Coriolis drift of [`envs.dynamics.coriolis`][], shaped like ``omega``."""
         out = np.empty_like(omega)
         out[..., 0], out[..., 1] = coriolis(omega[..., 0], omega[..., 1], self._m1, self._m2, self._c)
         return out
@@ -158,9 +158,9 @@ class ControllerBase:
     name = "base"
     uses_ground_truth = False
     information = NOMINAL_MODEL
-    """What the law knows of the plant (:data:`INFORMATION_TIERS`), for the tables' information column."""
+    """What the law knows of the plant ([`INFORMATION_TIERS`][]), for the tables' information column."""
     search_space: SearchSpace = {}
-    """The options the tuning protocol searches (:mod:`agents.gain_tuning`) and their ranges; empty: not tuned."""
+    """The options the tuning protocol searches ([`agents.gain_tuning`][]) and their ranges; empty: not tuned."""
     tuning_margins: tuple[tuple[int, float], ...] = ()
     """Margins a tuned gain set must keep, as (steps of measurement delay, actuator gain factor) on the paper
     scenario: each run must not fail and must track at least as well as untuned nominal FL (the protocol's

@@ -1,10 +1,10 @@
 """The classical controllers' name table: ``make(name, context, **options)``, ``available()``.
 
-The model-based and neuro-robust controllers of this package (:data:`CLASSES`), with default gains
-from ``controllers/gains.yaml`` (written by ``scripts/tune_gains.py``); aliases (:data:`ALIASES`);
+The model-based and neuro-robust controllers of this package ([`CLASSES`][]), with default gains
+from ``controllers/gains.yaml`` (written by ``scripts/tune_gains.py``); aliases ([`ALIASES`][]);
 and ``formation:NAME`` / ``velocity:NAME`` over one of them (the l–ψ formation law of
-:mod:`controllers.formation`, :func:`formation_of`).  Nothing here knows learned policies or
-plug-ins: every policy name, those included, is :mod:`policies.registry`'s, which builds the
+[`controllers.formation`][], [`formation_of`][]).  Nothing here knows learned policies or
+plug-ins: every policy name, those included, is [`policies.registry`][]'s, which builds the
 classical ones through this table.
 """
 

@@ -2,7 +2,7 @@
 
 The law of Desai, Ostrowski & Kumar (IEEE T-RA 17(6), 2001, the SBC controller).  Follower i keeps
 its reference point q_i, d ahead of its axle, at separation l_d and bearing ψ_d from its formation
-leader j (geometry in :mod:`envs.formation`).  With γ = β + ψ (β = θ_j − θ_i) the unicycle kinematics
+leader j (geometry in [`envs.formation`][]).  With γ = β + ψ (β = θ_j − θ_i) the unicycle kinematics
 give
 
     l̇ = v_i cos γ + d ω_i sin γ − v_j cos ψ,
@@ -67,7 +67,7 @@ def separation_bearing_law(formation_obs: np.ndarray, offset: float, k_separatio
                            k_bearing: float = 1.0, feedforward: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """The l–ψ law (module docstring): follower (v [m/s], ω [rad/s]) ``(...)`` from formation observations ``(..., 9)``.
 
-    ``offset`` is d [m]; the fields are :data:`envs.formation_sensor.FORMATION_OBS_FIELDS`;
+    ``offset`` is d [m]; the fields are [`envs.formation_sensor.FORMATION_OBS_FIELDS`][];
     ``feedforward`` scales the leader-velocity terms (1: the law; 0: feedback alone).
     """
     f = np.asarray(formation_obs, dtype=float)
@@ -91,7 +91,7 @@ class FormationController:
     """The l–ψ law above a wheel controller ``inner``: ``act`` takes the formation task's observation ``(B, n, 17)``.
 
     The leader (row 0) passes to ``inner`` as it is; a follower's reference and its derivative are
-    replaced by the law's wheel references.  Options: :data:`DEFAULTS`.
+    replaced by the law's wheel references.  Options: [`DEFAULTS`][].
     """
 
     observes_formation = True

@@ -1,10 +1,10 @@
 """H∞ mixed-sensitivity control of each wheel (python-control ``mixsyn`` over slycot), robust to input gain and delay.
 
-The model.  As for :mod:`controllers.lqi`, the nominal decoupling a = ṙ − b_n(ω) + u, τ = An⁻¹ a leaves
+The model.  As for [`controllers.lqi`][], the nominal decoupling a = ṙ − b_n(ω) + u, τ = An⁻¹ a leaves
 one integrator per wheel, ė = r_g u, where r_g = A/An is the true-over-nominal input gain (1 for the
 nominal plant) and the loop also carries D steps of measurement delay.  The robustness suite sweeps
 r_g over [0.5, 3] (``input_gain``; ``mass_scale`` reaches 1/3, the heldout family's differential mode
-0.16–3.95) and D over 0–5 steps (:data:`evaluation.suites.ROBUSTNESS_GRID`).
+0.16–3.95) and D over 0–5 steps ([`evaluation.suites.ROBUSTNESS_GRID`][]).
 
 The design (Skogestad & Postlethwaite, *Multivariable Feedback Control*, §2.8 and §7.4), per wheel:
 

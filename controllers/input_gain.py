@@ -61,7 +61,7 @@ def to_modes(v: np.ndarray) -> np.ndarray:
 
 
 def to_wheels(m: np.ndarray) -> np.ndarray:
-    """The inverse of :func:`to_modes`."""
+    """The inverse of [`to_modes`][]."""
     out = np.empty(np.shape(m))
     out[..., 0] = m[..., 0] + m[..., 1]
     out[..., 1] = m[..., 0] - m[..., 1]

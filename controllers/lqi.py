@@ -17,7 +17,7 @@ to the law u = −k_z z − k_e e with closed-loop poles eig(A − B K) (returne
 the tests against the loop the controller actually closes).  Weights: ``q_int`` [1/s⁴] sets how hard
 an offset is integrated away, ``q_err`` [1/s²] the proportional action.
 
-Saturation and anti-windup.  τ is clipped at ±torque_limit by :class:`controllers.base.ControllerBase`;
+Saturation and anti-windup.  τ is clipped at ±torque_limit by [`controllers.base.ControllerBase`][];
 the integral is corrected by back-calculation (Åström & Hägglund), as ``pid``'s:
 z += Δ (e + (a − An τ_sat) / (k_z T_t)), tracking time ``t_track`` [s], so z stops growing while the
 torque is at its limit.  ``estimate`` is the lumped uncertainty the law assumes, b_n(ω) + k_z z.
@@ -61,7 +61,7 @@ def lqi_transfer(dt: float, q_int: float, q_err: float) -> tuple[np.ndarray, np.
     """K(z) = num/den of the law from ε = r − ω to u (coefficients lowest order first): k_e + k_z Δ/(z − 1).
 
     (The integral holds the errors before step k, so u_k = −k_e e_k − k_z Δ Σ_{j<k} e_j.)  For the sampled-loop
-    analysis of :func:`controllers.stability.linear_gain_ratio_bound`.
+    analysis of [`controllers.stability.linear_gain_ratio_bound`][].
     """
     k_int, k_err = lqi_design(dt, q_int, q_err)[0][0]
     return np.array([k_int * dt - k_err, k_err]), np.array([-1.0, 1.0])

@@ -76,7 +76,7 @@ def condensed_cost(horizon: int, q: float, dt: float, blocks: tuple[int, ...] | 
     """One wheel's condensed cost in the blocked error accelerations w (one per block) [rad/s²].
 
     The cost is ½ wᵀ H w + e₀ gᵀ w + const for e_j = e₀ + Δ Σ_{i<j} a_i, a = T w (T expands blocks to
-    steps; ``blocks`` default :func:`input_blocks`); returns ``H`` (nb, nb), ``g`` (nb,) and the blocks.
+    steps; ``blocks`` default [`input_blocks`][]); returns ``H`` (nb, nb), ``g`` (nb,) and the blocks.
     """
     blocks = input_blocks(horizon) if blocks is None else tuple(blocks)
     if sum(blocks) != horizon or min(blocks) < 1:

@@ -4,7 +4,7 @@ Control law (the paper's eqs. (25)–(26) as one matrix equation, docs/model.md 
 
     τ = An⁻¹ ( ṙ − b̂ − K (ω − r) ),   K = k I,
 
-with b̂ the RHONN's estimate of the lumped uncertainty (:mod:`controllers.rhonn`).  Each
+with b̂ the RHONN's estimate of the lumped uncertainty ([`controllers.rhonn`][]).  Each
 control step: learn from the new measurement (error of the last prediction), estimate b̂,
 choose τ, then advance the identifier with the τ actually applied (after saturation).
 
@@ -85,7 +85,7 @@ class NeuroRobust(_NeuroRobustBase):
     Options: k [1/s] control gain; lam λ [1/s]; gamma γ [1/s per unit ζ²]; s_z sigmoid scale of
     ω [rad/s]; s_u sigmoid scale of τ as a fraction of the torque limit; normalized (False: the
     paper's law); w_max weight-ball radius (inf: none).  The class defaults are the stability
-    analysis' starting point (:mod:`controllers.rhonn`): λΔ = 0.5 and γ = 0.5/Δ², i.e. a learning
+    analysis' starting point ([`controllers.rhonn`][]): λΔ = 0.5 and γ = 0.5/Δ², i.e. a learning
     loop gain g = γΔ²‖ζ‖² ≈ 0.5 (‖ζ‖² ≈ 1.02 on the paper scenario: the constant term dominates).
     The registry runs the gains of ``controllers/gains.yaml`` instead, chosen by
     ``scripts/tune_gains.py``: k = 14 s⁻¹, λ = 50 s⁻¹ (λΔ = 0.5) and γ = 1000 (g ≈ 0.1, inside the
@@ -105,7 +105,7 @@ class NeuroRobust(_NeuroRobustBase):
 
 
 class NeuroRobustNoLearn(NeuroRobust):
-    """Ablation of :class:`NeuroRobust`: the same structure and tuned gains with the learning rate γ = 0.
+    """Ablation of [`NeuroRobust`][]: the same structure and tuned gains with the learning rate γ = 0.
 
     The weights stay at W₀ (the nominal model), so b̂ = x̂̇ − An u comes from the identifier's
     −λx̂ structure alone: a first-order disturbance observer.  Beside ``neurorobust`` in every
@@ -122,8 +122,8 @@ class NeuroRobustNoLearn(NeuroRobust):
 class NeuroRobustSP(_NeuroRobustBase):
     """Series-parallel RHONN: x̂̇ = −λ(x̂ − z) + An u + Wᵀζ(z), b̂ = Wᵀζ(z), normalized gradient.
 
-    Options as :class:`NeuroRobust`; normalized gradient with γ = 0.5 (the loop gain g of
-    :mod:`controllers.rhonn`), and a weight ball of radius 1e4 against drift under noise.
+    Options as [`NeuroRobust`][]; normalized gradient with γ = 0.5 (the loop gain g of
+    [`controllers.rhonn`][]), and a weight ball of radius 1e4 against drift under noise.
     s_z = 20 rad/s: twice the largest reference wheel speed, so the quadratic terms are not
     negligible (here W₀ = 0 represents nothing, so S need not be near-linear).
     """
@@ -139,17 +139,17 @@ class NeuroRobustSP(_NeuroRobustBase):
 
 
 class NeuroRobustLP(NeuroRobust):
-    """The paper's law made robust to delay and input-gain mismatch (design: :mod:`controllers.stability`).
+    """The paper's law made robust to delay and input-gain mismatch (design: [`controllers.stability`][]).
 
     τ = Θ̂⁻¹ An⁻¹(ṙ − b̂_f − k(ω − r)) with b̂_f the RHONN's estimate through a first-order low-pass,
     b̂_f,k = p b̂_f,k−1 + (1 − p) b̂_k, the weight law projected onto ‖W − W₀‖ ≤ w_max and
-    σ-modified, and Θ̂ the identified input-gain ratio of each mode (:mod:`controllers.input_gain`),
+    σ-modified, and Θ̂ the identified input-gain ratio of each mode ([`controllers.input_gain`][]),
     with which the RHONN's nominal model becomes An Θ̂ (it is fed Θ̂ τ).  Options as
-    :class:`NeuroRobust`, plus p (the filter pole, 0 ≤ p < 1), order (1 or 2 such stages in
+    [`NeuroRobust`][], plus p (the filter pole, 0 ≤ p < 1), order (1 or 2 such stages in
     cascade), gain_rate μ (0: Θ̂ = I, the fixed-gain design), gain_eps ε [(rad/s²)²], and
     gain_min, gain_max (the fit's projection).
 
-    Design (:mod:`controllers.stability`).  With frozen weights the paper's RHONN is a first-order
+    Design ([`controllers.stability`][]).  With frozen weights the paper's RHONN is a first-order
     observer of the lumped uncertainty with pole p₀ = 1 − λΔ; one that pairs a delayed measurement
     with the latest torque, which is why delay destabilizes it: the tuned ``neurorobust`` (p₀ = 0.5,
     k = 14) is stable only for input-gain ratios r < 3.3, 1.5 and 0.87 at D = 0, 1 and 2 steps of
@@ -216,7 +216,7 @@ class NeuroRobustLP(NeuroRobust):
 
 
 class NeuroRobustLPFixedGain(NeuroRobustLP):
-    """Ablation of :class:`NeuroRobustLP`: its tuned gains with the input-gain identifier off (Θ̂ = I).
+    """Ablation of [`NeuroRobustLP`][]: its tuned gains with the input-gain identifier off (Θ̂ = I).
 
     The loop the sampled-loop analysis models; beside ``neurorobust-lp`` in every table, it shows what
     the identifier adds.  ``gain_rate`` is not an option here.

@@ -1,16 +1,16 @@
 """Plug-ins in a process of their own: one per built plug-in policy, called over a pipe, hard-killed at the limit.
 
-A plug-in's code (:mod:`controllers.plugins`) runs in a child process forked for each plug-in policy the
+A plug-in's code ([`controllers.plugins`][]) runs in a child process forked for each plug-in policy the
 registry builds, so nothing it does reaches the run:
 
-* a call that does not return within :data:`controllers.plugins.TIMEOUT_S` seconds (a C loop holding the
+* a call that does not return within [`controllers.plugins.TIMEOUT_S`][] seconds (a C loop holding the
   GIL, a ``SIGALRM`` ignored or its timer cleared, a sleep) gets its process killed (``SIGKILL``) and raises
-  :class:`~controllers.plugins.PluginTimeout`; the parent only waits on the pipe, it is never interrupted;
-* ``os._exit``, a crash or a signal ending the process raises :class:`PluginExited`; ``sys.exit`` and
+  [`PluginTimeout`][controllers.plugins.PluginTimeout]; the parent only waits on the pipe, it is never interrupted;
+* ``os._exit``, a crash or a signal ending the process raises [`PluginExited`][]; ``sys.exit`` and
   ``KeyboardInterrupt`` raised in its code are its errors, never the run's end;
 * ``os.chdir``, changed signal handlers, environment variables or module state stay in the child.
 
-Either way the batch's episodes are scored failed with the reason (:mod:`evaluation.rollout`) and the run
+Either way the batch's episodes are scored failed with the reason ([`evaluation.rollout`][]) and the run
 goes on; a later batch builds the policy again in a fresh process.  The child imports the plug-in itself
 (``load``, run there), so even its import-time code runs out of the run's process.
 
@@ -21,8 +21,8 @@ type's name) and the current ``estimate``; other replies carry the plug-in's att
 (``name``, ``uses_ground_truth``, ``fingerprint``, its options, …), which the proxy then answers from.  A call
 costs a pipe round trip (about 0.1 ms), once per control step for the whole batch.
 
-Where ``fork`` is unavailable (Windows, macOS' default aside), :func:`start` is not used and plug-ins run
-in-process under :class:`controllers.plugins.Guarded`.
+Where ``fork`` is unavailable (Windows, macOS' default aside), [`start`][] is not used and plug-ins run
+in-process under [`controllers.plugins.Guarded`][].
 """
 
 from __future__ import annotations
@@ -253,14 +253,14 @@ def _error_type(name: str) -> type[Exception]:
 
 
 class Worker:
-    """A plug-in controller running in its own process, behind the :class:`controllers.base.Controller` Protocol.
+    """A plug-in controller running in its own process, behind the [`controllers.base.Controller`][] Protocol.
 
     Args:
         label: the policy's name (in every message).
         load: returns the plug-in's class or factory; called in the child.
-        context: the :class:`~controllers.base.ControlContext` it is built for; options: its keyword options.
+        context: the [`ControlContext`][controllers.base.ControlContext] it is built for; options: its keyword options.
 
-    ``reset`` and ``act`` are the plug-in's, each within :data:`controllers.plugins.TIMEOUT_S`; other public
+    ``reset`` and ``act`` are the plug-in's, each within [`controllers.plugins.TIMEOUT_S`][]; other public
     methods are called through; attributes of plain values (numbers, text, small lists and maps of them) and
     ``estimate`` are the plug-in's as of its last call; setting one sets it in the child.  ``ValueError`` (one
     line) when it cannot be built.
@@ -423,7 +423,7 @@ class _Opaque:
 
 
 def start(label: str, load: Callable[[], Any], context: Any, options: dict[str, Any]) -> Worker:
-    """Plug-in ``label`` built in a new worker process (:class:`Worker`); ``ValueError`` if it cannot be built."""
+    """Plug-in ``label`` built in a new worker process ([`Worker`][]); ``ValueError`` if it cannot be built."""
     return Worker(label, load, context, options)
 
 

@@ -1,21 +1,21 @@
 """Plug-ins under guard: the user's code is timed, kept out of the standard library, and never exits the run.
 
 A *plug-in* is a controller this project did not write: a ``package.module:Name`` spec or an entry
-point of the group ``leader_follower.controllers`` (:mod:`policies.registry`).  The registry runs each
-plug-in policy it builds in a worker process of its own (:mod:`controllers.plugin_process`), so that
+point of the group ``leader_follower.controllers`` ([`policies.registry`][]).  The registry runs each
+plug-in policy it builds in a worker process of its own ([`controllers.plugin_process`][]), so that
 
 * every call into its code (importing it, building it, ``reset``, ``act``) returns within
-  :data:`TIMEOUT_S` seconds or its process is killed and :class:`PluginTimeout` raised
+  [`TIMEOUT_S`][] seconds or its process is killed and [`PluginTimeout`][] raised
   (``lf-evaluate --plugin-timeout``); the built-in controllers and this project's trained models are
   never timed;
 * ``sys.exit``, ``os._exit`` or ``os.chdir`` in its code are the plug-in's errors or its own business
-  (:class:`PluginError`), never the end of the run or a change to it;
+  ([`PluginError`][]), never the end of the run or a change to it;
 * a name from the Python standard library (``os:system``, ``sys:exit``, ``builtins:input``,
   ``code:interact``) is refused before anything is imported or called: none of it is a controller.
 
 This module holds what both sides share: the limit, the errors, the standard-library check and
-:func:`build`.  Where processes cannot be forked (Windows), plug-ins run in-process behind :class:`Guarded`,
-timed by a ``SIGALRM`` timer (:func:`deadline`) armed in the main thread around each call: there a plug-in
+[`build`][].  Where processes cannot be forked (Windows), plug-ins run in-process behind [`Guarded`][],
+timed by a ``SIGALRM`` timer ([`deadline`][]) armed in the main thread around each call: there a plug-in
 that ignores the signal, clears the timer or holds the GIL in a C loop defeats the limit, and
 ``os._exit`` ends the run.
 """
@@ -43,7 +43,7 @@ class PluginError(RuntimeError):
 
 
 class PluginTimeout(PluginError, TimeoutError):
-    """A call into a plug-in did not return within :data:`TIMEOUT_S` seconds."""
+    """A call into a plug-in did not return within [`TIMEOUT_S`][] seconds."""
 
 
 #: The longest limit accepted [s] (a day); a longer one would overflow the timers it is given to.
@@ -51,7 +51,7 @@ MAX_TIMEOUT_S = 86_400.0
 
 
 def set_timeout(seconds: float) -> None:
-    """Set :data:`TIMEOUT_S` (``--plugin-timeout``); ``ValueError`` unless a number in [0, :data:`MAX_TIMEOUT_S`]."""
+    """Set [`TIMEOUT_S`][] (``--plugin-timeout``); ``ValueError`` unless a number in [0, [`MAX_TIMEOUT_S`][]]."""
     global TIMEOUT_S
     if not (isinstance(seconds, (int, float)) and np.isfinite(seconds) and 0 <= seconds <= MAX_TIMEOUT_S):
         raise ValueError(f"--plugin-timeout must be a number of seconds in [0, {MAX_TIMEOUT_S:g}] (0: no limit), "
@@ -67,16 +67,16 @@ def _can_time() -> bool:
 class _Expired(BaseException):
     """Raised inside the plug-in's code when its time is up.
 
-    Not an ``Exception``, so ``except Exception`` in the plug-in does not swallow it; :func:`deadline`
-    turns it into :class:`PluginTimeout` at the boundary.
+    Not an ``Exception``, so ``except Exception`` in the plug-in does not swallow it; [`deadline`][]
+    turns it into [`PluginTimeout`][] at the boundary.
     """
 
 
 @contextlib.contextmanager
 def deadline(what: str, seconds: float | None = None) -> Iterator[None]:
-    """Run the body within ``seconds`` (default :data:`TIMEOUT_S`), else raise :class:`PluginTimeout` naming ``what``.
+    """Run the body within ``seconds`` (default [`TIMEOUT_S`][]), else raise [`PluginTimeout`][] naming ``what``.
 
-    ``SystemExit`` raised in the body becomes :class:`PluginError`: a plug-in does not end the run.
+    ``SystemExit`` raised in the body becomes [`PluginError`][]: a plug-in does not end the run.
     """
     limit = TIMEOUT_S if seconds is None else seconds
     armed = limit > 0 and _can_time()
@@ -126,9 +126,9 @@ def refuse_standard_library(name: str, obj: Any = None, module: str | None = Non
 
 
 class Guarded:
-    """A plug-in controller seen through the :class:`controllers.base.Controller` Protocol, every call timed.
+    """A plug-in controller seen through the [`controllers.base.Controller`][] Protocol, every call timed.
 
-    ``reset`` and ``act`` run under :func:`deadline`; attributes (``name``, ``estimate``,
+    ``reset`` and ``act`` run under [`deadline`][]; attributes (``name``, ``estimate``,
     ``fingerprint``, ``observes_formation``, …) are the plug-in's own, read and set through.
     """
 
@@ -164,7 +164,7 @@ class Guarded:
 
 
 def build(name: str, factory: Callable[..., Any], *args: Any, **options: Any) -> Any:
-    """``factory(*args, **options)`` within :func:`deadline`; what it raises is ``ValueError`` naming ``name``.
+    """``factory(*args, **options)`` within [`deadline`][]; what it raises is ``ValueError`` naming ``name``.
 
     A ``TypeError`` is read as a wrong signature (the message says which one the registry calls).
     """

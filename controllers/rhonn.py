@@ -135,7 +135,7 @@ class RHONN:
         """Advance one control step: measurement z_k, applied torque u_k (called after choosing u_k).
 
         The weights are updated with the error of the *next* measurement, so this stores
-        ζ_k and x̂_{k+1}; :meth:`learn` completes the step when z_{k+1} arrives.
+        ζ_k and x̂_{k+1}; [`learn`][] completes the step when z_{k+1} arrives.
         """
         assert self.W is not None and self.x_hat is not None
         zeta = self.zeta(z, u)

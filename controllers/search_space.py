@@ -1,12 +1,12 @@
 """What a controller declares to the tuning protocol: its tunable options and their ranges.
 
 A controller class sets ``search_space = {option: Range(low, high, log)}``; the protocol
-(:mod:`agents.gain_tuning`) samples every declared option, and nothing else, in its range (log-uniform where
+([`agents.gain_tuning`][]) samples every declared option, and nothing else, in its range (log-uniform where
 ``log``: gains that span decades).  Undeclared options keep their class defaults.  The range's top of the
 gain that sets a law's linear feedback bandwidth is the bandwidth ceiling (30 rad/s, a twentieth of the
 100 Hz sampling rate in rad/s: because this plant's differential-mode input gain grows fourfold when d
 halves, 4 × 30 rad/s × Δ = 1.2 stays inside the sampled loop's limit of 2); an observer's bandwidth has
-its own ceiling, set by the training family's measurement delay (:data:`OBSERVER_CEILING`).
+its own ceiling, set by the training family's measurement delay ([`OBSERVER_CEILING`][]).
 """
 
 from __future__ import annotations

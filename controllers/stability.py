@@ -23,8 +23,8 @@ integrator, which any k > 0 moves inside), the condition (1 − p)·r < c*(D) wi
 c* = 2, 1, 0.618 for D = 0, 1, 2: one step of delay at r = 1 is marginal, two are unstable,
 and a filter pole p buys a factor 1/(1 − p) of gain-ratio margin.  The adaptive weights of the
 RHONN are not in this model; the robust variant keeps their law slow and σ-modified, so that
-they only perturb it (see :mod:`controllers.neurorobust`).  Nor is its input-gain identifier
-(:mod:`controllers.input_gain`): it divides the command by θ̂, so the loop of this model holds with
+they only perturb it (see [`controllers.neurorobust`][]).  Nor is its input-gain identifier
+([`controllers.input_gain`][]): it divides the command by θ̂, so the loop of this model holds with
 r replaced by r/θ̂.
 """
 
@@ -68,7 +68,7 @@ def linear_loop_radius(num: np.ndarray, den: np.ndarray, dt: float, r: float, de
 
     With the nominal decoupling the plant is ω_{k+1} = ω_k + Δ r u_k (r the input-gain ratio) measured D steps
     late, so the loop's characteristic polynomial is (z − 1) z^D den(z) + r Δ num(z) (coefficients lowest order
-    first, as :mod:`numpy.polynomial` takes them).  ``controllers.lqi`` and ``controllers.hinf`` give their K(z).
+    first, as `numpy.polynomial` takes them).  ``controllers.lqi`` and ``controllers.hinf`` give their K(z).
     """
     char = P.polyadd(P.polymul(P.polymul(den, [-1.0, 1.0]), P.polypow([0.0, 1.0], delay)), r * dt * np.asarray(num))
     return float(np.max(np.abs(P.polyroots(P.polytrim(char, 0.0)))))
@@ -76,7 +76,7 @@ def linear_loop_radius(num: np.ndarray, den: np.ndarray, dt: float, r: float, de
 
 def linear_gain_ratio_bound(num: np.ndarray, den: np.ndarray, dt: float, delay: int, r_max: float = 20.0,
                             tol: float = 1e-4) -> float:
-    """:func:`gain_ratio_bound` for a linear controller K(z) = num/den (:func:`linear_loop_radius`)."""
+    """[`gain_ratio_bound`][] for a linear controller K(z) = num/den ([`linear_loop_radius`][])."""
     return _stable_up_to(lambda r: linear_loop_radius(num, den, dt, r, delay) < 1.0, r_max, tol)
 
 

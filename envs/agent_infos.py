@@ -14,7 +14,7 @@ key                   shape    meaning [unit]                                   
 ``b``                 (2,)     true drift b(ω) of docs/model.md §1 [rad/s²]               full
 ``lumped``            (2,)     mean lumped uncertainty ω̇ − An·τ over the step [rad/s²]    full
 ``disturbance``       (2,)     the scenario's disturbance [rad/s²]                        full
-``params``            (5,)     true (M, d, R, L, J) in :data:`~envs.params.PARAM_NAMES`   full
+``params``            (5,)     true (M, d, R, L, J) in [`PARAM_NAMES`][envs.params.PARAM_NAMES]   full
 ``target``            (2,)     what the robot must track (the reward's target) [rad/s]    full
 ``diverged``          ()       1.0 once the chain terminated by divergence, else 0.0      both
 ``TimeLimit.truncated`` ()     1.0 iff the last step taken truncated the episode          both
@@ -26,7 +26,8 @@ not clear it: SuperSuit's ``pettingzoo_env_to_vec_env_v1`` resets inside the fin
 merges the reset's infos over the final step's, so the reset after a truncated episode must
 carry the 1.0 for SB3 to see it.  The reason of a divergence, as text, is the env's
 ``divergence_reason`` (and the evaluation's per-agent table and results.json).
-A task with ground truth adds it under its info key (:attr:`envs.tasks.Task.info_key`, ``formation``
+A task with ground truth adds it under its info key ([`envs.tasks.Task.info_key`][envs.tasks.base.Task.info_key],
+``formation``
 above), the robot's row of the core's ``task_truth``.
 ``infos="minimal"`` keeps only ``diverged`` and ``TimeLimit.truncated`` (the ground truth is
 the oracle's and the scorer's, which read the core directly, not these dicts).
@@ -49,7 +50,7 @@ _ZERO, _ONE = np.float32(0.0), np.float32(1.0)
 
 
 def check_info_mode(mode: Any) -> str:
-    """``mode`` if it is one of :data:`INFO_MODES`, else ``ValueError`` naming it."""
+    """``mode`` if it is one of [`INFO_MODES`][], else ``ValueError`` naming it."""
     if not isinstance(mode, str) or mode not in INFO_MODES:
         raise ValueError(f"infos must be one of {list(INFO_MODES)}, got {short_repr(mode)}")
     return mode
@@ -83,7 +84,7 @@ def agent_infos(core: LeaderFollowerCore, mode: str, truncated: bool, agents: li
     """The infos of episode 0 of ``core`` by agent name (``agents``: the robots' names in order), one fresh dict each.
 
     ``truncated`` is the value of ``TimeLimit.truncated`` (the env's last step's flag); ``mode="minimal"``:
-    :func:`minimal_infos`.
+    [`minimal_infos`][].
     """
     if mode == "minimal":
         return minimal_infos(core.status.item(0) != 0, truncated, agents)

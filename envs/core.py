@@ -1,13 +1,13 @@
 """The one batched physics core behind every environment of this project.
 
 ``LeaderFollowerCore`` holds B episodes of a chain of N = 1 + followers robots and steps them
-all with a single call of the compiled kernel (:mod:`envs.kernel`); a single environment is a
-batch of one.  It owns one RNG per episode (seeded through :meth:`reset`), the scenarios, and
+all with a single call of the compiled kernel ([`envs.kernel`][]); a single environment is a
+batch of one.  It owns one RNG per episode (seeded through `reset`), the scenarios, and
 the arrays the kernel works on.  It knows nothing of PettingZoo or Gymnasium.
 
-Threads: a batch of :data:`PARALLEL_THRESHOLD` episodes or more may be stepped by the multi-threaded kernel,
-on as many threads as :func:`set_threads` (``lf-evaluate --threads``) or the ``LF_THREADS`` environment
-variable say, else on the count :class:`ThreadChoice` measures fastest at run time (``auto``); every choice
+Threads: a batch of [`PARALLEL_THRESHOLD`][] episodes or more may be stepped by the multi-threaded kernel,
+on as many threads as [`set_threads`][] (``lf-evaluate --threads``) or the ``LF_THREADS`` environment
+variable say, else on the count [`ThreadChoice`][] measures fastest at run time (``auto``); every choice
 gives the same episodes bit for bit.
 """
 
@@ -31,7 +31,7 @@ from envs.tasks import TaskState, get_task
 #: A callable drawing one scenario from the episode's RNG (domain randomization).
 ScenarioSampler = Callable[[np.random.Generator], Scenario]
 
-#: The ground-truth fields :meth:`LeaderFollowerCore.agent_infos` shows (omega, pose, b, lumped, disturbance,
+#: The ground-truth fields [`LeaderFollowerCore.agent_infos`][] shows (omega, pose, b, lumped, disturbance,
 #: params, target), bound once: the single-env step builds these dicts every step.
 _INFO_SLICES = (TRUTH.omega, TRUTH.pose, TRUTH.drift, TRUTH.lumped, TRUTH.disturbance, TRUTH.params, TRUTH.target)
 
@@ -51,7 +51,7 @@ def max_threads() -> int:
 
 
 def parse_threads(value: Any, where: str = THREADS_ENV) -> int | None:
-    """A thread setting: a positive integer at most :func:`max_threads`, or None for ``auto``/``None``/empty.
+    """A thread setting: a positive integer at most [`max_threads`][], or None for ``auto``/``None``/empty.
 
     ``ValueError`` naming ``where`` (the flag or the environment variable) and the value otherwise.
     """
@@ -72,8 +72,8 @@ def parse_threads(value: Any, where: str = THREADS_ENV) -> int | None:
 def set_threads(threads: int | str | None) -> None:
     """Set the threads of every core built after this call: N (1: the single-threaded kernel) or ``auto``.
 
-    ``auto`` measures (:class:`ThreadChoice`) whatever :data:`THREADS_ENV` says; None leaves the choice to
-    :data:`THREADS_ENV` again (``auto`` when unset).  ``ValueError`` for a bad value (also the variable's).
+    ``auto`` measures ([`ThreadChoice`][]) whatever [`THREADS_ENV`][] says; None leaves the choice to
+    [`THREADS_ENV`][] again (``auto`` when unset).  ``ValueError`` for a bad value (also the variable's).
     """
     if threads is None:
         _THREADS.clear()
@@ -83,27 +83,27 @@ def set_threads(threads: int | str | None) -> None:
 
 
 def threads_setting() -> int | None:
-    """The thread setting in force: :func:`set_threads`'s, else :data:`THREADS_ENV`'s, else None (``auto``)."""
+    """The thread setting in force: [`set_threads`][]'s, else [`THREADS_ENV`][]'s, else None (``auto``)."""
     return _THREADS[0] if _THREADS else parse_threads(os.environ.get(THREADS_ENV))
 
 
 class ThreadChoice:
     """The kernel and thread count that step a batch: bit for bit the same episodes whichever is used.
 
-    Below :data:`PARALLEL_THRESHOLD` episodes, the single-threaded (serial) build of the kernel.  From it on,
+    Below [`PARALLEL_THRESHOLD`][] episodes, the single-threaded (serial) build of the kernel.  From it on,
     numba's multi-threaded (``parallel=True``) build, on N threads when N is set and on the count ``auto``
-    measures fastest otherwise: it times :data:`PROBE` steps at each candidate count (1, 2, 4, … and the most
-    numba allows), keeps the fastest, and measures again every :data:`REPROBE` steps, so that a machine whose
+    measures fastest otherwise: it times [`PROBE`][] steps at each candidate count (1, 2, 4, … and the most
+    numba allows), keeps the fastest, and measures again every [`REPROBE`][] steps, so that a machine whose
     cores are taken by other processes falls back to one thread (never below its rate but for the probes).
     On one thread the multi-threaded build steps about twice as fast as the serial one (10 000 episodes:
     ``benchmarks/bench_threads.py``), so it is the one-thread kernel of large batches too.
 
-    Both builds are kept in numba's disk cache; only the first process after a change of :mod:`envs.kernel`
+    Both builds are kept in numba's disk cache; only the first process after a change of [`envs.kernel`][]
     compiles the multi-threaded one (about 30 s of CPU).  Until it is compiled or found on disk a large batch
     steps the serial build, and (unless a count above one was set) this process compiles it only once it has
-    spent :data:`JIT_PAYBACK_S` stepping large batches that way (a ski-rental rule: a short evaluation never
+    spent [`JIT_PAYBACK_S`][] stepping large batches that way (a ski-rental rule: a short evaluation never
     pays the compilation, a long run at most twice the best).  The episodes are independent chunks
-    (:func:`envs.kernel._step_impl`): which build and how many threads step them changes no bit.
+    (`envs.kernel._step_impl`): which build and how many threads step them changes no bit.
     """
 
     PROBE = 3
@@ -228,10 +228,10 @@ class LeaderFollowerCore:
     """B episodes of the leader–follower chain, stepped together.
 
     Args:
-        scenarios: one :class:`Scenario` for every episode, a sequence of B scenarios, or a
-            :data:`ScenarioSampler` called with the episode's RNG at every reset.
+        scenarios: one [`Scenario`][] for every episode, a sequence of B scenarios, or a
+            [`ScenarioSampler`][] called with the episode's RNG at every reset.
         num_envs: B, the batch size.
-        effort_weight: weight c of the effort penalty in the reward (see :mod:`envs.leader_follower`).
+        effort_weight: weight c of the effort penalty in the reward (see [`envs.leader_follower`][]).
         derivative_filter: time constant T_f [s] of the follower's reference-derivative filter.
         nominal: the nominal plant the lumped uncertainty in ``truth`` is measured against
             (Table 1's nominal column).
@@ -239,13 +239,13 @@ class LeaderFollowerCore:
     All scenarios of a batch share ``followers``, ``control_dt`` and ``physics_dt``.
     Arrays (read them, do not write them): ``obs`` (B, N, 8) float32, ``reward`` (B, N),
     ``truth`` (B, N, 20), ``state`` (B, N, 5), ``config`` (B, 5), ``status`` (B,), ``step_count``
-    (B,), ``num_steps`` (B,); meanings in :mod:`envs.kernel`, named slices in :mod:`envs.fields`.
+    (B,), ``num_steps`` (B,); meanings in [`envs.kernel`][], named slices in [`envs.fields`][].
 
-    All scenarios of a batch share the task too; what it adds is asked of its :class:`~envs.tasks.Task`
-    (``task_def``) and kept in its :class:`~envs.tasks.TaskState` (``task_state``, None for the wheel-speed
+    All scenarios of a batch share the task too; what it adds is asked of its [`Task`][envs.tasks.base.Task]
+    (``task_def``) and kept in its [`TaskState`][envs.tasks.base.TaskState] (``task_state``, None for the wheel-speed
     task): its fields ``task_obs`` (B, N, F) float32 and truth ``task_truth`` (B, N, K), its placement at
-    reset and its sensing and reward after every step; :attr:`observation` is then ``obs`` followed by
-    ``task_obs``.  For ``task: formation`` (:mod:`envs.tasks.formation`) F = 9, K = 8 (also named
+    reset and its sensing and reward after every step; [`observation`][] is then ``obs`` followed by
+    ``task_obs``.  For ``task: formation`` ([`envs.tasks.formation`][]) F = 9, K = 8 (also named
     ``formation_obs``, ``formation_truth``), the followers start off their slots and their ``reward`` is
     the formation reward.
     """
@@ -311,12 +311,12 @@ class LeaderFollowerCore:
         # Resets are rare and cheap: one thread (the multi-threaded reset kernel would cost its own JIT).
         self._reset_kernel = kernel.reset_serial
         self.threads = ThreadChoice(B, threads_setting())
-        """Which kernel and how many threads step this batch (:class:`ThreadChoice`)."""
+        """Which kernel and how many threads step this batch ([`ThreadChoice`][])."""
         self._step_kernel = self.threads.step if self.threads.large else kernel.step_serial
         self._args: tuple[np.ndarray, ...] | None = None
         self._bound: Callable[..., int] | None = None  # what advance() calls with _kernel_args
         self.task_def = get_task(self.task)
-        """The batch's task (:mod:`envs.tasks`)."""
+        """The batch's task ([`envs.tasks`][])."""
         self.task_state: TaskState | None = self.task_def.bind(self)
         """The task's arrays bound to this core (None: the task adds nothing)."""
         self._before = np.zeros(B, dtype=np.int64)
@@ -351,12 +351,12 @@ class LeaderFollowerCore:
 
     @property
     def formation_obs(self) -> np.ndarray | None:
-        """:attr:`task_obs` by the formation task's name (B, N, 9) float32 (:data:`envs.fields.FORMATION_OBS`)."""
+        """[`task_obs`][] by the formation task's name (B, N, 9) float32 ([`envs.fields.FORMATION_OBS`][])."""
         return self.task_obs
 
     @property
     def formation_truth(self) -> np.ndarray | None:
-        """:attr:`task_truth` by the formation task's name (B, N, 8) (:data:`envs.fields.FORMATION_TRUTH`)."""
+        """[`task_truth`][] by the formation task's name (B, N, 8) ([`envs.fields.FORMATION_TRUTH`][])."""
         return self.task_truth
 
     @property
@@ -372,7 +372,7 @@ class LeaderFollowerCore:
     def ended(self, b: int) -> tuple[bool, bool]:
         """(terminated, truncated) of episode b as Python bools.
 
-        The rule of :attr:`terminated` and :attr:`truncated` for one episode, without array
+        The rule of [`terminated`][] and [`truncated`][] for one episode, without array
         operations: the single-env views' fast path (the array properties cost 3 µs a step).
         """
         running = self.status.item(b) == 0
@@ -518,7 +518,7 @@ class LeaderFollowerCore:
         ``b`` true drift b(ω) of docs/model.md §1 (2,) [rad/s²]; ``lumped`` the mean lumped uncertainty
         ω̇ − An·τ over the last control step (2,) [rad/s²] (at reset b(ω) + d: no torque applied
         yet); ``disturbance`` (2,) [rad/s²]; ``params`` the true (M, d, R, L, J) (5,) in
-        :data:`~envs.params.PARAM_NAMES` order; ``target`` what the robot must track (2,) [rad/s]
+        [`PARAM_NAMES`][envs.params.PARAM_NAMES] order; ``target`` what the robot must track (2,) [rad/s]
         (the reward's target); the task's info key (``formation`` for the formation task), the robot's
         row of ``task_truth`` (K,); and, once the episode terminated, ``diverged`` with the reason.  Only
         the oracle and the scoring may read it: policies under evaluation must not.

@@ -3,7 +3,7 @@
 State   ω = (ωR, ωL), right and left wheel angular velocity [rad/s], arrays shaped ``(..., 2)``.
 Input   τ = (τR, τL), wheel torques [N·m], shaped ``(..., 2)``.
 Disturbance d = (dR, dL), wheel accelerations [rad/s²], shaped ``(..., 2)``.
-Params  :class:`~envs.params.PlantParams` or a packed array ``(..., 5)`` (M, d, R, L, J).
+Params  [`PlantParams`][envs.params.PlantParams] or a packed array ``(..., 5)`` (M, d, R, L, J).
 
 The model (the paper's eq. (16) solved for the accelerations, Δ = m1² − m2²):
 
@@ -13,7 +13,7 @@ The model (the paper's eq. (16) solved for the accelerations, Δ = m1² − m2²
 
 The scalar functions marked ``register_jitable`` are the only place these equations are
 written: they run elementwise on numpy arrays from Python and are inlined into the numba
-kernel of :mod:`envs.kernel`.
+kernel of [`envs.kernel`][].
 """
 
 from __future__ import annotations

@@ -1,15 +1,15 @@
 """Named views of the batched core's arrays, so no layer outside the kernel indexes them by number.
 
-The layouts are :data:`envs.kernel.OBS_FIELDS`, :data:`envs.kernel.TRUTH_FIELDS` and
-:data:`envs.kernel.CONFIG_FIELDS`; every slice here is derived from those names, so a change of
+The layouts are [`envs.kernel.OBS_FIELDS`][], [`envs.kernel.TRUTH_FIELDS`][] and
+[`envs.kernel.CONFIG_FIELDS`][]; every slice here is derived from those names, so a change of
 layout changes these too (and a test checks the kernel writes what the names say).
 
-The formation task's arrays are named the same way from :data:`envs.formation_sensor.FORMATION_OBS_FIELDS`
-and :data:`~envs.formation_sensor.FORMATION_TRUTH_FIELDS` (``FORMATION_OBS``, ``FORMATION_TRUTH``).
+The formation task's arrays are named the same way from [`envs.formation_sensor.FORMATION_OBS_FIELDS`][]
+and [`FORMATION_TRUTH_FIELDS`][envs.formation_sensor.FORMATION_TRUTH_FIELDS] (``FORMATION_OBS``, ``FORMATION_TRUTH``).
 
 ``obs[..., OBS.omega]`` is a robot's measured (ωR, ωL) [rad/s]; ``truth[..., TRUTH.lumped]`` the
 mean lumped uncertainty of the last step [rad/s²]; ``config[:, CONFIG.torque_limit]`` the torque
-limit [N·m]; and so on (units in :mod:`envs.kernel`).
+limit [N·m]; and so on (units in [`envs.kernel`][]).
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ class TruthFields:
     disturbance = _span(TRUTH_FIELDS, "dist_R", "dist_L")
     """Active disturbance [rad/s²]."""
     params = _span(TRUTH_FIELDS, "M", "J")
-    """True (M, d, R, L, J) in :data:`envs.params.PARAM_NAMES` order."""
+    """True (M, d, R, L, J) in [`envs.params.PARAM_NAMES`][] order."""
     target = _span(TRUTH_FIELDS, "target_R", "target_L")
     """What the robot must track [rad/s]: the curve (leader) or the robot ahead's true speeds."""
     curve = _span(TRUTH_FIELDS, "curve_R", "curve_L")

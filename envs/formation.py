@@ -14,7 +14,7 @@ The slot of follower i is the point s_i = p_j + l_d (cos(θ_j + ψ_d), sin(θ_j 
 error is q_i − s_i [m]: zero exactly when l = l_d and ψ = ψ_d.  Bearings are degrees in scenario files
 and radians everywhere else; angles are wrapped to (−π, π].
 
-Schema of a scenario's ``formation`` section (see :mod:`envs.scenarios`)::
+Schema of a scenario's ``formation`` section (see [`envs.scenarios`][])::
 
     formation:
       shape: wedge            # column | wedge | line (the named shapes below), with
@@ -100,7 +100,7 @@ class Formation:
 
     @classmethod
     def shape(cls, name: str, spacing: float, followers: int) -> Formation:
-        """The named shape ``name`` (:data:`SHAPES`) with separation ``spacing`` [m] for ``followers`` followers."""
+        """The named shape ``name`` ([`SHAPES`][]) with separation ``spacing`` [m] for ``followers`` followers."""
         if name not in SHAPES:
             raise ValueError(f"unknown formation shape {name!r}; shapes are {', '.join(SHAPES)}")
         odd, even = _SHAPE_BEARINGS[name]
@@ -155,7 +155,7 @@ class FormationTask:
                              f"got {self.noise!r}")
 
     def resized(self, followers: int) -> FormationTask:
-        """The section for a chain of ``followers`` followers (:meth:`Formation.resized`)."""
+        """The section for a chain of ``followers`` followers ([`Formation.resized`][])."""
         return dataclasses.replace(self, formation=self.formation.resized(followers))
 
     def as_dict(self, agents: Sequence[str]) -> dict[str, Any]:
@@ -172,7 +172,7 @@ def _refuse_unknown(where: str, given: Mapping[str, Any], allowed: Sequence[str]
 
 
 def formation_from_mapping(spec: Any, followers: int, agents: Sequence[str], where: str = "formation") -> Formation:
-    """A :class:`Formation` from ``{shape, spacing}`` or ``{slots: [...]}`` (unknown keys refused by name)."""
+    """A [`Formation`][] from ``{shape, spacing}`` or ``{slots: [...]}`` (unknown keys refused by name)."""
     if not isinstance(spec, Mapping):
         raise ValueError(f"{where} must be a mapping ({{shape, spacing}} or {{slots}}), got {spec!r}")
     _refuse_unknown(where, spec, ("shape", "spacing", "slots"))

@@ -1,9 +1,9 @@
 """The formation task's sensing, ground truth and reward: every follower of every episode, one call (numba).
 
-The core calls :func:`observe` after the wheel kernel (:mod:`envs.kernel`) for the episodes that
+The core calls [`observe`][] after the wheel kernel ([`envs.kernel`][]) for the episodes that
 advanced, and at reset.  It owns no physics: the poses are the kernel's; it measures what a follower's
 sensors would give about its formation leader and scores the slot error (geometry in
-:mod:`envs.formation`).
+[`envs.formation`][]).
 
 Arrays (B episodes, N robots, K schedule rows, D + 1 delay slots as the kernel's)
 -------------------------------------------------------------------------------
@@ -13,8 +13,8 @@ Arrays (B episodes, N robots, K schedule rows, D + 1 delay slots as the kernel's
 ``fconst`` (B, 3)          offset d [m], separation noise std [m], bearing noise std [rad]
 ``poses``  (B, D + 1, N, 3) ring buffer of the true poses (x, y, θ), so that measurements are seen
                            ``measurement_delay`` steps late like the wheel speeds
-``fobs``   (B, N, 9) float32  out, :data:`FORMATION_OBS_FIELDS` (zeros for the leader)
-``ftruth`` (B, N, 8)       out, :data:`FORMATION_TRUTH_FIELDS` (leader −1 and zeros for the leader)
+``fobs``   (B, N, 9) float32  out, [`FORMATION_OBS_FIELDS`][] (zeros for the leader)
+``ftruth`` (B, N, 8)       out, [`FORMATION_TRUTH_FIELDS`][] (leader −1 and zeros for the leader)
 ``reward`` (B, N)          the followers' rows are overwritten with the formation reward
 
 Measurements of follower i with formation leader j (seen D steps late, Gaussian noise of the
@@ -24,7 +24,7 @@ speed v̂ = R(ω̂R + ω̂L)/2 and turn rate ω̂ = R(ω̂R − ω̂L)/(2L) from
 with the nominal R and L (what the wheel-speed task already sends along the chain).
 
 Reward of a follower: −‖q_i − s_i‖²/s² − c‖a‖², the true slot error over the scale s =
-:data:`REWARD_SCALE` (0.1 m: 1 at a 10 cm error), c the effort weight, a the clipped action.
+[`REWARD_SCALE`][] (0.1 m: 1 at a 10 cm error), c the effort weight, a the clipped action.
 """
 
 from __future__ import annotations

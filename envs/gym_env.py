@@ -1,12 +1,12 @@
 """Gymnasium single-agent view of the chain: one policy drives every robot (``LeaderFollower-v0``).
 
 Observation ``Box(-1e6, 1e6, (8 N,), float32)``: the per-agent observations of
-:mod:`envs.leader_follower` concatenated, leader first.  Action ``Box(-1, 1, (2 N,), float32)``:
+[`envs.leader_follower`][] concatenated, leader first.  Action ``Box(-1, 1, (2 N,), float32)``:
 the per-agent normalized torques concatenated the same way.  Reward: the sum of the agents'
 rewards.  Terminated: divergence; truncated: the scenario's duration (the env truncates
 itself, so the registration sets no ``max_episode_steps``).  ``info``: ``time`` [s],
 ``rewards`` per agent (N,), and ``truth``: agent name → ground-truth dict
-(:meth:`envs.core.LeaderFollowerCore.agent_infos`).  ``step`` before ``reset`` or after the episode ended,
+([`envs.core.LeaderFollowerCore.agent_infos`][]).  ``step`` before ``reset`` or after the episode ended,
 ``render`` before ``reset``, and ``step``/``reset`` after ``close`` raise ``RuntimeError`` (the env keeps the
 order itself: it is registered with ``order_enforce=False``).
 """
@@ -102,7 +102,7 @@ class LeaderFollowerEnv(gym.Env[np.ndarray, np.ndarray]):
     def render(self) -> np.ndarray | None:  # type: ignore[override]
         """Draw robots, their paths and the reference in the plane (the paper's Figure 7).
 
-        ``RuntimeError`` before the first :meth:`reset` (there is no episode to draw) or after :meth:`close`.
+        ``RuntimeError`` before the first [`reset`][] (there is no episode to draw) or after [`close`][].
         """
         if self._view is not None and (self._closed or not self._started):
             raise RuntimeError("render() called after close(); make a new env" if self._closed else

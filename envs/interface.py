@@ -1,15 +1,15 @@
 """What a learning agent observes, how its action becomes a torque, and what it is rewarded: one options object.
 
-:class:`Interface` names the choices; :class:`AgentInterface` applies them to batched arrays
+[`Interface`][] names the choices; [`AgentInterface`][] applies them to batched arrays
 ``(B, N, ...)`` of the core (a single env is a batch of one).  Every view (PettingZoo, Gymnasium,
 the batched vector env, the SB3 VecEnvs) and the evaluation adapter of trained models call the same
-:class:`AgentInterface`, so a policy is scored exactly as it was trained.  The default,
+[`AgentInterface`][], so a policy is scored exactly as it was trained.  The default,
 ``Interface()``, is the first round's design bit for bit: the 8 raw observations, normalized
 torques, and the kernel's quadratic reward.
 
 Observation (``observation``):
 
-* ``raw``: the core's 8 fields (ω, ω_ref, ω̇_ref, last action), see :mod:`envs.leader_follower`;
+* ``raw``: the core's 8 fields (ω, ω_ref, ω̇_ref, last action), see [`envs.leader_follower`][];
 * ``tracking``: raw + the measured tracking error e = ω_ref − ω [rad/s] (2), its leaky clipped
   integral z ← clip(z·(1 − dt/T_z) + dt·e, ±z_max) [rad] (2), the errors of the ``history`` previous
   steps (2·history) and the policy's previous command c (2): 14 + 2·history fields.  With ``lumped``,
@@ -22,12 +22,12 @@ Observation (``observation``):
   gives a memoryless policy what PID's I-term gives PID (steady bias is the plateau of plain RL);
   the history gives it the error's rate without differentiating noise.  In the formation task
   ``tracking`` also gives each robot its slot error and its slot's velocity in its own frame
-  (:func:`follower_frame`, 4 fields, zeros for the leader), after the formation fields.
-* ``privileged`` (``tracking``, wheel-speed task): :data:`PRIVILEGED` more fields, last, of the ground truth
-  (:func:`privileged_features`) for an *asymmetric critic* (:mod:`agents.asymmetric`): the value function
+  ([`follower_frame`][], 4 fields, zeros for the leader), after the formation fields.
+* ``privileged`` (``tracking``, wheel-speed task): [`PRIVILEGED`][] more fields, last, of the ground truth
+  ([`privileged_features`][]) for an *asymmetric critic* ([`agents.asymmetric`][]): the value function
   reads them, the actor's input masks them to zero, so the policy stays a fair contestant that acts on
   measurements only.  They are filled only where the core's truth is at hand (the training VecEnv and the
-  env views, through :meth:`AgentInterface.set_truth`); an evaluation of a trained model leaves them zero,
+  env views, through [`AgentInterface.set_truth`][]); an evaluation of a trained model leaves them zero,
   which the masked actor cannot tell apart from any other value.
 
 Action (``action``, then ``incremental``):
@@ -103,7 +103,7 @@ class Interface:
     lumped: bool = False
     """``tracking`` only: add the one-step measured lumped uncertainty β_k / a_max (2 fields; module docstring)."""
     privileged: bool = False
-    """``tracking`` only: add :data:`PRIVILEGED` ground-truth fields for an asymmetric critic (module docstring)."""
+    """``tracking`` only: add [`PRIVILEGED`][] ground-truth fields for an asymmetric critic (module docstring)."""
 
     def __post_init__(self) -> None:
         for key, choices in (("observation", OBSERVATIONS), ("action", ACTIONS), ("reward", REWARDS)):
@@ -174,7 +174,7 @@ class Interface:
 
 
 class AgentInterface:
-    """The stateful application of an :class:`Interface` to B episodes of N robots.
+    """The stateful application of an [`Interface`][] to B episodes of N robots.
 
     Args:
         interface: the options.
@@ -182,11 +182,11 @@ class AgentInterface:
         control_dt: the control period [s] (the integral's step).
         torque_limit: τ_max [N·m] of the normalized torque, one for all episodes or (B,) (``limit``).
         nominal: the nominal plant of the ``accel`` mapping (Table 1's nominal column by default).
-        task: the task whose fields follow the 8 wheel fields of the observations (:mod:`envs.tasks`); None:
+        task: the task whose fields follow the 8 wheel fields of the observations ([`envs.tasks`][]); None:
             the registered task with as many fields as the observation has beyond the 8 (the formation task's 9).
 
-    Call :meth:`observe` exactly once per observation of the core (``restart`` marks the
-    episodes that just started), :meth:`command` once per step with the policy's output.
+    Call [`observe`][] exactly once per observation of the core (``restart`` marks the
+    episodes that just started), [`command`][] once per step with the policy's output.
     """
 
     def __init__(self, interface: Interface, num_envs: int, num_robots: int, control_dt: float,
@@ -213,15 +213,16 @@ class AgentInterface:
         self.truth_features = np.zeros((num_envs, num_robots, PRIVILEGED if interface.privileged else 0))
         self.nominal_params = nominal.as_array()
         """(M, d, R, L, J) of the nominal plant: the ``privileged`` parameter ratios' denominators."""
-        """The ``privileged`` fields (zero unless :meth:`set_truth` is called: what an evaluation's actor gets)."""
+        """The ``privileged`` fields (zero unless [`set_truth`][] is called: what an evaluation's actor gets)."""
         self.decay = 1.0 - self.dt / interface.integral_time
 
     def features(self, obs: np.ndarray) -> np.ndarray:
         """The agent's observation ``(B, N, obs_dim)`` float32 of the core's observation, state as is.
 
-        ``obs`` is the core's :attr:`~envs.core.LeaderFollowerCore.observation`: the 8 wheel fields, and
+        ``obs`` is the core's [`observation`][envs.core.LeaderFollowerCore.observation]: the 8 wheel fields, and
         the task's fields after them (the formation task's 9), which come last in the features too, followed
-        by the task's ``tracking`` features (:meth:`envs.tasks.Task.tracking_features`).
+        by the task's ``tracking`` features
+        ([`envs.tasks.Task.tracking_features`][envs.tasks.base.Task.tracking_features]).
         """
         if self.interface.observation == "raw":
             return np.asarray(obs, dtype=np.float32)
@@ -255,10 +256,10 @@ class AgentInterface:
                                                            self.nominal_params)
 
     def observe(self, obs: np.ndarray, restart: np.ndarray | None = None) -> np.ndarray:
-        """Advance the state by one step with ``obs`` (B, N, 8) and return :meth:`features`.
+        """Advance the state by one step with ``obs`` (B, N, 8) and return [`features`][].
 
-        Episodes in ``restart`` (indices; None for none) start over instead (:meth:`restart`).
-        Call it once per core observation, before :meth:`command` of that step.
+        Episodes in ``restart`` (indices; None for none) start over instead ([`restart`][]).
+        Call it once per core observation, before [`command`][] of that step.
         """
         if self.interface.observation == "tracking":
             e = _error(obs)
@@ -309,11 +310,11 @@ class AgentInterface:
 
 def privileged_features(truth: np.ndarray, config: np.ndarray, accel_scale: float,
                         nominal: np.ndarray | None = None) -> np.ndarray:
-    """The :data:`PRIVILEGED` ground-truth fields (B, N, 14) of the core's ``truth`` (B, N, 20) and ``config`` (B, 5).
+    """The [`PRIVILEGED`][] ground-truth fields (B, N, 14) of the core's ``truth`` (B, N, 20) and ``config`` (B, 5).
 
     In order: the true lumped uncertainty ξ and the disturbance d of the last step / a_max (2 + 2), the true
     tracking error target − ω [rad/s] (2), log(p / p_nominal) for M, d, R, L, J (5; ``nominal`` the nominal
-    plant's :meth:`~envs.params.PlantParams.as_array`, Table 1's by default), the sensor noise [rad/s], the
+    plant's [`as_array`][envs.params.PlantParams.as_array], Table 1's by default), the sensor noise [rad/s], the
     measurement delay [control steps] and log(τ_max / 0.05 N·m) (3, the episode's).
     """
     B, N = truth.shape[:2]
@@ -333,7 +334,7 @@ def _error(obs: np.ndarray) -> np.ndarray:
 
 
 class CoreInterface:
-    """An :class:`AgentInterface` bound to a core: the calls the env views make with a non-default interface.
+    """An [`AgentInterface`][] bound to a core: the calls the env views make with a non-default interface.
 
     ``start`` after ``core.reset`` (rows: the episodes that restarted), ``apply`` with the agents'
     outputs (B, N, 2) before ``core.advance()``, ``observe`` after it, ``reward`` for the step.
@@ -369,12 +370,12 @@ class CoreInterface:
         return self.io.observe(self.core.observation)
 
     def reward(self) -> np.ndarray:
-        """The step's reward (B, N) (:func:`core_reward`)."""
+        """The step's reward (B, N) ([`core_reward`][])."""
         return core_reward(self.interface, self.core)
 
 
 def core_reward(interface: Interface, core: Any) -> np.ndarray:
-    """:func:`reward` of the step a :class:`~envs.core.LeaderFollowerCore` just took, with the action it applied."""
+    """[`reward`][] of the step the core ([`LeaderFollowerCore`][envs.core.LeaderFollowerCore]) just took."""
     return reward(interface, core.reward, core.truth, core.action, core.effort_weight, core.task_truth, core.task)
 
 
@@ -389,9 +390,9 @@ def reward(interface: Interface, core_reward: np.ndarray, truth: np.ndarray, act
         action: the applied normalized action (B, N, 2), clipped to [−1, 1] here as in the kernel.
         effort_weight: c_u.
         task_truth: the core's task truth (B, N, K), None for the wheel-speed task.
-        task: the task it is of: its :meth:`~envs.tasks.Task.log_reward` puts its term in (the formation task's
-            followers' log reward is on their slot error [m], −log(1 + ‖q_i − s_i‖²/σ_f²), σ_f =
-            :data:`FORMATION_SIGMA`; their quadratic one, the core's, is already the formation reward).
+        task: the task it is of: its [`log_reward`][envs.tasks.base.Task.log_reward] puts its term in
+            (the formation task's followers' log reward is on their slot error [m], −log(1 + ‖q_i − s_i‖²/σ_f²), σ_f =
+            [`FORMATION_SIGMA`][]; their quadratic one, the core's, is already the formation reward).
     """
     if interface.reward == "quadratic":
         return core_reward

@@ -1,7 +1,7 @@
 """The compiled control-step kernel: every robot of every episode, one call (numba).
 
-This module owns no equation: the plant is :mod:`envs.dynamics`, the reference
-:mod:`envs.reference`; both are inlined here.  It owns the *schedule* of one control step:
+This module owns no equation: the plant is [`envs.dynamics`][], the reference
+[`envs.reference`][]; both are inlined here.  It owns the *schedule* of one control step:
 zero-order hold of the torques, RK4 sub-steps with the events active at each sub-step,
 pose integration, divergence checks, measurement (noise, delay), the follower's reference
 derivative filter, reward and ground truth.
@@ -10,10 +10,10 @@ Array layout (B episodes, N robots, E events padded with never-active rows, D ma
 -----------------------------------------------------------------------------------------
 ``state``  (B, N, 5)  float64  true ωR, ωL [rad/s], x, y [m], θ [rad]
 ``base``   (B, N, 5)  float64  true plant M, d, R, L, J outside events
-``events`` (B, E, 9 + N)      :data:`EVENT_FIELDS`: start, end [s], M, d, R, L, J (NaN = unchanged),
+``events`` (B, E, 9 + N)      [`EVENT_FIELDS`][]: start, end [s], M, d, R, L, J (NaN = unchanged),
                               dR, dL [rad/s²]; then the robot mask (N)
 ``curve``  (B, 12)            packed reference curve (10) then R, L [m] used to form wheel references
-``config`` (B, 5)             :data:`CONFIG_FIELDS`: sensor std [rad/s], delay [steps], torque limit [N·m],
+``config`` (B, 5)             [`CONFIG_FIELDS`][]: sensor std [rad/s], delay [steps], torque limit [N·m],
                               ω bound [rad/s], spacing [m]
 ``key``    (B,)     uint64    noise key of the episode
 ``step``   (B,)     int64     control steps taken
@@ -21,9 +21,9 @@ Array layout (B episodes, N robots, E events padded with never-active rows, D ma
 ``hist``   (B, D + 1, N, 2)   ring buffer of measured wheel speeds
 ``filt``   (B, N, 4)          follower reference derivative estimate (2), previous reference (2)
 ``action`` (B, N, 2)          normalized action in (input), clipped to [-1, 1] for the torque
-``obs``    (B, N, 8) float32  out, :data:`OBS_FIELDS`
+``obs``    (B, N, 8) float32  out, [`OBS_FIELDS`][]
 ``reward`` (B, N)    float64  out
-``truth``  (B, N, 20)         out, :data:`TRUTH_FIELDS`: the true state, ground truth, the reward's
+``truth``  (B, N, 20)         out, [`TRUTH_FIELDS`][]: the true state, ground truth, the reward's
                               target and the reference curve's wheel speeds [rad/s]
 ``const``  (8,)               control_dt, physics_dt, substeps, deriv filter T_f [s], effort weight,
                               nominal a11, a12 [(rad/s²)/(N·m)], spare
@@ -389,7 +389,7 @@ def _step_impl(state: np.ndarray, base: np.ndarray, events: np.ndarray, curve: n
 
     Within a control step the plant is read at every RK4 sub-step start (events act on the
     physics grid); when no event edge falls inside the step it is read once.  Episodes go by
-    chunks of :data:`CHUNK` (one thread each), their robots' lanes integrated in lock-step.
+    chunks of [`CHUNK`][] (one thread each), their robots' lanes integrated in lock-step.
     """
     bad = 0
     for b in range(action.shape[0]):
@@ -434,7 +434,7 @@ def _step_threads(state: np.ndarray, base: np.ndarray, events: np.ndarray, curve
                   key: np.ndarray, step: np.ndarray, status: np.ndarray, hist: np.ndarray, filt: np.ndarray,
                   action: np.ndarray, obs: np.ndarray, reward: np.ndarray, truth: np.ndarray,
                   const: np.ndarray) -> int:
-    """:func:`_step_impl` under its own name, for the multi-threaded build's own entry in numba's disk cache."""
+    """`_step_impl` under its own name, for the multi-threaded build's own entry in numba's disk cache."""
     return _step_inlined(state, base, events, curve, config, key, step, status, hist, filt, action, obs,  # type: ignore[no-any-return]
                          reward, truth, const)
 

@@ -5,7 +5,7 @@ Python function (``envs/kernel.py``): its modification time and size.  The kerne
 the reference (``envs/dynamics.py``, ``envs/reference.py`` and what they import from this package), so an
 edit of the physics alone would leave the old build valid in numba's eyes, and the next process would
 load it and silently run the old equations.  Here the cache folder carries a digest of every project
-source the kernel is built from (:func:`kernel_sources`, found by reading their ``from envs... import``
+source the kernel is built from ([`kernel_sources`][], found by reading their ``from envs... import``
 lines, so a new helper module is covered without a list to keep up to date): a change of any of them
 gives another folder, hence a fresh compile, and the old builds are never looked at again.
 
@@ -13,7 +13,7 @@ The same holds for the formation sensor (``envs/formation_sensor.py``, which inl
 The folder is ``$NUMBA_CACHE_DIR/leader-follower-<module>-<digest>`` when the user set numba's cache
 variable, else ``envs/__pycache__/numba-<module>-<digest>`` beside the sources, else (a read-only install)
 numba's user-wide cache folder with the first name.  numba reads its cache folder when a dispatcher is
-made, so :func:`keyed_cache_dir` sets it for those modules' ``njit`` calls only and restores it.
+made, so [`keyed_cache_dir`][] sets it for those modules' ``njit`` calls only and restores it.
 """
 
 from __future__ import annotations
@@ -64,7 +64,7 @@ def kernel_sources(entry: Path | None = None) -> list[Path]:
 
 
 def source_digest(entry: Path | None = None) -> str:
-    """SHA-256 (first 16 hex digits) of the kernel's sources (:func:`kernel_sources`), names and bytes."""
+    """SHA-256 (first 16 hex digits) of the kernel's sources ([`kernel_sources`][]), names and bytes."""
     h = hashlib.sha256()
     for path in kernel_sources(entry):
         h.update(path.name.encode())
@@ -106,7 +106,7 @@ def cache_dir(entry: Path | None = None) -> Path | None:
 
 @contextlib.contextmanager
 def keyed_cache_dir(entry: Path | str | None = None) -> Iterator[Path | None]:
-    """Within the block, numba dispatchers made with ``cache=True`` cache under :func:`cache_dir`; restored after.
+    """Within the block, numba dispatchers made with ``cache=True`` cache under [`cache_dir`][]; restored after.
 
     Args:
         entry: the module file whose dispatchers are made in the block (its ``__file__``; default the kernel's).

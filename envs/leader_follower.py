@@ -31,13 +31,13 @@ Start
 Termination and truncation
     If any wheel becomes non-finite or exceeds ``omega_max``, the whole chain terminates (the
     robots are coupled through their references); ``info[agent]["diverged"]`` turns 1.0,
-    :attr:`LeaderFollowerParallelEnv.divergence_reason` says who and when, and the state stays
+    [`LeaderFollowerParallelEnv.divergence_reason`][] says who and when, and the state stays
     at its last finite value.  The episode truncates at the scenario's ``duration``, which is
     scenario data, so the env truncates itself, or after ``max_cycles`` steps if that is sooner
     (PettingZoo's convention); the final infos then hold ``TimeLimit.truncated`` = 1.0.
 
 Interface
-    ``interface=`` (an :class:`envs.interface.Interface` or a dict of its options) changes what the
+    ``interface=`` (an [`envs.interface.Interface`][] or a dict of its options) changes what the
     agents observe (``tracking``: 14 + 2·history fields), how their action becomes a torque
     (``accel``, ``incremental``) and the reward (``log``); the default is what this docstring says.
 
@@ -53,7 +53,7 @@ Interface for training with a generic client (TorchRL, SuperSuit + SB3, RLlib)
     0.43 rad/s with the default, 0.028 with these (README, "The design, and what each choice bought").
 
 Info (per agent): the same keys at reset and every step, float32 values of fixed shapes (the
-table of :mod:`envs.agent_infos`): ``time`` and the ground truth ``omega``, ``pose``, ``b``,
+table of [`envs.agent_infos`][]): ``time`` and the ground truth ``omega``, ``pose``, ``b``,
 ``lumped``, ``disturbance``, ``params``, ``target`` (for the oracle and scoring only, never a
 policy under evaluation), ``diverged`` (0.0/1.0) and ``TimeLimit.truncated`` (0.0/1.0, 1.0 iff
 the last step truncated the episode; a reset does not clear it, so SuperSuit's vectorizer keeps
@@ -154,13 +154,13 @@ class LeaderFollowerParallelEnv(ParallelEnv):
     """The leader–follower chain as a PettingZoo ``ParallelEnv`` (module docstring is the manual).
 
     Args:
-        scenario: a :class:`Scenario`, a built-in name or file path, or a sampler drawing one
+        scenario: a [`Scenario`][], a built-in name or file path, or a sampler drawing one
             scenario per episode from the env's RNG.
         followers: overrides the scenario's number of followers.
         render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
         effort_weight: c in the reward.
         derivative_filter: T_f [s] of the follower's reference-derivative estimate.
-        interface: observation, action and reward options (:mod:`envs.interface`; default: the first round's).
+        interface: observation, action and reward options ([`envs.interface`][]; default: the first round's).
         max_cycles: truncate after this many steps (PettingZoo's convention) if sooner than the scenario's
             ``duration``; ``None``: at the duration.
         infos: ``"full"`` (ground truth, ``diverged``, ``TimeLimit.truncated``) or ``"minimal"`` (the last two).
@@ -298,7 +298,7 @@ class LeaderFollowerParallelEnv(ParallelEnv):
     def render(self) -> np.ndarray | None:  # type: ignore[override]
         """Draw robots, their paths and the reference in the plane (the paper's Figure 7).
 
-        ``RuntimeError`` before the first :meth:`reset` (there is no episode to draw) or after :meth:`close`.
+        ``RuntimeError`` before the first [`reset`][] (there is no episode to draw) or after [`close`][].
         """
         if self._view is not None and (self._closed or not self._started):
             raise RuntimeError("render() called after close(); make a new env" if self._closed else
@@ -339,7 +339,7 @@ class _CheckedAEC(parallel_to_aec_wrapper):
 class _OrderEnforcing(OrderEnforcingWrapper):
     """PettingZoo's order enforcement, raising ``RuntimeError`` (as the parallel env does), not asserting or warning.
 
-    Stepping before :meth:`reset`, or once every agent is done, raises ``RuntimeError``.
+    Stepping before `reset`, or once every agent is done, raises ``RuntimeError``.
     """
 
     def step(self, action: Any) -> None:  # noqa: D102

@@ -1,11 +1,12 @@
 """What the batched core's arrays cost [bytes], so a batch too large is refused before anything is allocated.
 
-:class:`envs.core.LeaderFollowerCore` keeps, per episode, float64 rows of every array: per robot the state,
+[`envs.core.LeaderFollowerCore`][] keeps, per episode, float64 rows of every array: per robot the state,
 nominal and true parameters, filters, action, reward, ground truth and (float32) observations; per event a row
 with one mask column per robot; the measurement-delay buffer ``(measurement_delay + 1, R, 2)``; and what the
-task keeps (:meth:`envs.tasks.Task.state_floats`).  :func:`core_bytes` counts them for one episode and
-:func:`check_batch` refuses a batch whose episodes would together need more than :data:`MEMORY_BUDGET`, the
-budget one evaluation batch may use (:mod:`evaluation.memory` adds the log and scoring's scratch to the same
+task keeps ([`envs.tasks.Task.state_floats`][envs.tasks.base.Task.state_floats]).  [`core_bytes`][] counts them for one
+episode and
+[`check_batch`][] refuses a batch whose episodes would together need more than [`MEMORY_BUDGET`][], the
+budget one evaluation batch may use ([`evaluation.memory`][] adds the log and scoring's scratch to the same
 count).  ``gym.make_vec("LeaderFollower-v0", num_envs=10**9)`` is refused in a millisecond, naming the size,
 instead of a Python loop over a billion episodes then an out-of-memory traceback.
 """

@@ -101,7 +101,7 @@ class PlantParams:
         return dataclasses.replace(base, **out)
 
     def as_array(self) -> np.ndarray:
-        """Packed parameters shaped ``(..., 5)`` in :data:`PARAM_NAMES` order, float64."""
+        """Packed parameters shaped ``(..., 5)`` in [`PARAM_NAMES`][] order, float64."""
         return np.stack(np.broadcast_arrays(*(np.asarray(getattr(self, n), dtype=float) for n in PARAM_NAMES)), axis=-1)
 
     def as_dict(self) -> dict[str, float]:

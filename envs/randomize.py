@@ -2,7 +2,7 @@
 
 ``sample_scenario(seed)`` is a pure function of its seed (and the spec): the scenario's own
 ``seed`` field records it, so a scenario is reproduced from its name alone.  Seeds in
-:data:`HELDOUT_SEEDS` are reserved for held-out evaluation; :class:`RandomScenarios`, the
+[`HELDOUT_SEEDS`][] are reserved for held-out evaluation; [`RandomScenarios`][], the
 sampler used for training, never draws them.
 """
 
@@ -177,7 +177,7 @@ FORMATION_FAMILY = RandomScenarioSpec(base=paper_scenario().replace(events=(), f
 
 
 class RandomScenarios:
-    """A scenario sampler for :class:`~envs.core.LeaderFollowerCore`: each reset draws a training seed.
+    """A scenario sampler for [`LeaderFollowerCore`][envs.core.LeaderFollowerCore]: each reset draws a training seed.
 
     Seeds come from the episode's RNG in [0, HELDOUT_SEEDS.start), so training never sees a
     held-out scenario.

@@ -4,7 +4,7 @@ Every reference of this project is a curve of the form, per axis a ∈ {x, y},
 
     p_a(t) = c_a + v_a t + A_a sin(f_a t + φ_a)          [m]
 
-packed as ``curve = (cx, cy, vx, vy, Ax, Ay, fx, fy, φx, φy)`` (:data:`CURVE_SIZE` floats).
+packed as ``curve = (cx, cy, vx, vy, Ax, Ay, fx, fy, φx, φy)`` ([`CURVE_SIZE`][] floats).
 Lissajous curves, circles and straight lines are all of this form, so a batch of episodes
 with different reference kinds is evaluated by one function without branching.
 

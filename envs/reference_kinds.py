@@ -9,8 +9,8 @@ kind           fields                                                           
 ``constant``   wheel_speeds (ωR, ωL): an arc of radius v/θ̇, or a line when ωR = ωL      rad/s
 =============  =====================================================================  ==========
 
-Each packs into the one curve form of :mod:`envs.reference` (``curve(R, L)``), so a batch of
-episodes with different kinds is evaluated without branching.  :func:`reference_from_mapping`
+Each packs into the one curve form of [`envs.reference`][] (``curve(R, L)``), so a batch of
+episodes with different kinds is evaluated without branching.  [`reference_from_mapping`][]
 builds one from the schema and refuses unknown keys by name.
 """
 
@@ -103,7 +103,7 @@ class Lissajous(_Kind):
     """(cx, cy) [m]."""
 
     def curve(self, R: float, L: float) -> np.ndarray:
-        """The packed curve ``(CURVE_SIZE,)`` of :mod:`envs.reference`."""
+        """The packed curve ``(CURVE_SIZE,)`` of [`envs.reference`][]."""
         c = np.zeros(CURVE_SIZE)
         c[0:2], c[4:6], c[6:8], c[8:10] = self.center, self.amplitude, self.frequency, self.phase
         return c
@@ -132,7 +132,7 @@ class Circle(_Kind):
             raise ValueError("reference (circle).angular_rate must be non-zero [rad/s]")
 
     def curve(self, R: float, L: float) -> np.ndarray:
-        """The packed curve ``(CURVE_SIZE,)`` of :mod:`envs.reference`."""
+        """The packed curve ``(CURVE_SIZE,)`` of [`envs.reference`][]."""
         c = np.zeros(CURVE_SIZE)
         r, w = self.radius, self.angular_rate
         c[0:2], c[4:6], c[6:8] = self.center, (r, r), (w, w)
@@ -159,7 +159,7 @@ class Line(_Kind):
             raise ValueError(f"reference (line).speed must be > 0 m/s, got {self.speed}")
 
     def curve(self, R: float, L: float) -> np.ndarray:
-        """The packed curve ``(CURVE_SIZE,)`` of :mod:`envs.reference`."""
+        """The packed curve ``(CURVE_SIZE,)`` of [`envs.reference`][]."""
         c = np.zeros(CURVE_SIZE)
         c[0:2] = self.start
         c[2:4] = (self.speed * math.cos(self.heading), self.speed * math.sin(self.heading))

@@ -91,8 +91,8 @@ class PlaneRenderer:
 class CoreView:
     """What an env needs to render episode 0 of its core: the trail of poses and a lazy renderer.
 
-    Both env views use it (``reset`` → :meth:`start`, ``step`` → :meth:`record`, ``render`` →
-    :meth:`frame`); the figure is created on the first frame.
+    Both env views use it (``reset`` → [`start`][], ``step`` → [`record`][], ``render`` →
+    [`frame`][]); the figure is created on the first frame.
     """
 
     def __init__(self, agents: Sequence[str], mode: str) -> None:

@@ -13,7 +13,7 @@ from envs.vector_env import LeaderFollowerVectorEnv
 
 
 class LeaderFollowerSB3VecEnv(VecEnv):
-    """B episodes as an SB3 ``VecEnv``; arguments as :class:`envs.vector_env.LeaderFollowerVectorEnv`.
+    """B episodes as an SB3 ``VecEnv``; arguments as [`envs.vector_env.LeaderFollowerVectorEnv`][].
 
     ``infos[b]`` is empty except at an episode's end, where it holds ``terminal_observation``,
     ``TimeLimit.truncated`` and, after a divergence, ``diverged``.
@@ -26,7 +26,7 @@ class LeaderFollowerSB3VecEnv(VecEnv):
         self._actions: np.ndarray | None = None
 
     def reset(self) -> np.ndarray:
-        """Reset all episodes with the seeds given to :meth:`seed` (used once)."""
+        """Reset all episodes with the seeds given to `seed` (used once)."""
         self.core.reset(seeds=self._seeds)
         self._reset_seeds()
         self._reset_options()

@@ -24,7 +24,7 @@ sensor noise and delay.  The schema (every key optional but ``name``; see ``data
     task: wheel_speed         # wheel_speed (the paper's: followers track the robot ahead's wheel speeds)
                               # or formation (followers keep slots in the plane, see below)
 
-Formation task (``task: formation``): a ``formation`` section (schema in :mod:`envs.formation`;
+Formation task (``task: formation``): a ``formation`` section (schema in [`envs.formation`][];
 default ``{shape: wedge, spacing: 0.6}``) gives each follower a separation–bearing slot to a robot
 ahead of it and places it off that slot at the start; an event may carry ``formation: {shape, spacing}``
 or ``{slots}``, the formation of the agents it names during its window (a formation change)::
@@ -36,14 +36,14 @@ or ``{slots}``, the formation of the agents it names during its window (a format
 
 Reference kinds: ``lissajous`` (amplitude, frequency, phase, center), ``circle`` (radius,
 angular_rate, phase, center), ``line`` (speed, heading, start) and ``constant`` (wheel_speeds
-[ωR, ωL] rad/s, an arc or a line), one dataclass each in :mod:`envs.reference_kinds`.  Unknown keys
-anywhere are refused by name, and every value is checked where it is built (a :class:`Scenario`
-or :class:`Event` made in code is validated as one read from a file).  YAML aliases, repeated keys,
-nesting deeper than 64 levels and files over 16 MiB are refused (:mod:`common.safe_yaml`).
+[ωR, ωL] rad/s, an arc or a line), one dataclass each in [`envs.reference_kinds`][].  Unknown keys
+anywhere are refused by name, and every value is checked where it is built (a [`Scenario`][]
+or [`Event`][] made in code is validated as one read from a file).  YAML aliases, repeated keys,
+nesting deeper than 64 levels and files over 16 MiB are refused ([`common.safe_yaml`][]).
 
-Limits (each refused with one line naming the scenario): at most :data:`MAX_STEPS` control steps and
-:data:`MAX_PHYSICS_STEPS` RK4 steps (``duration / physics_dt``) per episode, at most
-:data:`MAX_FOLLOWERS` followers and a delay of at most :data:`MAX_DELAY` control steps.
+Limits (each refused with one line naming the scenario): at most [`MAX_STEPS`][] control steps and
+[`MAX_PHYSICS_STEPS`][] RK4 steps (``duration / physics_dt``) per episode, at most
+[`MAX_FOLLOWERS`][] followers and a delay of at most [`MAX_DELAY`][] control steps.
 """
 
 from __future__ import annotations
@@ -85,7 +85,7 @@ MAX_DELAY = 10_000
 MAX_FOLLOWERS = 1000
 
 #: The built-in tasks (what the followers do: track the robot ahead's wheel speeds, the paper's task, or keep
-#: formation slots); :func:`envs.tasks.task_names` also lists those registered later.
+#: formation slots); [`envs.tasks.task_names`][envs.tasks.registry.task_names] also lists those registered later.
 TASKS = task_names()
 
 #: Agent groups an event may name instead of a list of agent names.
@@ -123,7 +123,7 @@ class Event:
     """A perturbation active on the window [start, end) [s] for some agents (validated on construction).
 
     ``params`` replace the true plant's primary parameters (absolute values, units of
-    :class:`~envs.params.PlantParams`); ``disturbance`` adds wheel accelerations (right, left)
+    [`PlantParams`][envs.params.PlantParams]); ``disturbance`` adds wheel accelerations (right, left)
     [rad/s²].  ``agents`` is ``"all"``, ``"leader"``, ``"followers"`` or a tuple of agent names.
     ``formation`` (formation task only) replaces the slots of the followers it acts on.
     """
@@ -243,7 +243,8 @@ class Scenario:
     task: str = "wheel_speed"
     formation: FormationTask | None = None
     task_options: Any = None
-    """The scenario section of a registered task other than the built-ins (its :attr:`envs.tasks.Task.section`
+    """The scenario section of a registered task other than the built-ins (its
+    [`envs.tasks.Task.section`][envs.tasks.base.Task.section]
     key in the schema; parsed, validated and written back by the task), None otherwise."""
 
     def __post_init__(self) -> None:
@@ -290,7 +291,7 @@ class Scenario:
         self._check_reference(where)
 
     def _check_task(self, where: str) -> None:
-        """The task (:mod:`envs.tasks`) validates its parts of the scenario and may set fields (its section)."""
+        """The task ([`envs.tasks`][]) validates its parts of the scenario and may set fields (its section)."""
         for key, value in get_task(self.task, where).check_scenario(self, where).items():
             object.__setattr__(self, key, value)
 
@@ -382,7 +383,7 @@ class Scenario:
         return cls(**kw)
 
     def as_dict(self) -> dict[str, Any]:
-        """The schema form (round-trips through :meth:`from_dict`)."""
+        """The schema form (round-trips through [`from_dict`][])."""
         return {
             "name": self.name, "duration": self.duration, "control_dt": self.control_dt,
             "physics_dt": self.physics_dt, "torque_limit": self.torque_limit, "followers": self.followers,
@@ -399,7 +400,7 @@ class Scenario:
         return dataclasses.replace(self, **changes)
 
     def truncate(self, duration: float, **changes: Any) -> Scenario:
-        """The first ``duration`` seconds of this episode (other fields changed as :meth:`replace`).
+        """The first ``duration`` seconds of this episode (other fields changed as [`replace`][]).
 
         Events not started by then are dropped; the others keep their windows, cut by the episode's end.
         """
@@ -420,15 +421,15 @@ def _task_sections() -> dict[str, str]:
 def read_data_file(path: Path) -> Any:
     """The document in a ``.json``, ``.yaml`` or ``.yml`` file; ``ValueError`` naming the file if it is not valid.
 
-    Files larger than :data:`~common.safe_yaml.MAX_FILE_BYTES` (16 MiB), nested deeper than
-    :data:`~common.safe_yaml.MAX_DEPTH` or repeating a key are refused before a scenario is built
-    (:mod:`common.safe_yaml`).
+    Files larger than [`MAX_FILE_BYTES`][common.safe_yaml.MAX_FILE_BYTES] (16 MiB), nested deeper than
+    [`MAX_DEPTH`][common.safe_yaml.MAX_DEPTH] or repeating a key are refused before a scenario is built
+    ([`common.safe_yaml`][]).
     """
     return load_file(path)
 
 
 def load_scenario(source: str | Path) -> Scenario:
-    """A built-in scenario by name (see :func:`builtin_scenarios`) or a ``.yaml``/``.yml``/``.json`` file."""
+    """A built-in scenario by name (see [`builtin_scenarios`][]) or a ``.yaml``/``.yml``/``.json`` file."""
     path = Path(source)
     if path.suffix.lower() not in (".yaml", ".yml", ".json"):
         builtin = DATA_DIR / f"{source}.yaml"

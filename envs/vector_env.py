@@ -1,13 +1,13 @@
 """Native batched environments: B episodes stepped by one kernel call, no subprocesses.
 
-* :class:`LeaderFollowerVectorEnv` is a Gymnasium ``VectorEnv`` (autoreset ``NEXT_STEP``, the
+* [`LeaderFollowerVectorEnv`][] is a Gymnasium ``VectorEnv`` (autoreset ``NEXT_STEP``, the
   Gymnasium default): the step after an episode ends resets it and returns its first
   observation with reward 0.  It is the ``vector_entry_point`` of ``LeaderFollower-v0``.
-* :class:`envs.sb3_vec_env.LeaderFollowerSB3VecEnv` is a stable-baselines3 ``VecEnv`` over it (SB3
+* [`envs.sb3_vec_env.LeaderFollowerSB3VecEnv`][] is a stable-baselines3 ``VecEnv`` over it (SB3
   resets in the same step and puts the last observation in ``info["terminal_observation"]``; its own
   module, as it imports SB3 and torch).
 
-Both observe and act like :class:`envs.gym_env.LeaderFollowerEnv`, one row per episode:
+Both observe and act like [`envs.gym_env.LeaderFollowerEnv`][], one row per episode:
 observations ``(B, 8 N)`` float32, actions ``(B, 2 N)``, reward the sum over agents.
 Episode ``b`` seeded with ``s`` reproduces the single env reset with seed ``s``.
 """
@@ -52,10 +52,10 @@ class LeaderFollowerVectorEnv(gym.vector.VectorEnv):
     Args:
         num_envs: B.
         scenario: one scenario for all, a sequence of B, a name/file, or a sampler.
-        followers, effort_weight, derivative_filter, interface: as in :class:`envs.gym_env.LeaderFollowerEnv`.
+        followers, effort_weight, derivative_filter, interface: as in [`envs.gym_env.LeaderFollowerEnv`][].
 
     ``info`` holds arrays over the batch: ``time`` (B,), ``rewards`` (B, N) and ``truth``
-    (B, N, 20) named in :data:`envs.fields.TRUTH` (ground truth for scoring only).
+    (B, N, 20) named in [`envs.fields.TRUTH`][] (ground truth for scoring only).
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
@@ -100,7 +100,7 @@ class LeaderFollowerVectorEnv(gym.vector.VectorEnv):
         return feats.reshape(self.num_envs, -1).copy()
 
     def restarted(self, rows: np.ndarray) -> np.ndarray:
-        """Observations ``(B, F N)`` once episodes ``rows`` were reset after this step's :meth:`features`.
+        """Observations ``(B, F N)`` once episodes ``rows`` were reset after this step's [`features`][].
 
         Same-step autoreset: the other episodes' interface state was already advanced this step and
         is left as it is; the restarted ones start over.
@@ -140,7 +140,7 @@ class LeaderFollowerVectorEnv(gym.vector.VectorEnv):
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step every episode; those that ended on the previous step are reset instead.
 
-        ``RuntimeError`` before the first :meth:`reset` (Gymnasium's order) or after :meth:`close`.
+        ``RuntimeError`` before the first [`reset`][] (Gymnasium's order) or after [`close`][].
         """
         if self._closed or not self._started:
             raise RuntimeError("step() called after close(); make a new env" if self._closed else

@@ -1,8 +1,8 @@
 """Aggregation over episodes and training seeds: success rate, IQM, mean and CVaR with 95 % bootstrap CIs.
 
 Every statistic is over all of a policy's episodes: a diverged episode counts at its cap
-(:mod:`evaluation.success`), so no policy's numbers describe only the episodes it survived.
-Policies rank by the IQM of the primary score (lower is better, :func:`rank`); the success rate is a
+([`evaluation.success`][]), so no policy's numbers describe only the episodes it survived.
+Policies rank by the IQM of the primary score (lower is better, [`rank`][]); the success rate is a
 column beside it and breaks exact ties only, so one episode's success can never reorder two rows whose
 scores the CIs separate.  The IQM (mean of the middle 50 %, ``scipy.stats.trim_mean(x, 0.25)``) is
 robust to the few outlying scenarios a suite always has (Agarwal et al. 2021); CVaR is the mean of the
@@ -13,20 +13,20 @@ Its score on an episode is the mean over its seeds, and every statistic (IQM, me
 rate) is taken over those per-episode means.  Of the two poolings rliable's authors allow (the mean over
 runs per task, or a statistic per run and then their mean) this one is chosen because it keeps the
 episode as the unit: a three-seed policy and a controller trim the same number of episodes, the paired
-comparisons (:mod:`evaluation.paired`) compare the same per-episode numbers, and ``k`` identical copies
+comparisons ([`evaluation.paired`][]) compare the same per-episode numbers, and ``k`` identical copies
 of one model score exactly that model's IQM (the mean is taken as ``x₀ + mean(x − x₀)``, exact for equal
 values; pooling the ``k × n`` values instead trims a different share of a tripled sample, which moved the
 IQM of an untrained residual below its base's).  The per-seed IQMs are reported beside it.
 
 **Confidence intervals.**  95 % percentile intervals of a bootstrap that resamples episodes and training
-seeds *crossed* (:func:`crossed_bootstrap`, :data:`RESAMPLES` resamples, fixed seed): each resample draws
+seeds *crossed* ([`crossed_bootstrap`][], [`RESAMPLES`][] resamples, fixed seed): each resample draws
 the episodes with replacement and, independently, the training seeds with replacement, one draw of seeds
 shared by every episode (the seeds share the scenarios, so a seed's episodes are not independent draws:
 resampling them within a seed, as the earlier two-level bootstrap did, made three copies of one model look
 more precise than the model alone).  With one seed this is the ordinary percentile bootstrap over episodes,
 as rliable's ``get_interval_estimates(..., task_bootstrap=True)`` computes it over tasks; the episode
 draws do not depend on the number of seeds, so ``k`` identical copies get exactly the one model's interval.
-Performance profiles (:func:`profile`) are rliable's score distributions over runs × episodes, their
+Performance profiles ([`profile`][]) are rliable's score distributions over runs × episodes, their
 bands from the same bootstrap.  ``tests/test_stats.py`` checks the IQM, its CI, the probability of
 improvement and the profiles against ``rliable`` 1.2.0.
 """
@@ -57,7 +57,7 @@ def iqm(x: Sequence[float] | np.ndarray) -> float:
 def bootstrap_ci(x: Sequence[float] | np.ndarray, statistic: str = "iqm", seed: int = 0) -> tuple[float, float]:
     """95 % BCa bootstrap CI of the ``"mean"`` or ``"iqm"`` of ``x``; (x, x) for one value, NaN for none.
 
-    A one-sample utility; the leaderboard's intervals are :func:`crossed_bootstrap`'s (module docstring).
+    A one-sample utility; the leaderboard's intervals are [`crossed_bootstrap`][]'s (module docstring).
     """
     x = np.asarray(x, dtype=float)
     if x.size == 0:
@@ -96,7 +96,7 @@ def cvar(x: Sequence[float] | np.ndarray, fraction: float = CVAR_FRACTION) -> fl
 def row_statistic(name: str, values: np.ndarray) -> np.ndarray:
     """The statistic ``name`` (``iqm``, ``mean``, ``cvar``) of each row of ``values`` (R, E), NaN left out.
 
-    As :func:`iqm` (``trim_mean(x, 0.25)``: ``int(n / 4)`` values off each end) and :func:`cvar` over each row's
+    As [`iqm`][] (``trim_mean(x, 0.25)``: ``int(n / 4)`` values off each end) and [`cvar`][] over each row's
     finite values; NaN for a row with none.
     """
     a = np.sort(values, axis=1)  # NaN sort last
@@ -117,7 +117,7 @@ def row_statistic(name: str, values: np.ndarray) -> np.ndarray:
 
 
 def point(name: str, values: Sequence[float] | np.ndarray) -> float:
-    """The statistic ``name`` of ``values``: :func:`iqm`, the mean or :func:`cvar`; NaN for no value."""
+    """The statistic ``name`` of ``values``: [`iqm`][], the mean or [`cvar`][]; NaN for no value."""
     v = np.asarray(values, dtype=float)
     if v.size == 0:
         return float("nan")
@@ -213,9 +213,9 @@ def summarize(scores: Sequence[float], diverged: Sequence[bool], groups: Sequenc
     """Summary of one policy on one set of episodes.
 
     ``scores`` are the episodes' capped scores (a diverged episode at its cap:
-    :func:`evaluation.success.capped_score`), ``diverged`` their divergence flags, ``success`` whether
-    each succeeded (:func:`evaluation.success.succeeded`; every non-diverged episode if omitted).
-    ``groups`` names each value's model (training seed) and ``episodes`` its episode (:func:`episode_matrix`):
+    [`evaluation.success.capped_score`][]), ``diverged`` their divergence flags, ``success`` whether
+    each succeeded ([`evaluation.success.succeeded`][]; every non-diverged episode if omitted).
+    ``groups`` names each value's model (training seed) and ``episodes`` its episode ([`episode_matrix`][]):
     with two or more models the statistics are over the per-episode means over the models (module docstring)
     and ``group_iqm`` lists each model's IQM.  ``episodes`` counts every (episode, model) run,
     ``divergences`` every run that diverged.
@@ -247,7 +247,7 @@ def profile(matrix: np.ndarray, taus: Sequence[float] | np.ndarray, seed: int = 
 
     ``matrix`` is (E episodes, k seeds), NaN where a seed did not run; ``taus`` (T,).  rliable's score
     distribution (``create_performance_profile``, lower is better here), the band from episodes and seeds
-    resampled crossed as in :func:`crossed_bootstrap`.  Returns the curve (T,) and the band (2, T).
+    resampled crossed as in [`crossed_bootstrap`][].  Returns the curve (T,) and the band (2, T).
     """
     m = np.asarray(matrix, dtype=float)
     t = np.asarray(taus, dtype=float)

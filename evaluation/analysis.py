@@ -1,13 +1,13 @@
 """The analyses a finished evaluation adds to its leaderboards: paired comparisons, per-axis robustness, profiles.
 
-:func:`analyses` computes them from the merged records and the leaderboard rows (pure: no files);
-:func:`write` writes each as Markdown beside ``leaderboard.md`` and draws its figure:
+[`analyses`][] computes them from the merged records and the leaderboard rows (pure: no files);
+[`write`][] writes each as Markdown beside ``leaderboard.md`` and draws its figure:
 
-* ``paired_<suite>.md`` / ``.png``: P(X better than Y) and ΔIQM for the top :data:`evaluation.paired.TOP`
-  policies of every suite (and the pairs asked for with ``--compare``), :mod:`evaluation.paired`;
+* ``paired_<suite>.md`` / ``.png``: P(X better than Y) and ΔIQM for the top [`evaluation.paired.TOP`][]
+  policies of every suite (and the pairs asked for with ``--compare``), [`evaluation.paired`][];
 * ``robustness_scores.md``, ``robustness_success.png``: the per-axis robustness table of the robustness
-  suite and the success curves it summarizes, :mod:`evaluation.robustness_scores`;
-* ``profile_<suite>.png``: performance profiles (:func:`evaluation.figures.performance_profiles`).
+  suite and the success curves it summarizes, [`evaluation.robustness_scores`][];
+* ``profile_<suite>.png``: performance profiles ([`evaluation.figures.performance_profiles`][]).
 """
 
 from __future__ import annotations

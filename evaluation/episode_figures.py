@@ -1,8 +1,8 @@
 """The figures of one episode, by its scenario's task: the paper's Figures 3–7, or the task's own.
 
-:func:`episode_figures` draws what :data:`EPISODE_FIGURES` names for the episode's task (the formation
-task's paths, slot errors and animation, :mod:`evaluation.formation_figures`), else the paper's wheel
-figures (:func:`evaluation.figures.paper_figures`); a task adds its own with :func:`register_figures`.
+[`episode_figures`][] draws what [`EPISODE_FIGURES`][] names for the episode's task (the formation
+task's paths, slot errors and animation, [`evaluation.formation_figures`][]), else the paper's wheel
+figures ([`evaluation.figures.paper_figures`][]); a task adds its own with [`register_figures`][].
 """
 
 from __future__ import annotations

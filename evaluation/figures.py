@@ -60,7 +60,7 @@ _ZOOMS = 4
 
 
 def _zooms(axes: list[Any], t: np.ndarray, series: list[tuple[np.ndarray, str, str]], edges: list[float]) -> None:
-    """Zoomed panels (their own axes, below the error axis) around the first :data:`_ZOOMS` event edges."""
+    """Zoomed panels (their own axes, below the error axis) around the first `_ZOOMS` event edges."""
     for j, inset in enumerate(axes):
         if j >= len(edges):
             inset.set_visible(False)
@@ -252,7 +252,7 @@ def robustness_curves(records: list[dict[str, Any]], out_dir: Path, units: dict[
     A sweep point whose median episode diverged is drawn as a cross on the top edge; the title and the
     legend say so only on a dimension where that happens.  The legend sits right of the axes, off the
     data.  Colours and markers are ``palette``'s (default: one of ``records``' policies), line styles
-    :func:`evaluation.palette.line_style`'s.
+    [`evaluation.palette.line_style`][]'s.
     """
     by_dim: dict[str, dict[str, dict[float, list[float]]]] = defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
     kinds = {r["policy"]: r.get("kind", "") for r in records}
@@ -295,7 +295,7 @@ _LEGEND_ROWS = 24
 
 
 def success_range(rows: list[dict[str, Any]]) -> tuple[float, float]:
-    """The success axis [%] of :func:`leaderboard_dots`, from the data: the lowest rate or CI bound to 100.
+    """The success axis [%] of [`leaderboard_dots`][], from the data: the lowest rate or CI bound to 100.
 
     The start is rounded down to 5 % (and is 90 at most), with a margin of 1.5 points each side so
     that no point sits on the frame.
@@ -314,7 +314,7 @@ def leaderboard_dots(rows: list[dict[str, Any]], suite: str, path: Path, palette
 
     A dot plot, not bars: on the log axis of the score a bar's length would depend on where the axis
     starts, a point's position does not; for the same reason the success axis spans the data
-    (:func:`success_range`).  The score is in its task's unit (formation: m, wheel speed: rad/s).  Each
+    ([`success_range`][]).  The score is in its task's unit (formation: m, wheel speed: rad/s).  Each
     policy's colour and marker are ``palette``'s (default: one of ``rows``), as in the run's other figures.
     """
     rows = list(rows)[::-1]
@@ -348,8 +348,8 @@ def performance_profiles(records: list[dict[str, Any]], suite: str, path: Path, 
     """Performance profiles (rliable): the fraction of episodes whose score is at most τ, against τ (log axis).
 
     One curve per policy (in ``policies`` order: over every run, episode × training seed), with a 95 % band
-    from the bootstrap of :func:`evaluation.aggregate.profile` (episodes and seeds resampled crossed);
-    diverged episodes count at their cap (:func:`evaluation.success.capped_score`), so a curve that stops
+    from the bootstrap of [`evaluation.aggregate.profile`][] (episodes and seeds resampled crossed);
+    diverged episodes count at their cap ([`evaluation.success.capped_score`][]), so a curve that stops
     short of 1 shows the share of divergences.  Higher and further left is better.  Colours and markers
     are ``palette``'s (default: one of ``policies``), so that a policy reads alike in the run's figures; the
     markers are spread along each curve at offsets of their own, the legend sits right of the axes.
@@ -413,7 +413,7 @@ def paired_matrix(comparisons: list[dict[str, Any]], suite: str, path: Path) -> 
     return _save(fig, path)
 
 
-#: The vertical spread [percentage points] over which :func:`robustness_success` offsets its policies' lines.
+#: The vertical spread [percentage points] over which [`robustness_success`][] offsets its policies' lines.
 SUCCESS_SPREAD = 12.0
 
 
@@ -422,7 +422,7 @@ def robustness_success(records: list[dict[str, Any]], path: Path, grid: dict[str
     """The curves the per-axis robustness scores summarize: success fraction against each axis' sweep value.
 
     Most policies succeed everywhere on most axes, so their lines coincide at 100 % and only the last one
-    drawn showed: each policy's line is offset vertically by its own share of :data:`SUCCESS_SPREAD`
+    drawn showed: each policy's line is offset vertically by its own share of [`SUCCESS_SPREAD`][]
     (in ``policies`` order, first on top; the figure says so), so equal rates show as a band of every
     colour.  Colours and markers are ``palette``'s (default: one of ``policies``).
     """

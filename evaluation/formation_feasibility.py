@@ -1,15 +1,15 @@
 """How fast a formation's slots move: the wheel speeds an ideal follower needs to sit exactly on its slot.
 
 An *ideal follower* is a kinematic unicycle whose reference point q_i = p_i + d (cos θ_i, sin θ_i)
-(:mod:`envs.formation`) stays exactly on its slot s_i = p_j + l_d (cos(θ_j + ψ_d), sin(θ_j + ψ_d)) at all
+([`envs.formation`][]) stays exactly on its slot s_i = p_j + l_d (cos(θ_j + ψ_d), sin(θ_j + ψ_d)) at all
 times, the leader exactly on its reference.  Inverting q̇_i = ṡ_i for the unicycle gives
 
     v_i = cos θ_i ṡx + sin θ_i ṡy,     ω_i = θ̇_i = (−sin θ_i ṡx + cos θ_i ṡy) / d,
 
 integrated from θ_i(0) = θ_j(0), and the wheel speeds (v_i ± L ω_i) / R [rad/s].  No controller can do
 better than this follower; when its peak wheel speed exceeds the separation–bearing law's cap
-(:data:`controllers.formation.DEFAULTS` ``max_wheel_speed``, 20 rad/s) the slot moves faster than a capped
-robot can follow (the 4-follower Lissajous episodes of ``formation-stress``, :mod:`evaluation.suites`).
+([`controllers.formation.DEFAULTS`][] ``max_wheel_speed``, 20 rad/s) the slot moves faster than a capped
+robot can follow (the 4-follower Lissajous episodes of ``formation-stress``, [`evaluation.suites`][]).
 Formation changes are not modelled: the slots are the scenario's base formation throughout.
 """
 
@@ -27,7 +27,7 @@ START_SKIP = 5.0
 
 
 def ideal_follower_wheel_speeds(scenario: Scenario, dt: float = 0.002) -> np.ndarray:
-    """Peak |wheel speed| [rad/s] of each ideal follower after :data:`START_SKIP`, ``(N,)`` for followers 1 … N.
+    """Peak |wheel speed| [rad/s] of each ideal follower after [`START_SKIP`][], ``(N,)`` for followers 1 … N.
 
     ``dt`` [s] is the integration step of the followers' headings (explicit Euler; slot velocities by
     central differences).  ``ValueError`` for a scenario without a formation.

@@ -2,8 +2,8 @@
 
 ``formation_figures`` writes ``formation_paths.png`` (every robot's path, the robots drawn at a few
 instants with their slots marked), ``formation_errors.png`` (separation and bearing error of every
-follower against time, events shaded) and ``formation.gif`` (the episode as at most :data:`GIF_FRAMES`
-evenly spaced frames at :data:`GIF_FPS` frames per second), each written atomically.
+follower against time, events shaded) and ``formation.gif`` (the episode as at most [`GIF_FRAMES`][]
+evenly spaced frames at [`GIF_FPS`][] frames per second), each written atomically.
 """
 
 from __future__ import annotations

@@ -1,16 +1,16 @@
 """Formation-keeping metrics: pure functions of a formation episode's logged poses and errors.
 
-Conventions as :mod:`evaluation.metrics` (control grid, NaN entries excluded).  ``err`` is the
+Conventions as [`evaluation.metrics`][] (control grid, NaN entries excluded).  ``err`` is the
 rollout's ``formation`` log of one episode ``(T + 1, N, 4)``: separation error l − l_d [m], bearing
 error ψ − ψ_d [rad], slot error (x, y) [m]; ``pose`` its ``(T + 1, N, 3)`` poses.
 
 * ``formation_rmse`` [m]: RMS of the slot error ‖q_i − s_i‖ over the episode less its first
-  :data:`START_SKIP` seconds and the :data:`CHANGE_SKIP` seconds after each formation change (the
+  [`START_SKIP`][] seconds and the [`CHANGE_SKIP`][] seconds after each formation change (the
   start and the end of a formation event): those transients are scored by the settling times.
 * ``separation_rmse`` [m], ``bearing_rmse`` [rad], ``peak_slot_error`` [m], ``peak_separation_error`` [m],
   ``peak_bearing_error`` [rad]: over the same samples.
 * settling time [s] after an event: from its start (or end), how long until |l − l_d| <
-  :data:`SEPARATION_BAND` and |ψ − ψ_d| < :data:`BEARING_BAND` for good.
+  [`SEPARATION_BAND`][] and |ψ − ψ_d| < [`BEARING_BAND`][] for good.
 * ``min_distance`` [m]: the smallest distance between two robots' axle centres over the whole
   episode; a *collision* is an entry into contact, distance < 2ρ with ρ = ℓ/2 = L the robot radius
   (from the plant's half axle), counted per pair of robots.

@@ -1,10 +1,10 @@
 """Leaderboard tables from per-episode records: one row per policy, as Markdown, CSV and rich.
 
-Two tables per suite: the **main table** (:data:`MAIN_COLUMNS`: rank, policy, kind, success %, score IQM
+Two tables per suite: the **main table** ([`MAIN_COLUMNS`][]: rank, policy, kind, success %, score IQM
 with its CI, CVaR, divergence %, training budget), printed in the terminal and first in
-``leaderboard.md``, and the **full table** (:data:`COLUMNS`) after it and in the CSV.  Rows rank by
-score IQM, the success rate a column beside it (:func:`evaluation.aggregate.rank`); a policy trained with
-several seeds is scored by its per-episode means over its seeds (:mod:`evaluation.aggregate`).
+``leaderboard.md``, and the **full table** ([`COLUMNS`][]) after it and in the CSV.  Rows rank by
+score IQM, the success rate a column beside it ([`evaluation.aggregate.rank`][]); a policy trained with
+several seeds is scored by its per-episode means over its seeds ([`evaluation.aggregate`][]).
 """
 
 from __future__ import annotations
@@ -32,7 +32,8 @@ COLUMNS = ("rank", "policy", "kind", "success_rate", "success_ci", "iqm", "iqm_c
 MAIN_COLUMNS = ("rank", "policy", "kind", "success_rate", "iqm", "cvar", "divergence_rate", "training")
 
 #: Columns of the formation task only (mean over followers and episodes; min_distance the least, collisions the sum):
-#: blank unless the table's task fills them (:meth:`evaluation.tasks.TaskScoring.table_columns`).
+#: blank unless the table's task fills them
+#: ([`evaluation.tasks.TaskScoring.table_columns`][evaluation.tasks.base.TaskScoring.table_columns]).
 FORMATION_COLUMNS = ("separation_rmse", "bearing_rmse", "min_distance", "collisions")
 
 
@@ -97,9 +98,9 @@ def episodes_of(records: list[dict[str, Any]], suite: str) -> dict[str, dict[tup
 
 def table(records: list[dict[str, Any]], suite: str, kinds: dict[str, str] | None = None,
           training: dict[str, str] | None = None, tolerance: float | None = None) -> list[dict[str, Any]]:
-    """Rows of the leaderboard of ``suite``, best first (ranking rule: :func:`evaluation.aggregate.rank`).
+    """Rows of the leaderboard of ``suite``, best first (ranking rule: [`evaluation.aggregate.rank`][]).
 
-    ``tolerance`` is the suite's success tolerance (:mod:`evaluation.success`; None: the task's default).
+    ``tolerance`` is the suite's success tolerance ([`evaluation.success`][]; None: the task's default).
     """
     kinds, training = kinds or {}, training or {}
     episodes = episodes_of(records, suite)

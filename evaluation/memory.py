@@ -3,20 +3,20 @@
 An episode of ``T`` control steps with ``R = followers + 1`` robots holds, while its batch runs and
 is scored:
 
-* the rollout's **log** (:mod:`evaluation.rollout`): float32 ``(T + 1, R, k)`` arrays, k =
-  :data:`~evaluation.rollout.LOGGED_FLOATS_PER_ROBOT` (+ the task's
-  :attr:`~evaluation.tasks.TaskScoring.log_fields`, 4 for the formation task);
-* the **core's arrays** (:class:`envs.core.LeaderFollowerCore`): per robot the state, nominal and
+* the rollout's **log** ([`evaluation.rollout`][]): float32 ``(T + 1, R, k)`` arrays, k =
+  [`LOGGED_FLOATS_PER_ROBOT`][evaluation.rollout.LOGGED_FLOATS_PER_ROBOT] (+ the task's
+  [`log_fields`][evaluation.tasks.base.TaskScoring.log_fields], 4 for the formation task);
+* the **core's arrays** ([`envs.core.LeaderFollowerCore`][]): per robot the state, nominal and
   true parameters, filters, observations and ground truth; per event a row with one mask column per
   robot; the measurement-delay buffer ``(measurement_delay + 1, R, 2)`` (and ``(…, R, 3)`` poses for
-  the formation sensor; a task's state counts :meth:`envs.tasks.Task.state_floats`);
-* **scoring's scratch** (:mod:`evaluation.scoring`): float64 copies of the log while its metrics
+  the formation sensor; a task's state counts [`envs.tasks.Task.state_floats`][envs.tasks.base.Task.state_floats]);
+* **scoring's scratch** ([`evaluation.scoring`][]): float64 copies of the log while its metrics
   are computed, and for the formation task the distance of every pair of robots at every step,
   ``(T + 1, P, 2)`` differences with P = R (R − 1) / 2 pairs: the one term quadratic in the chain
-  (a task's: :meth:`~evaluation.tasks.TaskScoring.scoring_bytes_per_entry`).
+  (a task's: [`scoring_bytes_per_entry`][evaluation.tasks.base.TaskScoring.scoring_bytes_per_entry]).
 
-:func:`episode_bytes` adds the three (scoring's constants measured with ``tracemalloc``, rounded
-up); the evaluation's batch budget (:data:`MEMORY_BUDGET`) sums it over a batch,
+[`episode_bytes`][] adds the three (scoring's constants measured with ``tracemalloc``, rounded
+up); the evaluation's batch budget ([`MEMORY_BUDGET`][]) sums it over a batch,
 which overcounts the scratch (scored one episode at a time) and so stays on the safe side.  At the
 default 60 s and 100 Hz a wheel-speed chain of 1 000 followers takes 1.3 GiB an episode; the
 formation task reaches 2 GiB at about 107 followers (200 take 6.6 GiB, refused before simulating).
@@ -36,7 +36,7 @@ __all__ = ["SCORING_BYTES_PER_PAIR", "SCORING_BYTES_PER_ROBOT", "check_episode",
            "log_bytes", "scoring_bytes"]
 
 #: Memory one evaluation batch may take [bytes] (the batch is split to fit; an episode that alone exceeds it
-#: is refused with its size).  The core's own budget (:data:`envs.memory.MEMORY_BUDGET`): one number.
+#: is refused with its size).  The core's own budget ([`envs.memory.MEMORY_BUDGET`][]): one number.
 MEMORY_BUDGET = env_memory.MEMORY_BUDGET
 
 #: Bytes of scoring's scratch per robot and logged entry (float64 copies of the log; measured about 150).

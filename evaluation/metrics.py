@@ -24,12 +24,12 @@ PEAK_SKIP = 1.0
 #: After an event ends, recovery is measured over this long [s] (or until the next event or the end).
 RELEASE_WINDOW = 5.0
 
-#: Length [s] of the windows of the success rule's windowed RMS (:func:`worst_window_rms`,
-#: :mod:`evaluation.success`).
+#: Length [s] of the windows of the success rule's windowed RMS ([`worst_window_rms`][],
+#: [`evaluation.success`][]).
 SUCCESS_WINDOW = 1.0
 
 #: Settling allowance [s] of the success rule: after the start and after each event's onset and end,
-#: this long is left out of :func:`worst_window_rms` (:func:`settled_mask`).
+#: this long is left out of [`worst_window_rms`][] ([`settled_mask`][]).
 SETTLING_ALLOWANCE = 1.0
 
 
@@ -140,9 +140,9 @@ def worst_window_rms(e: np.ndarray, mask: np.ndarray, samples: int) -> float:
 def window_settling_time(e: np.ndarray, time: np.ndarray, t0: float, t1: float, band: float, samples: int) -> float:
     """Seconds after t0 from which every ``samples``-entry window inside [t0, t1) has its RMS within ``band`` [s].
 
-    The windowed form of :func:`recovery_time`, over the worst trailing index (robot, wheel): 0 when every
+    The windowed form of [`recovery_time`][], over the worst trailing index (robot, wheel): 0 when every
     window is inside the band, inf when the last one is not, NaN when [t0, t1) holds no full window.  The
-    measurement behind :data:`SETTLING_ALLOWANCE` (``scripts/settling_times.py``).
+    measurement behind [`SETTLING_ALLOWANCE`][] (``scripts/settling_times.py``).
     """
     inside = window_mask(time, t0, t1)
     x = e[inside].astype(float).reshape(int(inside.sum()), -1)

@@ -5,24 +5,24 @@ episode by episode, not through their separate confidence intervals (which overl
 test still separates them):
 
 * **P(X better than Y)** (rliable's probability of improvement, Agarwal et al. 2021): over the shared
-  episodes, the fraction where X's score is lower than Y's, ties (scores within :data:`TIE_RELATIVE` of
+  episodes, the fraction where X's score is lower than Y's, ties (scores within [`TIE_RELATIVE`][] of
   each other) counting one half.  For a policy trained with several seeds every model is compared with
   every model of the other on each episode (rliable's runs × runs on each task).
 * **ΔIQM = IQM(X) − IQM(Y)** over the shared episodes (negative: X better), an episode's score being the
-  mean over the policy's training seeds, as in the leaderboard (:mod:`evaluation.aggregate`: both sides
+  mean over the policy's training seeds, as in the leaderboard ([`evaluation.aggregate`][]: both sides
   trim the same number of values, and k copies of a model compare as that model).
 
 Both come with 95 % percentile CIs of a paired bootstrap: each resample draws the shared episodes with
 replacement (the same draw for both policies) and, independently, each policy's training seeds with
-replacement, one draw of seeds for every episode (:func:`evaluation.aggregate.crossed_bootstrap`'s
-crossing; :data:`RESAMPLES` resamples, fixed seed).  A diverged episode counts at its cap
-(:func:`evaluation.success.capped_score`).  The shared episodes are those every model of both policies ran.
+replacement, one draw of seeds for every episode ([`evaluation.aggregate.crossed_bootstrap`][]'s
+crossing; [`RESAMPLES`][] resamples, fixed seed).  A diverged episode counts at its cap
+([`evaluation.success.capped_score`][]).  The shared episodes are those every model of both policies ran.
 
-**Verdict** (:func:`verdict`): a practical-equivalence margin m = :data:`EQUIVALENCE` (2 %) of the better
+**Verdict** ([`verdict`][]): a practical-equivalence margin m = [`EQUIVALENCE`][] (2 %) of the better
 (lower) IQM comes first.  *Equivalent* when the whole CI of ΔIQM lies inside (−m, m): whatever the episode
 count, the difference is smaller than anything a design change is worth reporting.  *X better* when the CI
 of P(X better than Y) lies above 0.5 and |ΔIQM| is at least m (*Y better* mirrored); anything else is *not
-separated*.  With fewer than :data:`MIN_EPISODES` shared episodes no verdict is given (and a suite's matrix is
+separated*.  With fewer than [`MIN_EPISODES`][] shared episodes no verdict is given (and a suite's matrix is
 not written).
 """
 
@@ -74,7 +74,7 @@ def compare(records: list[dict[str, Any]], suite: str, x: str, y: str, seed: int
     """P(x better than y) and ΔIQM on ``suite``'s shared episodes, with paired bootstrap CIs (module docstring).
 
     Returns ``{"x", "y", "episodes", "p_better", "p_better_ci", "delta_iqm", "delta_iqm_ci", "iqm_x", "iqm_y",
-    "margin"}`` (``margin``: :data:`EQUIVALENCE` of the better IQM); a pair that shares no episode raises
+    "margin"}`` (``margin``: [`EQUIVALENCE`][] of the better IQM); a pair that shares no episode raises
     ``ValueError``.
     """
     eps = episodes_of(records, suite)

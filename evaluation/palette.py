@@ -1,14 +1,14 @@
 """One palette for every figure of a run: each policy keeps its colour, marker and line style across figures.
 
-A :class:`Palette` deals the styles from the run's *sorted* policy list, so two figures of one run (the
+A [`Palette`][] deals the styles from the run's *sorted* policy list, so two figures of one run (the
 leaderboard dots, the performance profiles, the per-axis curves, the success curves) that draw the same
 policy draw it alike, whichever subset of the policies each one shows and in whatever order.  The
 colours are matplotlib's tab20 with its ten dark hues first and its ten light ones after
-(:data:`COLORS`), so that neighbours in the sorted list (``neurorobust``, ``neurorobust-lp``, …) differ
-in hue and not only in shade; the markers (:data:`MARKERS`, seven: a number prime to twenty) cycle
+([`COLORS`][]), so that neighbours in the sorted list (``neurorobust``, ``neurorobust-lp``, …) differ
+in hue and not only in shade; the markers ([`MARKERS`][], seven: a number prime to twenty) cycle
 beside them, so the first 140 policies of a run get distinct (colour, marker) pairs and the 21st policy,
 which shares the first one's colour, is told apart by its marker.  The line style says what a policy is
-(:func:`line_style`): learned policies dashed, the oracle (it reads ground truth) dotted, the rest solid.
+([`line_style`][]): learned policies dashed, the oracle (it reads ground truth) dotted, the rest solid.
 """
 
 from __future__ import annotations

@@ -9,10 +9,10 @@ from typing import Any
 
 import numpy as np
 
-#: The committed tables (``docs/results/<suite>/leaderboard.md``) that :func:`seeds_notes` compares a run with.
+#: The committed tables (``docs/results/<suite>/leaderboard.md``) that [`seeds_notes`][] compares a run with.
 COMMITTED = Path(__file__).resolve().parents[1] / "docs" / "results"
 
-#: A task's own per-agent table by task name (:func:`register_agent_table`); a task not here gets the wheel table.
+#: A task's own per-agent table by task name ([`register_agent_table`][]); a task not here gets the wheel table.
 AGENT_TABLES: dict[str, Callable[[list[dict[str, Any]], str], Any]] = {}
 
 
@@ -29,7 +29,7 @@ def _cell(value: float, spec: str) -> str:
 def agent_table(records: list[dict[str, Any]], suite: str, title: str | None = None) -> Any:
     """Rich table: per policy × scenario × agent, RMSE per wheel, peak error, effort, chattering, b̂ error.
 
-    A task with a table of its own (:data:`AGENT_TABLES`) gets it instead: for the formation task slot,
+    A task with a table of its own ([`AGENT_TABLES`][]) gets it instead: for the formation task slot,
     separation and bearing errors, the closest distance and collisions.  ``title``: what the table is
     called (default the suite's name).
     """

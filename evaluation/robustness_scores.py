@@ -1,14 +1,14 @@
 """Per-axis robustness scores of the robustness suite (in the style of the RealAIGym robustness leaderboard).
 
-For each perturbation axis of the robustness suite (:data:`evaluation.suites.ROBUSTNESS_GRID`: one
+For each perturbation axis of the robustness suite ([`evaluation.suites.ROBUSTNESS_GRID`][]: one
 parameter swept over a grid from the nominal plant, nothing else perturbed) a policy's **axis score**
 is its success fraction over the axis' sweep points × noise seeds (× training seeds for a learned
 policy); its **overall robustness score** is the equal-weight mean of its axis scores.  Success is the
-suite's rule (:mod:`evaluation.success`).  The table's rows keep the suite's main table's order and
+suite's rule ([`evaluation.success`][]).  The table's rows keep the suite's main table's order and
 rank (its ``#``), so a policy sits on the same line in both; without one they sort by the overall score.
 
-Learned policies were trained on the heldout family (:data:`envs.randomize.PERTURBATION_FAMILY`);
-:func:`training_range` states, per axis, the values that family reaches, and the table marks with † an
+Learned policies were trained on the heldout family ([`envs.randomize.PERTURBATION_FAMILY`][]);
+[`training_range`][] states, per axis, the values that family reaches, and the table marks with † an
 axis on which the sweep leaves it (the learned rows there are extrapolating).
 """
 
@@ -68,8 +68,8 @@ def table(records: list[dict[str, Any]], kinds: dict[str, str], grid: dict[str, 
 
     Args:
         records: the robustness suite's episode records (those without an axis are ignored).
-        kinds: every policy's kind (learned policies get the † of :func:`training_range`).
-        grid: the axes and their sweep points (:data:`evaluation.suites.ROBUSTNESS_GRID`).
+        kinds: every policy's kind (learned policies get the † of [`training_range`][]).
+        grid: the axes and their sweep points ([`evaluation.suites.ROBUSTNESS_GRID`][]).
         tolerance: the suite's success tolerance (None: its task's default).
         ranks: the main table's rank of each policy (its ``#``): the rows keep that order and number,
             policies it does not rank after them; None: best overall first, numbered from 1.
@@ -102,7 +102,7 @@ def markdown(rows: list[dict[str, Any]], grid: dict[str, tuple[tuple[float, ...]
              ranked: bool = False) -> str:
     """The per-axis table: a column per axis, the overall score, † where a learned policy extrapolates.
 
-    ``ranked``: the rows are in the main table's order with its ranks (:func:`table` given ``ranks``),
+    ``ranked``: the rows are in the main table's order with its ranks ([`table`][] given ``ranks``),
     which the table's header then says.
     """
     axes = [a for a in grid if any(a in r["axes"] for r in rows)]

@@ -15,7 +15,8 @@ scenarios of different durations, each logged up to its own end.  Logged arrays 
 ``lumped``   the true mean lumped uncertainty over that step [rad/s²]
 ``pose``     (x, y, θ) ``(T + 1, B, N, 3)``
 ``identifier`` the policy's identifier state at each entry (the RHONN's x̂ ≈ ω) [rad/s], NaN if none
-``task_log`` what the scenario's task logs of its truth (:meth:`evaluation.tasks.TaskScoring.log`), None if
+``task_log`` what the scenario's task logs of its truth
+([`evaluation.tasks.TaskScoring.log`][evaluation.tasks.base.TaskScoring.log]), None if
              nothing: for the formation task (also named ``formation``) ``(T + 1, B, N, 4)``, the true separation
              error l − l_d [m], bearing error ψ − ψ_d wrapped [rad] and slot error q_i − s_i (x, y) [m] (zeros
              for the leader)
@@ -24,8 +25,8 @@ scenarios of different durations, each logged up to its own end.  Logged arrays 
 actions ``(B, n, 2)`` or an ``estimate`` other than None or ``(B, n, 2)``), with ``reason`` (B,) and
 ``valid_steps`` (B,): entries past an episode's end or failure are NaN.
 
-:func:`check_runnable` is what the evaluation runs before anything is simulated
-(:func:`policies.checks.check_policies` names the policies): a policy made for another task (the
+[`check_runnable`][] is what the evaluation runs before anything is simulated
+([`policies.checks.check_policies`][] names the policies): a policy made for another task (the
 formation task) on a wheel-speed scenario is refused, and every plug-in is built and asked for one action
 on a real observation batch, so that one that cannot act is a one-line error naming it.
 """
@@ -46,7 +47,7 @@ from evaluation.tasks import get_scoring
 
 _PAIRS = ("omega", "target", "ref", "curve", "tau", "estimate", "lumped", "identifier")
 #: float32 values logged per robot and control step: the (R, L) pairs above and the pose (x, y, θ) (a task
-#: logs :attr:`evaluation.tasks.TaskScoring.log_fields` more).
+#: logs [`evaluation.tasks.TaskScoring.log_fields`][evaluation.tasks.base.TaskScoring.log_fields] more).
 LOGGED_FLOATS_PER_ROBOT = 2 * len(_PAIRS) + 3
 
 
@@ -74,7 +75,7 @@ class Trajectory:
 
     @property
     def formation(self) -> np.ndarray | None:
-        """:attr:`task_log` by the formation task's name (``(T + 1, B, N, 4)``, module docstring)."""
+        """[`task_log`][] by the formation task's name (``(T + 1, B, N, 4)``, module docstring)."""
         return self.task_log
 
 
@@ -121,7 +122,7 @@ class _Log:
         self.failed |= which
 
     def trajectory(self, scenarios: list[Scenario], seeds: list[int]) -> Trajectory:
-        """The finished log as a :class:`Trajectory`."""
+        """The finished log as a [`Trajectory`][]."""
         log, T = self.arrays, self.pose.shape[0] - 1
         return Trajectory(scenarios, seeds, list(self.core.agents), np.arange(T + 1) * self.core.control_dt,
                           log["omega"], log["target"], log["ref"], log["curve"], log["tau"], log["estimate"],

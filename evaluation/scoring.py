@@ -1,4 +1,4 @@
-"""Per-episode metric records from a :class:`~evaluation.rollout.Trajectory`.
+"""Per-episode metric records from a [`Trajectory`][evaluation.rollout.Trajectory].
 
 The primary score of the benchmark (stated once here, in the README and in every table):
 **mean tracking RMSE [rad/s] over every robot of the chain and both wheels, over the whole
@@ -30,7 +30,7 @@ def _pair(x: np.ndarray) -> list[float]:
 
 
 def _window_error(e: np.ndarray, time: np.ndarray, end: float, scenario: Scenario, rmse_all: np.ndarray) -> float:
-    """The worst windowed RMS tracking error after settling [rad/s] (:func:`episode_metrics`)."""
+    """The worst windowed RMS tracking error after settling [rad/s] ([`episode_metrics`][])."""
     changes = [t for ev in scenario.events for t in (ev.start, ev.end)]
     settled = m.settled_mask(time, end, changes)
     worst = m.worst_window_rms(e, settled, int(round(m.SUCCESS_WINDOW / scenario.control_dt)))
@@ -43,17 +43,19 @@ def episode_metrics(traj: Trajectory, b: int) -> dict[str, Any]:
     """Every metric of episode b: ``failed``, ``reason``, ``score``, ``window_error``, ``reference_rms``, ``agents``...
 
     The keys: ``{"failed", "reason", "score", "window_error", "reference_rms", "collisions", "agents", "events"}``.
-    ``window_error`` is the success rule's quantity (:mod:`evaluation.success`) [rad/s]: the largest RMS
-    tracking error over any :data:`~evaluation.metrics.SUCCESS_WINDOW` (1 s) window of every robot and
-    wheel, leaving out :data:`~evaluation.metrics.SETTLING_ALLOWANCE` (1 s) after the start and after each
-    event's onset and end (:func:`evaluation.metrics.worst_window_rms`); the worst robot and wheel's
+    ``window_error`` is the success rule's quantity ([`evaluation.success`][]) [rad/s]: the largest RMS
+    tracking error over any [`SUCCESS_WINDOW`][evaluation.metrics.SUCCESS_WINDOW] (1 s) window of every robot and
+    wheel, leaving out [`SETTLING_ALLOWANCE`][evaluation.metrics.SETTLING_ALLOWANCE] (1 s) after the start and after
+    each
+    event's onset and end ([`evaluation.metrics.worst_window_rms`][]); the worst robot and wheel's
     whole-episode RMSE when no such window exists; NaN for a failed episode.
     ``reference_rms`` is the RMS of the leader's reference wheel speeds over the episode [rad/s] (the
-    scale of the success rule, :mod:`evaluation.success`); ``collisions`` the entries into contact of
+    scale of the success rule, [`evaluation.success`][]); ``collisions`` the entries into contact of
     the whole chain (formation task; 0 otherwise); ``agents`` maps each robot to its metrics and
     ``events`` lists each event's windowed metrics.  The scenario's task may replace the score and the
-    string stability and add its metrics (:meth:`evaluation.tasks.TaskScoring.episode_score`: the formation
-    task's slot errors, :mod:`evaluation.tasks.formation`).
+    string stability and add its metrics
+    ([`evaluation.tasks.TaskScoring.episode_score`][evaluation.tasks.base.TaskScoring.episode_score]: the formation
+    task's slot errors, [`evaluation.tasks.formation`][]).
     """
     scenario = traj.scenarios[b]
     dt = scenario.control_dt

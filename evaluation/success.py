@@ -3,12 +3,12 @@
 An episode **succeeds** when it does not diverge *and* it tracks:
 
 * wheel-speed task: after settling, the tracking error stays inside the band.  The band is
-  :data:`WHEEL_TOLERANCE` (2 %) of the RMS of the leader's reference wheel speeds over the episode
+  [`WHEEL_TOLERANCE`][] (2 %) of the RMS of the leader's reference wheel speeds over the episode
   (``reference_rms`` in the record; 7.09 rad/s on the paper's scenario, so 0.142 rad/s); the error is
-  the RMS over every :data:`~evaluation.metrics.SUCCESS_WINDOW` (1 s) window, of every robot and wheel
-  separately, leaving out :data:`~evaluation.metrics.SETTLING_ALLOWANCE` (1 s) after the start and after
+  the RMS over every [`SUCCESS_WINDOW`][evaluation.metrics.SUCCESS_WINDOW] (1 s) window, of every robot and wheel
+  separately, leaving out [`SETTLING_ALLOWANCE`][evaluation.metrics.SETTLING_ALLOWANCE] (1 s) after the start and after
   each event's onset and end; the record's ``window_error`` is the worst such window [rad/s]
-  (:func:`evaluation.metrics.worst_window_rms`, computed at rollout by :mod:`evaluation.scoring`).
+  ([`evaluation.metrics.worst_window_rms`][], computed at rollout by [`evaluation.scoring`][]).
   The rule is the settling-time convention of control (a step response has settled when it has entered
   the 2 % band and stays in it; Åström & Murray, *Feedback Systems*, §5.3), applied to every change of the
   episode (its start, each parameter change or disturbance switching on and off) rather than once, and to
@@ -25,7 +25,7 @@ An episode **succeeds** when it does not diverge *and* it tracks:
   event (2 s), so no event goes unjudged.  An episode with no such window (less than 1 s left after the
   allowances) is judged on its worst robot and wheel's whole-episode RMSE.
 * formation task: no collision (two robots closer than ℓ = 2L) and the score (RMS slot error, m) at
-  most :data:`FORMATION_TOLERANCE` (25 %) of the robot's width ℓ = 2L (0.049 m for Table 1's robot):
+  most [`FORMATION_TOLERANCE`][] (25 %) of the robot's width ℓ = 2L (0.049 m for Table 1's robot):
   a follower within a quarter of its own width of its slot holds the formation.  The score already
   leaves out a settling allowance (5 s after the start and after each formation change), and the
   windowed form does not carry over: the separation–bearing law corrects a wheel-level offset in its
@@ -33,19 +33,20 @@ An episode **succeeds** when it does not diverge *and* it tracks:
   windowed rule, while the slow reconfiguration after a formation change made even the ground-truth
   oracle fail 1 more grid and 3 more held-out episodes.
 
-The tolerance is a setting of the suite (:class:`evaluation.suites.Suite` ``success_tolerance``, the
+The tolerance is a setting of the suite ([`evaluation.suites.Suite`][] ``success_tolerance``, the
 fraction above; ``lf-evaluate --success-tolerance`` overrides it for a run), and success is decided
 when the tables are made, from the records (``window_error``, ``score``, ``reference_rms``), so another
 tolerance needs no new simulation.
 
 **Failures in the statistics.**  A diverged episode has no score of its own; every statistic (IQM,
-mean, CVaR, paired comparisons, profiles) counts it at the cap (:func:`capped_score`): the divergence
+mean, CVaR, paired comparisons, profiles) counts it at the cap ([`capped_score`][]): the divergence
 bound ω_max of its scenario (100 rad/s by default: worse than any episode that ran to its end tracks)
-for the wheel task, :data:`FORMATION_CAP` for the formation task.  So a policy's numbers describe all
+for the wheel task, [`FORMATION_CAP`][] for the formation task.  So a policy's numbers describe all
 its episodes, not only those it survived.
 
-Each task's numbers (tolerance, scale, constraint, cap) are its :class:`evaluation.tasks.TaskScoring`'s
-(:mod:`evaluation.tasks.wheel_speed`, :mod:`evaluation.tasks.formation`); the functions here ask the
+Each task's numbers (tolerance, scale, constraint, cap) are its
+[`evaluation.tasks.TaskScoring`][evaluation.tasks.base.TaskScoring]'s
+([`evaluation.tasks.wheel_speed`][], [`evaluation.tasks.formation`][]); the functions here ask the
 record's task.
 """
 
@@ -73,7 +74,8 @@ def default_tolerance(task: str) -> float:
 def threshold(record: dict[str, Any], tolerance: float | None = None) -> float:
     """The largest success value (``window_error``, or the score for the formation task) that counts as tracking.
 
-    In rad/s, or m for the formation task (:meth:`evaluation.tasks.TaskScoring.success_value`).
+    In rad/s, or m for the formation task
+    ([`evaluation.tasks.TaskScoring.success_value`][evaluation.tasks.base.TaskScoring.success_value]).
     """
     return get_scoring(record.get("task", "wheel_speed")).threshold(record, tolerance)
 
@@ -82,7 +84,7 @@ def succeeded(record: dict[str, Any], tolerance: float | None = None) -> bool:
     """Whether ``record``'s episode succeeded (module docstring); every record of an episode gives the same answer.
 
     For the formation task ``record["episode_collisions"]`` (collisions over the whole chain) decides the
-    collision part (:meth:`evaluation.tasks.TaskScoring.violates`).
+    collision part ([`evaluation.tasks.TaskScoring.violates`][evaluation.tasks.base.TaskScoring.violates]).
     """
     if record["failed"] or not math.isfinite(record["score"]):
         return False

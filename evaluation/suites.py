@@ -8,7 +8,7 @@
                     mismatch (M and J ÷ r: A × r, b unchanged), reference speed and chain
                     length axes.
 ``heldout``     v1  100 randomized scenarios from seeds training never draws
-                    (:data:`envs.randomize.HELDOUT_SEEDS`), each with one or two parameter events
+                    ([`envs.randomize.HELDOUT_SEEDS`][]), each with one or two parameter events
                     and one or two disturbance events at once, noise, delay up to 2 steps, and
                     Lissajous or circle references other than the paper's.
 ``formation``   v2  the formation task (``task: formation``) on a grid: 3 shapes (column, wedge, line;
@@ -16,19 +16,19 @@
                     (none; the paper's mass and disturbance events; a formation change on [25, 45) s,
                     to a column, or to a wedge from a column) × 1, 2 and 4 followers, less the 14
                     episodes of ``formation-stress``: 40 scenarios.  v1 held all 54.
-``formation-heldout`` v2  40 randomized formation scenarios (:data:`envs.randomize.FORMATION_FAMILY`)
+``formation-heldout`` v2  40 randomized formation scenarios ([`envs.randomize.FORMATION_FAMILY`][])
                     from held-out seeds: two followers, random shape and spacing, parameter and
                     disturbance events, wheel and relative-measurement noise, delay up to 2 steps,
                     half of them with a formation change; the first 40 held-out seeds less
-                    :data:`FORMATION_HELDOUT_STRESS`.  v1 took the first 40, 6 of them in that set.
+                    [`FORMATION_HELDOUT_STRESS`][].  v1 took the first 40, 6 of them in that set.
 ``formation-stress`` v1  the formation episodes beyond the separation–bearing law under its 20 rad/s
-                    wheel cap (:data:`controllers.formation.DEFAULTS`), reported apart: the ground-truth
+                    wheel cap ([`controllers.formation.DEFAULTS`][]), reported apart: the ground-truth
                     oracle (``formation:oracle``) fails every one of them, so they measure the law, not
-                    the wheel controllers.  The 14 grid episodes of :func:`formation_stress_cell` (every
+                    the wheel controllers.  The 14 grid episodes of [`formation_stress_cell`][] (every
                     4-follower Lissajous, where an ideal follower exactly on its slot needs wheel speeds
                     of 27–58 rad/s; the 4-follower circle changes and the 2-follower line changes, on
                     whose way to the new slots the oracle collides in 4 of the 5 and ends 1.9–12 times
-                    the band off) and the 9 held-out draws of :data:`FORMATION_HELDOUT_STRESS` (Lissajous
+                    the band off) and the 9 held-out draws of [`FORMATION_HELDOUT_STRESS`][] (Lissajous
                     references all), under their ``formation`` and ``formation-heldout`` names.
 
 Every episode of the suites other than ``formation-stress`` is one the ground-truth oracle succeeds on
@@ -60,7 +60,7 @@ class Suite:
     """A named, versioned list of scenarios.
 
     Built, it has checked that every episode fits the evaluation's memory budget alone
-    (:data:`evaluation.memory.MEMORY_BUDGET`, sizes in :mod:`evaluation.memory`): a chain too long
+    ([`evaluation.memory.MEMORY_BUDGET`][], sizes in [`evaluation.memory`][]): a chain too long
     for its pair distances is refused here, naming the scenario and its size, before anything runs.
     """
 
@@ -69,7 +69,7 @@ class Suite:
     description: str
     entries: tuple[SuiteEntry, ...]
     success_tolerance: float | None = None
-    """The success rule's tolerance (a fraction: :mod:`evaluation.success`); None: the task's default."""
+    """The success rule's tolerance (a fraction: [`evaluation.success`][]); None: the task's default."""
 
     def __post_init__(self) -> None:
         from evaluation.memory import MEMORY_BUDGET, check_episode
@@ -158,7 +158,7 @@ FORMATION_SPACING = 0.6
 FORMATION_FOLLOWERS = (1, 2, 4)
 FORMATION_HELDOUT_SIZE = 40
 
-#: Held-out seeds of :data:`envs.randomize.FORMATION_FAMILY` whose formation episodes the ground-truth
+#: Held-out seeds of [`envs.randomize.FORMATION_FAMILY`][] whose formation episodes the ground-truth
 #: oracle fails (measured at noise seed 0, the committed leaderboard's; Lissajous references all, the
 #: no-change ones needing 36–57 rad/s of an ideal follower on its slot): in ``formation-stress``, and
 #: ``formation-heldout`` draws the next held-out seeds instead.

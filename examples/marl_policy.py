@@ -1,17 +1,17 @@
 """A policy trained by a multi-agent library, scored by ``lf-evaluate`` beside the built-in rows.
 
 The MARL examples (``supersuit_ppo.py``, ``torchrl_mappo.py``, ``rllib_ppo.py``) end by writing their
-actor networks to ``policy.pt`` with :func:`save_policy`; the classes at the end of this file are
+actor networks to ``policy.pt`` with `save_policy`; the classes at the end of this file are
 controllers (the plug-in path ``module:Class``) that load one and act with it::
 
     PYTHONPATH=examples lf-evaluate --policy marl_policy:SuperSuitPPO,nominal-fl --scenario paper
 
 ``policy.pt`` holds plain tensors (loaded with ``torch.load(weights_only=True)``): for each network a
 list of layers ``("linear", W, b)`` / ``("tanh",)`` / ``("relu",)``, which agent uses which network,
-the :class:`~envs.interface.Interface` the policy was trained with, an optional observation
+the [`Interface`][envs.interface.Interface] the policy was trained with, an optional observation
 normalization (SB3 ``VecNormalize``'s frozen mean and variance) and how the network's output becomes
 the action in [-1, 1] (``clip`` or ``tanh``).  The controller applies the same
-:class:`~envs.interface.AgentInterface` as the env did in training, so the policy is scored as it
+[`AgentInterface`][envs.interface.AgentInterface] as the env did in training, so the policy is scored as it
 was trained.  A follower the policy was not trained for (a longer chain) uses the last follower's
 network.
 """
@@ -68,7 +68,7 @@ def torch_layers(*modules: Any) -> list[tuple[Any, ...]]:
 def save_policy(path: str | os.PathLike[str], nets: dict[str, list[tuple[Any, ...]]], agents: dict[str, str],
                 interface: Interface | dict[str, Any], output: str = "clip",
                 obs_norm: dict[str, Any] | None = None, meta: dict[str, Any] | None = None) -> Path:
-    """Write ``policy.pt``: networks (:func:`torch_layers`), agent -> network, interface, output map, normalization.
+    """Write ``policy.pt``: networks (`torch_layers`), agent -> network, interface, output map, normalization.
 
     ``obs_norm``: ``{"mean": (F,), "var": (F,), "epsilon": float, "clip": float}`` applied as
     ``clip((x − mean) / sqrt(var + epsilon), ±clip)``; ``meta``: text worth keeping (client, budget).

@@ -6,7 +6,7 @@
 RLlib's ``ParallelPettingZooEnv`` over the parallel env with the learnable interface (``LEARNABLE``,
 the README's "MARL clients") and minimal infos; RLlib's new API stack, a local env runner and learner
 (no cluster: ``ray.init`` starts one on this machine).  Each robot's ``RLModule`` (an MLP encoder and
-a Gaussian head, mean and log-std) is written to ``<out>/policy.pt`` (:mod:`marl_policy`: the action
+a Gaussian head, mean and log-std) is written to ``<out>/policy.pt`` (`marl_policy`: the action
 is the mean, clipped to [-1, 1], as RLlib's deterministic action on the Box(-1, 1) action space).
 """
 

@@ -12,8 +12,8 @@ are drawn from the training family (``--scenario random``, never a held-out seed
 limit reaches SB3 as ``TimeLimit.truncated``, so the cut-off at the end of an episode is bootstrapped.
 Two things of SuperSuit's ``ConcatVecEnv`` are avoided: ``PPO(..., seed=)`` (it calls the vec
 env's missing ``seed``; the copies are seeded through ``reset(seed=)`` instead) and ``get_attr``.
-The policy is written to ``<out>/policy.pt`` (:mod:`marl_policy`).  Progress goes to stderr every
-:data:`EVERY_S` seconds (robot-steps, the budget used, the mean episode return), and the run ends with
+The policy is written to ``<out>/policy.pt`` (`marl_policy`).  Progress goes to stderr every
+`EVERY_S` seconds (robot-steps, the budget used, the mean episode return), and the run ends with
 the policy's score on the paper scenario, as ``train.py`` ends with its validation score.
 """
 
@@ -102,7 +102,7 @@ def train(options: Options) -> Path:
     class Budget(BaseCallback):
         """Stop the training once ``seconds`` of wall time have passed (mid-rollout: that rollout is not used).
 
-        Every :data:`EVERY_S` seconds a line on stderr: robot-steps, the budget used, the mean episode return.
+        Every `EVERY_S` seconds a line on stderr: robot-steps, the budget used, the mean episode return.
         """
 
         def __init__(self, seconds: float) -> None:

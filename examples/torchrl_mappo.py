@@ -10,7 +10,7 @@ a ``TanhNormal`` over the two actions, a ``MultiAgentMLP`` critic (``centralised
 observation of its group, MAPPO; ``local``: its own, IPPO) and a ``ClipPPOLoss`` with GAE on the
 group's reward and done keys.  The env has the learnable interface (``LEARNABLE``, the README's
 "MARL clients"), its infos stay minimal (TorchRL copies every info key into its tensordicts).
-The actors' means are written to ``<out>/policy.pt`` (:mod:`marl_policy`; the action is tanh(mean)).
+The actors' means are written to ``<out>/policy.pt`` (`marl_policy`; the action is tanh(mean)).
 """
 
 from __future__ import annotations

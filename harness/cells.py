@@ -5,7 +5,7 @@ noise seed, code version): everything that decides its records.  Each finished c
 atomically as ``OUT/cells/<sha256 of its key>.json`` (``{"key": ..., "records": [...]}``), by whichever
 path ran it (serially, a shard, a Ray task), so a run started on one machine can be finished on
 another, and ``results.json`` and the leaderboards are rebuilt from the cell files alone
-(:func:`merged_records`: sorted by suite, policy, member, scenario and seed, so the merge does not
+([`merged_records`][]: sorted by suite, policy, member, scenario and seed, so the merge does not
 depend on the order cells finished in).  A cell's shard is its digest modulo the number of shards
 (never Python's per-process ``hash()``).
 """

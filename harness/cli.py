@@ -203,7 +203,7 @@ def build_suites(args: argparse.Namespace) -> list[Any]:
 
 
 def _run_with_progress(runner: Any, console: Any) -> None:
-    """Run with the progress on stderr (policy, episodes done, rate, time left: :mod:`harness.progress`)."""
+    """Run with the progress on stderr (policy, episodes done, rate, time left: [`harness.progress`][])."""
     from harness.progress import EvaluationProgress
 
     with EvaluationProgress(runner.config.policies) as progress:

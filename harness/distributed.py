@@ -1,11 +1,11 @@
 """Evaluation cells as Ray tasks: ``evaluate.py --ray [ADDRESS]`` (Ray is imported here only, when asked for).
 
-Every job of the run (one batch of cells of one policy member, :class:`harness.jobs.Job`) becomes
-one Ray task running :func:`harness.jobs.run_job`, the function the serial path runs; the
-driver writes each finished cell's file as its task returns (:mod:`harness.cells`) and rewrites
+Every job of the run (one batch of cells of one policy member, [`harness.jobs.Job`][]) becomes
+one Ray task running [`harness.jobs.run_job`][], the function the serial path runs; the
+driver writes each finished cell's file as its task returns ([`harness.cells`][]) and rewrites
 ``results.json`` and the leaderboards from them, so the files are those of a serial run and a run
 stopped at any point continues with ``--resume`` (serially, on Ray or by shards).  A task whose worker
-dies is retried up to :data:`MAX_RETRIES` times (Ray's ``max_retries``); a cell is stored once, when its
+dies is retried up to [`MAX_RETRIES`][] times (Ray's ``max_retries``); a cell is stored once, when its
 task's result arrives, so a retried task neither loses nor duplicates a record.
 
 ``ADDRESS`` is ``local`` (a Ray started for the run and stopped after it, no dashboard), ``auto`` (the
@@ -13,7 +13,7 @@ cluster this machine is part of) or ``ray://HOST:PORT``; if Ray is already initi
 (a test, a notebook) that instance is used.  Every node must have this project installed (as for the
 driver) and, with Ray >= 2.59, the cluster's authentication token (``RAY_AUTH_TOKEN_PATH``).  A
 ``HOST:PORT`` or ``ray://HOST:PORT`` address is first tried with a plain TCP connection of at most
-:data:`common.ray_session.CONNECT_TIMEOUT_S` seconds, so an address where nothing listens fails at once with one line
+[`common.ray_session.CONNECT_TIMEOUT_S`][] seconds, so an address where nothing listens fails at once with one line
 (Ray itself retries such an address for minutes).
 """
 
@@ -43,7 +43,7 @@ def _task(job: Job) -> list[tuple[dict[str, Any], list[Any]]]:
 
 
 def run_on_ray(runner: Any, address: str) -> None:
-    """Run every job of ``runner`` (an :class:`harness.runner.Runner`) as Ray tasks; then its figures."""
+    """Run every job of ``runner`` (an [`harness.runner.Runner`][]) as Ray tasks; then its figures."""
     with ray_session(address) as ray:
         _run(ray, runner)
 

@@ -8,8 +8,8 @@ robot-steps, 3.9 s) give 2.9 µs a robot-step and 78 µs a step of a batch (the 
 the controller's call, whatever the batch's size); the neuro-robust laws (``neurorobust-lp`` 11.6 s on
 heldout) and learned models (3 seeds of ``ppo`` 12.3 s, ``neurorobust-lp+ppo`` 30.9 s) cost more a
 robot-step.  Writing the folder after every batch re-ranks every table of it (bootstraps), which grows
-with the episodes already recorded: :data:`WRITE_S` + :data:`WRITE_EPISODE_S` a recorded episode, and
-the final tables and figures :data:`FINAL_S` + :data:`FINAL_EPISODE_S` an episode (measured 2026-12-22
+with the episodes already recorded: `WRITE_S` + `WRITE_EPISODE_S` a recorded episode, and
+the final tables and figures `FINAL_S` + `FINAL_EPISODE_S` an episode (measured 2026-12-22
 on a robustness folder of 70, 350 and 1 190 episodes: 0.12, 0.55 and 1.7 s a write, 9.1 s the final
 one).  A machine shared with other work stretches every figure: the line says it is an estimate.
 """
@@ -22,7 +22,7 @@ from typing import Any
 from harness.runner import _batches
 from policies.registry import kind
 
-#: CPU seconds one robot costs one control step, by the start of the policy's kind (:func:`policies.registry.kind`).
+#: CPU seconds one robot costs one control step, by the start of the policy's kind ([`policies.registry.kind`][]).
 ROBOT_STEP_S = {"classical": 2.9e-6, "oracle": 3.0e-6, "neuro-robust": 8.5e-6}
 #: The same for any other kind (learned models, plug-ins): per model of a seed group.
 OTHER_ROBOT_STEP_S = 6.0e-6
@@ -71,7 +71,7 @@ def robot_step_s(kind: str) -> float:
 
 
 def estimate(runner: Any) -> Estimate:
-    """The :class:`Estimate` of ``runner`` (a planned :class:`harness.runner.Runner`): its cells not yet recorded."""
+    """The [`Estimate`][] of ``runner`` (a planned [`harness.runner.Runner`][]): its cells not yet recorded."""
     config = runner.config
     seconds, episodes, batches = 0.0, 0, 0.0
     recorded = kept = len(runner.plan() & set(runner.cells))

@@ -3,13 +3,13 @@
 A policy trained with several seeds (``ppo`` = ``ppo@seed0``, ``@seed1``, ``@seed2``) is scored on every episode
 by each of its models.  Run one member after the other, each pays the rollout's per-step overhead (logging, the
 kernel call, the Python loop: about as much as a small network's step on a one-episode batch) on its own.
-:func:`stack_jobs` puts the members' batches of the same cells together and :func:`run_group` runs them as one
-batch of M × B episodes, member m driving episodes m·B … (m + 1)·B − 1 through :class:`Stacked`: every
+[`stack_jobs`][] puts the members' batches of the same cells together and [`run_group`][] runs them as one
+batch of M × B episodes, member m driving episodes m·B … (m + 1)·B − 1 through [`Stacked`][]: every
 episode is the one it is alone (the kernel's episodes are independent, and each member sees only its own
 block), so the records are those of one member at a time.
 
 What differs: a member that *raises* fails the live episodes of the whole group (a member's non-finite actions
-still fail only its own episodes).  Only seed groups (:func:`policies.registry.members`) are stacked, and
+still fail only its own episodes).  Only seed groups ([`policies.registry.members`][]) are stacked, and
 only up to ``--chunk`` episodes and the batch memory budget together.
 """
 
@@ -83,7 +83,7 @@ def _stack(parts: list[Any], shape: tuple[int, ...]) -> np.ndarray | None:
 
 
 def stack_jobs(jobs: Sequence[Any], chunk: int, budget: int) -> list[list[Any]]:
-    """``jobs`` (:class:`harness.jobs.Job`) in groups run as one rollout, in their order of first appearance.
+    """``jobs`` ([`harness.jobs.Job`][]) in groups run as one rollout, in their order of first appearance.
 
     Jobs of different members of one policy over the same cells (scenario hashes and seeds, in order) are
     grouped, at most ``chunk`` episodes and ``budget`` bytes of logs a group; any other job runs alone.
@@ -102,7 +102,7 @@ def stack_jobs(jobs: Sequence[Any], chunk: int, budget: int) -> list[list[Any]]:
 
 
 def run_group(jobs: Sequence[Any], progress: Callable[[int, int], None] | None = None) -> list[tuple[dict, list]]:
-    """Run jobs of the same cells as one rollout (:class:`Stacked`); their (key, records) as :func:`run_job` gives."""
+    """Run jobs of the same cells as one rollout ([`Stacked`][]); their (key, records) as [`run_job`][] gives."""
     if len(jobs) == 1:
         return run_job(jobs[0], progress)
     cells = jobs[0].cells

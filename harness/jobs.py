@@ -1,9 +1,9 @@
 """One job of an evaluation: a batch of cells of one policy member, what a worker runs, and its records.
 
-A :class:`Job` holds names, keys and scenarios only (picklable: :mod:`harness.distributed` sends it to Ray
-workers); :func:`run_job` builds the member once from its name, runs the cells as one batched rollout and
-scores every episode into its records.  The serial path (:class:`harness.runner.Runner`), seed groups
-(:mod:`harness.group`) and Ray tasks all run this.
+A [`Job`][] holds names, keys and scenarios only (picklable: [`harness.distributed`][] sends it to Ray
+workers); [`run_job`][] builds the member once from its name, runs the cells as one batched rollout and
+scores every episode into its records.  The serial path ([`harness.runner.Runner`][]), seed groups
+([`harness.group`][]) and Ray tasks all run this.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from policies.registry import kind
 CODE_VERSION = "5"  # 5: reset seeds mix the scenario's seed (noise_seed); records carry window_error
 
 def trajectory_bytes(scenario: Any) -> int:
-    """Bytes one episode of ``scenario`` may hold: log, core arrays, scoring's scratch (:mod:`evaluation.memory`)."""
+    """Bytes one episode of ``scenario`` may hold: log, core arrays, scoring's scratch ([`evaluation.memory`][])."""
     return episode_bytes(scenario)
 
 
@@ -73,7 +73,7 @@ class _Cell:
 
     @property
     def reset_seed(self) -> int:
-        """The seed the episode is reset with: :func:`noise_seed` of the scenario's ``seed`` and the realization."""
+        """The seed the episode is reset with: [`noise_seed`][] of the scenario's ``seed`` and the realization."""
         return noise_seed(self.entry.scenario.seed, self.seed)
 
 

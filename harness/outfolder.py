@@ -3,29 +3,29 @@
 Four promises rest here (README, *Evaluating*):
 
 * **Only a folder of this project's is written.**  A folder is this project's when it holds the
-  manifest :data:`MANIFEST` (a list of every file an evaluation wrote there), which a run writes first
+  manifest [`MANIFEST`][] (a list of every file an evaluation wrote there), which a run writes first
   into a new or empty folder.  A non-empty folder without one (a user's ``leaderboard.md`` and
   ``notes.txt``, ``/tmp``, ``/home``) is refused in one line naming a file it holds, with ``--resume``
   and ``--overwrite`` too; so is a manifest that is a symbolic link, of another shape or larger than
-  :data:`MAX_MANIFEST_BYTES`.
+  [`MAX_MANIFEST_BYTES`][].
 * **Nothing of a user's is replaced or removed.**  Every file an evaluation writes into ``--out`` is
   first listed in the manifest (written atomically before the file itself, so a run killed between the
   two leaves at worst a listed file that does not exist); a file at a result name that the manifest
-  does not list is a user's, and the run refuses (:func:`check`, and again at the write,
-  :func:`write_bytes`).  ``--overwrite`` removes exactly the listed files and the cell files
+  does not list is a user's, and the run refuses ([`check`][], and again at the write,
+  [`write_bytes`][]).  ``--overwrite`` removes exactly the listed files and the cell files
   (``cells/<sha256>.json``, the only names the project gives them), then the folders that the removal
   left empty, and nothing else: a user's ``figures/my_plot.png`` or ``cells/notes.json`` stays.  The
   writability probe is a new file of a random name (never a user's ``.write_test``).
 * **No link is followed out of the folder.**  Writes, removals and moves below ``--out`` go through
-  :mod:`common.io`'s ``confined_*`` functions (every folder opened with ``O_NOFOLLOW``): a link planted
+  [`common.io`][]'s ``confined_*`` functions (every folder opened with ``O_NOFOLLOW``): a link planted
   at ``OUT/figures/paper/pid`` or ``OUT/sub`` (to a user's folder) is refused before anything is
   removed, and at the write.  ``/``, the home folder and the operating system's folders
-  (:data:`SYSTEM_FOLDERS`) are refused outright.
+  ([`SYSTEM_FOLDERS`][]) are refused outright.
 * **Two writers do not lose each other's work.**  Cell files are written by each process as it finishes
   them; the short step that merges the folder's cells into ``results.json`` and the leaderboards holds
-  the folder's lock (:data:`LOCK`, an OS file lock through ``filelock``), and the merge reads the cells
+  the folder's lock ([`LOCK`][], an OS file lock through ``filelock``), and the merge reads the cells
   on disk, so whichever writer finishes last writes every cell of both.  A running evaluation also
-  holds a shared lock on the folder itself (:func:`hold`, ``flock``); ``--overwrite`` needs it
+  holds a shared lock on the folder itself ([`hold`][], ``flock``); ``--overwrite`` needs it
   exclusively, so it refuses, in one line, to remove the cells of a run still writing them.
 """
 
@@ -64,7 +64,7 @@ MAX_MANIFEST_BYTES = 16 * 2**20
 SYSTEM_FOLDERS = ("/bin", "/boot", "/dev", "/etc", "/lib", "/lib32", "/lib64", "/libx32", "/proc", "/sbin", "/sys",
                   "/usr")
 
-#: The result files at the folder's top (always files, never folders; the records file: :mod:`harness.records`).
+#: The result files at the folder's top (always files, never folders; the records file: [`harness.records`][]).
 RESULT_FILES = ("results.json", "records.jsonl.gz", "leaderboard.md", "leaderboard.csv")
 
 #: The sub-folders this project writes into (never symbolic links).
@@ -74,7 +74,7 @@ SUBFOLDERS = ("cells", "figures")
 def check(out: Path, resume: bool, overwrite: bool, planned: Iterable[str] = ()) -> None:
     """Refuse an output folder that cannot be used as asked, before anything is simulated (``ValueError``).
 
-    ``planned``: relative paths the run will write (beyond :data:`RESULT_FILES`); one that exists and
+    ``planned``: relative paths the run will write (beyond [`RESULT_FILES`][]); one that exists and
     that the manifest does not list is a user's file, and refused.
     """
     out = Path(out)
@@ -151,7 +151,7 @@ def prepare(out: Path, resume: bool, overwrite: bool, planned: Iterable[str] = (
     """Check ``out``, remove what earlier evaluations wrote if ``overwrite``, prove it writable; returns notices.
 
     A new or empty folder gets its (empty) manifest here: from now on it is this project's.  Removing
-    takes the folder exclusively (:func:`hold`) and its merge lock: a run still writing there is refused.
+    takes the folder exclusively ([`hold`][]) and its merge lock: a run still writing there is refused.
     """
     check(out, resume, overwrite, planned)
     out = Path(out)
@@ -173,7 +173,7 @@ def prepare(out: Path, resume: bool, overwrite: bool, planned: Iterable[str] = (
 def listed(out: Path) -> list[str]:
     """The manifest's relative paths ([] without one); a manifest of another shape raises naming it.
 
-    The manifest is read without following a link and at most :data:`MAX_MANIFEST_BYTES` of it.
+    The manifest is read without following a link and at most [`MAX_MANIFEST_BYTES`][] of it.
     """
     path = Path(out) / MANIFEST
     if not path.is_symlink() and not path.exists():
@@ -223,15 +223,15 @@ def write_bytes(out: Path, relative: str, data: bytes) -> Path:
 
 
 def write_text(out: Path, relative: str, text: str) -> Path:
-    """Text twin of :func:`write_bytes` (UTF-8)."""
+    """Text twin of [`write_bytes`][] (UTF-8)."""
     return write_bytes(out, relative, text.encode())
 
 
 def install(out: Path, staged: Path, into: str = "") -> list[Path]:
-    """Copy every file under the folder ``staged`` into ``out/into/`` by :func:`write_bytes`; returns the paths.
+    """Copy every file under the folder ``staged`` into ``out/into/`` by [`write_bytes`][]; returns the paths.
 
     Figures are drawn into a private temporary folder and installed by this, so a writer that knows
-    nothing of the output folder (matplotlib, :mod:`evaluation.figures`) never writes into it directly.
+    nothing of the output folder (matplotlib, [`evaluation.figures`][]) never writes into it directly.
     """
     staged = Path(staged)
     files = sorted(p for p in staged.rglob("*") if p.is_file() and not p.is_symlink())
@@ -253,8 +253,8 @@ def _cell_files(out: Path) -> list[str]:
 def remove_previous(out: Path) -> list[str]:
     """Remove what evaluations wrote into ``out`` (module docstring) and nothing else; returns notices.
 
-    Nothing is removed through a symbolic link (:class:`common.io.LinkRefused`, one line).  A folder
-    without a manifest (which :func:`check` refuses) loses only a results.json of this project's and
+    Nothing is removed through a symbolic link ([`common.io.LinkRefused`][], one line).  A folder
+    without a manifest (which [`check`][] refuses) loses only a results.json of this project's and
     its leaderboards and cell files.
     """
     out = Path(out)
@@ -294,7 +294,7 @@ def _ours(path: Path) -> bool:
 
 @contextlib.contextmanager
 def locked(out: Path) -> Iterator[None]:
-    """Hold the folder's lock for the block (waiting up to :data:`LOCK_TIMEOUT_S` for another writer)."""
+    """Hold the folder's lock for the block (waiting up to [`LOCK_TIMEOUT_S`][] for another writer)."""
     lock = FileLock(os.fspath(Path(out) / LOCK), timeout=LOCK_TIMEOUT_S)
     try:
         lock.acquire()

@@ -1,6 +1,6 @@
 """An evaluation's progress on stderr: which policy on which suite, episodes done, the rate and the time left.
 
-:class:`EvaluationProgress` is the :class:`~harness.runner.Runner`'s ``progress`` callback (``lf-evaluate``
+[`EvaluationProgress`][] is the [`Runner`][harness.runner.Runner]'s ``progress`` callback (``lf-evaluate``
 without ``--quiet``).  The runner reports every control step of a batch as ``(label, k, T)``, the label
 ``"MEMBER on SUITE (N/TOTAL episodes)"`` with N the episodes of that policy done once this batch ends; the
 episodes of a batch count as done in proportion to its steps, so the figures move inside a long batch.

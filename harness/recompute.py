@@ -1,12 +1,12 @@
 """``lf-evaluate --recompute DIR [--out NEW]``: remake a folder's tables and figures from its records file alone.
 
-Nothing is simulated and no policy is built: the records file (:mod:`harness.records`) holds every
-episode's record and, in its header, what the tables need beside them (:class:`harness.results.Context`),
-so :func:`recompute` writes into NEW the files :func:`harness.results.write` wrote into DIR, byte for byte
+Nothing is simulated and no policy is built: the records file ([`harness.records`][]) holds every
+episode's record and, in its header, what the tables need beside them ([`harness.results.Context`][]),
+so [`recompute`][] writes into NEW the files [`harness.results.write`][] wrote into DIR, byte for byte
 for ``leaderboard.csv``, ``leaderboard.md`` and the records file itself (the tests check the committed
 folders under ``docs/results/``).  ``--success-tolerance`` and ``--compare`` apply (success is decided from
 the records); the episode figures of ``DIR/figures/`` are drawn from trajectories, which records do not
-hold, so they are not remade.  NEW follows ``--out``'s rules (:mod:`harness.outfolder`: empty, or
+hold, so they are not remade.  NEW follows ``--out``'s rules ([`harness.outfolder`][]: empty, or
 ``--overwrite``), and may not be DIR.
 """
 

@@ -1,28 +1,28 @@
 """The records file of an output folder: every episode's record, compressed, what its tables are remade from.
 
-``OUT/records.jsonl.gz`` (:data:`RECORDS_FILE`) is written beside ``leaderboard.md`` every time the
-folder's result files are (:mod:`harness.results`), and is the one file of an evaluation meant to be
+``OUT/records.jsonl.gz`` ([`RECORDS_FILE`][]) is written beside ``leaderboard.md`` every time the
+folder's result files are ([`harness.results`][]), and is the one file of an evaluation meant to be
 committed with its tables (``results.json`` and ``cells/`` are too large for git and ignored):
 ``lf-evaluate --recompute DIR`` remakes every table and record-derived figure from it without
-simulating (:mod:`harness.recompute`).
+simulating ([`harness.recompute`][]).
 
 Layout: gzip (level 9, ``mtime`` 0, no file name: the same records give the same bytes) of UTF-8 JSON
-lines.  Line 1 is the header (:data:`FORMAT`, :data:`VERSION`, what the tables need beside the records,
-``tables``: :class:`harness.results.Context`; what made them, :data:`SIMULATION_FIELDS`; each scenario's
+lines.  Line 1 is the header ([`FORMAT`][], [`VERSION`][], what the tables need beside the records,
+``tables``: [`harness.results.Context`][]; what made them, [`SIMULATION_FIELDS`][]; each scenario's
 spec once, by hash); every further line is one record (one robot of one episode of one policy model),
-keys sorted, in the deterministic order of :func:`harness.cells.merged_records`: the order the tables
+keys sorted, in the deterministic order of [`harness.cells.merged_records`][]: the order the tables
 summed them in, so a recomputed mean is the same float.
 
 A record keeps every field the tables, figures and success rule read, and a field added later is kept
 unless it is named here: only the per-event windows (``events``, three times the rest and read by no
-table) and the integral and torque metrics no table shows (:data:`DROPPED_METRICS`) are left out, and
+table) and the integral and torque metrics no table shows ([`DROPPED_METRICS`][]) are left out, and
 ``scenario_spec`` is stored once per scenario in the header and put back on reading.  Measured on the
 heldout suite (``pid`` and ``nominal-fl``, ``--seeds 2``): 56 kB per model's 200 episodes × 2 robots and
 21 kB for the header, so today's 17 policies (27 models) take 1.5 MB and 45 models 2.6 MB.
 
-Reading is typed: :func:`read` checks the header and every record's fields (:data:`FIELDS`: the task is
+Reading is typed: [`read`][] checks the header and every record's fields ([`FIELDS`][]: the task is
 explicit, never defaulted; the success rule's scale finite; a score may be NaN, a diverged episode's, which
-the tables count at the cap, :func:`evaluation.success.capped_score`) and refuses a file that breaks them
+the tables count at the cap, [`evaluation.success.capped_score`][]) and refuses a file that breaks them
 with one line naming the file, line and field.
 """
 
@@ -65,7 +65,7 @@ FIELDS: dict[str, tuple[type, ...]] = {
 
 #: What the header says of the run that simulated the records: its provenance (packages, machine, commit), code
 #: version, most episodes per batch (``--chunk``) and each suite's scenario hashes in the order it ran them (with
-#: the chunk, the batches: :mod:`harness.reproduce` re-runs an episode in its own batch).
+#: the chunk, the batches: [`harness.reproduce`][] re-runs an episode in its own batch).
 SIMULATION_FIELDS: dict[str, type] = {"provenance": dict, "code_version": str, "chunk": int, "plan": dict}
 
 #: The header's fields and their types.

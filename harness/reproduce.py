@@ -1,6 +1,6 @@
 """Re-simulate a sample of a records file's episodes at this code and list where any differs from its record.
 
-A committed table is only as good as the code that would make it again: :func:`differences` draws
+A committed table is only as good as the code that would make it again: [`differences`][] draws
 ``k`` episodes of a folder's records file (a fixed seed, so the same ones every time), rebuilds each
 one's suite *at this code* (a named suite as it is now, which must still hold the recorded scenarios
 in the recorded order; scenarios given on the command line from the specs the records file stores, a
@@ -9,7 +9,7 @@ batch and compares its records with the committed ones, field by field.  A folde
 another code version, a scenario or suite that changed since, a policy whose gains or model changed
 (its fingerprint) or any number that moved is a difference: the folder must be regenerated.
 
-Numbers are compared to :data:`RELATIVE` (1e-12) of the larger: the core steps every episode on its
+Numbers are compared to [`RELATIVE`][] (1e-12) of the larger: the core steps every episode on its
 own (batches and threads give the same bits, ``envs/core.py``), a controller's batch is the one it
 ran in, and the metrics are float64 reductions of the same float32 trajectory, so an episode re-run
 reproduces its record exactly; the margin
@@ -90,7 +90,7 @@ def _hash(scenario: Scenario) -> str:
 
 
 def _diff(old: Any, new: Any, where: str, out: list[str]) -> None:
-    """Append to ``out`` every place where ``new`` differs from ``old`` (numbers to :data:`RELATIVE`)."""
+    """Append to ``out`` every place where ``new`` differs from ``old`` (numbers to [`RELATIVE`][])."""
     if isinstance(old, dict) and isinstance(new, dict):
         for key in sorted(set(old) | set(new)):
             if key not in old or key not in new:
@@ -119,7 +119,7 @@ def differences(folder: Any, k: int = 3, seed: int = 0) -> list[str]:
     """Where the re-simulated batches of ``k`` episodes of ``folder``'s records differ from them; [] if none.
 
     Each drawn episode is re-run in its own batch, the one a run from scratch gives it (the suite's
-    cells in order, ``--chunk`` of the header, :func:`harness.runner._batches`): a policy whose network
+    cells in order, ``--chunk`` of the header, `harness.runner._batches`): a policy whose network
     multiplies a batch at once (a learned one) rounds its float32 products by the batch's shape, so run
     alone the same episode moves by 1e-7 to 2e-5 relative and no exact comparison would hold.  Every episode of a
     re-run batch is compared, not only the drawn one.

@@ -1,11 +1,11 @@
 """An output folder's result files from its records: leaderboards, analyses, figures and the records file.
 
-Everything here is a function of the records and a :class:`Context` (what a table needs beside the
+Everything here is a function of the records and a [`Context`][] (what a table needs beside the
 records: the suites' order, the policies' kinds and training budgets, the success tolerances, the
-pairs to compare, the provenance line), so an evaluation (:class:`harness.runner.Runner`, after every
-batch) and a recomputation from a committed records file (:mod:`harness.recompute`) write the same
+pairs to compare, the provenance line), so an evaluation ([`harness.runner.Runner`][], after every
+batch) and a recomputation from a committed records file ([`harness.recompute`][]) write the same
 bytes from the same records.  The context travels in the records file's header
-(:mod:`harness.records`).
+([`harness.records`][]).
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ class Context:
     training: dict[str, str]
     """Every policy's training budget (the ``training`` column; '' for none)."""
     tolerances: dict[str, float | None]
-    """Each suite's success tolerance (a fraction, :mod:`evaluation.success`; None: its task's default)."""
+    """Each suite's success tolerance (a fraction, [`evaluation.success`][]; None: its task's default)."""
     compare: tuple[tuple[str, str], ...]
     """Pairs compared paired beside the top five (``--compare``)."""
     seeds: int
@@ -65,7 +65,7 @@ class Context:
 
     @classmethod
     def from_dict(cls, data: Any, where: str) -> Context:
-        """The context of :meth:`as_dict`'s form; ``ValueError`` naming ``where`` for any other shape."""
+        """The context of [`as_dict`][]'s form; ``ValueError`` naming ``where`` for any other shape."""
         def strings(x: Any) -> bool:
             return isinstance(x, list) and all(isinstance(s, str) for s in x)
 
@@ -100,7 +100,7 @@ def board_names(records: list[dict[str, Any]], suites: Sequence[str]) -> list[st
 
 
 def leaderboards(records: list[dict[str, Any]], context: Context) -> dict[str, list[dict[str, Any]]]:
-    """Leaderboard rows per suite and set of episodes (see :meth:`harness.runner.Runner.leaderboards`)."""
+    """Leaderboard rows per suite and set of episodes (see [`harness.runner.Runner.leaderboards`][])."""
     boards: dict[str, list[dict[str, Any]]] = {}
     for suite in board_names(records, context.suites):
         groups = episode_sets(records, suite, list(context.policies)) or [[]]
@@ -135,9 +135,9 @@ def write(out: Path, records: list[dict[str, Any]], context: Context, meta: dict
     ``leaderboard.md``/``.csv`` (headed by ``partial``, the PARTIAL line of a run not finished, when given);
     for a complete run also the paired comparisons, per-axis robustness scores, performance profiles,
     leaderboard dots and (robustness suite) the per-axis curves, drawn into a private temporary folder and
-    installed.  Every file goes through :func:`harness.outfolder.write_bytes` (listed in the manifest first,
+    installed.  Every file goes through [`harness.outfolder.write_bytes`][] (listed in the manifest first,
     no link below ``out`` followed).  The records file's header holds ``context`` and ``simulation``, what
-    it says of the run that simulated the records (:data:`harness.records.HEADER_FIELDS`: provenance, code
+    it says of the run that simulated the records ([`harness.records.HEADER_FIELDS`][]: provenance, code
     version, batch size, each suite's scenarios).
     """
     header = {**simulation, "tables": context.as_dict()}

@@ -4,21 +4,21 @@
 suite's episodes (scenarios × seeds) as batches through the batched core (one batch per
 control period, torque limit and chain length, since a controller is built for one of each;
 at most ``chunk`` episodes at a time), scores every episode, writes each episode's records as
-its own *cell file* (:mod:`harness.cells`), and after every batch rewrites ``results.json``,
+its own *cell file* ([`harness.cells`][]), and after every batch rewrites ``results.json``,
 ``leaderboard.md`` and ``leaderboard.csv`` atomically from the cell files, so a run killed at any
 moment leaves complete files and ``resume`` skips the cells already written.  ``shard = (i, N)``
 runs only the cells whose digest is i modulo N (batch schedulers); the serial, sharded and Ray
-(:mod:`harness.distributed`) paths write the same cell files, and a run with every cell present
+([`harness.distributed`][]) paths write the same cell files, and a run with every cell present
 only merges.
 
-An output folder is never silently mixed (:mod:`harness.outfolder`): a non-empty folder is refused
+An output folder is never silently mixed ([`harness.outfolder`][]): a non-empty folder is refused
 unless the run resumes it (``resume``) or replaces what evaluations wrote there (``overwrite``, by the
 folder's manifest: a user's files stay).  A cell is keyed by (policy, member, the policy's fingerprint
 (its gains, or its model's sha256), suite and its version, scenario hash, seed, code version).  On
 resume a valid cell is never removed because this run did not ask for it (another scenario, fewer
 seeds); an invalid one (other code, another version of the policy or the suite, an edited scenario
 file of the same name) is moved to ``cells/stale/`` and run again if planned, and
-:attr:`Runner.notices` says which and why.  Every write merges the cell files on disk under the
+`Runner.notices` says which and why.  Every write merges the cell files on disk under the
 folder's lock, so two processes writing one folder (or the shards of a batch array) lose nothing, and
 a table ranks only policies that ran the same episodes.
 """
@@ -56,7 +56,7 @@ RESULTS_VERSION = results.RESULTS_VERSION
 #: Largest results.json read when importing a folder of the format before cells [bytes].
 MAX_RESULTS_BYTES = 2**30
 
-#: Memory one batch's logged trajectories may take [bytes] (:data:`evaluation.memory.MEMORY_BUDGET`).
+#: Memory one batch's logged trajectories may take [bytes] ([`evaluation.memory.MEMORY_BUDGET`][]).
 MEMORY_BUDGET = memory.MEMORY_BUDGET
 
 
@@ -79,21 +79,21 @@ class RunConfig:
     figures_for: list[str] = dataclasses.field(default_factory=list)
     """Policies whose Figures 3–7 are drawn on each suite's first scenario."""
     overwrite: bool = False
-    """Replace what earlier evaluations wrote into a non-empty ``out`` (its manifest: :mod:`harness.outfolder`)."""
+    """Replace what earlier evaluations wrote into a non-empty ``out`` (its manifest: [`harness.outfolder`][])."""
     shard: tuple[int, int] | None = None
     """(i, N): run only the cells of shard i of N (their digest modulo N); None: every cell."""
     ray: str | None = None
     """Run the cells as Ray tasks on this cluster address (``local``, ``auto``, ``ray://…``); None: serially."""
     success_tolerance: float | None = None
-    """Success tolerance for every suite's tables (a fraction, :mod:`evaluation.success`); None: each suite's own."""
+    """Success tolerance for every suite's tables (a fraction, [`evaluation.success`][]); None: each suite's own."""
     compare: list[tuple[str, str]] = dataclasses.field(default_factory=list)
-    """Pairs of policies compared paired on every suite beside the top five (:mod:`evaluation.paired`)."""
+    """Pairs of policies compared paired on every suite beside the top five ([`evaluation.paired`][])."""
     allow_unverified: bool = False
     """Load model files whose sha256 is missing or differs (``--allow-unverified-models``)."""
 
 
 def prepare_out(out: Path, resume: bool, overwrite: bool, suites: list[Suite] | None = None) -> list[str]:
-    """Check ``out`` before anything is simulated (see :mod:`harness.outfolder`); returns notices.
+    """Check ``out`` before anything is simulated (see [`harness.outfolder`][]); returns notices.
 
     A folder this project did not make is refused unless empty; a non-empty one of its own unless
     resuming or overwriting; overwriting removes the files that evaluations wrote there (its manifest)
@@ -104,7 +104,7 @@ def prepare_out(out: Path, resume: bool, overwrite: bool, suites: list[Suite] | 
 
 
 def planned_files(suites: list[Suite]) -> list[str]:
-    """The top-level files a run of ``suites`` writes besides :data:`harness.outfolder.RESULT_FILES`."""
+    """The top-level files a run of ``suites`` writes besides [`harness.outfolder.RESULT_FILES`][]."""
     names = []
     for suite in suites:
         stem = analysis.file_stem(suite.name)
@@ -164,7 +164,7 @@ def _cells(suite: Suite, seeds: int) -> list[_Cell]:
 
 
 def _batches(cells: list[_Cell], chunk: int) -> list[list[_Cell]]:
-    """Cells in batches of at most ``chunk`` episodes whose logs fit :data:`MEMORY_BUDGET`.
+    """Cells in batches of at most ``chunk`` episodes whose logs fit [`MEMORY_BUDGET`][].
 
     Grouped first by what a controller is built for: control period, torque limit, chain length, task
     and formation offset.
@@ -212,7 +212,7 @@ class Runner:
         """Every cell of the output folder (and of this run) by digest: {"key", "records"}."""
         self.notices: list[str] = []
         self.planned: set[str] | None = None
-        """Digests of every cell this run asks for (:meth:`plan`; None until planned)."""
+        """Digests of every cell this run asks for ([`plan`][]; None until planned)."""
         self._plan: dict[tuple[str, str], list[tuple[str, str, _Cell]]] = {}
         self._hold: outfolder.Hold | None = None
         if config.out is not None:
@@ -236,7 +236,7 @@ class Runner:
         self.simulation = {"provenance": self.meta["provenance"], "code_version": CODE_VERSION, "chunk": config.chunk,
                            "plan": {s.name: [scenario_hash(e.scenario.as_dict()) for e in s.entries]
                                     for s in config.suites}}
-        """What the records file's header says of this run (:data:`harness.records.SIMULATION_FIELDS`)."""
+        """What the records file's header says of this run ([`harness.records.SIMULATION_FIELDS`][])."""
 
     def run(self) -> list[dict[str, Any]]:
         """Run everything not yet recorded (serially, or on Ray); returns all records."""
@@ -300,7 +300,7 @@ class Runner:
 
     @property
     def records(self) -> list[dict[str, Any]]:
-        """Every record of every cell, in the deterministic order of :func:`harness.cells.merged_records`."""
+        """Every record of every cell, in the deterministic order of [`harness.cells.merged_records`][]."""
         return cellfiles.merged_records(self.cells.values())
 
     def _import(self, records: list[dict[str, Any]]) -> None:
@@ -439,7 +439,7 @@ class Runner:
         """Leaderboard rows per suite and set of episodes (of ``records``: the merged cells unless given).
 
         Every suite of the folder's records has a table, this run's suites first.  A table ranks only
-        policies that ran the same episodes (:func:`evaluation.leaderboard.episode_sets`): the policies of
+        policies that ran the same episodes ([`evaluation.leaderboard.episode_sets`][]): the policies of
         a suite that ran other ones (another scenario file, other seeds) get a table of their own, titled
         ``SUITE (episode set N)``.
         """
@@ -447,7 +447,7 @@ class Runner:
         return results.leaderboards(records, self.context(records))
 
     def context(self, records: list[dict[str, Any]], updated: str = "", final: bool = False) -> results.Context:
-        """What this run's tables need beside ``records`` (:class:`harness.results.Context`)."""
+        """What this run's tables need beside ``records`` ([`harness.results.Context`][])."""
         kinds = {r["policy"]: r.get("kind", "") for r in records}
         kinds.update({p: kind(p) for p in self.config.policies})
         names = results.board_names(records, [s.name for s in self.config.suites])
@@ -467,7 +467,7 @@ class Runner:
         """Rewrite the result files atomically from every cell file of the folder (no-op without ``out``).
 
         The merge holds the folder's lock and first reads the cells another writer added
-        (:func:`harness.cells.sync`), so two evaluations of one folder lose neither's records.
+        ([`harness.cells.sync`][]), so two evaluations of one folder lose neither's records.
         """
         out = self.config.out
         if out is None:

@@ -6,21 +6,21 @@ from typing import Any
 
 from harness.runner import RunConfig, Runner
 
-#: The row a newcomer reads a score against (:func:`for_scale`): the paper's controller without its estimator.
+#: The row a newcomer reads a score against ([`for_scale`][]): the paper's controller without its estimator.
 REFERENCE = "nominal-fl"
-#: Most episodes of a run that :func:`for_scale` runs the reference on (it is a one-line aside, not a run).
+#: Most episodes of a run that [`for_scale`][] runs the reference on (it is a one-line aside, not a run).
 SCALE_EPISODES = 4
 
 
 def for_scale(config: Any) -> str | None:
-    """One line with :data:`REFERENCE`'s score on a small run's episodes, or None where it would not help.
+    """One line with [`REFERENCE`][]'s score on a small run's episodes, or None where it would not help.
 
-    For a run of one suite of wheel-speed scenarios, at most :data:`SCALE_EPISODES` episodes (each at most
+    For a run of one suite of wheel-speed scenarios, at most [`SCALE_EPISODES`][] episodes (each at most
     10 followers and 120 s), that does not evaluate the reference itself: a newcomer's ``--scenario paper``
     prints a score of 0.0050 with nothing beside it to say whether that is good.  The reference runs on
     the same episodes (scenarios and seeds; the paper's 60 s episode took 1.9 s on a shared 2-core
     machine) and is written nowhere: the line says it is for scale.  ``config`` is the run's
-    :class:`harness.runner.RunConfig`.
+    [`harness.runner.RunConfig`][].
     """
     if REFERENCE in config.policies or len(config.suites) != 1:
         return None

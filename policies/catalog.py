@@ -1,7 +1,7 @@
 """The trained policies the registry offers: the shipped models and ``ALGO:PATH`` specs.
 
-:func:`shipped_entries` and :func:`path_entries` describe them as :class:`Entry` rows, which
-:mod:`policies.registry` registers (this module knows no registry).  Listing the shipped models
+[`shipped_entries`][] and [`path_entries`][] describe them as [`Entry`][] rows, which
+[`policies.registry`][] registers (this module knows no registry).  Listing the shipped models
 (when the registry is first used) reads only their ``meta.json`` files, so it imports neither
 torch nor stable-baselines3; a model is loaded (and its sha256 checked) when it is built.  A shipped
 ``meta.json`` that cannot be read (not JSON, not an object, a key of the wrong type) does not take
@@ -12,8 +12,8 @@ A shipped model whose kept checkpoint is its untrained start (``meta.json`` ``ke
 validation beat step 0, so the run kept its zero residual or its random initialization) is not offered: it
 would be a learned row that is its base.  A seed group keeps its trained seeds; a policy none of whose seeds
 trained is not registered, and asking for it (or for such a seed) gives the one-line reason
-(:func:`withdrawn`).  An ``ALGO:PATH`` run kept at step 0 is registered, its kind saying so
-(:data:`common.kinds.UNTRAINED`), and the tables do not count it as learned.
+([`withdrawn`][]).  An ``ALGO:PATH`` run kept at step 0 is registered, its kind saying so
+([`common.kinds.UNTRAINED`][]), and the tables do not count it as learned.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ PRETRAINED = Path(agents.__file__).with_name("pretrained")
 
 
 class Entry(NamedTuple):
-    """One trained policy for :func:`policies.registry.register` (its arguments, by the same names)."""
+    """One trained policy for [`policies.registry.register`][] (its arguments, by the same names)."""
 
     name: str
     factory: Callable[..., Controller]
@@ -82,10 +82,10 @@ def shipped_entries() -> list[Entry]:
     return out
 
 
-#: Shipped models whose meta.json could not be read: name -> the one-line error (filled by :func:`shipped`).
+#: Shipped models whose meta.json could not be read: name -> the one-line error (filled by [`shipped`][]).
 _BROKEN: dict[str, str] = {}
 
-#: Shipped models (seeds, or whole policies) left out because they kept step 0: name -> why (:func:`trained_groups`).
+#: Shipped models (seeds, or whole policies) left out because they kept step 0: name -> why ([`trained_groups`][]).
 _WITHDRAWN: dict[str, str] = {}
 
 
@@ -97,9 +97,9 @@ def kept_step(meta: dict[str, Any]) -> int | None:
 
 
 def trained_groups(metas: dict[str, dict[str, Any]]) -> dict[str, list[str]]:
-    """:func:`groups` less the models kept at step 0, and less the policies left with none (module docstring).
+    """[`groups`][] less the models kept at step 0, and less the policies left with none (module docstring).
 
-    What is left out is recorded for :func:`withdrawn`.
+    What is left out is recorded for [`withdrawn`][].
     """
     out = {}
     for name, group in groups(metas).items():
@@ -249,7 +249,7 @@ def shipped() -> dict[str, dict[str, Any]]:
 def groups(metas: dict[str, dict[str, Any]] | None = None) -> dict[str, list[str]]:
     """Shipped policies and the models each is evaluated with (its seeds, or itself).
 
-    ``metas`` is :func:`shipped`'s answer when the caller already has it.
+    ``metas`` is [`shipped`][]'s answer when the caller already has it.
     """
     out: dict[str, list[str]] = {}
     for name in shipped() if metas is None else metas:

@@ -1,7 +1,7 @@
 """What ``lf-evaluate`` checks of its policies by name before anything is simulated.
 
-:func:`check_policies` resolves every name through :mod:`policies.registry` and hands
-:func:`evaluation.rollout.check_runnable` each one's task and, for a plug-in, its builder.
+[`check_policies`][] resolves every name through [`policies.registry`][] and hands
+[`evaluation.rollout.check_runnable`][] each one's task and, for a plug-in, its builder.
 """
 
 from __future__ import annotations
@@ -14,6 +14,6 @@ from policies import registry
 
 
 def check_policies(names: Sequence[str], scenarios: Sequence[Scenario]) -> None:
-    """``ValueError`` naming the first of ``names`` that cannot run on ``scenarios`` (:func:`check_runnable`)."""
+    """``ValueError`` naming the first of ``names`` that cannot run on ``scenarios`` ([`check_runnable`][])."""
     check_runnable(((name, registry.task(name), registry.builder(name) if registry.is_plugin(name) else None)
                     for name in map(registry.resolve, names)), scenarios)

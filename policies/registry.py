@@ -2,25 +2,25 @@
 
 Where names come from (all of them present whatever was imported first):
 
-* the classical and neuro-robust controllers, built by their name table :mod:`controllers.classical`
+* the classical and neuro-robust controllers, built by their name table [`controllers.classical`][]
   (default gains from ``controllers/gains.yaml``, written by ``scripts/tune_gains.py``);
-* aliases (:data:`ALIASES`): another name for the same policy, never a second leaderboard row;
-* providers loaded on first use: this project's shipped RL models (:func:`policies.catalog.shipped_entries`) and
-  every entry point of the group :data:`ENTRY_POINT_GROUP` that an installed package declares
+* aliases ([`ALIASES`][]): another name for the same policy, never a second leaderboard row;
+* providers loaded on first use: this project's shipped RL models ([`policies.catalog.shipped_entries`][]) and
+  every entry point of the group [`ENTRY_POINT_GROUP`][] that an installed package declares
   (``name = "pkg.module:ClassOrFactory"``, imported only when that policy is built);
-* specs resolved on demand (:func:`resolve`): ``ALGO:PATH`` (a trained model),
+* specs resolved on demand ([`resolve`][]): ``ALGO:PATH`` (a trained model),
   ``package.module:Name`` (a controller class or factory in the user's own module), a plug-in with
-  options ``SPEC(key=value, ...)`` (:func:`parse_options`: Python literals only, never evaluated) and
-  ``formation:NAME`` (the l–ψ formation law of :mod:`controllers.formation` over the wheel controller
+  options ``SPEC(key=value, ...)`` ([`parse_options`][]: Python literals only, never evaluated) and
+  ``formation:NAME`` (the l–ψ formation law of [`controllers.formation`][] over the wheel controller
   NAME, itself any of the above; one member per member of NAME).
 
 A factory is called as ``factory(context, **options)``; a class is a factory.  A policy is built here
 once from its name and handed down as an object: a trained model's residual base and driver are built by
-this registry too (``partners``), and ``allow_unverified`` is an argument of :func:`make`, not a setting.
-What it returns must satisfy :class:`controllers.base.Controller`.  A plug-in (an entry point or a ``module:Name``
-spec) is built and called through :mod:`controllers.plugins`: timed, never from the standard library;
-an entry point whose name is not a plain name (:data:`PLUGIN_NAME`) is refused when the registry loads.
-Where a name becomes a path (the figure folders), :func:`folder_name` makes it one safe component.
+this registry too (``partners``), and ``allow_unverified`` is an argument of [`make`][], not a setting.
+What it returns must satisfy [`controllers.base.Controller`][].  A plug-in (an entry point or a ``module:Name``
+spec) is built and called through [`controllers.plugins`][]: timed, never from the standard library;
+an entry point whose name is not a plain name ([`PLUGIN_NAME`][]) is refused when the registry loads.
+Where a name becomes a path (the figure folders), [`folder_name`][] makes it one safe component.
 """
 
 from __future__ import annotations
@@ -49,13 +49,13 @@ from policies import catalog
 
 ENTRY_POINT_GROUP = "leader_follower.controllers"
 
-#: What this project registers when the registry is first used: functions returning :class:`policies.catalog.Entry`.
+#: What this project registers when the registry is first used: functions returning [`policies.catalog.Entry`][].
 _PROVIDERS: tuple[Callable[[], list[catalog.Entry]], ...] = (catalog.shipped_entries,)
 
 _FACTORIES: dict[str, Callable[..., Controller]] = {}
 _INFO: dict[str, dict[str, Any]] = {}
 _REFUSED: dict[str, str] = {}
-"""Entry points refused when the registry loaded: name -> why (what :func:`resolve` answers for them)."""
+"""Entry points refused when the registry loaded: name -> why (what [`resolve`][] answers for them)."""
 _loaded = False
 
 #: What an entry point may be called: it becomes a ``--policy`` name, a table row and a folder name.
@@ -105,7 +105,7 @@ def _lazy(name: str, where: str, load: Callable[[], Any]) -> Callable[..., Contr
 
 
 def _out_of_process() -> bool:
-    """Whether plug-ins run in worker processes here (:mod:`controllers.plugin_process`; not where there is no fork)."""
+    """Whether plug-ins run in worker processes here ([`controllers.plugin_process`][]; not where there is no fork)."""
     from controllers import plugin_process
 
     return plugin_process.available()
@@ -142,11 +142,11 @@ def _import_attr(spec: str) -> Any:
 
 
 def construct(name: str, obj: Any, context: ControlContext | None, **options: Any) -> Controller:
-    """Build plug-in ``name`` from a class or factory ``obj``, in its own process (:mod:`controllers.plugin_process`).
+    """Build plug-in ``name`` from a class or factory ``obj``, in its own process ([`controllers.plugin_process`][]).
 
     ``ValueError`` naming it if ``obj`` is not callable or comes from the standard library, if building
-    it raises (or takes longer than :data:`controllers.plugins.TIMEOUT_S`), or if what it builds is not a
-    :class:`Controller`.  Where there is no ``fork`` it is built here, behind :class:`controllers.plugins.Guarded`.
+    it raises (or takes longer than [`controllers.plugins.TIMEOUT_S`][]), or if what it builds is not a
+    [`Controller`][].  Where there is no ``fork`` it is built here, behind [`controllers.plugins.Guarded`][].
     """
     if not callable(obj):
         raise ValueError(f"policy {name!r}: {obj!r} is neither a class nor a factory")
@@ -168,13 +168,13 @@ def register(name: str, factory: Callable[..., Controller], kind: str = "RL", tr
 
     A learned policy trained with several seeds is one row of the tables: it is registered with
     ``members`` (the names of its per-seed models, each registered with ``member_of`` this name),
-    and evaluation runs every member on every episode (:func:`members`).  ``task`` is what it
+    and evaluation runs every member on every episode ([`members`][]).  ``task`` is what it
     was made for: ``wheel_speed`` (a wheel controller, which ``formation:NAME`` can put under the
     formation law) or ``formation`` (it observes the formation itself).  ``plugin``: it runs the user's
-    code (:func:`is_plugin`).  ``partners``: it builds other policies by name (a model's residual base and
+    code ([`is_plugin`][]).  ``partners``: it builds other policies by name (a model's residual base and
     driver, the formation law's wheel controller) or loads model files, and is called as
     ``factory(context, partners=build, allow_unverified=..., **options)``, ``build(name, context)`` being
-    :func:`make` with the same ``allow_unverified``.
+    [`make`][] with the same ``allow_unverified``.
     """
     if name in _CLASSES or name in _FACTORIES or name in ALIASES:
         raise ValueError(f"policy {name!r} is already registered")
@@ -212,7 +212,7 @@ def members(name: str) -> list[str]:
 
 
 def unregister(name: str) -> None:
-    """Remove a policy added by :func:`register` (tests, interactive sessions)."""
+    """Remove a policy added by [`register`][] (tests, interactive sessions)."""
     _FACTORIES.pop(name, None)
     _INFO.pop(name, None)
 
@@ -261,7 +261,7 @@ def training_budget(name: str) -> str:
 def information(name: str) -> str:
     """What policy ``name`` knows of the plant, for the tables' information column ('' when not known).
 
-    A model-based controller's tier (:data:`controllers.base.INFORMATION_TIERS`: nominal model, identified
+    A model-based controller's tier ([`controllers.base.INFORMATION_TIERS`][]: nominal model, identified
     online, ground truth); a learned policy's is ``learned (training family)``; ``formation:NAME`` its
     wheel controller's.
     """
@@ -278,7 +278,7 @@ def information(name: str) -> str:
 def tuning(name: str) -> str:
     """How policy ``name`` was tuned or trained (data, trials or budget), for the tables' tuning column.
 
-    A model-based controller's gains (:func:`controllers.classical.tuning`); a learned policy's training
+    A model-based controller's gains ([`controllers.classical.tuning`][]); a learned policy's training
     budget on the training family; ``formation:NAME`` its wheel controller's; '' when not known.
     """
     _load_providers()
@@ -313,7 +313,7 @@ def resolve(spec: str) -> str:
 
 
 def _resolve(spec: str, check: bool = True) -> str:
-    """:func:`resolve`; ``check=False`` registers a ``module:Name`` without building it once."""
+    """[`resolve`][]; ``check=False`` registers a ``module:Name`` without building it once."""
     _load_providers()
     if spec in _CLASSES or spec in _FACTORIES or spec in ALIASES:
         return spec
@@ -406,7 +406,7 @@ def parse_options(spec: str) -> tuple[str, dict[str, Any]] | None:
     """``SPEC(key=value, ...)`` -> (SPEC, options); None if ``spec`` has no parentheses.
 
     Each value is a Python literal (a number, string, bool, None, or a list/tuple/dict of them) read by
-    :func:`ast.literal_eval`: nothing is evaluated, imported or called.  ``ValueError`` naming the spec
+    `ast.literal_eval`: nothing is evaluated, imported or called.  ``ValueError`` naming the spec
     for anything else (a positional argument, a name, a call, a repeated key).
     """
     match = _WITH_OPTIONS.fullmatch(spec.strip())
@@ -437,7 +437,7 @@ def parse_options(spec: str) -> tuple[str, dict[str, Any]] | None:
 
 
 def builder(name: str) -> Callable[[ControlContext], Controller]:
-    """``build(context)``: policy ``name`` built by :func:`make` for ``context`` (what a check or a worker calls)."""
+    """``build(context)``: policy ``name`` built by [`make`][] for ``context`` (what a check or a worker calls)."""
     return functools.partial(make, name)
 
 
@@ -467,7 +467,7 @@ def _register_with_options(spec: str, base: str, options: dict[str, Any]) -> str
 
 def make(name: str, context: ControlContext | None = None, *, allow_unverified: bool = False,
          **options: Any) -> Controller:
-    """Build policy ``name`` (a :func:`resolve` spec is registered first); unknown names and options: ``ValueError``.
+    """Build policy ``name`` (a [`resolve`][] spec is registered first); unknown names and options: ``ValueError``.
 
     ``allow_unverified`` (``lf-evaluate --allow-unverified-models``): a trained model, or one this policy is
     made of, loads files whose sha256 is missing or differs.  The controllers a model acts with (its

@@ -1,9 +1,9 @@
 """The ablations behind the learned policies' design: one change at a time, one seed, recorded.
 
 ``--table interface``: each row trains PPO (shared policy, the training family, ``--timesteps``
-steps, seed 0) with one more option of :mod:`envs.interface` than the row above.
+steps, seed 0) with one more option of [`envs.interface`][] than the row above.
 ``--table learners``: each row trains one algorithm with the chosen interface for about the same
-wall time (its steps in :data:`LEARNERS`).  Every run is scored on the paper scenario and on the
+wall time (its steps in `LEARNERS`).  Every run is scored on the paper scenario and on the
 validation scenarios.  Results go to ``docs/results/<table>_ablation.{json,md}`` after every row
 (atomically); a rerun skips rows already recorded with the same settings.
 

@@ -3,9 +3,9 @@
 Usage: ``python scripts/convert_models.py FOLDER [FOLDER ...]`` (a run folder, a shipped folder, or a folder
 of ``seed<k>/`` folders).  Earlier versions saved a model's observation normalization as SB3's pickle
 (``vecnormalize.pkl``, ``best_vecnormalize.pkl``, ``checkpoints/ckpt_vecnormalize_<N>_steps.pkl``); scoring
-now reads only JSON (:mod:`agents.normalization`).  For each pickle whose sha256 ``meta.json`` records (a
+now reads only JSON ([`agents.normalization`][]).  For each pickle whose sha256 ``meta.json`` records (a
 pickle without one is refused: converting unpickles it, so only a folder you trust), this writes the JSON
-beside it, checks that the model loaded the new way (:func:`agents.loading.load_policy`, nothing unpickled)
+beside it, checks that the model loaded the new way ([`agents.loading.load_policy`][], nothing unpickled)
 acts exactly as it did loaded the old way (``PPO.load`` and the unpickled ``VecNormalize``) on a batch of
 observations, records the JSON's sha256 in ``meta.json`` in place of the pickle's, and removes the pickle.
 The model zip is not rewritten (its bytes and sha256 stay).
@@ -30,7 +30,7 @@ CHECK_ROWS = 4096
 
 
 def _model_of(pkl_rel: str) -> str:
-    """The model zip a pickled normalization was saved with (the inverse of :func:`agents.loading.normalizer_file`)."""
+    """The model zip a pickled normalization was saved with (the inverse of [`agents.loading.normalizer_file`][])."""
     name = Path(pkl_rel).name
     m = re.fullmatch(r"ckpt_vecnormalize_(\d+)_steps\.pkl", name)
     if m:
@@ -39,7 +39,7 @@ def _model_of(pkl_rel: str) -> str:
 
 
 def check_same_actions(old: SB3Policy, new: SB3Policy, seed: int = 0) -> None:
-    """``AssertionError`` unless ``old`` and ``new`` normalize and act bit for bit alike on :data:`CHECK_ROWS` rows."""
+    """``AssertionError`` unless ``old`` and ``new`` normalize and act bit for bit alike on `CHECK_ROWS` rows."""
     rms = old.normalizer.obs_rms
     rng = np.random.default_rng(seed)
     rows = (rms.mean + np.sqrt(rms.var) * rng.standard_normal((CHECK_ROWS, len(rms.mean)))).astype(np.float32)

@@ -19,8 +19,8 @@ runs the training family (64 episodes of the sampler, seeds of their own, never 
 (observations standardized by the data, mean squared error, Adam, 30 epochs) on everything collected so far, and
 runs the next iteration with the student in the loop (iteration 0 with the teacher itself: behaviour cloning).
 
-Each iteration's student is scored as the leaderboard scores a policy (:func:`evaluation.scoring.episode_metrics`
-of an :class:`agents.policy.SB3Policy` holding it) on the paper scenario and the ``nominal`` one, and its fit on
+Each iteration's student is scored as the leaderboard scores a policy ([`evaluation.scoring.episode_metrics`][]
+of an [`agents.policy.SB3Policy`][] holding it) on the paper scenario and the ``nominal`` one, and its fit on
 its own data is reported as R² (1 − MSE / variance of u*).  A run writes its rows to ``--out``
 (``distill_oracle.{json,md}`` there, default ``runs/distill_oracle``); the committed results,
 ``docs/results/distill_oracle.{json,md}``, change only with ``--commit`` (an explicit step, never a side effect
@@ -146,7 +146,7 @@ def act(student: Any) -> Any:
 
 
 def as_policy(student: Any, lumped: bool) -> Any:
-    """The student as an :class:`agents.policy.SB3Policy`: what the leaderboard scores and :func:`ship` writes.
+    """The student as an [`agents.policy.SB3Policy`][]: what the leaderboard scores and `ship` writes.
 
     Its model is a PPO model whose actor is the student; its normalizer a ``VecNormalize`` holding the student's
     input statistics.
@@ -178,10 +178,10 @@ def as_policy(student: Any, lumped: bool) -> Any:
 
 
 def ship(folder: Path, policy: Any, meta: dict[str, Any]) -> None:
-    """Write ``folder``: the student's :func:`as_policy` as a shipped model, ``meta.json`` holding both files' sha256.
+    """Write ``folder``: the student's `as_policy` as a shipped model, ``meta.json`` holding both files' sha256.
 
     ``model.zip`` is its SB3 PPO model (the actor is the student; the rest is PPO's initialization, unused);
-    ``vecnormalize.json`` its ``VecNormalize``'s statistics (:mod:`agents.normalization`).
+    ``vecnormalize.json`` its ``VecNormalize``'s statistics ([`agents.normalization`][]).
     """
     import io
 

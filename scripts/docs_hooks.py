@@ -10,7 +10,7 @@ copy of a result:
   exist, and every figure (PNG, GIF) found under the folder. A suite without its ``leaderboard.md``
   fails the build (a ``PluginError`` naming the file).
 * ``on_files`` also makes ``api/<package>.md`` (likewise in place of its stand-in) for each package of
-  :data:`API_PACKAGES`: the package's
+  `API_PACKAGES`: the package's
   docstring, then one mkdocstrings block per module found in its folder now (a new module gets its
   section without anyone editing a page).
 * ``on_page_markdown`` fills every ``<!-- table:NAME -->…<!-- /table:NAME -->`` block of a page with
@@ -130,7 +130,7 @@ def api_page(package: str, root: Path = ROOT) -> str:
 
 
 def on_files(files: Files, config: Any) -> Files:
-    """Add the generated pages: one per suite of :data:`SUITE_PAGES`, one per package of :data:`API_PACKAGES`."""
+    """Add the generated pages: one per suite of `SUITE_PAGES`, one per package of `API_PACKAGES`."""
     from mkdocs.exceptions import PluginError
     from mkdocs.structure.files import File
 

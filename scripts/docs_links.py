@@ -3,9 +3,9 @@
 The pages link to the repository's files, so that they read on a code host (``results/<suite>/leaderboard.md``,
 a suite's raw table). On the site those raw tables are not served (``exclude_docs``: their content is in the
 suite's page, ``leaderboards/<suite>.md``), so a link to one is rewritten to the suite's page
-(:func:`rewrite`). MkDocs itself only logs a link to an excluded file (level INFO, which ``--strict``
+(`rewrite`). MkDocs itself only logs a link to an excluded file (level INFO, which ``--strict``
 ignores): this hook refuses one, and any relative link whose target is neither a served file nor a file of
-the docs folder, with a ``PluginError`` that names the page and the link (:func:`check`).
+the docs folder, with a ``PluginError`` that names the page and the link (`check`).
 
 Named in ``mkdocs.yml`` (``hooks:``), after ``scripts/docs_hooks.py``.
 """
@@ -80,7 +80,7 @@ def broken(markdown: str, page_uri: str, served: set[str], excluded: set[str]) -
 
 
 def on_page_markdown(markdown: str, page: Any, config: Any, files: Any) -> str:
-    """Rewrite links to raw suite tables (:func:`rewrite`), then refuse any link the site breaks (:func:`broken`)."""
+    """Rewrite links to raw suite tables (`rewrite`), then refuse any link the site breaks (`broken`)."""
     from mkdocs.exceptions import PluginError
 
     uri = page.file.src_uri

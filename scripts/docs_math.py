@@ -42,7 +42,7 @@ def take_math(markdown: str, page_id: str) -> tuple[str, list[str]]:
     """``markdown`` with each display block (outside code fences) replaced by a token, and the blocks' MathML.
 
     Raises:
-        ValueError: a block does not convert (:func:`to_mathml`).
+        ValueError: a block does not convert (`to_mathml`).
     """
     fences = [(m.start(), m.end()) for m in FENCE.finditer(markdown)]
     out: list[str] = []
@@ -57,7 +57,7 @@ def take_math(markdown: str, page_id: str) -> tuple[str, list[str]]:
 
 
 def put_math(html: str, page_id: str, blocks: list[str]) -> str:
-    """``html`` with each token of :func:`take_math` replaced by its MathML (a paragraph of it becomes the block)."""
+    """``html`` with each token of `take_math` replaced by its MathML (a paragraph of it becomes the block)."""
     for n, mathml in enumerate(blocks):
         token = _TOKEN.format(page=page_id, n=n)
         html = html.replace(f"<p>{token}</p>", mathml).replace(token, mathml)
@@ -69,7 +69,7 @@ def _page_id(page: Any) -> str:
 
 
 def on_page_markdown(markdown: str, page: Any, config: Any, files: Any) -> str:
-    """Take the display math out of the page before Markdown (:func:`take_math`)."""
+    """Take the display math out of the page before Markdown (`take_math`)."""
     from mkdocs.exceptions import PluginError
 
     if "$$" not in markdown:
@@ -83,6 +83,6 @@ def on_page_markdown(markdown: str, page: Any, config: Any, files: Any) -> str:
 
 
 def on_page_content(html: str, page: Any, config: Any, files: Any) -> str:
-    """Put the page's display math back, as MathML (:func:`put_math`)."""
+    """Put the page's display math back, as MathML (`put_math`)."""
     blocks = _blocks.pop(page.file.src_uri, None)
     return put_math(html, _page_id(page), blocks) if blocks else html

@@ -3,9 +3,9 @@
 Usage: ``python scripts/formation_feasibility.py [--suite formation] [--suite formation-stress]``.
 
 For every episode without a formation change, the peak wheel speed of each follower held exactly on
-its slot (:func:`evaluation.formation_feasibility.ideal_follower_wheel_speeds`); episodes above the cap
+its slot ([`evaluation.formation_feasibility.ideal_follower_wheel_speeds`][]); episodes above the cap
 are marked.  The 4-follower Lissajous episodes of ``formation-stress`` need 27–58 rad/s
-(:mod:`evaluation.suites`).
+([`evaluation.suites`][]).
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ Usage: ``python scripts/margins.py [--out docs/results/margins.md]``.
    uniform input-gain ratio r (true/nominal, applied by telling the controller a torque limit
    r times too small) at which a 10 s constant-curvature run still tracks (RMS error of the last
    2 s below 0.05 rad/s), found by bisection on the real plant; beside it the linear bound of
-   :mod:`controllers.stability` for the designs it models (frozen-weight RHONN and its filter, with
+   [`controllers.stability`][] for the designs it models (frozen-weight RHONN and its filter, with
    a fixed input gain: ``neurorobust-nolearn`` and ``neurorobust-lp-fixedgain``, the ablation of
    ``neurorobust-lp`` without its input-gain identifier; and the linear controllers ``lqi`` and ``hinf``,
    whose K(z) closes the same sampled loop).
@@ -76,7 +76,7 @@ def limit(name: str, delay: int, hi: float = SEARCH_END, steps: int = 14) -> flo
 
 
 def analysis(name: str, delay: int) -> str | None:
-    """The linear bound for the designs the analysis models (:data:`ANALYZED`), else None."""
+    """The linear bound for the designs the analysis models (`ANALYZED`), else None."""
     g = option_defaults(name)
     dt = 0.01
     if name in LINEAR:

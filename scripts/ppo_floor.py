@@ -186,7 +186,7 @@ def error_split(traj: Any, dt: float, cutoff_hz: float = 1.0) -> tuple[float, fl
 
 
 def print_windows(names: list[str]) -> None:
-    """Print each policy's paper score and its RMS error by window (:data:`WINDOWS`) as a markdown table."""
+    """Print each policy's paper score and its RMS error by window (`WINDOWS`) as a markdown table."""
     import policies
     from envs.scenarios import paper_scenario
     from evaluation.rollout import rollout
@@ -223,7 +223,7 @@ def print_episodes(names: list[str], n: int) -> None:
 
 
 def window_rms(traj: Any, dt: float) -> list[float]:
-    """RMS tracking error [rad/s] over each of :data:`WINDOWS`, every robot and wheel."""
+    """RMS tracking error [rad/s] over each of `WINDOWS`, every robot and wheel."""
     e = tracking_error(traj)
     t = np.arange(e.shape[0]) * dt
     return [float(np.sqrt(np.mean(e[(t >= a) & (t < b)] ** 2))) for a, b in WINDOWS]

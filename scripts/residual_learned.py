@@ -11,8 +11,8 @@ linearization with the implied estimate of the lumped uncertainty
 (τ the torque applied, the clip included), which the script scores against the true lumped uncertainty
 ξ = ω̇ − An τ (mean over each control step: b(ω) + (A − An)τ + d, docs/model.md §6) the way the
 leaderboard scores an estimator's b̂ (RMSE over the episode, every robot and wheel,
-:func:`evaluation.scoring.episode_metrics`).  Printed for the paper scenario and one validation
-scenario (index ``--validation`` of :data:`envs.randomize.VALIDATION_SEEDS`: the training family,
+[`evaluation.scoring.episode_metrics`][]).  Printed for the paper scenario and one validation
+scenario (index ``--validation`` of [`envs.randomize.VALIDATION_SEEDS`][]: the training family,
 never a heldout seed), beside nominal FL (b̂ = b_n) and the RHONN of ``neurorobust`` and ``neurorobust-lp``;
 a residual policy of several seeds is its first seed (``NAME@seed0``).
 """
@@ -58,7 +58,7 @@ class ImpliedEstimate:
         self.estimate = None
 
     def act(self, obs: np.ndarray, truth: Any = None) -> np.ndarray:
-        """The policy's action; sets :attr:`estimate` from its correction of the base's action."""
+        """The policy's action; sets `estimate` from its correction of the base's action."""
         action = np.asarray(self.policy.act(obs, truth), dtype=float)
         assert self._base_action is not None
         delta_tau = (np.clip(action, -1, 1) - np.clip(self._base_action, -1, 1)) * self.limit

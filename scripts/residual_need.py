@@ -3,7 +3,7 @@
     python scripts/residual_need.py [--episodes 16] [--scale 0.05 0.1 0.2]
 
 Runs ``nominal-fl`` on the first ``--episodes`` validation scenarios (the seeds a residual's training
-validates on, :data:`envs.randomize.VALIDATION_SEEDS`) and on the paper scenario, and logs per control
+validates on, [`envs.randomize.VALIDATION_SEEDS`][]) and on the paper scenario, and logs per control
 step the true lumped uncertainty ξ = ω̇ − An τ (mean over the step: b(ω) + (A − An)τ + d, docs/model.md §6)
 against nominal FL's assumption b_n(ω).  The residual must add what nominal FL misses,
 

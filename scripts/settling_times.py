@@ -4,9 +4,9 @@ Usage: ``python scripts/settling_times.py [--suite heldout] [--policy dob,neuror
 
 For each policy and every change of every episode of the suite (the start, each event's onset and end),
 the seconds after it from which every 1 s window up to the next change has its RMS tracking error within
-the success band (:func:`evaluation.metrics.window_settling_time`, band 2 % of the reference's RMS wheel
+the success band ([`evaluation.metrics.window_settling_time`][], band 2 % of the reference's RMS wheel
 speed, the worst robot and wheel); printed as how many settled at once, within 1 s, later, never, and the
-settling times between 0 and 5 s.  One noise seed (the scenario's own).  :mod:`evaluation.success` cites
+settling times between 0 and 5 s.  One noise seed (the scenario's own).  [`evaluation.success`][] cites
 its output for ``heldout`` and ``dob``, ``neurorobust-lp``.
 """
 

@@ -6,7 +6,7 @@ normalized observations) and ``meta.json``: the run's metadata, the command that
 validation history and the files' sha256.  The files copied are the ones the run's meta.json
 names (``policy_file``: the best validation model, else the final one), read once and checked
 against the hashes the run recorded, and written from those bytes: nothing else in the run
-folder is shipped.  Loading checks the hashes again (and unpickles nothing: :mod:`agents.loading`).  A run
+folder is shipped.  Loading checks the hashes again (and unpickles nothing: [`agents.loading`][]).  A run
 whose kept model is its untrained start (validation never beat step 0: a residual's zero output, a plain
 policy's random initialization) is refused: it is not a learned model (the catalog would not offer it either).
 """

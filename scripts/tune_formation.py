@@ -3,7 +3,7 @@
     python scripts/tune_formation.py     # → docs/results/formation_gains.md
 
 A grid of k = k_l = k_ψ [1/s] × wheel-speed cap [rad/s], the law over ``neurorobust``, scored on the
-paper's wedge and on :data:`N_VALIDATION` scenarios of the formation family drawn from
+paper's wedge and on `N_VALIDATION` scenarios of the formation family drawn from
 ``VALIDATION_SEEDS`` (30 s, as in training).  The choice (fewest failures, then the lowest mean score
 on the validation set, the paper's wedge within 2 cm) is written into
 ``controllers/formation.py::DEFAULTS`` by hand; this file records the search.

@@ -1,4 +1,4 @@
-"""Tune every classical and neuro-robust controller's gains by the one protocol of :mod:`agents.gain_tuning`.
+"""Tune every classical and neuro-robust controller's gains by the one protocol of [`agents.gain_tuning`][].
 
 The data, budget and objective of the RL hyper-parameter search: validation episodes of the training
 family (never the heldout seeds), its trials, TPE sampler and median pruner, the IQM of the capped score;

@@ -6,7 +6,7 @@ formation law's ablation and gain search, the learned policies' ablations
 (docs/results/{interface,learners}_ablation.md), the hyperparameter search
 (docs/results/tuning/ppo_trials.md), the table of shipped models (made here from their meta.json) and the
 headline table (``headline``: the best policy of each kind on each suite, from the suites' leaderboard.csv; a
-learned row counts only when its model is shipped and trained, :func:`policies.catalog.is_trained`: a model kept
+learned row counts only when its model is shipped and trained, [`policies.catalog.is_trained`][]: a model kept
 at its untrained start is its base, not a learned row).
 
 Usage: ``python scripts/update_readme.py`` after regenerating the results with the commands the

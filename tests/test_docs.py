@@ -143,3 +143,15 @@ def test_every_relative_link_in_docs_resolves_to_a_file_in_the_repository():
             if path and not (page.parent / path).exists():
                 broken.append(f"{page.relative_to(ROOT)} -> {url}")
     assert broken == []
+
+
+def test_docstrings_cross_reference_in_the_sites_syntax_not_rest_roles():
+    """One convention the API pages render: ``[`name`][]`` (scoped) or ``[`shown`][full.path]``, not ``:func:`...```."""
+    import re
+
+    role = re.compile(r":(?:py:)?(?:class|func|mod|meth|attr|data|exc|obj|const):`")
+    found = [f"{path.relative_to(ROOT)}:{n}" for folder in ("common", "envs", "controllers", "evaluation", "agents",
+                                                            "policies", "harness", "scripts", "benchmarks", "examples")
+             for path in sorted((ROOT / folder).rglob("*.py"))
+             for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1) if role.search(line)]
+    assert found == []

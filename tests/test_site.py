@@ -13,6 +13,7 @@ import functools
 import importlib.util
 import json
 import os
+import re
 import selectors
 import shutil
 import subprocess
@@ -379,6 +380,15 @@ def test_built_site_renders_in_headless_chromium(tmp_path: Path) -> None:
         assert _evaluate(tools, session, "document.fonts.ready.then(() => document.fonts.check('16px \"LF Math\"'))")
         # a 2x2 matrix between stretched brackets is as tall as two rows of text
         assert max(heights) > 40, heights
+
+        # the API pages: cross-references are links, no reST role is left as text
+        for package in _hooks().API_PACKAGES:
+            session, events = _open(tools, base + f"api/{package}.html")
+            text = _evaluate(tools, session, "document.querySelector('article').innerText")
+            roles = re.findall(r":(?:class|func|mod|meth|attr|data|exc|obj):`", text)
+            assert roles == [], (package, len(roles))
+            links = _evaluate(tools, session, "document.querySelectorAll('article a.autorefs-internal').length")
+            assert links > 0, package
     finally:
         tools.close()
         server.shutdown()

@@ -1,9 +1,9 @@
-"""The tasks' environment side: one :class:`Task` object per task, registered by name.
+"""The tasks' environment side: one [`Task`][] object per task, registered by name.
 
 ``get_task(scenario.task)`` is how the core, the views and the interface reach what a task changes
-(:mod:`envs.tasks.base`).  Importing this package registers the built-in tasks, the wheel-speed task
-first (:mod:`envs.tasks.wheel_speed`, :mod:`envs.tasks.formation`); a new task is one module that
-subclasses :class:`Task` and calls :func:`register_task` (docs/development.md, "Adding a task").
+([`envs.tasks.base`][]).  Importing this package registers the built-in tasks, the wheel-speed task
+first ([`envs.tasks.wheel_speed`][], [`envs.tasks.formation`][]); a new task is one module that
+subclasses [`Task`][] and calls [`register_task`][] (docs/development.md, "Adding a task").
 """
 
 from __future__ import annotations

@@ -1,24 +1,24 @@
 """What a task is: the part of an episode that is not the wheel-speed physics, asked through one object.
 
-Every task runs over the same batched wheel core (:class:`envs.core.LeaderFollowerCore`): the same
-robots, references, perturbations and kernel.  What differs is owned by one :class:`Task`, registered
-by name (:mod:`envs.tasks.registry`) and named by a scenario's ``task`` key:
+Every task runs over the same batched wheel core ([`envs.core.LeaderFollowerCore`][]): the same
+robots, references, perturbations and kernel.  What differs is owned by one [`Task`][], registered
+by name ([`envs.tasks.registry`][]) and named by a scenario's ``task`` key:
 
-* its **scenario section** (:attr:`Task.section`, e.g. ``formation``): parsed, validated, resized for
+* its **scenario section** ([`Task.section`][], e.g. ``formation``): parsed, validated, resized for
   the chain and written back by the task;
-* its **observation fields**, after the core's 8 wheel fields (:attr:`Task.obs_fields`), and the extra
-  features of the ``tracking`` interface (:meth:`Task.tracking_features`);
-* its **ground truth** per robot (:attr:`Task.truth_fields`, the info key :attr:`Task.info_key`), what
+* its **observation fields**, after the core's 8 wheel fields ([`Task.obs_fields`][]), and the extra
+  features of the ``tracking`` interface ([`Task.tracking_features`][]);
+* its **ground truth** per robot ([`Task.truth_fields`][], the info key [`Task.info_key`][]), what
   scoring logs;
-* its **sensing, placement and reward**: :meth:`Task.bind` gives a :class:`TaskState` bound to one core,
+* its **sensing, placement and reward**: [`Task.bind`][] gives a [`TaskState`][] bound to one core,
   which writes the task's rows into the core's arrays at pack time, places the robots at reset and
   senses (and rewards) after every step;
-* its **log reward** term of the ``log`` interface reward (:meth:`Task.log_reward`).
+* its **log reward** term of the ``log`` interface reward ([`Task.log_reward`][]).
 
-The wheel-speed task (:mod:`envs.tasks.wheel_speed`) is the base class's defaults: no section, no
+The wheel-speed task ([`envs.tasks.wheel_speed`][]) is the base class's defaults: no section, no
 fields, no state (so the core keeps its fast path).  The scoring side of a task (its metrics, score,
 success test, figures, memory) lives on the evaluation floor, registered under the same name
-(:mod:`evaluation.tasks`).
+([`evaluation.tasks`][]).
 """
 
 from __future__ import annotations
@@ -28,14 +28,14 @@ from typing import Any, Protocol
 
 import numpy as np
 
-#: A scenario, :class:`envs.scenarios.Scenario` (named, not imported: the scenarios ask this package).
+#: A scenario, [`envs.scenarios.Scenario`][] (named, not imported: the scenarios ask this package).
 ScenarioT = Any
-#: The batched core, :class:`envs.core.LeaderFollowerCore` (named, not imported: the core asks this package).
+#: The batched core, [`envs.core.LeaderFollowerCore`][] (named, not imported: the core asks this package).
 Core = Any
 
 
 class TaskState(Protocol):
-    """A task's arrays bound to one core of B episodes and N robots (what :meth:`Task.bind` returns).
+    """A task's arrays bound to one core of B episodes and N robots (what [`Task.bind`][] returns).
 
     ``obs`` (B, N, F) float32 the task's observation fields (F = ``len(task.obs_fields)``);
     ``truth`` (B, N, K) float64 its ground truth (K = ``len(task.truth_fields)``);
@@ -72,11 +72,11 @@ class Task:
     obs_fields: tuple[str, ...] = ()
     """The observation fields the task appends after the core's 8, per robot."""
     truth_fields: tuple[str, ...] = ()
-    """The ground-truth fields the task keeps per robot (its :attr:`info_key` info)."""
+    """The ground-truth fields the task keeps per robot (its [`info_key`][] info)."""
     info_key: str | None = None
     """The key of the task's truth row in every robot's info dict (None: no truth)."""
     tracking_fields: int = 0
-    """Extra features the ``tracking`` interface adds after the task's fields (:meth:`tracking_features`)."""
+    """Extra features the ``tracking`` interface adds after the task's fields ([`tracking_features`][])."""
     min_followers: int = 0
     """The fewest followers a scenario of this task may have."""
 
@@ -85,7 +85,7 @@ class Task:
         raise ValueError(f"{where}: task {self.name} has no scenario section")
 
     def section_as_dict(self, scenario: ScenarioT) -> dict[str, Any]:
-        """The scenario keys the task writes back into :meth:`Scenario.as_dict`: ``task`` and its section."""
+        """The scenario keys the task writes back into `Scenario.as_dict`: ``task`` and its section."""
         return {"task": self.name}
 
     def check_scenario(self, scenario: ScenarioT, where: str) -> dict[str, Any]:
@@ -104,9 +104,9 @@ class Task:
         return 0
 
     def state_floats(self, scenario: ScenarioT) -> int:
-        """float64 values the task's state (:meth:`bind`) keeps for one episode of ``scenario`` (float32 count half).
+        """float64 values the task's state ([`bind`][]) keeps for one episode of ``scenario`` (float32 count half).
 
-        What :func:`evaluation.memory.core_bytes` adds to the core's own arrays; 0 without a state.
+        What [`evaluation.memory.core_bytes`][envs.memory.core_bytes] adds to the core's own arrays; 0 without a state.
         """
         return 0
 

@@ -1,10 +1,11 @@
-"""The formation task: followers keep separation–bearing slots (geometry in :mod:`envs.formation`).
+"""The formation task: followers keep separation–bearing slots (geometry in [`envs.formation`][]).
 
-Its scenario section is ``formation`` (schema in :mod:`envs.formation`); its observation appends the
-9 fields of :data:`envs.formation_sensor.FORMATION_OBS_FIELDS` (the ``tracking`` interface adds the
-slot error and slot velocity in the follower's frame, :func:`follower_frame`); its truth is the 8
-fields of :data:`~envs.formation_sensor.FORMATION_TRUTH_FIELDS` (info key ``formation``); at reset the
-followers are placed off their slots; after every step :func:`envs.formation_sensor.observe` measures,
+Its scenario section is ``formation`` (schema in [`envs.formation`][]); its observation appends the
+9 fields of [`envs.formation_sensor.FORMATION_OBS_FIELDS`][] (the ``tracking`` interface adds the
+slot error and slot velocity in the follower's frame, [`follower_frame`][]); its truth is the 8
+fields of [`FORMATION_TRUTH_FIELDS`][envs.formation_sensor.FORMATION_TRUTH_FIELDS] (info key ``formation``); at reset
+the
+followers are placed off their slots; after every step [`envs.formation_sensor.observe`][] measures,
 records the slot errors and overwrites the followers' reward with the formation reward.
 """
 
@@ -39,7 +40,7 @@ class FormationKeeping(Task):
     min_followers = 1
 
     def section_from_mapping(self, spec: Any, followers: int, agents: Sequence[str], where: str) -> Any:
-        """The scenario's :class:`~envs.formation.FormationTask` (:func:`envs.formation.task_from_mapping`)."""
+        """The scenario's [`FormationTask`][envs.formation.FormationTask] ([`envs.formation.task_from_mapping`][])."""
         return task_from_mapping(spec, followers, agents, where)
 
     def section_as_dict(self, scenario: ScenarioT) -> dict[str, Any]:
@@ -85,17 +86,17 @@ class FormationKeeping(Task):
         return FormationState(core)
 
     def tracking_features(self, task_obs: np.ndarray) -> list[np.ndarray]:
-        """The slot error and slot velocity in the follower's frame (:func:`follower_frame`)."""
+        """The slot error and slot velocity in the follower's frame ([`follower_frame`][])."""
         return [follower_frame(task_obs)]
 
     def log_reward(self, scaled: np.ndarray, task_truth: np.ndarray) -> None:
-        """The followers' log reward is on their slot error [m]: ‖q_i − s_i‖²/σ_f², σ_f = :data:`FORMATION_SIGMA`."""
+        """The followers' log reward is on their slot error [m]: ‖q_i − s_i‖²/σ_f², σ_f = [`FORMATION_SIGMA`][]."""
         slot = task_truth[:, 1:, FORMATION_TRUTH.slot_error]
         scaled[:, 1:] = np.sum(slot * slot, axis=-1) / FORMATION_SIGMA**2
 
 
 class FormationState:
-    """The formation sensor's arrays bound to one core (:mod:`envs.formation_sensor` names them).
+    """The formation sensor's arrays bound to one core ([`envs.formation_sensor`][] names them).
 
     ``sched`` (B, K, 2 + 4N), ``fconst`` (B, 3), ``poses`` (B, D + 1, N, 3), ``obs`` (B, N, 9) float32,
     ``truth`` (B, N, 8), ``observation`` (B, N, 17) float32.
@@ -175,7 +176,7 @@ def follower_frame(formation_obs: np.ndarray) -> np.ndarray:
     (cos a, sin a)); the slot moves with the leader, at (v_j, 0) + ω_j l_d u(ψ_d + π/2); both are
     turned into the follower's frame by β = θ_j − θ_i.  A follower that commands its reference point's
     velocity to be the slot's velocity less k times the error keeps its slot: these four numbers make
-    formation keeping linear, which is what a learned policy is given (``tracking``, :mod:`envs.interface`).
+    formation keeping linear, which is what a learned policy is given (``tracking``, [`envs.interface`][]).
     """
     f = np.asarray(formation_obs, dtype=float)
     F = FORMATION_OBS

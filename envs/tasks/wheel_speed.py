@@ -13,7 +13,7 @@ from envs.tasks.registry import register_task
 
 
 class WheelSpeedTask(Task):
-    """The wheel-speed tracking task (the base :class:`~envs.tasks.base.Task`'s defaults)."""
+    """The wheel-speed tracking task (the base [`Task`][envs.tasks.base.Task]'s defaults)."""
 
     name = "wheel_speed"
     summary = "track the robot ahead's wheel speeds (the leader: the reference's)"

@@ -1,9 +1,9 @@
-"""The tasks' evaluation side: one :class:`TaskScoring` per task, registered by the task's name.
+"""The tasks' evaluation side: one [`TaskScoring`][] per task, registered by the task's name.
 
 ``get_scoring(scenario.task)`` (or a record's ``task``) is how the rollout, scoring, the success rule,
-the memory estimate and the tables reach what a task changes (:mod:`evaluation.tasks.base`).
+the memory estimate and the tables reach what a task changes ([`evaluation.tasks.base`][]).
 Importing this package registers the built-in tasks' scoring, the wheel-speed task first; the
-environment side of a task is :mod:`envs.tasks` (docs/development.md, "Adding a task").
+environment side of a task is [`envs.tasks`][] (docs/development.md, "Adding a task").
 """
 
 from __future__ import annotations

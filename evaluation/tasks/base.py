@@ -1,11 +1,11 @@
 """What a task owns on the evaluation floor: its log, metrics, score, success test, cap and memory.
 
 The environment side of a task (its observation, truth, sensing and reward) is an
-:class:`envs.tasks.Task`; its scoring side is a :class:`TaskScoring` registered under the same name
-(:mod:`evaluation.tasks.registry`).  The rollout (:mod:`evaluation.rollout`) asks it what to log of the
-task's truth, scoring (:mod:`evaluation.scoring`) for the episode's score and extra metrics, the success
-rule (:mod:`evaluation.success`) for the threshold, the constraint and the cap of a diverged episode,
-the memory estimate (:mod:`evaluation.memory`) for the bytes of its log and scratch, the tables for
+[`envs.tasks.Task`][envs.tasks.base.Task]; its scoring side is a [`TaskScoring`][] registered under the same name
+([`evaluation.tasks.registry`][]).  The rollout ([`evaluation.rollout`][]) asks it what to log of the
+task's truth, scoring ([`evaluation.scoring`][]) for the episode's score and extra metrics, the success
+rule ([`evaluation.success`][]) for the threshold, the constraint and the cap of a diverged episode,
+the memory estimate ([`evaluation.memory`][]) for the bytes of its log and scratch, the tables for
 the score's unit and text.  The defaults are the wheel-speed task's (nothing logged, the wheel score),
 except what the success rule compares: the score here, the windowed error for the wheel-speed task.
 """
@@ -18,11 +18,11 @@ import numpy as np
 
 from envs.scenarios import Scenario
 
-#: The wheel-speed task's primary score (:mod:`evaluation.scoring`).
+#: The wheel-speed task's primary score ([`evaluation.scoring`][]).
 PRIMARY_SCORE_TEXT = ("mean tracking RMSE [rad/s] over all robots and both wheels, each robot against its target "
                       "(reference for the leader, robot ahead for followers); lower is better")
 
-#: The units note under the wheel-speed task's full leaderboard (:mod:`evaluation.leaderboard`).
+#: The units note under the wheel-speed task's full leaderboard ([`evaluation.leaderboard`][]).
 UNITS_TEXT = ("Scores and RMSE in rad/s, peak |e| in rad/s (after the first second), ∫τᵀτ dt in N²·m²·s, "
               "TV(τ) (total variation of the torque, chattering) in N·m, b̂ RMSE (estimate of the lumped "
               "uncertainty against the truth) in rad/s².  * the oracle reads ground truth: a bound, not a competitor.  "
@@ -40,9 +40,9 @@ class TaskScoring:
     score_text: str = PRIMARY_SCORE_TEXT
     """What the primary score is, for tables and results.json."""
     default_tolerance: float = 0.02
-    """The default success tolerance, a fraction of :meth:`scale` (:mod:`evaluation.success`)."""
+    """The default success tolerance, a fraction of [`scale`][] ([`evaluation.success`][])."""
     log_fields: int = 0
-    """float32 values the rollout logs per robot and control step of the task's truth (:meth:`log`)."""
+    """float32 values the rollout logs per robot and control step of the task's truth ([`log`][])."""
     units_text: str = UNITS_TEXT
     """The units note under the task's full leaderboard."""
 
@@ -70,14 +70,14 @@ class TaskScoring:
         return float(record["reference_rms"])
 
     def success_value(self, record: dict[str, Any]) -> float:
-        """What the success rule compares with :meth:`threshold` (in :attr:`unit`): here the episode's score.
+        """What the success rule compares with [`threshold`][] (in [`unit`][]): here the episode's score.
 
-        The wheel-speed task overrides it with its windowed error (:mod:`evaluation.tasks.wheel_speed`).
+        The wheel-speed task overrides it with its windowed error ([`evaluation.tasks.wheel_speed`][]).
         """
         return float(record["score"])
 
     def threshold(self, record: dict[str, Any], tolerance: float | None = None) -> float:
-        """The largest :meth:`success_value` of ``record``'s episode that counts as a success (in :attr:`unit`)."""
+        """The largest [`success_value`][] of ``record``'s episode that counts as a success (in [`unit`][])."""
         tol = self.default_tolerance if tolerance is None else tolerance
         return tol * self.scale(record)
 
@@ -109,5 +109,5 @@ class TaskScoring:
         return "a diverged episode counts as its scenario's divergence bound ω_max (100 rad/s)"
 
     def scoring_bytes_per_entry(self, robots: int) -> int:
-        """Bytes of scoring's scratch per logged entry beyond the wheel metrics' (:mod:`evaluation.memory`)."""
+        """Bytes of scoring's scratch per logged entry beyond the wheel metrics' ([`evaluation.memory`][])."""
         return 0

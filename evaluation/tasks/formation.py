@@ -2,9 +2,9 @@
 
 The rollout logs, per robot and step, the true separation error l − l_d [m], bearing error ψ − ψ_d
 wrapped [rad] and slot error q_i − s_i (x, y) [m] (zeros for the leader); scoring adds the formation
-metrics of :mod:`evaluation.formation_metrics` and scores an episode by its followers' mean
-``formation_rmse`` [m]; it succeeds with no collision and a score within :data:`FORMATION_TOLERANCE`
-of the robot's width ℓ = 2L; a diverged one counts as :data:`FORMATION_CAP`.
+metrics of [`evaluation.formation_metrics`][] and scores an episode by its followers' mean
+``formation_rmse`` [m]; it succeeds with no collision and a score within [`FORMATION_TOLERANCE`][]
+of the robot's width ℓ = 2L; a diverged one counts as [`FORMATION_CAP`][].
 """
 
 from __future__ import annotations
@@ -144,7 +144,7 @@ class FormationScoring(TaskScoring):
                 "collisions": sum(acc["collisions"]) / 2 / max(1, members)}
 
     def cap(self, record: dict[str, Any]) -> float:
-        """:data:`FORMATION_CAP`."""
+        """[`FORMATION_CAP`][]."""
         return FORMATION_CAP
 
     def cap_text(self) -> str:

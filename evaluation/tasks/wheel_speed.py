@@ -1,7 +1,7 @@
 """The wheel-speed task's scoring: the tracking RMSE; success on the windowed error after settling.
 
-Everything but the success rule's quantity is :class:`~evaluation.tasks.base.TaskScoring`'s default
-(the base is this task's).  The rule and why: :mod:`evaluation.success`.
+Everything but the success rule's quantity is [`TaskScoring`][evaluation.tasks.base.TaskScoring]'s default
+(the base is this task's).  The rule and why: [`evaluation.success`][].
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ WHEEL_TOLERANCE = 0.02
 
 
 class WheelSpeedScoring(TaskScoring):
-    """The wheel-speed task's scoring (:mod:`evaluation.success`, :mod:`evaluation.scoring`)."""
+    """The wheel-speed task's scoring ([`evaluation.success`][], [`evaluation.scoring`][])."""
 
     name = "wheel_speed"
     default_tolerance = WHEEL_TOLERANCE
