@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from gymnasium import spaces
@@ -77,6 +77,22 @@ def slot_observation(obs: np.ndarray, robots: list[int], base_action: np.ndarray
     if base_action is not None:
         rows = np.concatenate([rows, base_action[:, robots].astype(np.float32)], axis=-1)
     return rows.reshape(-1, rows.shape[-1]).astype(np.float32, copy=False)
+
+
+class SlotStep(NamedTuple):
+    """One step of every learning slot, as whole arrays (``S`` = B·k slots, ``F`` observation width)."""
+
+    obs: np.ndarray
+    """(S, F) float32: the next observation (an ended episode's slots: its restart's first one)."""
+    reward: np.ndarray
+    """(S,) float32: the reward of the step (the divergence penalty included)."""
+    dones: np.ndarray
+    """(S,) bool: the slot's episode ended (terminated or truncated)."""
+    truncated: np.ndarray
+    """(S,) bool: it ended at the time limit (SB3's ``TimeLimit.truncated``: the return is bootstrapped)."""
+    terminal_obs: np.ndarray | None
+    """(S, F) float32: the last observation of the ended slots (rows of running slots: theirs before the
+    restart); None when no episode ended."""
 
 
 class AgentVecEnv(VecEnv):
@@ -171,6 +187,20 @@ class AgentVecEnv(VecEnv):
 
     def step_wait(self) -> VecEnvStepReturn:
         """Step every episode; finished episodes reset at once, their slots' last observation in ``infos``."""
+        step = self.step_slots()
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        if step.terminal_obs is not None:
+            for slot in np.flatnonzero(step.dones):
+                infos[slot]["terminal_observation"] = step.terminal_obs[slot].copy()
+                infos[slot]["TimeLimit.truncated"] = bool(step.truncated[slot])
+        return step.obs, step.reward, step.dones, infos
+
+    def step_slots(self) -> SlotStep:
+        """Step every episode with the stored actions, as whole arrays of the slots (no per-slot Python).
+
+        What :meth:`step_wait` returns, with the ended slots' last observations as one array instead of
+        ``infos`` dicts (the batched trainer's view, :mod:`agents.batched_env`).
+        """
         assert self._actions is not None
         k = len(self.robots)
         rl = np.clip(self._actions.reshape(self.episodes, k, 2), -1.0, 1.0)
@@ -190,28 +220,22 @@ class AgentVecEnv(VecEnv):
         per_robot = rewards[:, self.robots] - self.divergence_penalty * terminated[:, None]
         reward = per_robot.reshape(-1).astype(np.float32)
         done_ep = terminated | truncated
-        dones = np.repeat(done_ep, k)
-        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         self.io.set_truth(self.core.truth, self.core.config)  # the critic's fields (interface privileged)
         features = self.io.observe(self.core.observation)  # every episode's state advances once, the ended ones' too
+        last = None
         if done_ep.any():
             # The base action at the terminal observation, from a copy of the base: the real one must
             # not step twice (it acts once below, on the running episodes and the restarted ones).
             base_last = (self._act(copy.deepcopy(self.base)) if self.base is not None and not self.command_level
                          else None)
-            last = slot_observation(features, self.robots, base_last)
+            last = slot_observation(features, self.robots, base_last).copy()
             idx = np.flatnonzero(done_ep)
-            for b in idx:
-                for j in range(k):
-                    slot = b * k + j
-                    infos[slot]["terminal_observation"] = last[slot].copy()
-                    infos[slot]["TimeLimit.truncated"] = bool(truncated[b])
             self.core.reset(indices=idx)
             self._reset_controllers(idx)
             self.io.restart(idx, self.core.obs)  # the ended episodes start over at their new first observation
             self.io.set_truth(self.core.truth, self.core.config)
             features = self.io.features(self.core.observation)
-        return self._observe(features), reward, dones, infos
+        return SlotStep(self._observe(features), reward, np.repeat(done_ep, k), np.repeat(truncated, k), last)
 
     def close(self) -> None:
         """Nothing to release."""
