@@ -24,6 +24,8 @@ from envs.scenarios import TASKS
 
 #: Who learns (``--agent``): the leader, every follower, or every robot with one shared policy.
 AGENT_MODES = ("leader", "follower", "shared")
+#: Who trains (``--trainer``): stable-baselines3, or the batched PPO trainer (:mod:`agents.batched_trainer`).
+TRAINERS = ("sb3", "batched")
 
 
 def defining(default: Any, *, choices: tuple[str, ...] | None = None,
@@ -115,6 +117,9 @@ class TrainConfig:
     layer base, formation:NAME or velocity:NAME; agents.residual)."""
     print_validation: bool = setting(True)
     """Print each validation's score (and whether it is the best so far) as training goes."""
+    trainer: str = defining("sb3", choices=TRAINERS)
+    """Who trains: sb3 (stable-baselines3, every algorithm) or batched (PPO on thousands of slots at once,
+    agents.batched_trainer; its hyperparameters are agents/hyperparams/batched_ppo.yml)."""
 
 
 #: The fields that define a run: recorded in meta.json, taken from it on resume, never changed by it.

@@ -364,6 +364,10 @@ def train(config: TrainConfig, report: Any = None) -> Path:
     ``report(steps, score, failure_rate) -> bool`` is told every validation; False stops training
     early (the run is then recorded as ``status: stopped``), which is how a search prunes a trial.
     """
+    if config.trainer == "batched":
+        from agents.batched_trainer import train_batched
+
+        return train_batched(config, report)
     import torch
     from stable_baselines3.common.callbacks import CallbackList
 

@@ -1,0 +1,23 @@
+# PPO of the batched trainer (train.py --trainer batched; agents/batched_trainer.py): rsl_rl's PPO on
+# thousands of learning slots of the batched core, few large minibatches. Same block convention as ppo.yml;
+# override any key with --hyperparams KEY=VALUE (unknown keys refused by name).
+LeaderFollower-v0:
+  n_envs: 1024               # episodes per batch (2 learning slots each for agent=shared: 2048 slots)
+  n_timesteps: 1000000
+  num_steps_per_env: 32      # rollout length per slot: 32 x 2048 = 65 536 transitions per update
+  num_learning_epochs: 5
+  num_mini_batches: 4        # 16 384 transitions per minibatch
+  gamma: 0.98                # as ppo.yml: horizon ~0.5 s at 100 Hz
+  lam: 0.95
+  learning_rate: 1.0e-3      # start; adapted to the KL (schedule adaptive, desired_kl)
+  schedule: adaptive
+  desired_kl: 0.01
+  clip_param: 0.2
+  entropy_coef: 0.0
+  value_loss_coef: 1.0
+  use_clipped_value_loss: true
+  max_grad_norm: 1.0
+  net_arch: [64, 64]         # actor and critic, each
+  activation: tanh           # as SB3's MlpPolicy (the export maps the layers one to one)
+  log_std_init: -2.0         # as ppo.yml's policy_kwargs
+  normalize: {norm_obs: true, norm_reward: true}
