@@ -94,8 +94,8 @@ class SlotNormalizer:
         self.obs_rms.mean = state["obs_mean"].numpy().astype(np.float64)
         self.obs_rms.var = state["obs_var"].numpy().astype(np.float64)
         self.obs_rms.count = float(state["obs_count"])
-        self.ret_rms.mean = np.float64(state["ret_mean"])
-        self.ret_rms.var = np.float64(state["ret_var"])
+        self.ret_rms.mean = np.array(state["ret_mean"], dtype=np.float64)
+        self.ret_rms.var = np.array(state["ret_var"], dtype=np.float64)
         self.ret_rms.count = float(state["ret_count"])
         self.returns = state["returns"].numpy().astype(np.float64).copy()
 
@@ -110,9 +110,15 @@ class BatchedAgentEnv(VecEnv):
         venv: the slots.
         normalize: the hyperparameter file's ``normalize`` block (None: raw observations and rewards).
         gamma: the return's discount for the reward scale.
+        stagger_seed: if given, each episode's *first* run ends early, at a time limit drawn uniformly from
+            its control steps (seeded), and is then restarted as usual: thousands of episodes that start
+            together would otherwise all be at the same second of the scenario in every rollout (rsl_rl's
+            environments randomize the first episode's length for the same reason).  None: every episode
+            runs its whole duration (what SB3's path does).
     """
 
-    def __init__(self, venv: AgentVecEnv, normalize: dict[str, Any] | None, gamma: float) -> None:
+    def __init__(self, venv: AgentVecEnv, normalize: dict[str, Any] | None, gamma: float,
+                 stagger_seed: int | None = None) -> None:
         self.venv = venv
         self.num_envs = venv.num_envs
         self.num_actions = 2
@@ -126,6 +132,12 @@ class BatchedAgentEnv(VecEnv):
             {**NORMALIZE_DEFAULTS, "norm_obs": False, "norm_reward": False}
         self.normalizer = SlotNormalizer(self.num_envs, dim, gamma, **options)
         self._obs: TensorDict | None = None
+        self._first_cut: np.ndarray | None = None
+        self._t = 0
+        if stagger_seed is not None:
+            episodes = venv.episodes
+            self._first_cut = np.random.default_rng(stagger_seed).integers(1, self.max_episode_length + 1, episodes)
+        self._in_first = np.ones(venv.episodes, dtype=bool)
 
     def _wrap(self, obs: np.ndarray) -> TensorDict:
         return TensorDict({"policy": torch.from_numpy(obs)}, batch_size=[self.num_envs])
@@ -133,6 +145,8 @@ class BatchedAgentEnv(VecEnv):
     def reset(self) -> TensorDict:
         """Reset every episode (the first time from ``seed + b``); returns the normalized first observations."""
         raw = self.venv.reset()
+        self._t = 0
+        self._in_first[:] = True
         self.normalizer.reset()
         self.episode_length_buf.zero_()
         self._obs = self._wrap(self.normalizer.obs(raw, update=True))
@@ -145,7 +159,15 @@ class BatchedAgentEnv(VecEnv):
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict[str, Any]]:
         """Step every slot with ``actions`` (S, 2); ``extras``: ``time_outs`` (S,), ``terminal_obs`` (S, F) or None."""
         self.venv.step_async(actions.detach().numpy())
-        step = self.venv.step_slots()
+        self._t += 1
+        cut = None
+        if self._first_cut is not None:
+            cut = self._in_first & (self._first_cut == self._t)
+        step = self.venv.step_slots(cut)
+        if self._first_cut is not None:  # an episode that ended (cut, diverged or at its limit) runs whole from now
+            self._in_first &= ~step.dones.reshape(self.venv.episodes, -1)[:, 0]
+            if not self._in_first.any():
+                self._first_cut = None
         obs = self.normalizer.obs(step.obs, update=True)
         reward = self.normalizer.reward(step.reward, step.dones)
         terminal = (torch.from_numpy(self.normalizer.normalize_obs(step.terminal_obs))

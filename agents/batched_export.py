@@ -30,11 +30,11 @@ class _Spaces(gym.Env):  # type: ignore[type-arg]
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
 
 
-def _linears(model: torch.nn.Module) -> list[torch.nn.Linear]:
-    return [m for m in model.mlp if isinstance(m, torch.nn.Linear)]  # type: ignore[attr-defined]
+def _linears(model: Any) -> list[torch.nn.Linear]:
+    return [m for m in model.mlp if isinstance(m, torch.nn.Linear)]
 
 
-def export_sb3(actor: torch.nn.Module, critic: torch.nn.Module, normalizer: SlotNormalizer | None,
+def export_sb3(actor: Any, critic: Any, normalizer: SlotNormalizer | None,
                hidden: list[int], activation: str, obs_dim: int, gamma: float) -> tuple[Any, Any]:
     """(SB3 ``PPO``, ``VecNormalize`` or None) with the weights of ``actor``/``critic`` and the statistics.
 
@@ -55,7 +55,7 @@ def export_sb3(actor: torch.nn.Module, critic: torch.nn.Module, normalizer: Slot
         venv = vn
     model = PPO("MlpPolicy", venv, device="cpu", verbose=0, seed=0,
                 policy_kwargs={"net_arch": list(hidden), "activation_fn": _ACTIVATIONS[activation]})
-    policy = model.policy
+    policy: Any = model.policy
     with torch.no_grad():
         for src, net, head in ((_linears(actor), policy.mlp_extractor.policy_net, policy.action_net),
                                (_linears(critic), policy.mlp_extractor.value_net, policy.value_net)):
@@ -69,9 +69,9 @@ def export_sb3(actor: torch.nn.Module, critic: torch.nn.Module, normalizer: Slot
     return model, vn
 
 
-def log_std(actor: torch.nn.Module) -> torch.Tensor:
+def log_std(actor: Any) -> torch.Tensor:
     """The actor's log σ (2,), from rsl_rl's Gaussian in either parameterization."""
-    dist = actor.distribution  # type: ignore[attr-defined]
+    dist = actor.distribution
     if getattr(dist, "std_type", "log") == "log":
         return dist.log_std_param.detach().clamp(*dist.log_std_range)
     return torch.log(dist.std_param.detach().clamp(*dist.std_range))

@@ -30,7 +30,6 @@ import io
 import json
 import re
 import shutil
-import types
 from pathlib import Path
 from typing import Any
 
@@ -49,7 +48,7 @@ PPO_KEYS = ("num_learning_epochs", "num_mini_batches", "clip_param", "gamma", "l
             "entropy_coef", "learning_rate", "max_grad_norm", "use_clipped_value_loss", "schedule", "desired_kl")
 #: Keys this module reads itself.
 OWN_KEYS = ("n_envs", "n_timesteps", "num_steps_per_env", "net_arch", "activation", "log_std_init", "normalize",
-            "zero_init", "torch_threads")
+            "zero_init", "torch_threads", "stagger")
 ACTIVATIONS = ("tanh", "relu", "elu")
 #: Most memory [bytes] the rollout storage may take (slots × steps × the row of float32 values below).
 STORAGE_BUDGET = 8 * 1024**3
@@ -260,7 +259,8 @@ def train_batched(config: TrainConfig, report: Any = None) -> Path:
     if slots * int(hp["num_steps_per_env"]) * _ROW * 4 > STORAGE_BUDGET:
         raise ValueError(f"{slots:,} slots x num_steps_per_env {hp['num_steps_per_env']} need more than the "
                          f"{STORAGE_BUDGET / 1024**3:.0f} GiB a rollout storage may take")
-    env = BatchedAgentEnv(venv, p.normalize, float(hp["gamma"]))
+    env = BatchedAgentEnv(venv, p.normalize, float(hp["gamma"]),
+                          stagger_seed=env_seed if hp.get("stagger", True) else None)
     if state is not None:
         env.normalizer.load_state(state["normalizer"])
     zero_init = bool(hp.get("zero_init", config.residual is not None))
@@ -276,8 +276,7 @@ def train_batched(config: TrainConfig, report: Any = None) -> Path:
                           hp["net_arch"], hp["activation"], obs_dim, float(hp["gamma"]))
 
     clock = WallClock(float(previous.get("wall_time_s", 0.0)))
-    meta = _meta(types.SimpleNamespace(config=config, n_envs=p.n_envs, timesteps=p.timesteps, hyperparams=hp,
-                                       interface=p.interface), slots, previous, resumed_at)
+    meta = _meta(p, slots, previous, resumed_at)  # type: ignore[arg-type]  # BatchedPlan has the fields it reads
     created = not run.exists()
     (run / "checkpoints").mkdir(parents=True, exist_ok=True)
     write_meta(run, meta)

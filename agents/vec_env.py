@@ -195,11 +195,13 @@ class AgentVecEnv(VecEnv):
                 infos[slot]["TimeLimit.truncated"] = bool(step.truncated[slot])
         return step.obs, step.reward, step.dones, infos
 
-    def step_slots(self) -> SlotStep:
+    def step_slots(self, cut: np.ndarray | None = None) -> SlotStep:
         """Step every episode with the stored actions, as whole arrays of the slots (no per-slot Python).
 
         What :meth:`step_wait` returns, with the ended slots' last observations as one array instead of
-        ``infos`` dicts (the batched trainer's view, :mod:`agents.batched_env`).
+        ``infos`` dicts (the batched trainer's view, :mod:`agents.batched_env`).  ``cut`` (B,) bool: episodes
+        to end after this step at a time limit of their own (truncated; the batched trainer staggers the
+        first episodes so that its slots do not all see the same second of an episode at once).
         """
         assert self._actions is not None
         k = len(self.robots)
@@ -216,6 +218,8 @@ class AgentVecEnv(VecEnv):
             full[:, self.robots] = mapped
         self.core.step(full)
         terminated, truncated = self.core.terminated.copy(), self.core.truncated.copy()
+        if cut is not None:
+            truncated |= cut & ~terminated
         rewards = core_reward(self.interface, self.core)  # with the action the core applied: ``full``
         per_robot = rewards[:, self.robots] - self.divergence_penalty * terminated[:, None]
         reward = per_robot.reshape(-1).astype(np.float32)

@@ -133,3 +133,22 @@ def test_a_killed_run_resumes_to_its_length(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr[-2000:]
     meta = json.loads((run / "meta.json").read_text())
     assert meta["status"] == "done" and meta["steps_done"] == 12288 and meta["resumed_from"] == [4096]
+
+
+def test_staggered_first_episodes_end_early_as_time_outs_then_run_whole() -> None:
+    """With a stagger seed each episode's first run ends at its drawn step (a time-out); later runs are whole."""
+    scenario = paper_scenario().replace(events=(), duration=0.08)  # 8 control steps
+    env = BatchedAgentEnv(AgentVecEnv(6, scenario, "shared", seed=1, interface=SHIPPED), None, GAMMA, stagger_seed=5)
+    cuts = env._first_cut.copy()
+    assert len(set(cuts.tolist())) > 1 and cuts.min() >= 1 and cuts.max() <= 8
+    env.get_observations()
+    ends: list[list[int]] = [[] for _ in range(6)]
+    for t in range(1, 25):
+        _, _, dones, extras = env.step(torch.zeros(12, 2))
+        episode_done = dones.numpy().reshape(6, 2)[:, 0]
+        assert np.array_equal(extras["time_outs"].numpy().reshape(6, 2)[:, 0].astype(bool), episode_done)
+        for b in np.flatnonzero(episode_done):
+            ends[b].append(t)
+    for b in range(6):
+        assert ends[b][0] == cuts[b]  # the first run: cut at its drawn step
+        assert np.all(np.diff(ends[b]) == 8)  # then whole episodes

@@ -2,11 +2,12 @@
 # thousands of learning slots of the batched core, few large minibatches. Same block convention as ppo.yml;
 # override any key with --hyperparams KEY=VALUE (unknown keys refused by name).
 LeaderFollower-v0:
-  n_envs: 1024               # episodes per batch (2 learning slots each for agent=shared: 2048 slots)
+  n_envs: 256                # episodes per batch (2 learning slots each for agent=shared: 512 slots)
   n_timesteps: 1000000
-  num_steps_per_env: 32      # rollout length per slot: 32 x 2048 = 65 536 transitions per update
+  num_steps_per_env: 16      # rollout length per slot: 16 x 512 = 8 192 transitions per update, as ppo.yml's
   num_learning_epochs: 5
-  num_mini_batches: 4        # 16 384 transitions per minibatch
+  num_mini_batches: 2        # 4 096 transitions per minibatch
+  stagger: true              # the first episodes end at random times: the slots see every second of a scenario
   gamma: 0.98                # as ppo.yml: horizon ~0.5 s at 100 Hz
   lam: 0.95
   learning_rate: 1.0e-3      # start; adapted to the KL (schedule adaptive, desired_kl)
