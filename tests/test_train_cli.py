@@ -47,7 +47,8 @@ def test_help_lists_all_six_algorithms_and_every_field() -> None:
 
 def test_every_flag_keeps_its_spelling() -> None:
     flags = {s for a in train_cli.parser()._actions for s in a.option_strings}
-    assert flags == FLAGS_BEFORE | {"--no-print-validation"}  # the one new flag: TrainConfig.print_validation
+    # the new flags: TrainConfig.print_validation, TrainConfig.trainer
+    assert flags == FLAGS_BEFORE | {"--no-print-validation", "--trainer"}
 
 
 def test_choices_come_from_the_constants() -> None:
@@ -77,7 +78,7 @@ def test_the_default_algorithm_is_the_shipped_one() -> None:
 def test_defining_is_derived_in_the_order_meta_json_records() -> None:
     assert DEFINING == ("algo", "agent", "residual", "residual_scale", "driver", "scenario", "suite", "timesteps",
                         "seed", "n_envs", "hyperparams", "interface", "eval_freq", "eval_episodes", "checkpoint_freq",
-                        "task", "residual_level")
+                        "task", "residual_level", "trainer")
 
 
 def test_no_flag_given_is_the_dataclass_default_and_flags_reach_their_fields() -> None:
