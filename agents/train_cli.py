@@ -189,7 +189,12 @@ def main(argv: list[str] | None = None) -> int:
 
             print(tune(config, args.tune, args.study))
             return 0
-        run = train(config)
+        if config.trainer == "batched":
+            from agents.batched_trainer import train_batched
+
+            run = train_batched(config)
+        else:
+            run = train(config)
     except ValueError as err:
         raise SystemExit(f"lf-train: {err}") from None
     from agents.validation import summary

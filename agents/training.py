@@ -364,10 +364,9 @@ def train(config: TrainConfig, report: Any = None) -> Path:
     ``report(steps, score, failure_rate) -> bool`` is told every validation; False stops training
     early (the run is then recorded as ``status: stopped``), which is how a search prunes a trial.
     """
-    if config.trainer == "batched":
-        from agents.batched_trainer import train_batched
-
-        return train_batched(config, report)
+    if config.trainer != "sb3":  # agents.batched_trainer builds on this module, so lf-train picks the trainer
+        raise ValueError(f"trainer {config.trainer!r}: agents.training trains with SB3; --trainer batched runs "
+                         f"agents.batched_trainer.train_batched (lf-train picks it)")
     import torch
     from stable_baselines3.common.callbacks import CallbackList
 
