@@ -7,6 +7,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -37,7 +38,7 @@ def test_rollouts_equal_the_sb3_path_for_the_same_actions(residual: str | None) 
 
     scenario = paper_scenario().replace(events=(), duration=0.05)  # 5 steps: two time-outs in 12 steps
     make = lambda: AgentVecEnv(3, scenario, "shared", residual=residual, seed=4, interface=SHIPPED)  # noqa: E731
-    sb3 = VecNormalize(make(), gamma=GAMMA, norm_obs=True, norm_reward=True)
+    sb3: Any = VecNormalize(make(), gamma=GAMMA, norm_obs=True, norm_reward=True)
     ours = BatchedAgentEnv(make(), {"norm_obs": True, "norm_reward": True}, GAMMA)
     np.testing.assert_allclose(ours.get_observations()["policy"].numpy(), sb3.reset(), rtol=0, atol=1e-6)
     rng = np.random.default_rng(0)
@@ -139,6 +140,7 @@ def test_staggered_first_episodes_end_early_as_time_outs_then_run_whole() -> Non
     """With a stagger seed each episode's first run ends at its drawn step (a time-out); later runs are whole."""
     scenario = paper_scenario().replace(events=(), duration=0.08)  # 8 control steps
     env = BatchedAgentEnv(AgentVecEnv(6, scenario, "shared", seed=1, interface=SHIPPED), None, GAMMA, stagger_seed=5)
+    assert env._first_cut is not None
     cuts = env._first_cut.copy()
     assert len(set(cuts.tolist())) > 1 and cuts.min() >= 1 and cuts.max() <= 8
     env.get_observations()
