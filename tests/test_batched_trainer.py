@@ -154,3 +154,32 @@ def test_staggered_first_episodes_end_early_as_time_outs_then_run_whole() -> Non
     for b in range(6):
         assert ends[b][0] == cuts[b]  # the first run: cut at its drawn step
         assert np.all(np.diff(ends[b]) == 8)  # then whole episodes
+
+
+def test_the_export_is_the_trained_actor_and_critic() -> None:
+    """The exported SB3 PPO's deterministic action, value and log σ are the rsl_rl actor's mean, critic and σ."""
+    from tensordict import TensorDict
+
+    from agents.batched_export import export_sb3
+    from agents.batched_trainer import Learner, load_batched_hyperparams
+
+    hp = load_batched_hyperparams({"num_steps_per_env": 4})
+    env = BatchedAgentEnv(AgentVecEnv(4, paper_scenario(), "shared", seed=0, interface=SHIPPED), {}, GAMMA)
+    learner = Learner(env, hp, zero_init=False)
+    learner.rollout()
+    learner.update()  # weights away from their initialization
+    dim = env.normalizer.obs_rms.mean.shape[0]
+    model, vn = export_sb3(learner.actor, learner.critic, env.normalizer, hp["net_arch"], hp["activation"], dim,
+                           GAMMA)
+    x = torch.randn(16, dim)
+    td = TensorDict({"policy": x}, batch_size=[16])
+    with torch.no_grad():
+        mean = learner.actor(td)
+        value = learner.critic(td).squeeze(-1)
+        actions, values, _ = model.policy.forward(x, deterministic=True)
+    np.testing.assert_allclose(actions.numpy(), mean.numpy(), rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(values.squeeze(-1).numpy(), value.numpy(), rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(model.policy.log_std.detach().numpy(),
+                               learner.actor.distribution.log_std_param.detach().numpy())
+    np.testing.assert_array_equal(vn.obs_rms.var, env.normalizer.obs_rms.var)
+    assert not vn.training
