@@ -53,8 +53,14 @@ def export_sb3(actor: Any, critic: Any, normalizer: SlotNormalizer | None,
         vn.obs_rms = _copy_rms(normalizer.obs_rms)
         vn.ret_rms = _copy_rms(normalizer.ret_rms)
         venv = vn
-    model = PPO("MlpPolicy", venv, device="cpu", verbose=0, seed=0,
-                policy_kwargs={"net_arch": list(hidden), "activation_fn": _ACTIVATIONS[activation]})
+    # SB3 draws the new model's initial weights from torch's global generator: the training's stream of
+    # action noise must not depend on how often it exported (seed=None: SB3 reseeds nothing)
+    rng = torch.get_rng_state()
+    try:
+        model = PPO("MlpPolicy", venv, device="cpu", verbose=0, seed=None,
+                    policy_kwargs={"net_arch": list(hidden), "activation_fn": _ACTIVATIONS[activation]})
+    finally:
+        torch.set_rng_state(rng)
     policy: Any = model.policy
     with torch.no_grad():
         for src, net, head in ((_linears(actor), policy.mlp_extractor.policy_net, policy.action_net),

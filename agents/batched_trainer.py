@@ -1,10 +1,11 @@
-"""PPO on the batched core with whole arrays of thousands of slots (``train.py --trainer batched``).
+"""PPO on the batched core with whole arrays of hundreds to thousands of slots (``train.py --trainer batched``).
 
 Why a second trainer: for the shipped ``ppo`` design SB3 spends about 70 % of its time in the gradient
 updates (10 epochs of 512-transition minibatches: 160 small Adam steps per 8 192 transitions) and most of
 the rest in per-step Python (the policy call on 32 slots, ``VecNormalize``, the ``infos`` dicts); the
-physics is a few percent (``benchmarks/results/batched_training.json`` records the profile).  This
-trainer steps 2 048 slots at once and updates with four 16 k-transition minibatches per rollout.
+physics is a few percent (docs/reinforcement-learning.md, "The batched trainer").  This trainer steps
+512 slots at once (``batched_ppo.yml``) and updates with 3 epochs of two 4 096-transition minibatches per
+8 192-transition rollout.
 
 The learner is rsl_rl's (``rsl-rl-lib``: ``PPO``, ``MLPModel``, ``RolloutStorage``; the ``batched``
 extra); its ``OnPolicyRunner`` is not used: this module is the runner, so that the run folder is this

@@ -101,8 +101,8 @@ def test_a_short_run_learns_and_scores_through_the_verified_path(tmp_path: Path)
     from controllers.base import ControlContext
     from policies import make
 
-    run = train_batched(_config(tmp_path, "learn", n_envs=128, timesteps=131072, eval_freq=65536, eval_episodes=2,
-                                hyperparams={"num_steps_per_env": 64, "num_mini_batches": 2}))
+    run = train_batched(_config(tmp_path, "learn", n_envs=64, timesteps=131072, eval_freq=65536, eval_episodes=2,
+                                hyperparams={"num_steps_per_env": 16}))
     history = json.loads((run / "validation.json").read_text())
     assert [h["timesteps"] for h in history] == [0, 65536, 131072]
     first, last = history[0], history[-1]
@@ -183,3 +183,11 @@ def test_the_export_is_the_trained_actor_and_critic() -> None:
                                learner.actor.distribution.log_std_param.detach().numpy())
     np.testing.assert_array_equal(vn.obs_rms.var, env.normalizer.obs_rms.var)
     assert not vn.training
+
+
+def test_validating_does_not_change_what_is_trained(tmp_path: Path) -> None:
+    """The export behind each validation leaves torch's generator as it was: the same weights with or without it."""
+    quiet = train_batched(_config(tmp_path, "quiet", seed=2))
+    validated = train_batched(_config(tmp_path, "validated", seed=2, eval_freq=4096, eval_episodes=1))
+    a, b = _weights(quiet), _weights(validated)
+    assert all(np.array_equal(a[k], b[k]) for k in a)
