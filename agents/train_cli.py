@@ -6,6 +6,7 @@ Examples::
     lf-train --algo sac --agent leader --timesteps 200000    # the leader learns; followers run neurorobust
     lf-train --algo sac --residual neurorobust               # the residual policy neurorobust+sac
     lf-train --resume runs/ppo_shared_random_s0_20261213-150000
+    lf-train --trainer batched --interface observation=tracking action=accel reward=log  # 512 slots at once
     lf-train --tune 20 --timesteps 300000                    # Optuna search, validation seeds only
     lf-train --agent follower --driver pid --task formation --residual formation:pid \
              --residual-level command --interface action=torque   # a learned correction of the formation law
