@@ -1,16 +1,16 @@
 """The training slots as one rsl_rl ``VecEnv``: whole torch arrays of every slot, SB3's normalization.
 
-:class:`BatchedAgentEnv` wraps an :class:`agents.vec_env.AgentVecEnv` (the same observation, action,
-reward, residual, driver and agent options, stepped by the same :meth:`~agents.vec_env.AgentVecEnv.step_slots`)
-and hands the batched trainer (:mod:`agents.batched_trainer`) torch tensors of all ``S`` slots at once,
+[`BatchedAgentEnv`][] wraps an [`agents.vec_env.AgentVecEnv`][] (the same observation, action,
+reward, residual, driver and agent options, stepped by the same [`step_slots`][agents.vec_env.AgentVecEnv.step_slots])
+and hands the batched trainer ([`agents.batched_trainer`][]) torch tensors of all ``S`` slots at once,
 with no per-slot Python per step: SB3's path builds an ``infos`` dict per slot per step and
 ``VecNormalize`` loops over the slots for the terminal observations, which is what costs the time at
 thousands of slots.
 
-Normalization is :class:`SlotNormalizer`: SB3 ``VecNormalize``'s arithmetic (running mean and variance
+Normalization is [`SlotNormalizer`][]: SB3 ``VecNormalize``'s arithmetic (running mean and variance
 of the raw observations, of the discounted return for the reward; the same clip and epsilon, the same
 order of update and use), so a model trained here exports to a ``VecNormalize`` with the same
-statistics (:func:`agents.batched_export.export_sb3`).
+statistics ([`agents.batched_export.export_sb3`][]).
 
 The step's ``extras`` follow rsl_rl's convention: ``time_outs`` (S,) float, 1 where the episode ended at
 its time limit, and, since rsl_rl bootstraps a time-out from the value of the observation *before* the
@@ -90,7 +90,7 @@ class SlotNormalizer:
                 "returns": torch.as_tensor(self.returns)}
 
     def load_state(self, state: dict[str, Any]) -> None:
-        """Restore :meth:`state`."""
+        """Restore [`state`][]."""
         self.obs_rms.mean = state["obs_mean"].numpy().astype(np.float64)
         self.obs_rms.var = state["obs_var"].numpy().astype(np.float64)
         self.obs_rms.count = float(state["obs_count"])
@@ -101,7 +101,7 @@ class SlotNormalizer:
 
 
 class BatchedAgentEnv(VecEnv):
-    """rsl_rl ``VecEnv`` of the learning slots of an :class:`~agents.vec_env.AgentVecEnv` (module docstring).
+    """rsl_rl ``VecEnv`` of the learning slots of an [`AgentVecEnv`][agents.vec_env.AgentVecEnv] (module docstring).
 
     Observations are a ``TensorDict`` with one group, ``policy`` (S, F) float32; actions (S, 2) in [-1, 1]
     (clipped by the env, as in SB3's path); rewards (S,) float32 and dones (S,) bool.

@@ -14,12 +14,12 @@ checkpoints) and nothing is unpickled (checkpoints are state dicts read with
 ``torch.load(weights_only=True)`` after their hash is checked).  Two differences from rsl_rl's runner,
 both to mean what SB3's path means: a time-out is bootstrapped with the value of the *terminal*
 observation (rsl_rl adds γ·V of the observation before the step), and observations and rewards are
-normalized as SB3's ``VecNormalize`` does (:class:`agents.batched_env.SlotNormalizer`).
+normalized as SB3's ``VecNormalize`` does ([`agents.batched_env.SlotNormalizer`][]).
 
-The options are :class:`~agents.train_config.TrainConfig`'s (interface, residual, driver, agent, scenario,
+The options are [`TrainConfig`][agents.train_config.TrainConfig]'s (interface, residual, driver, agent, scenario,
 seed, ...); the PPO hyperparameters are ``agents/hyperparams/batched_ppo.yml`` (rsl_rl's names), overridden
 by ``--hyperparams``.  The models it writes (``model.zip``, ``best_model.zip`` with their
-``VecNormalize``) are SB3 PPO files made by :func:`agents.batched_export.export_sb3`, so
+``VecNormalize``, written as JSON) are SB3 PPO files made by [`agents.batched_export.export_sb3`][], so
 ``evaluate.py --policy ppo:RUN`` scores them through the verified path like any other run.
 Deterministic for a seed (one torch thread, one numba thread).
 """
@@ -87,7 +87,7 @@ def load_batched_hyperparams(overrides: dict[str, Any]) -> dict[str, Any]:
 
 @dataclasses.dataclass
 class BatchedPlan:
-    """A configuration resolved against ``batched_ppo.yml`` (the fields :func:`agents.training._meta` reads)."""
+    """A configuration resolved against ``batched_ppo.yml`` (the fields `agents.training._meta` reads)."""
 
     config: TrainConfig
     hyperparams: dict[str, Any]
@@ -123,7 +123,7 @@ def plan(config: TrainConfig) -> BatchedPlan:
 def bootstrapped(reward: Any, extras: dict[str, Any], value: Any, gamma: float) -> Any:
     """SB3's time-out bootstrap: ``r + γ V(terminal observation)`` on the slots that ended at their time limit.
 
-    ``reward`` (S,) tensor; ``extras`` a :class:`~agents.batched_env.BatchedAgentEnv` step's; ``value`` maps
+    ``reward`` (S,) tensor; ``extras`` a [`BatchedAgentEnv`][agents.batched_env.BatchedAgentEnv] step's; ``value`` maps
     (n, F) normalized observations to (n,) values.  A terminated (diverged) slot gets no bootstrap.
     """
     terminal = extras["terminal_obs"]
@@ -137,7 +137,7 @@ def bootstrapped(reward: Any, extras: dict[str, Any], value: Any, gamma: float) 
 
 
 class Learner:
-    """rsl_rl's PPO on a :class:`~agents.batched_env.BatchedAgentEnv`: the actor, critic, optimizer, storage."""
+    """rsl_rl's PPO on a [`BatchedAgentEnv`][agents.batched_env.BatchedAgentEnv]: actor, critic, optimizer, storage."""
 
     def __init__(self, env: Any, hp: dict[str, Any], zero_init: bool) -> None:
         import torch
@@ -195,7 +195,7 @@ class Learner:
         return {**self.ppo.save(), "learning_rate": float(self.ppo.learning_rate), "torch_rng": torch.get_rng_state()}
 
     def load_state(self, state: dict[str, Any]) -> None:
-        """Restore :meth:`state`."""
+        """Restore [`state`][]."""
         import torch
 
         self.ppo.load(state, None, strict=True)
@@ -206,7 +206,7 @@ class Learner:
 
 
 class _Validator:
-    """:class:`agents.validation.ValidationCallback`'s rule (history, best model, echo, report) on exported models."""
+    """[`agents.validation.ValidationCallback`][]'s rule (history, best model, echo, report) on exported models."""
 
     def __init__(self, config: TrainConfig, run: Path, meta: dict[str, Any], report: Any, clock: Any) -> None:
         from agents.training import RESIDUAL_MARGIN, validation_scenarios
@@ -230,7 +230,7 @@ class _Validator:
 def train_batched(config: TrainConfig, report: Any = None) -> Path:
     """Train one PPO policy with the batched trainer; returns its run folder (see the module docstring).
 
-    ``report(steps, score, failure_rate) -> bool`` as :func:`agents.training.train`'s.
+    ``report(steps, score, failure_rate) -> bool`` as [`agents.training.train`][]'s.
     """
     import torch
 
@@ -313,8 +313,10 @@ def train_batched(config: TrainConfig, report: Any = None) -> Path:
     model.save(str(run / "model.zip"))
     files = ["model.zip"]
     if vn is not None:
-        vn.save(str(run / "vecnormalize.pkl"))
-        files.append("vecnormalize.pkl")
+        from agents import normalization
+
+        normalization.write(vn, run / "vecnormalize.json")  # JSON, as every run folder's (nothing is unpickled)
+        files.append("vecnormalize.json")
     best = (meta.get("sha256") or {}).get("best_model.zip")
     meta.update(status="stopped" if steps < p.timesteps else "done", wall_time_s=clock.total(), steps_done=steps,
                 policy_file="best_model.zip" if best else "model.zip")

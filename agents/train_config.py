@@ -24,7 +24,7 @@ from envs.scenarios import TASKS
 
 #: Who learns (``--agent``): the leader, every follower, or every robot with one shared policy.
 AGENT_MODES = ("leader", "follower", "shared")
-#: Who trains (``--trainer``): stable-baselines3, or the batched PPO trainer (:mod:`agents.batched_trainer`).
+#: Who trains (``--trainer``): stable-baselines3, or the batched PPO trainer ([`agents.batched_trainer`][]).
 TRAINERS = ("sb3", "batched")
 
 

@@ -198,8 +198,8 @@ class AgentVecEnv(VecEnv):
     def step_slots(self, cut: np.ndarray | None = None) -> SlotStep:
         """Step every episode with the stored actions, as whole arrays of the slots (no per-slot Python).
 
-        What :meth:`step_wait` returns, with the ended slots' last observations as one array instead of
-        ``infos`` dicts (the batched trainer's view, :mod:`agents.batched_env`).  ``cut`` (B,) bool: episodes
+        What [`step_wait`][] returns, with the ended slots' last observations as one array instead of
+        ``infos`` dicts (the batched trainer's view, [`agents.batched_env`][]).  ``cut`` (B,) bool: episodes
         to end after this step at a time limit of their own (truncated; the batched trainer staggers the
         first episodes so that its slots do not all see the same second of an episode at once).
         """

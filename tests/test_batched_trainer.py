@@ -93,7 +93,7 @@ def test_deterministic_for_a_seed(tmp_path: Path) -> None:
     a, b, c = (_weights(r) for r in runs)
     assert all(np.array_equal(a[k], b[k]) for k in a)
     assert not all(np.array_equal(a[k], c[k]) for k in a)
-    assert (runs[0] / "vecnormalize.pkl").read_bytes() == (runs[1] / "vecnormalize.pkl").read_bytes()
+    assert (runs[0] / "vecnormalize.json").read_bytes() == (runs[1] / "vecnormalize.json").read_bytes()
 
 
 def test_a_short_run_learns_and_scores_through_the_verified_path(tmp_path: Path) -> None:
@@ -109,7 +109,7 @@ def test_a_short_run_learns_and_scores_through_the_verified_path(tmp_path: Path)
     assert (last["failure_rate"], last["score"]) < (first["failure_rate"], first["score"])
     meta = json.loads((run / "meta.json").read_text())
     assert meta["status"] == "done" and meta["config"]["trainer"] == "batched"
-    assert set(meta["sha256"]) >= {"model.zip", "vecnormalize.pkl", "best_model.zip", "best_vecnormalize.pkl"}
+    assert set(meta["sha256"]) >= {"model.zip", "vecnormalize.json", "best_model.zip", "best_vecnormalize.json"}
     policy = make(f"ppo:{run}", ControlContext())
     obs = np.zeros((2, 3, 8))
     policy.reset()
