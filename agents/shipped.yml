@@ -17,8 +17,8 @@ neurorobust-lp+ppo:
   interface: {observation: tracking, action: accel, reward: log}
 # The paper's structure with an offline learner in place of the RHONN: a residual over nominal FL.  What nominal
 # FL misses, −An⁻¹(ξ − b_n)/τ_max, reaches 0.45 (99 % of the steps) on the 16 validation episodes along nominal FL's
-# own path (scripts/residual_need.py), so β = 0.5 was the first choice; the levers of docs/results/residual_floor.md
-# (python scripts/ppo_floor.py --design nominal-fl+ppo, seed 0, 1.5 M steps) found that it capped the episodes
+# own path (experiments/residual_need.py), so β = 0.5 was the first choice; the levers of docs/results/residual_floor.md
+# (python experiments/ppo_floor.py --design nominal-fl+ppo, seed 0, 1.5 M steps) found that it capped the episodes
 # where a large disturbance meets a heavy robot (validation 0.0766 at β 0.5, 0.0528 at β 1.0, 0.0520 with σ 0.02).
 nominal-fl+ppo:
   algo: ppo

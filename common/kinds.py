@@ -1,7 +1,7 @@
 """What the tables' ``kind`` column says a policy is: learned or model-based, in one place.
 
 A learned policy's kind starts with ``RL`` (trained on a reward, [`policies.catalog.kind_of`][]) or ``imitation``
-(trained by supervision: ``nominal-fl+dagger``, scripts/distill_oracle.py); the figures dash them, the robustness
+(trained by supervision: ``nominal-fl+dagger``, experiments/distill_oracle.py); the figures dash them, the robustness
 table marks where they leave their training range, the README's headline has a column for them.  A model whose
 kept checkpoint is its untrained start (step 0) is not a learned row: a residual's is exactly its base, a plain
 policy's its random initialization.  Its kind says [`UNTRAINED`][] and [`is_learned`][] is False for it (the

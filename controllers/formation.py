@@ -28,7 +28,7 @@ Internal dynamics.  The outputs (l, ψ) leave the relative heading β free: on t
 stays bounded and the formation is stable.  The scenarios keep v_j ≥ 0.02 m/s (the wheel reference
 needs it anyway) and the Lissajous' |ω_j| ≤ 1.5 rad/s.
 
-Gains.  k_l = k_ψ = 2 s⁻¹, chosen by ``scripts/tune_formation.py`` on validation scenarios of the
+Gains.  k_l = k_ψ = 2 s⁻¹, chosen by ``experiments/tune_formation.py`` on validation scenarios of the
 formation family (docs/results/formation_gains.md: the lowest validation mean among the gains with no
 failed episode; 0.5 and 1 s⁻¹ were slower, 3 s⁻¹ no better): still a decade below the wheel loops it
 commands (20–50 s⁻¹), so the cascade separates, and 25 times slower than the 2-step measurement
@@ -55,7 +55,7 @@ from envs.fields import FORMATION_OBS, OBS
 DEFAULTS: dict[str, float] = {"k_separation": 2.0, "k_bearing": 2.0, "max_wheel_speed": 20.0,
                               "derivative_filter": 0.05, "feedforward": 1.0, "law": 1.0}
 """``feedforward`` 0 drops the leader-velocity terms (v_j cos ψ, v_j sin ψ, l ω_j) of ρ1, ρ2: the ablation
-of ``scripts/formation_ablation.py``; ``law`` 0 commands the follower's ``correction`` alone (a learned
+of ``experiments/formation_ablation.py``; ``law`` 0 commands the follower's ``correction`` alone (a learned
 formation layer, ``velocity:NAME``); every other option is a positive number."""
 
 #: Full scale of a learned command (v [m/s], ω [rad/s]) per unit action: the 20 rad/s wheel cap's speed,

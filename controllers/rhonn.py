@@ -18,7 +18,7 @@ S(z) represent it where S is near-linear; the constant term carries the disturba
 (A − An)u mismatch, which change in steps; the paper form must also carry λz + An·u through
 the first-order terms, so its weights start at the values that represent them exactly in the
 linear range of S (W₀: λ s_z on S(zi), An s_u on S(u)): the network starts as the nominal model
-instead of from zero.  Measured (README, ``scripts/plot_weights.py``): on the paper scenario the
+instead of from zero.  Measured (README, ``experiments/plot_weights.py``): on the paper scenario the
 constant term carries 99 % of what learning adds; the quadratic terms, with S(z)² ≤ 0.01 at
 s_z = 100 rad/s, contribute about 3e-4 rad/s², so in practice the network is an adaptive
 integrator of the lumped uncertainty rather than an approximator of b(ω).

@@ -142,7 +142,7 @@ def window_settling_time(e: np.ndarray, time: np.ndarray, t0: float, t1: float, 
 
     The windowed form of [`recovery_time`][], over the worst trailing index (robot, wheel): 0 when every
     window is inside the band, inf when the last one is not, NaN when [t0, t1) holds no full window.  The
-    measurement behind [`SETTLING_ALLOWANCE`][] (``scripts/settling_times.py``).
+    measurement behind [`SETTLING_ALLOWANCE`][] (``experiments/settling_times.py``).
     """
     inside = window_mask(time, t0, t1)
     x = e[inside].astype(float).reshape(int(inside.sum()), -1)

@@ -17,7 +17,7 @@ An episode **succeeds** when it does not diverge *and* it tracks:
   offset: on the paper's scenario nominal FL (and ``smc``, identical there) has windows of 0.27 rad/s
   (1.9 bands) through the disturbance window and an episode RMSE of 0.64 bands, a success under the
   whole-episode rule; every other design's worst window there is at most 0.43 bands (``ppo`` seed 1).
-  The two lengths are measured (``python scripts/settling_times.py``): after each change of the heldout
+  The two lengths are measured (``python experiments/settling_times.py``): after each change of the heldout
   suite the windowed error of the robust designs re-entered the band within 0.67 s (``dob``) and 0.53 s
   (``neurorobust-lp``), or not before 2.26 s (a slow drift, not settling), so 1 s of allowance covers the
   settling and not the drifts; a 1 s window is

@@ -171,7 +171,7 @@ def test_shipped_models_load_verified_and_run(name):
     meta = shipped()[name]
     # the command that made it: a trained model's, or the distillation's (nominal-fl+dagger, learned by supervision)
     assert set(meta["sha256"]) >= {"model.zip"} and meta["command"].startswith(
-        ("python train.py", "python scripts/train_shipped.py", "python scripts/distill_oracle.py"))
+        ("python train.py", "python scripts/train_shipped.py", "python experiments/distill_oracle.py"))
     import policies
 
     assert name in policies.available()

@@ -150,8 +150,9 @@ def test_docstrings_cross_reference_in_the_sites_syntax_not_rest_roles():
     import re
 
     role = re.compile(r":(?:py:)?(?:class|func|mod|meth|attr|data|exc|obj|const):`")
-    found = [f"{path.relative_to(ROOT)}:{n}" for folder in ("common", "envs", "controllers", "evaluation", "agents",
-                                                            "policies", "harness", "scripts", "benchmarks", "examples")
+    folders = ("common", "envs", "controllers", "evaluation", "agents", "policies", "harness", "scripts",
+               "experiments", "benchmarks", "examples")
+    found = [f"{path.relative_to(ROOT)}:{n}" for folder in folders
              for path in sorted((ROOT / folder).rglob("*.py"))
              for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1) if role.search(line)]
     assert found == []

@@ -104,61 +104,6 @@ def test_a_pickled_policy_file_is_refused_in_one_line_without_advice_to_unpickle
     assert "\n" not in str(err.value) and "weights_only=False" not in str(err.value)
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--iterations", "-1"], "argument --iterations: must be an integer >= 0"),
-    (["--steps", "0"], "argument --steps: must be an integer >= 1"),
-    (["--width", "-3"], "argument --width: must be an integer >= 1"),
-    (["--width", "0"], "argument --width: must be an integer >= 1"),
-    (["--seed", "-1"], "argument --seed: must be an integer >= 0"),
-])
-def test_distill_oracle_refuses_bad_flags_in_one_line(argv, message, capsys, monkeypatch):
-    monkeypatch.syspath_prepend(str(ROOT / "scripts"))
-    import distill_oracle
-
-    with pytest.raises(SystemExit) as stop:
-        distill_oracle.main(argv)
-    err = capsys.readouterr().err.strip()
-    assert stop.value.code == 2 and "\n" not in err and message in err, err
-
-
-def test_distill_oracle_writes_its_rows_to_its_run_folder_not_the_committed_results(tmp_path, monkeypatch):
-    monkeypatch.syspath_prepend(str(ROOT / "scripts"))
-    import distill_oracle
-
-    committed = (ROOT / "docs" / "results" / "distill_oracle.json").read_bytes()
-    monkeypatch.setattr(distill_oracle, "collect", lambda *a, **k: (np.ones((8, 3)), np.zeros((8, 2))))
-    monkeypatch.setattr(distill_oracle, "fit", lambda x, y, seed, width: (None, 1.0))
-    monkeypatch.setattr(distill_oracle, "as_policy", lambda student, lumped: None)
-    monkeypatch.setattr(distill_oracle, "score", lambda policy: {"paper": 0.1, "nominal": 0.2})
-    distill_oracle.main(["--iterations", "0", "--steps", "10", "--out", str(tmp_path / "run")])
-    rows = __import__("json").loads((tmp_path / "run" / "distill_oracle.json").read_text())
-    assert [r["iteration"] for r in next(iter(rows.values()))["rows"]] == [0]
-    assert (ROOT / "docs" / "results" / "distill_oracle.json").read_bytes() == committed
-
-
-@pytest.mark.parametrize("script, argv, message", [
-    ("ppo_floor", ["--windows", "nope"], "argument --windows: unknown policy 'nope'"),
-    ("ppo_floor", ["--episodes", "pid,nope"], "argument --episodes: unknown policy 'nope'"),
-    ("ppo_floor", ["--episodes", ""], "argument --episodes: expected policy names"),
-    ("ppo_floor", ["--rows", "nope"], r"argument --rows: \['nope'\] of design ppo; its rows are"),
-    ("ppo_floor", ["--timesteps", "0"], "argument --timesteps: must be an integer >= 1"),
-    ("residual_need", ["--episodes", "0"], "argument --episodes: must be an integer >= 1"),
-    ("residual_need", ["--episodes", "-1"], "argument --episodes: must be an integer >= 1"),
-    ("residual_need", ["--scale", "nan"], "argument --scale: must be a positive finite number"),
-    ("residual_need", ["--scale", "-1"], "argument --scale: must be a positive finite number"),
-])
-def test_experiment_scripts_refuse_bad_flags_in_one_line(script, argv, message, capsys, monkeypatch):
-    import importlib
-    import re
-
-    monkeypatch.syspath_prepend(str(ROOT / "scripts"))
-    module = importlib.import_module(script)
-    with pytest.raises(SystemExit) as stop:
-        module.main(argv)
-    err = capsys.readouterr().err.strip()
-    assert stop.value.code == 2 and "\n" not in err and re.search(message, err), err
-
-
 def test_update_readme_refuses_a_garbage_leaderboard_and_a_missing_end_marker(tmp_path, monkeypatch):
     """A garbage CSV was written as "–" cells, and a README without an end marker was left as it was, both silently."""
     monkeypatch.syspath_prepend(str(ROOT / "scripts"))

@@ -23,7 +23,7 @@ FLOORS: dict[str, int] = {
     "agents": 4,  # SB3: training, loading, the SB3Policy adapter
     "policies": 5,  # the one policy registry: every --policy name built into a Controller
     "harness": 6,  # the run machinery of lf-evaluate: runner, cells, CLI, progress, Ray
-    "evaluate": 7, "train": 7, "scripts": 7, "benchmarks": 7, "examples": 7,  # entry points
+    "evaluate": 7, "train": 7, "scripts": 7, "experiments": 7, "benchmarks": 7, "examples": 7,  # entry points
 }
 
 

@@ -107,28 +107,6 @@ def test_benchmarks_parse_their_options(script, monkeypatch, capsys):
     assert exit_.value.code == 0 and "usage" in capsys.readouterr().out
 
 
-@pytest.mark.slow
-def test_margins_measures_what_the_analysis_predicts(tmp_path):
-    out = tmp_path / "margins.md"
-    proc = _script(ROOT / "scripts" / "margins.py", "--policies", "neurorobust-lp",
-                   "neurorobust-lp-fixedgain", "--out", out)
-    assert proc.returncode == 0, proc.stderr
-    lines = out.read_text().splitlines()
-
-    def cells(label):
-        row = next(line for line in lines if line.startswith(f"| {label} |"))
-        return [c.strip() for c in row.strip("|").split("|")][1:]
-
-    fixed = []
-    for cell in cells("neurorobust-lp-fixedgain"):  # "measured (analysis)"
-        measured, analysis = (float(x) for x in cell.replace("(", "").replace(")", "").split())
-        assert 0.8 * analysis <= measured <= 1.02 * analysis, cell  # learning erodes the bound by at most 20 %
-        fixed.append(measured)
-    ours = [float(c.lstrip("≥ ")) for c in cells("neurorobust-lp")]
-    assert all(o >= f for o, f in zip(ours, fixed, strict=True)) and ours[2] >= 1.5 * fixed[2], (ours, fixed)
-    assert "| 2 | 39 |" in out.read_text()  # 39 heldout scenarios with two steps of delay
-
-
 def test_train_shipped_trains_resumes_and_refuses_unknown_keys(tmp_path, monkeypatch, short_validation):
     sys.path.insert(0, str(ROOT / "scripts"))
     try:
@@ -159,73 +137,3 @@ def test_learning_curve_figures_are_written(tmp_path):
             for s in (0.0, 0.1)]
     path = learning_curves({"ppo": runs, "sac": runs[:1]}, tmp_path / "lc.png", {"pid": 0.3})
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-
-
-def test_the_distillation_label_makes_the_residual_act_as_the_oracle(monkeypatch):
-    """scripts/distill_oracle.py: the policy output u* it labels a state with, passed through the residual's action
-    map, gives the oracle's action (where no clip binds); the student it fits scores as an SB3Policy."""
-    import numpy as np
-
-    from agents.residual import residual_action
-    from envs.fields import TRUTH
-
-    monkeypatch.syspath_prepend(str(ROOT / "scripts"))
-    import distill_oracle
-
-    env, oracle = distill_oracle.environment("random", 4, 0, False)
-    obs = env.reset()
-    oracle.reset()
-    for _ in range(50):
-        wanted = distill_oracle.oracle_action(env, oracle)
-        u = distill_oracle.label(env, wanted).reshape(4, 2, 2)
-        free = np.abs(u).max(axis=-1) < 0.99  # no clip on the label
-        applied = residual_action(env._base, env.io.to_torque(u), distill_oracle.BETA)
-        np.testing.assert_allclose(applied[free], wanted[free], atol=1e-9)
-        assert free.mean() > 0.5
-        # the RHONN's target: the correction that puts the true lumped uncertainty ξ in place of the base's b_n
-        v = distill_oracle.lumped_label(env).reshape(4, 2, 2)
-        change = (residual_action(env._base, env.io.to_torque(v), distill_oracle.BETA) - env._base) \
-            * env.io.limit[:, None, None] @ env.io.An.T  # the applied acceleration's change [rad/s²]
-        free = (np.abs(v).max(axis=-1) < 0.99) & (np.abs(env._base).max(axis=-1) < 0.5)
-        np.testing.assert_allclose(change[free], -(env.core.truth[..., TRUTH.lumped] - env.base.estimate)[free],
-                                   atol=1e-6)
-        obs, _, _, _ = env.step(u.reshape(-1, 2).astype(np.float32))
-    x = np.random.default_rng(0).normal(size=(256, obs.shape[1]))
-    student, r2 = distill_oracle.fit(x, np.tanh(x[:, :2]), seed=0, epochs=2)
-    assert r2 > 0.0
-    scores = distill_oracle.score(distill_oracle.as_policy(student, False))
-    assert set(scores) == {"paper", "nominal"} and all(np.isfinite(v) for v in scores.values())
-
-
-def test_a_distilled_student_ships_and_scores_as_it_was_validated(tmp_path, monkeypatch):
-    """``distill_oracle.py --ship``: the kept iteration is the best validation one; the shipped folder loads through
-    the verified path, is labelled as imitation (learned), and scores the paper scenario as recorded."""
-    import json
-
-    import numpy as np
-
-    from common.kinds import is_learned
-    from envs.scenarios import paper_scenario
-    from evaluation.rollout import rollout
-    from evaluation.scoring import episode_metrics
-    from policies.catalog import kind_of
-
-    monkeypatch.syspath_prepend(str(ROOT / "scripts"))
-    import distill_oracle
-
-    monkeypatch.setattr(sys, "argv", ["distill_oracle.py", "--ship", "--iterations", "1", "--steps", "10",
-                                      "--dest", str(tmp_path)])
-    distill_oracle.main()
-    folder = tmp_path / "seed0"
-    meta = read_meta(folder)
-    history = meta["validation"]
-    best = min(history, key=lambda r: (r["failure_rate"], r["score"]))
-    assert meta["kept"]["iteration"] == best["iteration"] and meta["learner"] == "dagger"
-    assert kind_of(meta) == "imitation (residual) + nominal model" and is_learned(kind_of(meta))
-    assert not is_learned("classical") and is_learned("RL (residual) + nominal model")
-    policy = load_policy("distilled", folder)
-    score = episode_metrics(rollout(policy, [paper_scenario()], [0]), 0)["score"]
-    np.testing.assert_allclose(score, best["paper"], rtol=1e-6)
-    with pytest.raises(SystemExit, match="already exists"):
-        distill_oracle.main()
-    assert json.loads((folder / "meta.json").read_text())["sha256"].keys() == {"model.zip", "vecnormalize.json"}

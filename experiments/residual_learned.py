@@ -1,6 +1,6 @@
 """What a residual over nominal feedback linearization learned: its correction against the true lumped uncertainty.
 
-    python scripts/residual_learned.py [--policy nominal-fl+ppo] [--validation 9] \
+    python experiments/residual_learned.py [--policy nominal-fl+ppo] [--validation 9] \
         [--figure docs/results/residual_learned.png]
 
 A residual a = a_base + Δa over ``nominal-fl`` (τ_base = An⁻¹(ṙ − b_n(ω) − k e)) acts as feedback

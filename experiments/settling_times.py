@@ -1,6 +1,6 @@
 """The measurement behind the success rule's settling allowance: windowed settling times after every change.
 
-Usage: ``python scripts/settling_times.py [--suite heldout] [--policy dob,neurorobust-lp]``.
+Usage: ``python experiments/settling_times.py [--suite heldout] [--policy dob,neurorobust-lp]``.
 
 For each policy and every change of every episode of the suite (the start, each event's onset and end),
 the seconds after it from which every 1 s window up to the next change has its RMS tracking error within

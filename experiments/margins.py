@@ -1,6 +1,6 @@
 """Measured input-gain margins of the controllers under delay, and what the heldout suite asks of them.
 
-Usage: ``python scripts/margins.py [--out docs/results/margins.md]``.
+Usage: ``python experiments/margins.py [--out docs/results/margins.md]``.
 
 1. For each estimator-based controller and D = 0, 1, 2 steps of measurement delay: the largest
    uniform input-gain ratio r (true/nominal, applied by telling the controller a torque limit
@@ -123,7 +123,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--policies", nargs="*", default=list(POLICIES))
     args = parser.parse_args(argv)
     lines = ["# Input-gain margins under measurement delay", "",
-             "Produced by `python scripts/margins.py`. Largest uniform input-gain ratio r = A/An at which a 10 s "
+             "Produced by `python experiments/margins.py`. Largest uniform input-gain ratio r = A/An at which a 10 s "
              f"arc still tracks (last 2 s RMS error < {TRACKS} rad/s), measured on the real plant by bisection; "
              "in parentheses the linear bound of `controllers/stability.py` where it models the design; "
              f"0 means it does not track even at the nominal gain r = 1; ≥ {SEARCH_END:g} that it still tracks at "

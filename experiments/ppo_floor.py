@@ -1,6 +1,6 @@
 """A learned policy's error floor: cheap levers, one at a time, seed 0, the shipped budget, recorded.
 
-    python scripts/ppo_floor.py [--design ppo|nominal-fl+ppo|neurorobust-lp+ppo] [--timesteps 1500000] \
+    python experiments/ppo_floor.py [--design ppo|nominal-fl+ppo|neurorobust-lp+ppo] [--timesteps 1500000] \
         [--rows NAME ...] [--refresh]
 
 ``--design ppo`` (the default): plain PPO, results in ``docs/results/ppo_floor.{json,md}``.
@@ -166,7 +166,7 @@ def train_row(design: Design, row: str, overrides: dict[str, Any], n_envs: int |
     config = TrainConfig(timesteps=timesteps, seed=0, n_envs=n_envs,
                          interface=interface, out=run.parent, name=run.name,
                          progress_bar=False, tensorboard=False, print_validation=False,
-                         command=f"python scripts/ppo_floor.py --design {design.name}  # row {row!r}", **fields)
+                         command=f"python experiments/ppo_floor.py --design {design.name}  # row {row!r}", **fields)
     return train(config)
 
 
@@ -345,7 +345,7 @@ def write(design: Design, rows: dict[str, dict[str, Any]]) -> None:
     """Merge ``rows`` into the design's results (docs/results/<stem>.json, under a lock) and write its table."""
     path = results_path(design)
     what = "the plain policy" if design.name == "ppo" else f"`{design.name}`"
-    head = (f"# The floor of {what}: one lever at a time\n\nCommand: `python scripts/ppo_floor.py --design "
+    head = (f"# The floor of {what}: one lever at a time\n\nCommand: `python experiments/ppo_floor.py --design "
             f"{design.name}` (rows in the script; each trains its learner, PPO unless the row says otherwise, seed 0, "
             "1.5 M steps unless its row says otherwise, on a 2-core machine shared with other jobs).\n\n")
     lock = ROOT / "runs" / f"{design.results}.lock"

@@ -7,8 +7,8 @@ wall time (its steps in `LEARNERS`).  Every run is scored on the paper scenario 
 validation scenarios.  Results go to ``docs/results/<table>_ablation.{json,md}`` after every row
 (atomically); a rerun skips rows already recorded with the same settings.
 
-    python scripts/ablate_interface.py --table interface --timesteps 1500000
-    python scripts/ablate_interface.py --table learners
+    python experiments/ablate_interface.py --table interface --timesteps 1500000
+    python experiments/ablate_interface.py --table learners
 """
 
 from __future__ import annotations

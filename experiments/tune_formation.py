@@ -1,6 +1,6 @@
 """Choose the l–ψ law's gain and wheel-speed cap on validation scenarios (never the heldout seeds).
 
-    python scripts/tune_formation.py     # → docs/results/formation_gains.md
+    python experiments/tune_formation.py     # → docs/results/formation_gains.md
 
 A grid of k = k_l = k_ψ [1/s] × wheel-speed cap [rad/s], the law over ``neurorobust``, scored on the
 paper's wedge and on `N_VALIDATION` scenarios of the formation family drawn from
@@ -16,7 +16,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "scripts"))
+sys.path.insert(0, str(ROOT / "experiments"))
 
 GAINS = (0.5, 1.0, 2.0, 3.0)
 CAPS = (20.0, 40.0, 60.0)
@@ -50,7 +50,7 @@ def main() -> None:
                      f"{v['collisions']} | {p['mean']:.2e} |")
     lines += ["", f"The l–ψ law over neurorobust on {N_VALIDATION} validation scenarios of the formation family "
               "(seeds from VALIDATION_SEEDS, 30 s) and the paper's wedge; chosen: fewest failures, then the lowest "
-              "validation mean.  Made by `python scripts/tune_formation.py`."]
+              "validation mean.  Made by `python experiments/tune_formation.py`."]
     atomic_write_text(ROOT / "docs" / "results" / "formation_gains.md", "\n".join(lines) + "\n")
 
 

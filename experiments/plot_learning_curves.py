@@ -1,6 +1,6 @@
 """Learning curves of the shipped learned policies and of the learner comparison, as PNG files.
 
-    python scripts/plot_learning_curves.py
+    python experiments/plot_learning_curves.py
 
 Writes ``docs/results/learning_curves_{plain,residual,learners}.png``: validation score [rad/s]
 against environment steps and wall time, mean and min–max band over the training seeds (the shipped

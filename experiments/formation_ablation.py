@@ -1,6 +1,6 @@
 """What the formation layer's score is owed to: the l–ψ law with parts removed or changed, on the formation suites.
 
-    python scripts/formation_ablation.py     # → docs/results/formation_ablation.{json,md}
+    python experiments/formation_ablation.py     # → docs/results/formation_ablation.{json,md}
 
 Rows: the law as shipped over ``neurorobust``; without its leader-velocity feed-forward; slower and
 faster gains; a higher wheel-speed cap; other wheel controllers under the same law (the oracle as
@@ -92,7 +92,7 @@ def main() -> None:
         lines.append(f"| {r['row']} | " + " | ".join(cells) + " |")
     lines += ["", "Primary score of the formation task [m] (slot error RMS after the first 5 s, less 5 s after each "
               "formation change), one episode per scenario (noise seed 0); collisions summed over pairs and episodes. "
-              "Made by `python scripts/formation_ablation.py`."]
+              "Made by `python experiments/formation_ablation.py`."]
     atomic_write_text(out / "formation_ablation.md", "\n".join(lines) + "\n")
 
 

@@ -1,6 +1,6 @@
 """What a residual over nominal feedback linearization must supply, against the residual's range.
 
-    python scripts/residual_need.py [--episodes 16] [--scale 0.05 0.1 0.2]
+    python experiments/residual_need.py [--episodes 16] [--scale 0.05 0.1 0.2]
 
 Runs ``nominal-fl`` on the first ``--episodes`` validation scenarios (the seeds a residual's training
 validates on, [`envs.randomize.VALIDATION_SEEDS`][]) and on the paper scenario, and logs per control

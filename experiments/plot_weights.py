@@ -1,6 +1,6 @@
 """Where the RHONN's weights go: ‖W − W₀‖ and the learned constant terms over time, as a PNG.
 
-Usage: ``python scripts/plot_weights.py [--out docs/results/weights.png]``.  Two runs per policy
+Usage: ``python experiments/plot_weights.py [--out docs/results/weights.png]``.  Two runs per policy
 (``neurorobust``, ``neurorobust-lp``; ``neurorobust-nolearn`` stays at W₀ by construction): the paper
 scenario, and ten minutes of a persistent disturbance (5, −3 rad/s²) with 0.05 rad/s of sensor noise,
 where the plain gradient law drifts and the σ-modified one does not.  Leader robot.

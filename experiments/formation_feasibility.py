@@ -1,6 +1,6 @@
 """The wheel speeds an ideal follower needs on each formation episode, against the law's 20 rad/s cap.
 
-Usage: ``python scripts/formation_feasibility.py [--suite formation] [--suite formation-stress]``.
+Usage: ``python experiments/formation_feasibility.py [--suite formation] [--suite formation-stress]``.
 
 For every episode without a formation change, the peak wheel speed of each follower held exactly on
 its slot ([`evaluation.formation_feasibility.ideal_follower_wheel_speeds`][]); episodes above the cap

@@ -1,7 +1,7 @@
 """Learning offline what the RHONN learns online, by supervision: a residual over nominal FL distilled from the truth.
 
-    python scripts/distill_oracle.py [--teacher lumped|oracle] [--lumped] [--iterations 5] [--steps 3000] [--width 64]
-                                     [--out runs/distill_oracle] [--commit]
+    python experiments/distill_oracle.py [--teacher lumped|oracle] [--lumped] [--iterations 5] [--steps 3000]
+                                         [--width 64] [--out runs/distill_oracle] [--commit]
 
 A residual over ``nominal-fl`` (β = 1.0 and the interface of the shipped ``nominal-fl+ppo``: tracking observation,
 accelerations through An⁻¹; ``--lumped`` adds the one-step measured lumped uncertainty to what it observes) can be
@@ -265,7 +265,7 @@ def main(argv: list[str] | None = None) -> None:
                 best = ((failed, value), k, policy)
         rows.append(row)
         print(json.dumps(row), flush=True)
-    command = (f"python scripts/distill_oracle.py --teacher {args.teacher}" + (" --lumped" if args.lumped else "")
+    command = (f"python experiments/distill_oracle.py --teacher {args.teacher}" + (" --lumped" if args.lumped else "")
                + (f" --iterations {args.iterations}" if args.iterations != 5 else "")
                + (f" --steps {args.steps}" if args.steps != 3000 else "")
                + (f" --width {args.width}" if args.width != 64 else ""))
@@ -311,7 +311,7 @@ def write(variant: str, result: dict[str, Any], folder: Path) -> None:
         results = {**(json.loads(path.read_text()) if path.is_file() else {}), variant: result}
         atomic_write_text(path, json.dumps(results, indent=1) + "\n")
         lines = ["# A residual over nominal FL distilled from the truth (DAgger)", "",
-                 "`python scripts/distill_oracle.py [--teacher lumped|oracle] [--lumped]` (module docstring: the "
+                 "`python experiments/distill_oracle.py [--teacher lumped|oracle] [--lumped]` (module docstring: the "
                  "method).  Iteration 0 is behaviour cloning of the teacher; each later one adds the states the "
                  "student itself visits, labelled by the teacher.  For comparison (paper / nominal): `nominal-fl` "
                  "0.0903 / 0.0013, `nominal-fl+ppo` (seed 0) 0.0155 / 0.0076, `neurorobust-nolearn` 0.0073, "
