@@ -94,6 +94,8 @@ def test_papertuned_rows_run_the_frozen_paper_gains_which_differ_from_the_protoc
     # scenario's but its own grid's on 100 validation scenarios: no row either)
     for base in set(TUNABLE) - {*classical.PAPER_TUNED, "neurorobust-lp"}:
         assert base + classical.PAPER_TUNED_SUFFIX not in classical.CLASSES
+        if base not in classical.paper_gains():  # lqi, mpc, l1-adaptive came after the paper-scenario procedure
+            continue
         assert all(controllers.make(base).options[k] == v for k, v in classical.paper_gains()[base].items()
                    if k in tunable(base).search_space), base
 
