@@ -182,6 +182,7 @@ def test_shipped_models_load_verified_and_run(name):
     assert not traj.failed[0], traj.reason[0]
 
 
+@pytest.mark.slow  # end to end, seconds long: the slow tier (.ci/run runs it)
 def test_resume_skips_a_checkpoint_cut_short_by_a_kill(tmp_path):
     config = _config(tmp_path, "sac", "cut", checkpoint_freq=400)
     run = train(config)

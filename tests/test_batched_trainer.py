@@ -116,6 +116,7 @@ def test_a_short_run_learns_and_scores_through_the_verified_path(tmp_path: Path)
     assert np.isfinite(policy.act(obs)).all()
 
 
+@pytest.mark.slow  # end to end, seconds long: the slow tier (.ci/run runs it)
 def test_a_killed_run_resumes_to_its_length(tmp_path: Path) -> None:
     """Killed after its first checkpoint, ``--resume`` continues from it to the full number of steps."""
     args = ["--trainer", "batched", "--interface", "observation=tracking", "action=accel", "reward=log",

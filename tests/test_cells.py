@@ -45,6 +45,7 @@ def test_every_episode_is_a_cell_file_named_by_its_key(tmp_path: Path) -> None:
     assert _records(tmp_path / "serial") == cells.merged_records(found.values())
 
 
+@pytest.mark.slow  # end to end, seconds long: the slow tier (.ci/run runs it)
 def test_shards_merge_to_the_serial_run(tmp_path: Path) -> None:
     # 20 cells: both shards hold some whatever the digests (with 8, CODE_VERSION 3 put them all in one by chance)
     files = _scenarios(tmp_path, 10)

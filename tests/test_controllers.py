@@ -19,9 +19,17 @@ MODEL_BASED = sorted(registry._CLASSES)  # the controllers of this issue (traine
 CLASSICAL = [n for n in MODEL_BASED if n != "oracle"]
 
 
+class _PaperRuns(dict):  # type: ignore[type-arg]
+    """Each controller's paper-scenario run, made when a test first asks for it (most tests need a few)."""
+
+    def __missing__(self, name: str):
+        self[name] = rollout(controllers.make(name), [PAPER])
+        return self[name]
+
+
 @pytest.fixture(scope="module")
 def paper_runs():
-    return {name: rollout(controllers.make(name), [PAPER]) for name in MODEL_BASED}
+    return _PaperRuns()
 
 
 def rmse_per_agent(traj):
@@ -45,8 +53,10 @@ def only_oracle_reads_truth():
     return [n for n in MODEL_BASED if controllers.make(n).uses_ground_truth] == ["oracle"]
 
 
+@pytest.mark.slow  # every controller's 60 s paper run (each new one also has its own paper test in the default tier)
 def test_every_controller_runs_the_paper_scenario_without_diverging(paper_runs):
-    for name, traj in paper_runs.items():
+    for name in MODEL_BASED:
+        traj = paper_runs[name]
         assert not traj.failed[0], (name, traj.reason[0])
         assert traj.valid_steps[0] == PAPER.num_steps
         assert np.all(np.isfinite(traj.omega))

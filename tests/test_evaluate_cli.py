@@ -53,6 +53,7 @@ def _evaluate(*args):
     return subprocess.CompletedProcess(list(args), code, out.getvalue(), err.getvalue())
 
 
+@pytest.mark.slow  # end to end, seconds long: the slow tier (.ci/run runs it)
 def test_evaluate_py_runs_as_a_script(tmp_path):
     """The script a user runs: a bad flag is one line on stderr and exit status 1, a good run exits 0."""
     def script(*args):

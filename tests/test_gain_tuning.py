@@ -21,6 +21,7 @@ from policies import registry
 TINY = Protocol(trials=2, episodes=2)
 
 
+@pytest.mark.slow  # end to end, seconds long: the slow tier (.ci/run runs it)
 def test_the_protocol_is_deterministic_reads_only_validation_seeds_and_writes_a_file_that_loads(
         monkeypatch, tmp_path):
     drawn = []
@@ -127,6 +128,7 @@ def test_the_tuned_smc_is_a_sliding_mode_design_not_nominal_fl():
     assert np.all(np.abs(ours - theirs) > 0.05 * theirs), (ours, theirs)
 
 
+@pytest.mark.slow  # end to end, seconds long: the slow tier (.ci/run runs it)
 def test_the_comparison_table_scores_both_gain_sets_or_says_they_are_the_same():
     table = comparison_table(["nominal-fl", "smc"], classical.tuned_gains(), classical.paper_gains(),
                              Protocol(trials=1, episodes=2))

@@ -97,6 +97,7 @@ def test_without_delay_it_leaves_the_design_as_it_is():
     assert error == pytest.approx(error_fixed, rel=0.03)
 
 
+@pytest.mark.slow  # end to end, seconds long: the slow tier (.ci/run runs it)
 @pytest.mark.parametrize("delay, d_scale", [(2, 0.55), (2, 0.45), (1, 0.4)])  # r_d ≈ 3.3, 4.9, 6.3
 def test_the_heldout_corners_track_with_the_identifier_and_fail_without(delay, d_scale):
     """The heldout failure's conditions (two steps of delay, d × 0.55) and beyond, to the family's d × 0.4."""
@@ -110,6 +111,7 @@ def test_the_heldout_corners_track_with_the_identifier_and_fail_without(delay, d
     assert fixed["failed"] or fixed["score"] > 1.0
 
 
+@pytest.mark.slow  # end to end, seconds long: the slow tier (.ci/run runs it)
 def test_the_fixed_gain_ablation_is_neurorobust_lp_without_the_identifier():
     """Same tuned gains, Θ̂ = I: the law and the RHONN see the torque as sent; gain_rate is refused."""
     scenario = paper_scenario().replace(sensor_noise=0.02, measurement_delay=1)

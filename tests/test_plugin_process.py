@@ -103,8 +103,9 @@ def _evaluate(folder, *args, timeout=120):
 
 
 @pytest.mark.parametrize("cls, reason", [
-    ("GilLoop", r"act\(\) did not return within 3 s \(--plugin-timeout\); its process was killed"),
-    ("NoTimer", r"act\(\) did not return within 3 s"),
+    pytest.param("GilLoop", r"act\(\) did not return within 3 s \(--plugin-timeout\); its process was killed",
+                 marks=pytest.mark.slow),  # waits out the time limit: the slow tier
+    pytest.param("NoTimer", r"act\(\) did not return within 3 s", marks=pytest.mark.slow),
     ("Exits", r"the plug-in's process ended \(exit status 0\)"),
 ])
 def test_a_plugin_that_cannot_be_stopped_in_process_is_stopped_and_the_others_written(folder, cls, reason):

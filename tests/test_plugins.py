@@ -5,6 +5,8 @@ import sys
 import textwrap
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 LF_EVALUATE = str(Path(sys.executable).with_name("lf-evaluate"))
 
@@ -24,6 +26,7 @@ def test_the_documented_example_is_the_shipped_example():
     assert body in (ROOT / "docs" / "controllers.md").read_text()  # "Bring your own controller", moved from the README
 
 
+@pytest.mark.slow  # end to end, seconds long: the slow tier (.ci/run runs it)
 def test_a_controller_class_in_the_users_module_is_evaluated_from_another_folder(tmp_path):
     proc = _run([LF_EVALUATE, "--policy", "proportional:Proportional,nominal-fl", "--scenario", "paper", "--quiet"],
                 cwd=tmp_path, env_path=[ROOT / "examples"])
@@ -32,6 +35,7 @@ def test_a_controller_class_in_the_users_module_is_evaluated_from_another_folder
     assert "user" in row and "0 %" in row
 
 
+@pytest.mark.slow  # end to end, seconds long: the slow tier (.ci/run runs it)
 def test_an_entry_point_registers_a_controller(tmp_path):
     (tmp_path / "myplug").mkdir()
     (tmp_path / "myplug" / "__init__.py").write_text(textwrap.dedent('''

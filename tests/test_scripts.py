@@ -36,6 +36,7 @@ def test_tune_gains_reproduces_the_committed_gains(tmp_path):
     assert fresh["procedure"] == committed["procedure"]
 
 
+@pytest.mark.slow  # end to end, seconds long: the slow tier (.ci/run runs it)
 def test_tune_gains_updates_one_controller_and_keeps_the_others(tmp_path):
     out = tmp_path / "gains.yaml"
     shutil.copy(ROOT / "controllers" / "gains.yaml", out)
@@ -51,6 +52,7 @@ def test_tune_gains_updates_one_controller_and_keeps_the_others(tmp_path):
                                            "paper_score"}
 
 
+@pytest.mark.slow  # end to end, seconds long: the slow tier (.ci/run runs it)
 def test_tune_gains_refuses_an_untunable_controller_in_one_line(tmp_path):
     out = tmp_path / "gains.yaml"
     proc = _script(ROOT / "scripts" / "tune_gains.py", "--only", "oracle", "--out", out)
@@ -58,6 +60,7 @@ def test_tune_gains_refuses_an_untunable_controller_in_one_line(tmp_path):
     assert "Traceback" not in proc.stderr and not out.exists()
 
 
+@pytest.mark.slow  # end to end, seconds long: the slow tier (.ci/run runs it)
 def test_ship_model_copies_only_the_verified_files_meta_names(tmp_path, short_validation):
     run = train(TrainConfig(algo="ppo", timesteps=128, n_envs=2, out=tmp_path, name="r", eval_freq=64,
                             eval_episodes=1, checkpoint_freq=0, progress_bar=False, tensorboard=False,

@@ -30,6 +30,7 @@ def test_the_polynomial_reduces_to_the_estimation_loop_without_feedback():
         assert np.allclose((full - expected).coef, 0.0, atol=1e-12)
 
 
+@pytest.mark.slow  # end to end, seconds long: the slow tier (.ci/run runs it)
 def test_more_delay_never_helps_and_a_slower_filter_always_helps():
     for p0 in (0.5, 0.85):
         bounds = [[gain_ratio_bound(p0, p, 14.0, DT, d) for d in (0, 1, 2)] for p in (0.0, 0.5, 0.8, 0.9)]
