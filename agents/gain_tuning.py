@@ -56,7 +56,7 @@ INADMISSIBLE = 100.0
 MARGIN_SCORE = 0.135
 #: Every controller the protocol tunes (the oracle is the bound, untuned; ablations run their base's gains).
 TUNABLE = ("nominal-fl", "pid", "adrc", "dob", "smc", "super-twisting", "neurorobust", "neurorobust-sp",
-           "neurorobust-lp", "lqi", "mpc", "l1-adaptive")
+           "neurorobust-lp", "lqi")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -45,13 +45,7 @@ gains:
     gamma: 500.0
     gain_rate: 0.1
   lqi:
-    q_int: 112700.0
-  mpc:
-    q: 119.9
-    obs_d: 41.52
-  l1-adaptive:
-    k: 11.1
-    omega_c: 46.59
+    q_int: 24380.0
 tuning:
   nominal-fl: training family, 16 validation episodes x 8 trials (TPE seed 0, median
     pruner)
@@ -68,9 +62,6 @@ tuning:
   neurorobust-lp: training family, 16 validation episodes x 8 trials (TPE seed 0,
     median pruner)
   lqi: training family, 16 validation episodes x 8 trials (TPE seed 0, median pruner)
-  mpc: training family, 16 validation episodes x 8 trials (TPE seed 0, median pruner)
-  l1-adaptive: training family, 16 validation episodes x 8 trials (TPE seed 0, median
-    pruner)
 scores:
   nominal-fl:
     validation_iqm: 0.178606
@@ -118,17 +109,7 @@ scores:
     torque_variation: 2.486976
     paper_score: 0.017214
   lqi:
-    validation_iqm: 0.04705
+    validation_iqm: 0.059985
     validation_failure_rate: 0.0
-    torque_variation: 3.315875
-    paper_score: 0.01423
-  mpc:
-    validation_iqm: 0.040109
-    validation_failure_rate: 0.0
-    torque_variation: 4.760343
-    paper_score: 0.011028
-  l1-adaptive:
-    validation_iqm: 0.040497
-    validation_failure_rate: 0.0
-    torque_variation: 6.432017
-    paper_score: 0.010005
+    torque_variation: 2.409531
+    paper_score: 0.023999

@@ -79,6 +79,10 @@ class LQI(ControllerBase):
     # q_int sets both gains at q_err = 0 (k_e = 29.7 rad/s at 2e5): its top keeps k_e at the bandwidth ceiling
     # (controllers/search_space.py); q_err would only raise k_e further, so it stays 0
     search_space = {"q_int": Range(1.0e3, 2.0e5, log=True)}
+    # what the design is for, as neurorobust-lp's: the training family's two steps of delay and an input gain ×3
+    # (the IQM of 16 episodes cannot see a rare divergence: unguarded, the protocol chose q_int = 1.1e5, which
+    # diverged on 2 % of the heldout episodes, as the hand-tuned 2e5 did)
+    tuning_margins = ((2, 1.0), (0, 3.0), (2, 3.0))
 
     def _reset_state(self, shape: tuple[int, ...]) -> None:
         q_int, q_err = (np.broadcast_to(np.asarray(self.opt(k), dtype=float), shape + (2,)) for k in
