@@ -240,9 +240,11 @@ def test_big_suites_end_to_end(tmp_path, suite):
     evaluate.main(["--policy", "all", "--suite", suite, "--out", str(tmp_path), "--quiet", "--figures", "none"])
     assert (tmp_path / "leaderboard.md").exists()
     if suite == "robustness":
-        # every policy (the nine learned models included) on the 62 episodes of robustness v2, numba's
-        # compile of a fresh clone included: 465 s measured on this 2-core machine (2026-12-16, idle)
-        assert time.time() - start < 600
+        # every policy (25 names: 21 model-based, the paper-tuned ablations and lqi/hinf/mpc/l1-adaptive
+        # included, and 11 learned models) on the 62 episodes of robustness v2, numba's compile included: 518 s
+        # measured on this 2-core machine (2026-12-22, idle; 465 s on 2026-12-16 with 17 names); the bound keeps
+        # that run's margin of about 30 %
+        assert time.time() - start < 700
         assert all((tmp_path / f"robustness_{dim}.png").is_file() for dim in ROBUSTNESS_GRID)
         assert (tmp_path / "robustness_success.png").is_file() and (tmp_path / "robustness_scores.md").is_file()
 
