@@ -259,6 +259,7 @@ def test_a_shipped_seed_group_is_one_policy_of_several_models():
         assert all(shipped()[m]["kept"] for m in members)  # which checkpoint ships, and its validation score
 
 
+@pytest.mark.slow  # end to end, seconds long: the slow tier (.ci/run runs it)
 def test_a_residual_that_does_not_beat_its_base_on_validation_ships_its_base(tmp_path):
     """Step-0 validation scores the zeroed residual (= its base); a short run cannot beat it by 2 %."""
     import controllers

@@ -96,6 +96,7 @@ def test_deterministic_for_a_seed(tmp_path: Path) -> None:
     assert (runs[0] / "vecnormalize.json").read_bytes() == (runs[1] / "vecnormalize.json").read_bytes()
 
 
+@pytest.mark.slow  # end to end, seconds long: the slow tier (.ci/run runs it)
 def test_a_short_run_learns_and_scores_through_the_verified_path(tmp_path: Path) -> None:
     """Validation improves over a short run, and ``ppo:RUN`` loads the model by its hashes and acts with it."""
     from controllers.base import ControlContext

@@ -131,6 +131,7 @@ def test_a_non_empty_out_is_refused_without_resume_or_overwrite(tmp_path):
     assert not (out / "figures" / "scenarios").exists()  # the figures of the earlier run are removed
 
 
+@pytest.mark.slow  # end to end, seconds long: the slow tier (.ci/run runs it)
 def test_resume_reruns_cells_whose_scenario_changed(tmp_path):
     scen = _scenario(tmp_path, "edited")
     out = tmp_path / "out"

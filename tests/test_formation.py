@@ -171,6 +171,7 @@ def test_oracle_wheels_under_the_law_follow_the_analytic_decay_on_the_plant(refe
 
 # --- the paper's wedge ---------------------------------------------------------------------------------------
 
+@pytest.mark.slow  # end to end, seconds long: the slow tier (.ci/run runs it)
 def test_formation_neurorobust_keeps_the_papers_wedge_within_2_cm() -> None:
     s = load_scenario("formation")
     context = ControlContext.from_scenario(s)

@@ -211,6 +211,7 @@ print(json.dumps(out))
 """
 
 
+@pytest.mark.slow  # end to end, seconds long: the slow tier (.ci/run runs it)
 def test_a_broken_shipped_meta_json_breaks_only_its_own_policy(tmp_path: Path) -> None:
     """A shipped meta.json of ``[]`` once broke even ``--policy pid``; a broken one must name its file."""
     shipped = tmp_path / "pretrained"

@@ -88,6 +88,7 @@ def test_sensor_noise_does_not_push_the_estimate_past_the_true_ratio():
     assert np.all(mean > 0.75 * 2.5) and np.all(mean < 1.05 * 2.5), mean
 
 
+@pytest.mark.slow  # end to end, seconds long: the slow tier (.ci/run runs it)
 def test_without_delay_it_leaves_the_design_as_it_is():
     """No delay, nominal gain, the family's largest noise: the fits stay below 1 but for brief excursions."""
     _, failed, theta, error = _arc(0, 0.05, 1.0)

@@ -147,6 +147,7 @@ def test_l1_predictor_error_is_minus_dt_sigma_on_the_sampled_plant():
     np.testing.assert_allclose((z - r)[0, 0], (1 - p) * sigma / l1.opt("k"), rtol=1e-3)
 
 
+@pytest.mark.slow  # end to end, seconds long: the slow tier (.ci/run runs it)
 def test_l1_filter_bandwidth_is_the_delay_trade():
     """A wider filter tracks the paper scenario better and loses to measurement delay first."""
     paper = paper_scenario().truncate(40.0)

@@ -123,6 +123,7 @@ def test_a_plugin_that_cannot_be_stopped_in_process_is_stopped_and_the_others_wr
     assert [r for r in records if r["policy"] == "pid" and not r["failed"]]
 
 
+@pytest.mark.slow  # end to end, seconds long: the slow tier (.ci/run runs it)
 def test_a_plugin_that_moves_the_working_directory_moves_only_its_own(folder):
     proc, _ = _evaluate(folder, "--policy", "pid,hostile_plugins:Moves", "--scenario", "short.yaml", "--out", "out",
                         "--quiet", "--figures", "none")
