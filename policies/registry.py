@@ -26,6 +26,7 @@ Where a name becomes a path (the figure folders), [`folder_name`][] makes it one
 from __future__ import annotations
 
 import ast
+import contextlib
 import difflib
 import functools
 import hashlib
@@ -127,12 +128,20 @@ def _load_entry_point(name: str, where: str, load: Callable[[], Any]) -> Any:
         raise ValueError(f"policy {name!r}: cannot load {where} ({type(err).__name__}: {err})") from None
 
 
-def _import_attr(spec: str) -> Any:
-    """The object ``module:attr`` names, imported (in the plug-in's process); ``ValueError`` naming it otherwise."""
+def _import_attr(spec: str, in_run: bool = False) -> Any:
+    """The object ``module:attr`` names, imported; ``ValueError`` naming it otherwise.
+
+    In the plug-in's own process (default) any failure of the import is the user's one-line error; in the
+    run's process (``in_run``) the import runs under the plug-in deadline, and only ``Exception`` is caught, so
+    that the deadline's own error and an interrupt reach the run.
+    """
     module_name, _, attr = spec.partition(":")
+    caught: type[BaseException] = Exception if in_run else BaseException
+    guard = plugins.deadline(f"policy {spec!r}: importing {module_name}") if in_run else contextlib.nullcontext()
     try:
-        obj: Any = importlib.import_module(module_name)
-    except BaseException as err:  # noqa: BLE001 - the user's module failing to import is their one-line error
+        with guard:
+            obj: Any = importlib.import_module(module_name)
+    except caught as err:  # noqa: BLE001 - the user's module failing to import is their one-line error
         raise ValueError(f"policy {spec!r}: cannot import {module_name} ({type(err).__name__}: {err})") from None
     for part in attr.split("."):
         if not hasattr(obj, part):
@@ -375,7 +384,7 @@ def _given(obj: Any) -> Any:
 
 def _register_module_spec(spec: str, check: bool = True) -> None:
     """Register ``module:Name``; ``check``: build it once now (not when options follow: it may need them)."""
-    module_name, _, attr = spec.partition(":")
+    module_name = spec.partition(":")[0]
     plugins.refuse_standard_library(spec, module=module_name)  # before importing: `antigravity` opens a browser
     if _out_of_process():  # imported in the plug-in's own process, never in the run's
         load = functools.partial(_import_attr, spec)
@@ -387,15 +396,7 @@ def _register_module_spec(spec: str, check: bool = True) -> None:
         kind = f"user ({label})" if isinstance(label, str) and label and label != spec else "user"
         register(spec, functools.partial(_start, spec, load), kind=kind, training="", plugin=True)
         return
-    try:
-        with plugins.deadline(f"policy {spec!r}: importing {module_name}"):
-            obj: Any = importlib.import_module(module_name)
-    except Exception as err:  # noqa: BLE001 - the user's module failing to import is their one-line error
-        raise ValueError(f"policy {spec!r}: cannot import {module_name} ({type(err).__name__}: {err})") from None
-    for part in attr.split("."):
-        if not hasattr(obj, part):
-            raise ValueError(f"policy {spec!r}: {module_name} has no attribute {attr!r}")
-        obj = getattr(obj, part)
+    obj = _import_attr(spec, in_run=True)
     policy = construct(spec, obj, None)  # fail now, not in the middle of a run
     label = getattr(policy, "name", None)
     kind = f"user ({label})" if isinstance(label, str) and label and label != spec else "user"
